@@ -1,0 +1,29 @@
+# The two commands of the README: `make demo` (the main job) and `make test`.
+# Each creates .venv and installs what it needs; nothing has to be installed by hand.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	# torch first: 2.13.0 is the CPU wheel on this disk; a newer one would be a CUDA download.
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e ".[train,render,plot,dev]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python experiments/benchmark_classifier.py --track table1 --mode static --plot results/table1_static.png --json results/table1_static.json
+
+test: $(STAMP)
+	$(BIN)/python -m ruff check .
+	$(BIN)/python -m pytest -q -m "not slow" --doctest-modules rhex_gym wrappers tests
+
+bench: $(STAMP)
+	$(BIN)/python experiments/benchmark_env.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache

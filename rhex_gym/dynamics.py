@@ -1,0 +1,153 @@
+"""The forces of one leg and its foot for one substep: the readable reference.
+
+Everything here is plain Python on floats; no pymunk. ``_lean_stride.py`` inlines exactly the
+same arithmetic for speed, and ``tests/test_lean_substep.py`` pins the two bit for bit.
+
+Integration (DESIGN.md pitfalls): pymunk moves positions with the old velocity first
+(p' = p + v dt) and then velocities with the forces we set (v' = v + (g + F / m) dt). Forces are
+evaluated at the predicted positions p', which makes the scheme symplectic Euler. The stiff
+dampers acting on the light foot (leg damping mu along the leg, ground damping mu_g) are
+integrated implicitly: the force handed to pymunk is the one that produces the implicit velocity.
+
+Stance (paper Eq. 7, Fig. 4): a foot below the surface is pinned horizontally at its foothold
+and pushed up by F_y = -k_g (f_y - h_y) - mu_g df_y/dt, never pulled (F_y >= 0). With a finite
+Coulomb coefficient mu_c the pin holds while |F_x| <= mu_c F_y; beyond, the foot slides with
+F_x = sign(F_x) mu_c F_y (normal force of the sticking solution) and the foothold moves with it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .params import GRAVITY, RobotParams
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass
+class FootContact:
+    """Contact state of one foot, carried across substeps."""
+
+    in_contact: bool = False
+    hold_x: float = 0.0  # foothold x [m]
+    stiffness: float = 0.0  # k_g of the foothold's segment [N/m]
+    damping: float = 0.0  # mu_g [N s/m]
+    friction: float = math.inf  # mu_c; inf: never slips
+    touchdowns: int = 0
+    slipping: bool = False
+
+
+@dataclass
+class LegOutput:
+    foot_force: tuple[float, float]  # [N], without gravity (pymunk adds it)
+    body_force: tuple[float, float]  # [N], the leg's reaction on the body
+    torque: float  # hip torque [N m]
+    angle_error: float  # phi - phi_ref, wrapped [rad]
+    speed_error: float  # dphi - dphi_ref [rad/s]
+    power: float  # motor electrical power [W]
+
+
+def hip_kinematics(rx: float, ry: float, wx: float, wy: float) -> tuple[float, float, float,
+                                                                          float, float]:
+    """(l, u_x, u_y, phi, dphi) of a leg with foot-minus-hip vector r and velocity w.
+
+    u = r / l; phi = atan2(-r_x, -r_y) (0 straight down, growing as the foot moves back);
+    dphi = (u_y w_x - u_x w_y) / l.
+    """
+    length = math.sqrt(rx * rx + ry * ry)
+    ux = rx / length
+    uy = ry / length
+    phi = math.atan2(-rx, -ry)
+    speed = (uy * wx - ux * wy) / length
+    return length, ux, uy, phi, speed
+
+
+def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, float],
+             vf: tuple[float, float], ref_angle: float, ref_speed: float,
+             contact: FootContact, track_lookup, robot: RobotParams, dt: float) -> LegOutput:
+    """Forces of one leg for one substep (pb, pf: predicted positions; vb, vf: velocities).
+
+    ``track_lookup(x) -> (k_g, mu_g, mu_c)`` gives the ground at a new foothold.
+    Updates ``contact`` in place.
+    """
+    m = robot.foot_mass
+    mu = robot.leg_damping
+    rx, ry = pf[0] - pb[0], pf[1] - pb[1]
+    length, ux, uy, phi, speed = hip_kinematics(rx, ry, vf[0] - vb[0], vf[1] - vb[1])
+
+    # Hip PD on the clock, clipped to the motor envelope.
+    err = phi - ref_angle
+    if err >= PI:
+        err -= TWO_PI
+    elif err < -PI:
+        err += TWO_PI
+    derr = speed - ref_speed
+    hi = robot.stall_torque - robot.stall_torque * speed / robot.no_load_speed
+    lo = hi - 2.0 * robot.stall_torque
+    tau = -robot.hip_kp * err - robot.hip_kd * derr
+    if tau > hi:
+        tau = hi
+    elif tau < lo:
+        tau = lo
+    power = tau * speed + tau * tau * robot.winding_loss_coefficient
+
+    # Leg spring and hip torque on the foot (tangent t = (u_y, -u_x)).
+    fs = -robot.leg_stiffness * (length - robot.leg_rest_length)
+    ft = tau / length
+    f0x = fs * ux + ft * uy
+    f0y = fs * uy - ft * ux
+    uvb = ux * vb[0] + uy * vb[1]
+    m_dt = m / dt
+
+    if pf[1] >= 0.0:  # airborne: implicit leg damping along u
+        contact.in_contact = False
+        contact.slipping = False
+        a = mu * dt / m
+        uvn = (ux * vf[0] + uy * vf[1] + (ux * f0x + uy * f0y) / m_dt - dt * GRAVITY * uy
+               + a * uvb) / (1.0 + a)
+        fd = -mu * (uvn - uvb)
+        flx = f0x + fd * ux
+        fly = f0y + fd * uy
+        return LegOutput((flx, fly), (-flx, -fly), tau, err, derr, power)
+
+    if not contact.in_contact:  # touchdown: the foothold is where the foot crossed the surface
+        contact.in_contact = True
+        contact.hold_x = pf[0]
+        contact.stiffness, contact.damping, contact.friction = track_lookup(pf[0])
+        contact.touchdowns += 1
+    kg, mug, muc = contact.stiffness, contact.damping, contact.friction
+
+    # Pinned: new horizontal velocity 0; solve the vertical velocity implicitly.
+    rest = m_dt * vf[1] - m * GRAVITY + f0y + mu * uy * (ux * vb[0] + uy * vb[1])
+    spring = -kg * pf[1]
+    vyn = (rest + spring) / (m_dt + mu * uy * uy + mug)
+    fgy = spring - mug * vyn
+    if fgy < 0.0:  # the ground never pulls
+        kg = mug = spring = fgy = 0.0
+        vyn = rest / (m_dt + mu * uy * uy)
+    fd = -mu * (uy * vyn - uvb)
+    flx = f0x + fd * ux
+    fly = f0y + fd * uy
+    fgx = -m_dt * vf[0] - flx
+    contact.slipping = False
+    if abs(fgx) > muc * fgy:  # Coulomb: slide at the friction limit
+        contact.slipping = True
+        fgx = math.copysign(muc * fgy, fgx)
+        a00 = m_dt + mu * ux * ux
+        a01 = mu * ux * uy
+        a11 = m_dt + mu * uy * uy + mug
+        b0 = m_dt * vf[0] + f0x + mu * ux * uvb + fgx
+        b1 = rest + spring
+        det = a00 * a11 - a01 * a01
+        vxn = (b0 * a11 - a01 * b1) / det
+        vyn = (a00 * b1 - a01 * b0) / det
+        fgy = spring - mug * vyn
+        if fgy < 0.0:
+            fgy = 0.0
+        fd = -mu * (ux * vxn + uy * vyn - uvb)
+        flx = f0x + fd * ux
+        fly = f0y + fd * uy
+        contact.hold_x = pf[0]
+    return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power)

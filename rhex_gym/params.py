@@ -1,0 +1,74 @@
+"""Robot and simulation parameters (paper Section III-A; values from DESIGN.md).
+
+All quantities in SI units. Frozen dataclasses: derived values are properties, so they can
+never disagree with the fields they come from.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+def _check_positive(obj: object) -> None:
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, "
+                             f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The Biped RHex (paper Fig. 3): point body, two point feet, prismatic legs, DC-motor hips.
+
+    Each virtual leg stands for one tripod of a RHex-class hexapod.
+    """
+
+    body_mass: float = 2.5  # M_b [kg] (EduBot/SandBot scale; SandBot is 2.3 kg)
+    foot_mass: float = 0.05  # M_f [kg]
+    leg_rest_length: float = 0.15  # l0 [m]
+    leg_stiffness: float = 6000.0  # k [N/m]
+    leg_damping: float = 49.0  # mu [N s/m], leg damping ratio about 0.2
+    hip_kp: float = 20.0  # Kp [N m/rad]
+    hip_kd: float = 0.4  # Kd [N m s/rad]
+    stall_torque: float = 6.0  # tau_stall [N m], at the output shaft
+    no_load_speed: float = 31.0  # w_nl [rad/s], at the output shaft
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+
+    @property
+    def total_mass(self) -> float:
+        """M_b + 2 M_f [kg]."""
+        return self.body_mass + 2.0 * self.foot_mass
+
+    @property
+    def winding_loss_coefficient(self) -> float:
+        """R / k_t^2 of the motor [W/(N m)^2] = w_nl / tau_stall, from the linear DC-motor model.
+
+        Stall: tau_stall = k_t V / R; no load: w_nl = V / k_t, hence R / k_t^2 = w_nl / tau_stall.
+        """
+        return self.no_load_speed / self.stall_torque
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Integration settings. dt must divide the trace sample period exactly."""
+
+    dt: float = 0.0005  # fixed substep [s]; dt <= 2 ms is needed at 30000 N/m (DESIGN.md)
+    trace_period: float = 0.001  # sampling period of info["stride"] [s] (1 kHz)
+
+    def __post_init__(self) -> None:
+        _check_positive(self)
+        ratio = self.trace_period / self.dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"SimParams.trace_period ({self.trace_period!r} s) must be a whole "
+                             f"multiple of SimParams.dt ({self.dt!r} s)")
+
+    @property
+    def substeps_per_sample(self) -> int:
+        """Substeps between two trace samples."""
+        return round(self.trace_period / self.dt)

@@ -1,0 +1,135 @@
+"""The Biped RHex as a pymunk space (paper Section III, Fig. 3), stepped one stride at a time.
+
+Only this module and ``_lean_stride.py`` import pymunk. A fresh Space is built for every
+episode; bodies are added in a fixed order (body, foot 1, foot 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+
+from ._lean_stride import BatchIO, StrideLog, run_stride
+from .dynamics import FootContact
+from .gait import ClockTable, Gait, build_clock_table
+from .params import GRAVITY, RobotParams, SimParams
+from .track import Track
+
+
+@dataclass
+class SimState:
+    """Plain copy of the mechanical state: positions [m] and velocities [m/s] of body and feet."""
+
+    body: np.ndarray  # (4,) x, y, vx, vy
+    feet: np.ndarray  # (2, 4)
+
+
+@dataclass
+class StrideRecord:
+    """One stride's outcome, as the environment needs it."""
+
+    log: StrideLog
+    gait: Gait
+    table: ClockTable
+    x_start: float
+    x_end: float
+    touchdowns: tuple[int, int]  # per leg, in this stride
+    state_end: SimState = field(repr=False)
+
+
+def nominal_speed(gait: Gait, robot: RobotParams) -> float:
+    """Rough forward speed [m/s]: two stances per period, each of chord 2 l0 sin(phi_s / 2)."""
+    return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
+
+
+class BipedSim:
+    """The robot on a track. ``run_stride(gait)`` integrates one clock period."""
+
+    FALL_HEIGHT = 0.05  # body height [m] below which the robot has fallen (l0 = 0.15 m)
+
+    def __init__(self, robot: RobotParams, sim: SimParams, track: Track, gait: Gait,
+                 rng: np.random.Generator | None = None, noise_scale: float = 0.0,
+                 start_x: float = 0.3):
+        self.robot, self.params, self.track = robot, sim, track
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, -GRAVITY)
+        inf = float("inf")
+        self.body = pymunk.Body(robot.body_mass, inf)  # pitch locked
+        self.feet = (pymunk.Body(robot.foot_mass, inf), pymunk.Body(robot.foot_mass, inf))
+        self.space.add(self.body, *self.feet)
+        self.contacts = (FootContact(), FootContact())
+        self._tables: dict[Gait, ClockTable] = {}
+        self._place(gait, start_x, rng, noise_scale)
+        self.io = BatchIO(self.space, 3)
+        self.time = 0.0  # [s], whole strides
+        self.energy = 0.0  # [J], since reset
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _place(self, gait: Gait, x0: float, rng, noise_scale: float) -> None:
+        """A favourable start: legs on their clock references at the reset, body moving at the
+        gait's nominal speed, feet at rest length or on the surface, whichever is higher."""
+        robot = self.robot
+        table = self.clock_table(gait)
+        y0 = robot.leg_rest_length * math.cos(0.5 * gait.sweep) * 0.97
+        vx0 = nominal_speed(gait, robot)
+        if rng is not None and noise_scale > 0:
+            y0 += noise_scale * float(rng.uniform(-1, 1))
+            vx0 += noise_scale * float(rng.uniform(-1, 1))
+        self.body.position = (x0, y0)
+        self.body.velocity = (vx0, 0.0)
+        for j, foot in enumerate(self.feet):
+            phi = table.angle[j][0]
+            fx = x0 - robot.leg_rest_length * math.sin(phi)
+            fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
+            foot.position = (fx, fy)
+            foot.velocity = (0.0 if fy == 0.0 else vx0, 0.0)
+
+    def clock_table(self, gait: Gait) -> ClockTable:
+        table = self._tables.get(gait)
+        if table is None:
+            if len(self._tables) > 256:
+                self._tables.clear()
+            table = build_clock_table(gait, self.params.dt, self.params.substeps_per_sample)
+            self._tables[gait] = table
+        return table
+
+    def _ground_at(self, x: float) -> tuple[float, float, float]:
+        seg = self.track.segment_at(x)
+        return seg.stiffness, seg.damping, math.inf if seg.friction is None else seg.friction
+
+    # -- read-outs --------------------------------------------------------------------------
+    def state(self) -> SimState:
+        b = self.body
+        body = np.array([b.position.x, b.position.y, b.velocity.x, b.velocity.y])
+        feet = np.array([[f.position.x, f.position.y, f.velocity.x, f.velocity.y]
+                         for f in self.feet])
+        return SimState(body, feet)
+
+    def body_x(self) -> float:
+        return self.body.position.x
+
+    def body_height(self) -> float:
+        return self.body.position.y
+
+    def forward_velocity(self) -> float:
+        return self.body.velocity.x
+
+    # -- stepping -------------------------------------------------------------------------------
+    def run_stride(self, gait: Gait, plain_api: bool = False) -> StrideRecord:
+        table = self.clock_table(gait)
+        td0 = (self.contacts[0].touchdowns, self.contacts[1].touchdowns)
+        x0 = self.body_x()
+        log = run_stride((self.body, *self.feet), self.space, self.io, self.contacts, table,
+                         self.robot, self.params.dt, self.params.substeps_per_sample,
+                         self._ground_at, self.FALL_HEIGHT, plain_api=plain_api)
+        self.time += log.n_done * self.params.dt
+        self.energy += log.energy
+        end = self.state()
+        if not (np.all(np.isfinite(end.body)) and np.all(np.isfinite(end.feet))):
+            log.diverged = True
+        x1 = float(end.body[0]) if np.isfinite(end.body[0]) else x0
+        td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
+        return StrideRecord(log, gait, table, x0, x1, td, end)

@@ -1,0 +1,217 @@
+"""Piecewise ground tracks: a sequence of segments along x, each with its own contact law.
+
+A segment carries the ground of paper Eq. 7 (stiffness k_g, damping mu_g) and, optionally, a
+Coulomb friction coefficient (absent: the foothold never slips, as in the paper).
+
+Tracks load from TOML (DESIGN.md format), from Python lists of dicts or Segments, or from a
+preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m) and ``"random"``
+(drawn at each reset from the env's RNG, see :func:`random_track`).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_GROUND_DAMPING = 100.0  # mu_g [N s/m]; not in the paper, makes contact over-damped
+
+TABLE1_STIFFNESS = (30000.0, 15000.0, 10000.0, 8000.0, 5000.0)  # [N/m], paper Table I
+TABLE1_SEGMENT_LENGTH = 10.0  # [m]
+
+# Ranges of the "random" preset (documented in the README and the env docstring).
+RANDOM_SEGMENT_COUNT = (3, 8)  # inclusive
+RANDOM_SEGMENT_LENGTH = (3.0, 15.0)  # [m], uniform
+RANDOM_STIFFNESS_CHOICES = TABLE1_STIFFNESS  # [N/m], drawn uniformly
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One stretch of ground.
+
+    length: [m] > 0. stiffness: k_g [N/m] > 0. damping: mu_g [N s/m] >= 0.
+    friction: Coulomb coefficient >= 0, or None for a foothold that never slips.
+    """
+
+    length: float
+    stiffness: float
+    damping: float = DEFAULT_GROUND_DAMPING
+    friction: float | None = None
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {"stiffness": self.stiffness, "damping": self.damping, "friction": self.friction}
+
+
+_FIELDS = tuple(f.name for f in fields(Segment))
+_REQUIRED = ("length", "stiffness")
+
+
+def _number(index: int, name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"segment {index}: field '{name}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"segment {index}: field '{name}' must be finite, got {value!r}")
+    return value
+
+
+def make_segment(index: int, spec: Segment | Mapping[str, Any]) -> Segment:
+    """Validate one segment spec; errors name the segment index, the field and the value."""
+    if isinstance(spec, Segment):
+        spec = {f: getattr(spec, f) for f in _FIELDS}
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"segment {index}: expected a table/dict of fields, got {spec!r}")
+    unknown = sorted(set(spec) - set(_FIELDS))
+    if unknown:
+        raise ValueError(f"segment {index}: unknown field(s) {unknown}; known: {list(_FIELDS)}")
+    for name in _REQUIRED:
+        if name not in spec:
+            raise ValueError(f"segment {index}: missing required field '{name}'")
+    length = _number(index, "length", spec["length"])
+    stiffness = _number(index, "stiffness", spec["stiffness"])
+    damping = _number(index, "damping", spec.get("damping", DEFAULT_GROUND_DAMPING))
+    friction = spec.get("friction")
+    if friction is not None:
+        friction = _number(index, "friction", friction)
+    for name, value in (("length", length), ("stiffness", stiffness)):
+        if value <= 0:
+            raise ValueError(f"segment {index}: field '{name}' must be > 0, got {value!r}")
+    for name, value in (("damping", damping), ("friction", friction)):
+        if value is not None and value < 0:
+            raise ValueError(f"segment {index}: field '{name}' must be >= 0, got {value!r}")
+    return Segment(length, stiffness, damping, friction)
+
+
+class Track:
+    """An immutable sequence of segments starting at x = 0.
+
+    Beyond the last segment the last ground continues; before x = 0 the first one.
+
+    >>> t = Track([{"length": 10, "stiffness": 30000}, {"length": 5, "stiffness": 5000}])
+    >>> t.length, t.segment_index(12.0), t.segment_at(-1.0).stiffness
+    (15.0, 1, 30000.0)
+    """
+
+    def __init__(self, segments: Iterable[Segment | Mapping[str, Any]]):
+        segs = tuple(make_segment(i, s) for i, s in enumerate(segments))
+        if not segs:
+            raise ValueError("track: needs at least one segment, got none")
+        self.segments: tuple[Segment, ...] = segs
+        self.ends: tuple[float, ...] = tuple(np.cumsum([s.length for s in segs]).tolist())
+
+    @property
+    def length(self) -> float:
+        """Total length [m]."""
+        return self.ends[-1]
+
+    @property
+    def starts(self) -> tuple[float, ...]:
+        return (0.0,) + self.ends[:-1]
+
+    def segment_index(self, x: float) -> int:
+        """Index of the segment under position x [m]."""
+        return min(bisect.bisect_right(self.ends, x), len(self.segments) - 1)
+
+    def segment_at(self, x: float) -> Segment:
+        return self.segments[self.segment_index(x)]
+
+    def to_toml(self) -> str:
+        lines = ["# lengths in m, stiffness in N/m, damping in N*s/m, friction = Coulomb coefficient"]
+        for s in self.segments:
+            lines += ["[[segment]]", f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
+                      f"damping = {s.damping!r}"]
+            if s.friction is not None:
+                lines.append(f"friction = {s.friction!r}")
+            lines.append("")
+        return "\n".join(lines)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Track) and self.segments == other.segments
+
+    def __hash__(self) -> int:
+        return hash(self.segments)
+
+    def __repr__(self) -> str:
+        return f"Track({len(self.segments)} segments, {self.length:g} m)"
+
+
+def table1_track() -> Track:
+    """Paper Table I: five 10 m segments at 30000, 15000, 10000, 8000, 5000 N/m."""
+    return Track(Segment(TABLE1_SEGMENT_LENGTH, k) for k in TABLE1_STIFFNESS)
+
+
+def uniform_track(stiffness: float, length: float = 100.0, **extra: Any) -> Track:
+    """One segment of ``length`` m at ``stiffness`` N/m."""
+    return Track([{"length": length, "stiffness": stiffness, **extra}])
+
+
+def random_track(rng: np.random.Generator,
+                 count: tuple[int, int] = RANDOM_SEGMENT_COUNT,
+                 length: tuple[float, float] = RANDOM_SEGMENT_LENGTH,
+                 stiffness: Sequence[float] = RANDOM_STIFFNESS_CHOICES) -> Track:
+    """A piecewise track: ``count`` segments (inclusive range), lengths uniform in ``length`` [m],
+    stiffnesses drawn from ``stiffness`` [N/m] with neighbours always different."""
+    n = int(rng.integers(count[0], count[1] + 1))
+    segs, last = [], None
+    for _ in range(n):
+        choices = [k for k in stiffness if k != last] or list(stiffness)
+        k = float(choices[int(rng.integers(len(choices)))])
+        segs.append(Segment(float(rng.uniform(*length)), k))
+        last = k
+    return Track(segs)
+
+
+def load_track_toml(path: str | Path) -> Track:
+    """Load a track file (``[[segment]]`` tables; see DESIGN.md)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"track file {path}: not valid TOML: {e}") from None
+    unknown = sorted(set(data) - {"segment"})
+    if unknown:
+        raise ValueError(f"track file {path}: unknown top-level key(s) {unknown}; "
+                         "expected only [[segment]] tables")
+    segs = data.get("segment")
+    if not isinstance(segs, list):
+        raise ValueError(f"track file {path}: needs at least one [[segment]] table")
+    return Track(segs)
+
+
+PRESETS = ("table1", "uniform:K", "random")
+
+
+def resolve_track(spec: Any) -> Track | str:
+    """A Track from a preset name, a TOML path, a Track or a list of segments.
+
+    Returns the string ``"random"`` unchanged (the env draws a new track at each reset).
+    """
+    if isinstance(spec, Track):
+        return spec
+    if isinstance(spec, (str, Path)):
+        s = str(spec)
+        if s == "table1":
+            return table1_track()
+        if s == "random":
+            return "random"
+        if s.startswith("uniform:"):
+            try:
+                k = float(s.split(":", 1)[1])
+            except ValueError:
+                raise ValueError(f"track: preset 'uniform:K' needs a number K in N/m, "
+                                 f"got {s!r}") from None
+            return uniform_track(k)
+        if s.endswith(".toml"):
+            return load_track_toml(s)
+        raise ValueError(f"track: unknown preset or file {s!r}; presets: {list(PRESETS)}, "
+                         "or a path ending in .toml")
+    if isinstance(spec, Sequence):
+        return Track(spec)
+    raise ValueError(f"track: expected a preset name, a .toml path, a Track or a list of "
+                     f"segments, got {type(spec).__name__}")
