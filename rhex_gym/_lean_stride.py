@@ -1,22 +1,26 @@
 """The hot path: one stride of substeps, reaching below pymunk's public API.
 
-This is the only module that touches pymunk internals (``pymunk._chipmunk_cffi``): the state of
-all three bodies is read in one batch call, the forces written in one, and ``cpSpaceStep`` is
-called directly. The physics is ``dynamics.leg_step`` inlined for both legs, with the same
-arithmetic in the same order; ``tests/test_lean_substep.py`` checks that ``run_stride`` with
-``plain_api=True`` (``body.position``, ``body.force``, ``space.step``, ``dynamics.leg_step``) gives
-bit-identical trajectories. The two legs are written out rather than looped over because a
-Python call per leg costs more than the rest of the leg's arithmetic (see benchmark_env.py).
+This is the only module that touches pymunk internals. Each body's position, velocity and
+force (``cpVect p, v, f``, contiguous in Chipmunk's ``cpBody``) are read and written through a
+memoryview on the body's own memory, found at construction by a probe that writes sentinel
+values through the public API and checks every field (``BodyViews``); Chipmunk's
+``cpSpaceStep`` is called directly. If the probe fails (another pymunk build), ``run_stride``
+falls back to the plain-API loop with a warning.
+
+The physics is ``dynamics.leg_step`` inlined for both legs, with the same arithmetic in the same
+order; ``tests/test_lean_substep.py`` checks that the lean loop and ``run_stride_plain``
+(``body.position``, ``body.force``, ``space.step``, ``dynamics.leg_step``) give bit-identical
+trajectories. The two legs are written out rather than looped over because a Python call per
+leg costs about as much as the rest of the leg's arithmetic (benchmark_env.py measures both).
 """
 
 from __future__ import annotations
 
 import math
-from array import array
+import warnings
 from dataclasses import dataclass
 
 import pymunk
-import pymunk.batch
 from pymunk._chipmunk_cffi import ffi, lib
 
 from .dynamics import FootContact, leg_step
@@ -24,39 +28,41 @@ from .params import GRAVITY
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
+_PROBE_DOUBLES = 16  # cpBody starts with 2 function pointers and 6 doubles before p
 
 
-class BatchIO:
-    """Pre-built batch read of (position, velocity) and write of force for a space's bodies."""
+class BodyViews:
+    """Memoryviews of (p.x, p.y, v.x, v.y, f.x, f.y) of each body, or ``ok = False``."""
 
-    def __init__(self, space: pymunk.Space, n_bodies: int):
-        self.space_ptr = space._space
-        fields_get = pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.VELOCITY
-        self._get_buf = pymunk.batch.Buffer()
-        self.get_data = ffi.new("pmBatchedData *")
-        self.get_data.fields = fields_get.value
-        self.get_data.floatArray = self._get_buf._float_arr
-        self.get_data.intArray = self._get_buf._int_arr
-        self.get_iter = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
-        self.get_array = self._get_buf._float_arr
-        self.read()
-        if self.get_array.num != 4 * n_bodies:
-            raise RuntimeError("pymunk batch layout changed: expected 4 floats per body")
-        self.state = memoryview(ffi.buffer(self.get_array.arr, 8 * 4 * n_bodies)).cast("d")
+    def __init__(self, bodies: tuple[pymunk.Body, ...]):
+        self.bodies = bodies  # keeps the memory alive
+        self.views: tuple[memoryview, ...] = ()
+        self.ok = False
+        try:
+            offset = self._probe(bodies[0])
+            self.views = tuple(memoryview(ffi.buffer(ffi.cast("char *", b._body) + 8 * offset,
+                                                     48)).cast("d") for b in bodies)
+            self.ok = all(self._check(b, v) for b, v in zip(bodies, self.views, strict=True))
+        except Exception:  # noqa: BLE001 - any failure means: use the public API
+            self.ok = False
 
-        self.forces = array("d", [0.0] * (2 * n_bodies))
-        self._set_buf = pymunk.batch.Buffer()
-        self._set_buf.set_float_buf(self.forces)
-        self.set_data = ffi.new("pmBatchedData *")
-        self.set_data.fields = pymunk.batch.BodyFields.FORCE.value
-        self.set_data.floatArray = self._set_buf._float_arr
-        self.set_data.intArray = self._set_buf._int_arr
-        self.set_iter = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
-        self.set_array = self._set_buf._float_arr
+    @staticmethod
+    def _probe(body: pymunk.Body) -> int:
+        saved = (body.position, body.velocity, body.force)
+        sentinel = (1.234567e-3, 2.345678e-3, 3.456789e-3, 4.567891e-3, 5.678912e-3, 6.789123e-3)
+        body.position, body.velocity, body.force = sentinel[0:2], sentinel[2:4], sentinel[4:6]
+        raw = memoryview(ffi.buffer(ffi.cast("char *", body._body), 8 * _PROBE_DOUBLES)).cast("d")
+        values = raw.tolist()
+        body.position, body.velocity, body.force = saved
+        for i in range(_PROBE_DOUBLES - 5):
+            if tuple(values[i:i + 6]) == sentinel:
+                return i
+        raise RuntimeError("cpBody layout not recognised")
 
-    def read(self) -> None:
-        self.get_array.num = 0
-        lib.cpSpaceEachBody(self.space_ptr, self.get_iter, self.get_data)
+    @staticmethod
+    def _check(body: pymunk.Body, view: memoryview) -> bool:
+        p, v, f = body.position, body.velocity, body.force
+        return tuple(view) == (p.x, p.y, v.x, v.y, f.x, f.y)
 
 
 @dataclass
@@ -69,15 +75,19 @@ class StrideLog:
     fell: bool
     diverged: bool
     min_body_height: float  # [m]
-    min_foot_height: float  # deepest foot position (sink) [m]
+    min_foot_height: float  # deepest foot position in contact (sink) [m]; inf: no contact
     slip_substeps: int
 
 
-def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootContact],
+def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, FootContact],
                table, robot, dt: float, sample_every: int, track_lookup,
-               fall_height: float, plain_api: bool = False) -> StrideLog:
-    """Integrate one clock period. ``table`` is a ``gait.ClockTable`` with n_substeps substeps."""
-    body, foot1, foot2 = bodies
+               fall_height: float) -> StrideLog:
+    """Integrate one clock period (``table``: a ``gait.ClockTable``) on the lean path."""
+    if not views.ok:
+        warnings.warn("rhex_gym: pymunk body layout not recognised; using the slower plain-API "
+                      "substep", RuntimeWarning, stacklevel=2)
+        return run_stride_plain(bodies, space, contacts, table, robot, dt, sample_every,
+                                track_lookup, fall_height)
     m = robot.foot_mass
     mu = robot.leg_damping
     k = robot.leg_stiffness
@@ -93,19 +103,13 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
     a1 = 1.0 + a
     dtg = dt * GRAVITY
     mg = m * GRAVITY
-    ref1, ref2 = table.angle
-    rsp1, rsp2 = table.speed
     c1, c2 = contacts
     in1, hx1, kg1, mug1, muc1 = c1.in_contact, c1.hold_x, c1.stiffness, c1.damping, c1.friction
     in2, hx2, kg2, mug2, muc2 = c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction
     td1, td2 = c1.touchdowns, c2.touchdowns
-    sl1 = sl2 = False
-    state = io.state
-    forces = io.forces
-    sp = io.space_ptr
-    each = lib.cpSpaceEachBody
-    get_it, get_data, get_arr = io.get_iter, io.get_data, io.get_array
-    set_it, set_data, set_arr = io.set_iter, io.set_data, io.set_array
+    sl1, sl2 = c1.slipping, c2.slipping
+    vb, va, vc = views.views
+    sp = space._space
     cp_step = lib.cpSpaceStep
     sqrt, atan2, copysign = math.sqrt, math.atan2, math.copysign
     samples = []
@@ -117,19 +121,13 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
     fell = diverged = False
     i = 0
     n = table.n_substeps
+    ref1, ref2 = table.angle
+    rsp1, rsp2 = table.speed
     try:
-        for i in range(n):
-            if plain_api:
-                p, v = body.position, body.velocity
-                bx, by, bvx, bvy = p.x, p.y, v.x, v.y
-                p, v = foot1.position, foot1.velocity
-                ax, ay, avx, avy = p.x, p.y, v.x, v.y
-                p, v = foot2.position, foot2.velocity
-                cx, cy, cvx, cvy = p.x, p.y, v.x, v.y
-            else:
-                get_arr.num = 0
-                each(sp, get_it, get_data)
-                bx, by, bvx, bvy, ax, ay, avx, avy, cx, cy, cvx, cvy = state
+        for i, r1, r2, s1, s2 in zip(range(n), ref1, ref2, rsp1, rsp2):
+            bx, by, bvx, bvy, _, _ = vb
+            ax, ay, avx, avy, _, _ = va
+            cx, cy, cvx, cvy, _, _ = vc
             # predicted positions (what pymunk's position update will give)
             bx += bvx * dt
             by += bvy * dt
@@ -142,32 +140,6 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
                 if by < fall_height:
                     fell = True
                     break
-            if plain_api:
-                o1 = leg_step((bx, by), (bvx, bvy), (ax, ay), (avx, avy), ref1[i], rsp1[i],
-                              c1, track_lookup, robot, dt)
-                o2 = leg_step((bx, by), (bvx, bvy), (cx, cy), (cvx, cvy), ref2[i], rsp2[i],
-                              c2, track_lookup, robot, dt)
-                body.force = (o1.body_force[0] + o2.body_force[0],
-                              o1.body_force[1] + o2.body_force[1])
-                foot1.force = o1.foot_force
-                foot2.force = o2.foot_force
-                space.step(dt)
-                if o1.power > 0.0:
-                    energy += o1.power * dt
-                if o2.power > 0.0:
-                    energy += o2.power * dt
-                if c1.slipping or c2.slipping:
-                    slips += 1
-                if ay < min_fy:
-                    min_fy = ay
-                if cy < min_fy:
-                    min_fy = cy
-                if i % sample_every == 0:
-                    append((o1.angle_error, o2.angle_error, o1.speed_error, o2.speed_error,
-                            o1.torque, o2.torque))
-                continue
-
-            uvb = 0.0  # (assigned per leg below)
             # ---------------- leg 1 ----------------
             rx = ax - bx
             ry = ay - by
@@ -177,12 +149,12 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
             ux = rx / length
             uy = ry / length
             speed = (uy * wx - ux * wy) / length
-            e1 = atan2(-rx, -ry) - ref1[i]
+            e1 = atan2(-rx, -ry) - r1
             if e1 >= PI:
                 e1 -= TWO_PI
             elif e1 < -PI:
                 e1 += TWO_PI
-            d1 = speed - rsp1[i]
+            d1 = speed - s1
             hi = ts - ts * speed / wnl
             lo = hi - ts2
             t1 = -kp * e1 - kd * d1
@@ -255,12 +227,12 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
             ux = rx / length
             uy = ry / length
             speed = (uy * wx - ux * wy) / length
-            e2 = atan2(-rx, -ry) - ref2[i]
+            e2 = atan2(-rx, -ry) - r2
             if e2 >= PI:
                 e2 -= TWO_PI
             elif e2 < -PI:
                 e2 += TWO_PI
-            d2 = speed - rsp2[i]
+            d2 = speed - s2
             hi = ts - ts * speed / wnl
             lo = hi - ts2
             t2 = -kp * e2 - kd * d2
@@ -327,14 +299,12 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
             if sl1 or sl2:
                 slips += 1
             # ---------------- write forces, step ----------------
-            forces[0] = -l1x + -l2x
-            forces[1] = -l1y + -l2y
-            forces[2] = l1x + g1x
-            forces[3] = l1y + g1y
-            forces[4] = l2x + g2x
-            forces[5] = l2y + g2y
-            set_arr.num = 0
-            each(sp, set_it, set_data)
+            vb[4] = -l1x + -l2x
+            vb[5] = -l1y + -l2y
+            va[4] = l1x + g1x
+            va[5] = l1y + g1y
+            vc[4] = l2x + g2x
+            vc[5] = l2y + g2y
             cp_step(sp, dt)
             if i % sample_every == 0:
                 append((e1, e2, d1, d2, t1, t2))
@@ -342,9 +312,58 @@ def run_stride(bodies, space, io: BatchIO, contacts: tuple[FootContact, FootCont
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
         diverged = True
-    if not plain_api:
-        c1.in_contact, c1.hold_x, c1.stiffness, c1.damping, c1.friction = in1, hx1, kg1, mug1, muc1
-        c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction = in2, hx2, kg2, mug2, muc2
-        c1.touchdowns, c2.touchdowns = td1, td2
-        c1.slipping, c2.slipping = sl1, sl2
+    c1.in_contact, c1.hold_x, c1.stiffness, c1.damping, c1.friction = in1, hx1, kg1, mug1, muc1
+    c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction = in2, hx2, kg2, mug2, muc2
+    c1.touchdowns, c2.touchdowns = td1, td2
+    c1.slipping, c2.slipping = sl1, sl2
+    return StrideLog(samples, energy, i, fell, diverged, min_by, min_fy, slips)
+
+
+def run_stride_plain(bodies, space, contacts, table, robot, dt: float, sample_every: int,
+                     track_lookup, fall_height: float) -> StrideLog:
+    """The same stride through pymunk's public API and ``dynamics.leg_step`` (the reference)."""
+    body, foot1, foot2 = bodies
+    c1, c2 = contacts
+    samples = []
+    energy = 0.0
+    min_by = min_fy = math.inf
+    slips = 0
+    fell = diverged = False
+    i = 0
+    n = table.n_substeps
+    try:
+        for i in range(n):
+            pb, vb = body.position + body.velocity * dt, body.velocity
+            p1, v1 = foot1.position + foot1.velocity * dt, foot1.velocity
+            p2, v2 = foot2.position + foot2.velocity * dt, foot2.velocity
+            if pb.y < min_by:
+                min_by = pb.y
+                if pb.y < fall_height:
+                    fell = True
+                    break
+            outs = []
+            for j, (pf, vf, c) in enumerate(((p1, v1, c1), (p2, v2, c2))):
+                outs.append(leg_step(tuple(pb), tuple(vb), tuple(pf), tuple(vf),
+                                     table.angle[j][i], table.speed[j][i], c, track_lookup,
+                                     robot, dt))
+                if c.in_contact and pf.y < min_fy:
+                    min_fy = pf.y
+            o1, o2 = outs
+            body.force = (o1.body_force[0] + o2.body_force[0],
+                          o1.body_force[1] + o2.body_force[1])
+            foot1.force = o1.foot_force
+            foot2.force = o2.foot_force
+            space.step(dt)
+            for o in outs:
+                if o.power > 0.0:
+                    energy += o.power * dt
+            if c1.slipping or c2.slipping:
+                slips += 1
+            if i % sample_every == 0:
+                samples.append((o1.angle_error, o2.angle_error, o1.speed_error, o2.speed_error,
+                                o1.torque, o2.torque))
+        else:
+            i = n
+    except (ZeroDivisionError, OverflowError, ValueError):
+        diverged = True
     return StrideLog(samples, energy, i, fell, diverged, min_by, min_fy, slips)

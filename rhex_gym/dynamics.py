@@ -110,7 +110,8 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         fd = -mu * (uvn - uvb)
         flx = f0x + fd * ux
         fly = f0y + fd * uy
-        return LegOutput((flx, fly), (-flx, -fly), tau, err, derr, power)
+        fgx = fgy = 0.0
+        return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power)
 
     if not contact.in_contact:  # touchdown: the foothold is where the foot crossed the surface
         contact.in_contact = True

@@ -6,15 +6,16 @@ episode; bodies are added in a fixed order (body, foot 1, foot 2).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pymunk
 
-from ._lean_stride import BatchIO, StrideLog, run_stride
-from .dynamics import FootContact
-from .gait import ClockTable, Gait, build_clock_table
+from ._lean_stride import BodyViews, StrideLog, run_stride, run_stride_plain
+from .dynamics import FootContact, hip_kinematics
+from .gait import ClockTable, Gait, build_clock_table, wrap_angle
 from .params import GRAVITY, RobotParams, SimParams
 from .track import Track
 
@@ -63,7 +64,7 @@ class BipedSim:
         self.contacts = (FootContact(), FootContact())
         self._tables: dict[Gait, ClockTable] = {}
         self._place(gait, start_x, rng, noise_scale)
-        self.io = BatchIO(self.space, 3)
+        self.views = BodyViews((self.body, *self.feet))
         self.time = 0.0  # [s], whole strides
         self.energy = 0.0  # [J], since reset
 
@@ -122,9 +123,13 @@ class BipedSim:
         table = self.clock_table(gait)
         td0 = (self.contacts[0].touchdowns, self.contacts[1].touchdowns)
         x0 = self.body_x()
-        log = run_stride((self.body, *self.feet), self.space, self.io, self.contacts, table,
-                         self.robot, self.params.dt, self.params.substeps_per_sample,
-                         self._ground_at, self.FALL_HEIGHT, plain_api=plain_api)
+        bodies = (self.body, *self.feet)
+        args = (self.contacts, table, self.robot, self.params.dt,
+                self.params.substeps_per_sample, self._ground_at, self.FALL_HEIGHT)
+        if plain_api:
+            log = run_stride_plain(bodies, self.space, *args)
+        else:
+            log = run_stride(bodies, self.space, self.views, *args)
         self.time += log.n_done * self.params.dt
         self.energy += log.energy
         end = self.state()
@@ -133,3 +138,63 @@ class BipedSim:
         x1 = float(end.body[0]) if np.isfinite(end.body[0]) else x0
         td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
         return StrideRecord(log, gait, table, x0, x1, td, end)
+
+    # -- traces -----------------------------------------------------------------------------
+    def reset_sample(self, gait: Gait) -> np.ndarray:
+        """Poincare sample now (at a clock reset): (e_1, e_2, de_1, de_2), errors against the
+        clock reference at phase 0 of ``gait`` [rad, rad, rad/s, rad/s]."""
+        table = self.clock_table(gait)
+        b = self.body
+        out = np.zeros(4)
+        for j, foot in enumerate(self.feet):
+            r = foot.position - b.position
+            w = foot.velocity - b.velocity
+            try:
+                _, _, _, phi, speed = hip_kinematics(r.x, r.y, w.x, w.y)
+            except ZeroDivisionError:
+                return np.full(4, np.nan)
+            out[j] = wrap_angle(phi - table.angle[j][0])
+            out[2 + j] = speed - table.speed[j][0]
+        return out
+
+    def stride_trace(self, rec: StrideRecord) -> dict[str, np.ndarray]:
+        """info["stride"]: the stride's proprioceptive channels at the trace rate.
+
+        Arrays: t (n,) [s] since the stride's clock reset, phase (n,) in [0, 1), and (n, 2)
+        per leg: hip_angle [rad] (continuous, same revolution count as ref_angle), hip_speed
+        [rad/s], ref_angle, ref_speed, torque [N m]. A stride cut short by a fall repeats its
+        last sample; ``n_valid`` counts the real ones.
+        """
+        every = self.params.substeps_per_sample
+        table = rec.table
+        n = table.n_substeps // every
+        samples = np.fromiter(itertools.chain.from_iterable(rec.log.samples), np.float64,
+                              6 * len(rec.log.samples)).reshape(-1, 6)
+        n_valid = len(samples)
+        if n_valid == 0:
+            samples = np.zeros((1, 6))
+        if len(samples) < n:
+            samples = np.concatenate([samples, np.repeat(samples[-1:], n - len(samples), 0)])
+        ref_angle = table.angle_unwrapped[:, ::every].T
+        ref_speed = np.stack([np.asarray(table.speed[0][::every]),
+                              np.asarray(table.speed[1][::every])], axis=1)
+        return {
+            "t": np.arange(n) * self.params.trace_period,
+            "phase": table.phase[::every].copy(),
+            "hip_angle": ref_angle + samples[:, 0:2],
+            "hip_speed": ref_speed + samples[:, 2:4],
+            "ref_angle": ref_angle.copy(),
+            "ref_speed": ref_speed,
+            "torque": samples[:, 4:6].copy(),
+            "n_valid": n_valid,
+        }
+
+    # -- pickling: the body views hold C pointers; rebuild them ----------------------------
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        del state["views"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.views = BodyViews((self.body, *self.feet))

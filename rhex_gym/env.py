@@ -1,0 +1,299 @@
+"""BipedRHex-v0: the paper's Biped RHex walking over piecewise-compliance tracks.
+
+See :class:`BipedRHexEnv` for the reference (spaces, reward, episode end, arguments).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import observation as obs_spec
+from .gait import Gait
+from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
+from .params import GRAVITY, RobotParams, SimParams
+from .sim import BipedSim, StrideRecord
+from .track import Track, random_track, resolve_track
+
+# Components of info["poincare"] (the proprioceptive Poincare sample at the clock reset).
+POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
+                       "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
+
+
+class BipedRHexEnv(gym.Env):
+    """
+    ## Description
+
+    The Biped RHex of Komsuoglu (2010), Section III: a point body with its pitch locked, two
+    point feet on spring-damper prismatic legs, and DC-motor hips under PD control tracking a
+    Buehler clock; the two virtual legs (tripods) run pi out of phase. It walks over a track of
+    ground segments with the compliant contact of the paper's Eq. 7, simulated in pymunk at a
+    fixed substep. One ``step`` is one stride (one clock period): the action picks the gait of
+    that stride, applied at the clock reset.
+
+    ## Action Space
+
+    ``action_mode="discrete"`` (default): ``Discrete(G)``, index into the gait library
+    (``env.unwrapped.gait_names``; default library: default, slow, long, short, brisk).
+
+    ``action_mode="continuous"``: ``Box(-1, 1, (4,), float32)`` mapped linearly onto:
+
+    | Num | Action | Min | Max | Unit |
+    |---|---|---|---|---|
+    | 0 | clock period t_c | 0.50 | 0.80 | s |
+    | 1 | duty factor t_s / t_c | 0.55 | 0.70 | - |
+    | 2 | stance sweep phi_s | 0.60 | 1.20 | rad |
+    | 3 | stance offset phi_0 | -0.20 | 0.20 | rad |
+
+    Actions outside the space (or NaN) raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(float32)``, proprioceptive only (hip encoders, motor drivers, the clock), per stride.
+    Slices by name: ``env.unwrapped.obs_slices``. Values are clipped to the bounds.
+
+    OBS_TABLE
+
+    ``privileged=True`` appends ``log10_stiffness`` (true k_g under the body, log10 N/m), the
+    oracle arm of the RL experiments.
+
+    ## Rewards
+
+    ``reward = reward_forward + reward_energy`` with
+    ``reward_forward = forward_reward_weight * dx`` (dx: body progress in the stride [m]) and
+    ``reward_energy = -energy_cost_weight * E / (M g)`` (E: motor electrical energy of the
+    stride [J], M the robot's mass). Per stride, ``reward = dx (w_f - w_e CoT)`` with
+    CoT = E / (M g dx) the cost of transport. Both terms are in ``info``.
+
+    ## Starting State
+
+    Body at x = 0.3 m moving at the gait's nominal speed, legs on their clock references at
+    the reset, feet at rest length or on the surface; body height and speed perturbed by
+    uniform noise of ``reset_noise_scale`` (m, m/s) drawn from ``np_random``.
+
+    ## Episode End
+
+    Termination: a fall (body height below 0.05 m) or a non-finite state
+    (``info["diverged"] = True``; the observation is then zeros, the reward 0).
+    Truncation: the body passes the end of the track; ``max_episode_steps`` of the registration
+    (1000 strides).
+
+    ## Arguments
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | track | str, path, Track, list | "table1" | "table1", "uniform:K", "random", a .toml path, a Track or a list of segment dicts |
+    | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
+    | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
+    | privileged | bool | False | append the true stiffness to the observation |
+    | forward_reward_weight | float | 1.0 | w_f [1/m] |
+    | energy_cost_weight | float | 0.1 | w_e [1/m] |
+    | reset_noise_scale | float | 0.005 | initial-state noise [m, m/s] |
+    | robot | RobotParams | default | robot parameters |
+    | sim | SimParams | default | substep dt and trace rate |
+    | render_mode | str or None | None | "human" or "rgb_array" |
+
+    ## Info
+
+    ``stride`` (trace at 1 kHz: t, phase, hip_angle, hip_speed, ref_angle, ref_speed, torque;
+    (n, 2) per leg), ``poincare`` (4,) (components in ``POINCARE_COMPONENTS``), ``terrain``
+    (true segment under the body; evaluation only), ``x``, ``gait``, ``forward_speed``,
+    ``energy``, ``cost_of_transport``, ``reward_forward``, ``reward_energy``, ``touchdowns``,
+    ``max_sink``, ``slip_fraction``, ``fell``, ``diverged``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
+
+    def __init__(self, track: Any = "table1", action_mode: str = "discrete",
+                 gaits: list[str] | tuple[str, ...] | None = None, privileged: bool = False,
+                 forward_reward_weight: float = 1.0, energy_cost_weight: float = 0.1,
+                 reset_noise_scale: float = 0.005, robot: RobotParams | None = None,
+                 sim: SimParams | None = None, render_mode: str | None = None):
+        if action_mode not in ("discrete", "continuous"):
+            raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        for name, value in (("forward_reward_weight", forward_reward_weight),
+                            ("energy_cost_weight", energy_cost_weight),
+                            ("reset_noise_scale", reset_noise_scale)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        self._track_spec = resolve_track(track)
+        self.action_mode = action_mode
+        self.gait_library = library(gaits)
+        self.gait_names = tuple(name for name, _ in self.gait_library)
+        names = [n for n, _ in self.gait_library]
+        self.default_action = names.index(DEFAULT_GAIT) if DEFAULT_GAIT in names else 0
+        self.privileged = bool(privileged)
+        self.forward_reward_weight = float(forward_reward_weight)
+        self.energy_cost_weight = float(energy_cost_weight)
+        self.reset_noise_scale = float(reset_noise_scale)
+        self.robot = robot or RobotParams()
+        self.sim_params = sim or SimParams()
+        self.render_mode = render_mode
+
+        fields = obs_spec.proprio_fields(self.robot)
+        if self.privileged:
+            fields = fields + obs_spec.PRIVILEGED_FIELDS
+        self.obs_fields = fields
+        self.obs_slices = obs_spec.layout(fields)
+        low, high = obs_spec.bounds(fields)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        if action_mode == "discrete":
+            self.action_space = spaces.Discrete(len(self.gait_library))
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (len(CONTINUOUS_RANGES),), np.float32)
+
+        self.track: Track | None = None
+        self.sim: BipedSim | None = None
+        self._renderer = None
+        self._last: StrideRecord | None = None
+
+    # -- helpers --------------------------------------------------------------------------
+    def gait_for(self, action: Any) -> Gait:
+        """The Gait an action selects; raises ValueError for actions outside the space."""
+        if self.action_mode == "discrete":
+            if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+                if isinstance(action, np.ndarray) and action.shape == () and \
+                        np.issubdtype(action.dtype, np.integer):
+                    action = int(action)
+                else:
+                    raise ValueError(f"action must be an integer gait index in "
+                                     f"[0, {self.action_space.n}), got {action!r}")
+            if not 0 <= int(action) < self.action_space.n:
+                raise ValueError(f"action must be a gait index in [0, {self.action_space.n}), "
+                                 f"got {action!r}")
+            return self.gait_library[int(action)][1]
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)) or \
+                np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError(f"action must be a finite array of shape {self.action_space.shape} "
+                             f"in [-1, 1], got {action!r}")
+        return gait_from_continuous(np.clip(a, -1.0, 1.0))
+
+    def _terrain(self, x: float) -> dict[str, float | None]:
+        return self.track.segment_at(x).as_dict()
+
+    def _observation(self, rec: StrideRecord | None, stride: dict, poincare: np.ndarray,
+                     gait: Gait) -> np.ndarray:
+        parts = []
+        if rec is None:  # at reset: no stride yet
+            parts = [np.zeros(6), poincare[:2], poincare[2:], [0.0], gait.as_array()]
+        else:
+            e = stride["hip_angle"] - stride["ref_angle"]
+            de = stride["hip_speed"] - stride["ref_speed"]
+            parts = [np.sqrt(np.mean(e * e, axis=0)), np.sqrt(np.mean(de * de, axis=0)),
+                     np.sqrt(np.mean(stride["torque"] ** 2, axis=0)), poincare[:2],
+                     poincare[2:], [rec.log.energy], gait.as_array()]
+        if self.privileged:
+            parts.append([math.log10(self.track.segment_at(self.sim.body_x()).stiffness)])
+        obs = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
+        obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(
+            np.float32)
+
+    def _poincare(self, gait: Gait) -> np.ndarray:
+        """Hip angle and speed errors of both legs at the clock reset (now)."""
+        return self.sim.reset_sample(gait)
+
+    # -- Gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if isinstance(self._track_spec, str):  # "random"
+            self.track = random_track(self.np_random)
+        else:
+            self.track = self._track_spec
+        gait = self.gait_library[self.default_action][1]
+        self.sim = BipedSim(self.robot, self.sim_params, self.track, gait, rng=self.np_random,
+                            noise_scale=self.reset_noise_scale)
+        self._x_start = self.sim.body_x()
+        self._last = None
+        poincare = self._poincare(gait)
+        obs = self._observation(None, {}, poincare, gait)
+        info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
+                "poincare": poincare, "track_length": self.track.length}
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: Any):
+        if self.sim is None:
+            raise RuntimeError("BipedRHexEnv.step() called before reset()")
+        gait = self.gait_for(action)
+        rec = self.sim.run_stride(gait)
+        self._last = rec
+        log = rec.log
+        diverged = log.diverged
+        stride = self.sim.stride_trace(rec)
+        poincare = self._poincare(gait)
+        dx = rec.x_end - rec.x_start
+        duration = log.n_done * self.sim_params.dt
+        weight = self.robot.total_mass * GRAVITY
+        if diverged or not math.isfinite(dx):
+            dx, reward_forward, reward_energy = 0.0, 0.0, 0.0
+        else:
+            reward_forward = self.forward_reward_weight * dx
+            reward_energy = -self.energy_cost_weight * log.energy / weight
+        reward = reward_forward + reward_energy
+        x = rec.x_end
+        terminated = bool(log.fell or diverged)
+        truncated = bool(not terminated and x >= self.track.length)
+        obs = (np.zeros(self.observation_space.shape, np.float32) if diverged
+               else self._observation(rec, stride, poincare, gait))
+        info = {
+            "stride": stride,
+            "poincare": np.nan_to_num(poincare),
+            "terrain": self._terrain(x if math.isfinite(x) else 0.0),
+            "x": x,
+            "gait": {"index": int(action) if self.action_mode == "discrete" else -1,
+                     "period": gait.period, "duty": gait.duty, "sweep": gait.sweep,
+                     "offset": gait.offset},
+            "forward_speed": dx / duration if duration > 0 else 0.0,
+            "energy": log.energy,
+            "cost_of_transport": log.energy / (weight * dx) if dx > 1e-9 else math.inf,
+            "reward_forward": reward_forward,
+            "reward_energy": reward_energy,
+            "touchdowns": rec.touchdowns,
+            "max_sink": max(0.0, -log.min_foot_height) if math.isfinite(
+                log.min_foot_height) else 0.0,
+            "slip_fraction": log.slip_substeps / max(1, log.n_done),
+            "fell": bool(log.fell),
+            "diverged": bool(diverged),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to "
+                            "gym.make")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+
+BipedRHexEnv.__doc__ = BipedRHexEnv.__doc__.replace(
+    "OBS_TABLE", obs_spec.markdown_table(obs_spec.proprio_fields(RobotParams())))
