@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
-from .dynamics import FootContact, leg_step
+from .dynamics import TOUCHDOWN_CLEARANCE, FootContact, leg_step
 from .params import GRAVITY
 
 PI = math.pi
@@ -69,7 +69,7 @@ class BodyViews:
 class StrideLog:
     """What one stride returns besides the new pymunk state."""
 
-    samples: list  # per trace sample: (e1, e2, de1, de2, tau1, tau2)
+    samples: list  # at each trace sample time after the start: (e1, e2, tau1, tau2)
     energy: float  # motor electrical energy, max(P, 0) integrated [J]
     n_done: int  # substeps completed
     fell: bool
@@ -80,14 +80,13 @@ class StrideLog:
 
 
 def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, FootContact],
-               table, robot, dt: float, sample_every: int, track_lookup,
-               fall_height: float) -> StrideLog:
+               table, robot, dt: float, track_lookup, fall_height: float) -> StrideLog:
     """Integrate one clock period (``table``: a ``gait.ClockTable``) on the lean path."""
     if not views.ok:
         warnings.warn("rhex_gym: pymunk body layout not recognised; using the slower plain-API "
                       "substep", RuntimeWarning, stacklevel=2)
-        return run_stride_plain(bodies, space, contacts, table, robot, dt, sample_every,
-                                track_lookup, fall_height)
+        return run_stride_plain(bodies, space, contacts, table, robot, dt, track_lookup,
+                                fall_height)
     m = robot.foot_mass
     mu = robot.leg_damping
     k = robot.leg_stiffness
@@ -96,6 +95,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     kd = robot.hip_kd
     ts = robot.stall_torque
     ts2 = 2.0 * ts
+    ts_wnl = ts / robot.no_load_speed
     wnl = robot.no_load_speed
     rloss = robot.winding_loss_coefficient
     m_dt = m / dt
@@ -108,6 +108,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     in2, hx2, kg2, mug2, muc2 = c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction
     td1, td2 = c1.touchdowns, c2.touchdowns
     sl1, sl2 = c1.slipping, c2.slipping
+    sw1, sw2 = c1.swung, c2.swung
+    clearance = TOUCHDOWN_CLEARANCE
     vb, va, vc = views.views
     sp = space._space
     cp_step = lib.cpSpaceStep
@@ -124,7 +126,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     ref1, ref2 = table.angle
     rsp1, rsp2 = table.speed
     try:
-        for i, r1, r2, s1, s2 in zip(range(n), ref1, ref2, rsp1, rsp2):
+        for i, r1, r2, s1, s2, rec in zip(range(n), ref1, ref2, rsp1, rsp2, table.record):
             bx, by, bvx, bvy, _, _ = vb
             ax, ay, avx, avy, _, _ = va
             cx, cy, cvx, cvy, _, _ = vc
@@ -141,6 +143,19 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     fell = True
                     break
             # ---------------- leg 1 ----------------
+            if ay < 0.0 and not in1:  # touchdown, located within the substep
+                in1 = True
+                q = ay / (avy * dt) if avy < 0.0 else 0.0
+                if q > 1.0:
+                    q = 1.0
+                hx1 = ax - q * avx * dt
+                avx = avx - q * avx
+                va[2] = avx
+                ax = hx1
+                kg1, mug1, muc1 = track_lookup(hx1)
+                if sw1:
+                    td1 += 1
+                    sw1 = False
             rx = ax - bx
             ry = ay - by
             wx = avx - bvx
@@ -154,25 +169,31 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e1 -= TWO_PI
             elif e1 < -PI:
                 e1 += TWO_PI
-            d1 = speed - s1
-            hi = ts - ts * speed / wnl
-            lo = hi - ts2
-            t1 = -kp * e1 - kd * d1
-            if t1 > hi:
-                t1 = hi
-            elif t1 < lo:
-                t1 = lo
-            pw = t1 * speed + t1 * t1 * rloss
-            if pw > 0.0:
-                energy += pw * dt
             fs = -k * (length - l0)
-            ft = t1 / length
-            f0x = fs * ux + ft * uy
-            f0y = fs * uy - ft * ux
             uvb = ux * bvx + uy * bvy
             if ay >= 0.0:
                 in1 = False
                 sl1 = False
+                if ay > clearance:
+                    sw1 = True
+                inertia_dt = m * length * length / dt
+                base = inertia_dt * speed + mg * ux * length
+                pd0 = -kp * e1 + kd * s1
+                wn = (base + pd0) / (inertia_dt + kd)
+                t1 = pd0 - kd * wn
+                hi = ts - ts * wn / wnl
+                if t1 > hi:
+                    wn = (base + ts) / (inertia_dt + ts_wnl)
+                    t1 = ts - ts * wn / wnl
+                elif t1 < hi - ts2:
+                    wn = (base - ts) / (inertia_dt + ts_wnl)
+                    t1 = -ts - ts * wn / wnl
+                pw = t1 * speed + t1 * t1 * rloss
+                if pw > 0.0:
+                    energy += pw * dt
+                ft = t1 / length
+                f0x = fs * ux + ft * uy
+                f0y = fs * uy - ft * ux
                 uvn = (ux * avx + uy * avy + (ux * f0x + uy * f0y) / m_dt - dtg * uy
                        + a * uvb) / a1
                 fd = -mu * (uvn - uvb)
@@ -180,29 +201,40 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 l1y = f0y + fd * uy
                 g1x = g1y = 0.0
             else:
+                hi = ts - ts * speed / wnl
+                lo = hi - ts2
+                t1 = -kp * e1 - kd * (speed - s1)
+                if t1 > hi:
+                    t1 = hi
+                elif t1 < lo:
+                    t1 = lo
+                pw = t1 * speed + t1 * t1 * rloss
+                if pw > 0.0:
+                    energy += pw * dt
+                ft = t1 / length
+                f0x = fs * ux + ft * uy
+                f0y = fs * uy - ft * ux
                 if ay < min_fy:
                     min_fy = ay
-                if not in1:
-                    in1 = True
+                if sl1:
                     hx1 = ax
-                    kg1, mug1, muc1 = track_lookup(ax)
-                    td1 += 1
                 kg, mug = kg1, mug1
-                rest = m_dt * avy - mg + f0y + mu * uy * (ux * bvx + uy * bvy)
+                vxn = (hx1 - ax) / dt
+                rest = m_dt * avy - mg + f0y + mu * uy * uvb
                 spring = -kg * ay
-                vyn = (rest + spring) / (m_dt + mu * uy * uy + mug)
+                vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
                 g1y = spring - mug * vyn
                 if g1y < 0.0:
                     kg = mug = spring = g1y = 0.0
-                    vyn = rest / (m_dt + mu * uy * uy)
-                fd = -mu * (uy * vyn - uvb)
+                    vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+                fd = -mu * (ux * vxn + uy * vyn - uvb)
                 l1x = f0x + fd * ux
                 l1y = f0y + fd * uy
-                g1x = -m_dt * avx - l1x
+                g1x = m_dt * (vxn - avx) - l1x
                 sl1 = False
                 if abs(g1x) > muc1 * g1y:
                     sl1 = True
-                    g1x = copysign(muc1 * g1y, g1x)
+                    g1x = copysign(muc1 * g1y, g1x) if g1y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
                     a11 = m_dt + mu * uy * uy + mug
@@ -219,6 +251,19 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     l1y = f0y + fd * uy
                     hx1 = ax
             # ---------------- leg 2 ----------------
+            if cy < 0.0 and not in2:  # touchdown, located within the substep
+                in2 = True
+                q = cy / (cvy * dt) if cvy < 0.0 else 0.0
+                if q > 1.0:
+                    q = 1.0
+                hx2 = cx - q * cvx * dt
+                cvx = cvx - q * cvx
+                vc[2] = cvx
+                cx = hx2
+                kg2, mug2, muc2 = track_lookup(hx2)
+                if sw2:
+                    td2 += 1
+                    sw2 = False
             rx = cx - bx
             ry = cy - by
             wx = cvx - bvx
@@ -232,25 +277,31 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e2 -= TWO_PI
             elif e2 < -PI:
                 e2 += TWO_PI
-            d2 = speed - s2
-            hi = ts - ts * speed / wnl
-            lo = hi - ts2
-            t2 = -kp * e2 - kd * d2
-            if t2 > hi:
-                t2 = hi
-            elif t2 < lo:
-                t2 = lo
-            pw = t2 * speed + t2 * t2 * rloss
-            if pw > 0.0:
-                energy += pw * dt
             fs = -k * (length - l0)
-            ft = t2 / length
-            f0x = fs * ux + ft * uy
-            f0y = fs * uy - ft * ux
             uvb = ux * bvx + uy * bvy
             if cy >= 0.0:
                 in2 = False
                 sl2 = False
+                if cy > clearance:
+                    sw2 = True
+                inertia_dt = m * length * length / dt
+                base = inertia_dt * speed + mg * ux * length
+                pd0 = -kp * e2 + kd * s2
+                wn = (base + pd0) / (inertia_dt + kd)
+                t2 = pd0 - kd * wn
+                hi = ts - ts * wn / wnl
+                if t2 > hi:
+                    wn = (base + ts) / (inertia_dt + ts_wnl)
+                    t2 = ts - ts * wn / wnl
+                elif t2 < hi - ts2:
+                    wn = (base - ts) / (inertia_dt + ts_wnl)
+                    t2 = -ts - ts * wn / wnl
+                pw = t2 * speed + t2 * t2 * rloss
+                if pw > 0.0:
+                    energy += pw * dt
+                ft = t2 / length
+                f0x = fs * ux + ft * uy
+                f0y = fs * uy - ft * ux
                 uvn = (ux * cvx + uy * cvy + (ux * f0x + uy * f0y) / m_dt - dtg * uy
                        + a * uvb) / a1
                 fd = -mu * (uvn - uvb)
@@ -258,29 +309,40 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 l2y = f0y + fd * uy
                 g2x = g2y = 0.0
             else:
+                hi = ts - ts * speed / wnl
+                lo = hi - ts2
+                t2 = -kp * e2 - kd * (speed - s2)
+                if t2 > hi:
+                    t2 = hi
+                elif t2 < lo:
+                    t2 = lo
+                pw = t2 * speed + t2 * t2 * rloss
+                if pw > 0.0:
+                    energy += pw * dt
+                ft = t2 / length
+                f0x = fs * ux + ft * uy
+                f0y = fs * uy - ft * ux
                 if cy < min_fy:
                     min_fy = cy
-                if not in2:
-                    in2 = True
+                if sl2:
                     hx2 = cx
-                    kg2, mug2, muc2 = track_lookup(cx)
-                    td2 += 1
                 kg, mug = kg2, mug2
-                rest = m_dt * cvy - mg + f0y + mu * uy * (ux * bvx + uy * bvy)
+                vxn = (hx2 - cx) / dt
+                rest = m_dt * cvy - mg + f0y + mu * uy * uvb
                 spring = -kg * cy
-                vyn = (rest + spring) / (m_dt + mu * uy * uy + mug)
+                vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
                 g2y = spring - mug * vyn
                 if g2y < 0.0:
                     kg = mug = spring = g2y = 0.0
-                    vyn = rest / (m_dt + mu * uy * uy)
-                fd = -mu * (uy * vyn - uvb)
+                    vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+                fd = -mu * (ux * vxn + uy * vyn - uvb)
                 l2x = f0x + fd * ux
                 l2y = f0y + fd * uy
-                g2x = -m_dt * cvx - l2x
+                g2x = m_dt * (vxn - cvx) - l2x
                 sl2 = False
                 if abs(g2x) > muc2 * g2y:
                     sl2 = True
-                    g2x = copysign(muc2 * g2y, g2x)
+                    g2x = copysign(muc2 * g2y, g2x) if g2y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
                     a11 = m_dt + mu * uy * uy + mug
@@ -306,8 +368,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
             vc[4] = l2x + g2x
             vc[5] = l2y + g2y
             cp_step(sp, dt)
-            if i % sample_every == 0:
-                append((e1, e2, d1, d2, t1, t2))
+            if rec:
+                append((e1, e2, t1, t2))
         else:
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
@@ -316,11 +378,12 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction = in2, hx2, kg2, mug2, muc2
     c1.touchdowns, c2.touchdowns = td1, td2
     c1.slipping, c2.slipping = sl1, sl2
+    c1.swung, c2.swung = sw1, sw2
     return StrideLog(samples, energy, i, fell, diverged, min_by, min_fy, slips)
 
 
-def run_stride_plain(bodies, space, contacts, table, robot, dt: float, sample_every: int,
-                     track_lookup, fall_height: float) -> StrideLog:
+def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_lookup,
+                     fall_height: float) -> StrideLog:
     """The same stride through pymunk's public API and ``dynamics.leg_step`` (the reference)."""
     body, foot1, foot2 = bodies
     c1, c2 = contacts
@@ -349,6 +412,10 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, sample_ev
                 if c.in_contact and pf.y < min_fy:
                     min_fy = pf.y
             o1, o2 = outs
+            if o1.foot_vx is not None:
+                foot1.velocity = (o1.foot_vx, foot1.velocity.y)
+            if o2.foot_vx is not None:
+                foot2.velocity = (o2.foot_vx, foot2.velocity.y)
             body.force = (o1.body_force[0] + o2.body_force[0],
                           o1.body_force[1] + o2.body_force[1])
             foot1.force = o1.foot_force
@@ -359,9 +426,8 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, sample_ev
                     energy += o.power * dt
             if c1.slipping or c2.slipping:
                 slips += 1
-            if i % sample_every == 0:
-                samples.append((o1.angle_error, o2.angle_error, o1.speed_error, o2.speed_error,
-                                o1.torque, o2.torque))
+            if table.record[i]:
+                samples.append((o1.angle_error, o2.angle_error, o1.torque, o2.torque))
         else:
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):

@@ -24,6 +24,9 @@ from .params import GRAVITY, RobotParams
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
+# A landing counts as a touchdown only if the foot rose above this height since the last one:
+# at lift-off from stiff ground the unilateral contact chatters at the micrometre scale.
+TOUCHDOWN_CLEARANCE = 1e-3  # [m]
 
 
 @dataclass
@@ -35,8 +38,9 @@ class FootContact:
     stiffness: float = 0.0  # k_g of the foothold's segment [N/m]
     damping: float = 0.0  # mu_g [N s/m]
     friction: float = math.inf  # mu_c; inf: never slips
-    touchdowns: int = 0
+    touchdowns: int = 0  # landings after a swing above TOUCHDOWN_CLEARANCE
     slipping: bool = False
+    swung: bool = True  # rose above TOUCHDOWN_CLEARANCE since the last touchdown
 
 
 @dataclass
@@ -47,6 +51,7 @@ class LegOutput:
     angle_error: float  # phi - phi_ref, wrapped [rad]
     speed_error: float  # dphi - dphi_ref [rad/s]
     power: float  # motor electrical power [W]
+    foot_vx: float | None = None  # touchdown: the foot's corrected horizontal velocity [m/s]
 
 
 def hip_kinematics(rx: float, ry: float, wx: float, wy: float) -> tuple[float, float, float,
@@ -74,36 +79,61 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
     """
     m = robot.foot_mass
     mu = robot.leg_damping
+    vx_override = None
+    if pf[1] < 0.0 and not contact.in_contact:
+        # Touchdown, located within the substep: the foot crossed the surface a fraction q of
+        # the substep ago; it stops there (inelastic, horizontally pinned), so its horizontal
+        # velocity is cut to what carries it to the crossing point in this substep.
+        contact.in_contact = True
+        q = pf[1] / (vf[1] * dt) if vf[1] < 0.0 else 0.0
+        if q > 1.0:
+            q = 1.0
+        contact.hold_x = pf[0] - q * vf[0] * dt
+        vx_override = vf[0] - q * vf[0]
+        pf = (contact.hold_x, pf[1])
+        vf = (vx_override, vf[1])
+        contact.stiffness, contact.damping, contact.friction = track_lookup(contact.hold_x)
+        if contact.swung:
+            contact.touchdowns += 1
+            contact.swung = False
     rx, ry = pf[0] - pb[0], pf[1] - pb[1]
     length, ux, uy, phi, speed = hip_kinematics(rx, ry, vf[0] - vb[0], vf[1] - vb[1])
-
-    # Hip PD on the clock, clipped to the motor envelope.
     err = phi - ref_angle
     if err >= PI:
         err -= TWO_PI
     elif err < -PI:
         err += TWO_PI
     derr = speed - ref_speed
-    hi = robot.stall_torque - robot.stall_torque * speed / robot.no_load_speed
-    lo = hi - 2.0 * robot.stall_torque
-    tau = -robot.hip_kp * err - robot.hip_kd * derr
-    if tau > hi:
-        tau = hi
-    elif tau < lo:
-        tau = lo
-    power = tau * speed + tau * tau * robot.winding_loss_coefficient
-
-    # Leg spring and hip torque on the foot (tangent t = (u_y, -u_x)).
+    ts = robot.stall_torque
     fs = -robot.leg_stiffness * (length - robot.leg_rest_length)
-    ft = tau / length
-    f0x = fs * ux + ft * uy
-    f0y = fs * uy - ft * ux
     uvb = ux * vb[0] + uy * vb[1]
     m_dt = m / dt
 
-    if pf[1] >= 0.0:  # airborne: implicit leg damping along u
+    if pf[1] >= 0.0:  # airborne
         contact.in_contact = False
         contact.slipping = False
+        if pf[1] > TOUCHDOWN_CLEARANCE:
+            contact.swung = True
+        # Hip: the swinging foot is the stiffest degree of freedom, so the PD's derivative term
+        # and the motor's back-EMF act on the new hip speed wn (implicit), from
+        # m l^2 (wn - w) / dt = tau(wn) + m g u_x l, tau = clip(PD, envelope).
+        inertia_dt = m * length * length / dt
+        base = inertia_dt * speed + m * GRAVITY * ux * length
+        pd0 = -robot.hip_kp * err + robot.hip_kd * ref_speed
+        wn = (base + pd0) / (inertia_dt + robot.hip_kd)
+        tau = pd0 - robot.hip_kd * wn
+        hi = ts - ts * wn / robot.no_load_speed
+        if tau > hi:
+            wn = (base + ts) / (inertia_dt + ts / robot.no_load_speed)
+            tau = ts - ts * wn / robot.no_load_speed
+        elif tau < hi - 2.0 * ts:
+            wn = (base - ts) / (inertia_dt + ts / robot.no_load_speed)
+            tau = -ts - ts * wn / robot.no_load_speed
+        power = tau * speed + tau * tau * robot.winding_loss_coefficient
+        ft = tau / length
+        f0x = fs * ux + ft * uy
+        f0y = fs * uy - ft * ux
+        # Leg: implicit damping along u.
         a = mu * dt / m
         uvn = (ux * vf[0] + uy * vf[1] + (ux * f0x + uy * f0y) / m_dt - dt * GRAVITY * uy
                + a * uvb) / (1.0 + a)
@@ -111,31 +141,43 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         flx = f0x + fd * ux
         fly = f0y + fd * uy
         fgx = fgy = 0.0
-        return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power)
+        return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power, vx_override)
 
-    if not contact.in_contact:  # touchdown: the foothold is where the foot crossed the surface
-        contact.in_contact = True
+    # Stance: the hip turns with the heavy body; PD on the measured speed, clipped.
+    hi = ts - ts * speed / robot.no_load_speed
+    lo = hi - 2.0 * ts
+    tau = -robot.hip_kp * err - robot.hip_kd * derr
+    if tau > hi:
+        tau = hi
+    elif tau < lo:
+        tau = lo
+    power = tau * speed + tau * tau * robot.winding_loss_coefficient
+    ft = tau / length
+    f0x = fs * ux + ft * uy
+    f0y = fs * uy - ft * ux
+
+    if contact.slipping:  # re-stick where the foot is
         contact.hold_x = pf[0]
-        contact.stiffness, contact.damping, contact.friction = track_lookup(pf[0])
-        contact.touchdowns += 1
     kg, mug, muc = contact.stiffness, contact.damping, contact.friction
 
-    # Pinned: new horizontal velocity 0; solve the vertical velocity implicitly.
-    rest = m_dt * vf[1] - m * GRAVITY + f0y + mu * uy * (ux * vb[0] + uy * vb[1])
+    # Pinned: the new horizontal velocity returns the foot to its foothold (0 while it sticks);
+    # solve the vertical velocity implicitly.
+    vxn = (contact.hold_x - pf[0]) / dt
+    rest = m_dt * vf[1] - m * GRAVITY + f0y + mu * uy * uvb
     spring = -kg * pf[1]
-    vyn = (rest + spring) / (m_dt + mu * uy * uy + mug)
+    vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
     fgy = spring - mug * vyn
     if fgy < 0.0:  # the ground never pulls
         kg = mug = spring = fgy = 0.0
-        vyn = rest / (m_dt + mu * uy * uy)
-    fd = -mu * (uy * vyn - uvb)
+        vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+    fd = -mu * (ux * vxn + uy * vyn - uvb)
     flx = f0x + fd * ux
     fly = f0y + fd * uy
-    fgx = -m_dt * vf[0] - flx
+    fgx = m_dt * (vxn - vf[0]) - flx
     contact.slipping = False
     if abs(fgx) > muc * fgy:  # Coulomb: slide at the friction limit
         contact.slipping = True
-        fgx = math.copysign(muc * fgy, fgx)
+        fgx = math.copysign(muc * fgy, fgx) if fgy > 0.0 else 0.0
         a00 = m_dt + mu * ux * ux
         a01 = mu * ux * uy
         a11 = m_dt + mu * uy * uy + mug
@@ -151,4 +193,4 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         flx = f0x + fd * ux
         fly = f0y + fd * uy
         contact.hold_x = pf[0]
-    return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power)
+    return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power, vx_override)

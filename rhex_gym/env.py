@@ -201,10 +201,6 @@ class BipedRHexEnv(gym.Env):
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(
             np.float32)
 
-    def _poincare(self, gait: Gait) -> np.ndarray:
-        """Hip angle and speed errors of both legs at the clock reset (now)."""
-        return self.sim.reset_sample(gait)
-
     # -- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -217,7 +213,7 @@ class BipedRHexEnv(gym.Env):
                             noise_scale=self.reset_noise_scale)
         self._x_start = self.sim.body_x()
         self._last = None
-        poincare = self._poincare(gait)
+        poincare = self.sim.reset_sample(gait)
         obs = self._observation(None, {}, poincare, gait)
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
                 "poincare": poincare, "track_length": self.track.length}
@@ -234,7 +230,7 @@ class BipedRHexEnv(gym.Env):
         log = rec.log
         diverged = log.diverged
         stride = self.sim.stride_trace(rec)
-        poincare = self._poincare(gait)
+        poincare = self.sim.poincare_sample(stride)
         dx = rec.x_end - rec.x_start
         duration = log.n_done * self.sim_params.dt
         weight = self.robot.total_mass * GRAVITY

@@ -81,50 +81,64 @@ def wrap_angle(a: float) -> float:
 
 @dataclass(frozen=True)
 class ClockTable:
-    """The reference of both tripods at every substep of one stride (no clock drift: the clock
-    is an integer substep counter, DESIGN.md pitfall).
+    """The reference of both tripods over one stride (no clock drift: the clock is an integer
+    substep counter, DESIGN.md pitfall).
 
-    ``angle[j][i]`` is leg j's reference angle at substep i, wrapped to [-pi, pi);
-    ``speed[j][i]`` its reference speed; ``angle_unwrapped`` (2, n) for traces.
+    Substep i integrates [i dt, (i + 1) dt] with forces evaluated at the end of it, so
+    ``angle[j][i]`` (wrapped to [-pi, pi)) and ``speed[j][i]`` are leg j's reference at
+    t = (i + 1) dt. ``record[i]`` is True where (i + 1) dt is a trace sample time. For traces:
+    ``sample_angle`` (2, n_samples + 1), the continuous reference at the sample times
+    t_k = k T, k = 0 .. n_samples (the last is the next clock reset), and ``phase`` (n_samples,)
+    the clock phase at t_k.
     """
 
     n_substeps: int
     angle: tuple[tuple[float, ...], tuple[float, ...]]
     speed: tuple[tuple[float, ...], tuple[float, ...]]
-    angle_unwrapped: np.ndarray
-    phase: np.ndarray  # (n,) clock phase in [0, 1) of the first tripod
+    record: tuple[bool, ...]
+    sample_angle: np.ndarray
+    phase: np.ndarray
 
 
-def build_clock_table(gait: Gait, dt: float, period_quantum: int = 1) -> ClockTable:
-    """Tabulate the Buehler clock for both tripods over one stride.
-
-    ``period_quantum``: the stride length in substeps is rounded to a multiple of this (so that
-    a stride holds a whole number of trace samples).
-    """
-    n = max(period_quantum, period_quantum * round(gait.period / dt / period_quantum))
-    n_stance = min(n - 1, max(1, round(gait.stance_time / dt)))
-    t_c, t_s = n * dt, n_stance * dt
+def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
+               shift: int) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous reference angle and speed of the tripod delayed by ``shift`` substeps, at
+    substep times k dt (k may exceed n: the angle keeps growing by 2 pi per period)."""
+    t_s, t_c = n_stance * dt, n * dt
     slow = gait.sweep / t_s
     fast = (TWO_PI - gait.sweep) / (t_c - t_s)
-    i = np.arange(n)
-    angles, speeds = [], []
+    revs, kk = np.divmod(k + n - shift, n)
+    tau = kk * dt
+    in_stance = kk < n_stance
+    ang = np.where(in_stance, slow * tau, gait.sweep + fast * (tau - t_s))
+    ang = ang + gait.offset - 0.5 * gait.sweep + TWO_PI * (revs - 1)
+    if shift:  # the second tripod is half a revolution ahead at the reset
+        ang = ang + TWO_PI
+    return ang, np.where(in_stance, slow, fast)
+
+
+def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockTable:
+    """Tabulate the Buehler clock for both tripods over one stride.
+
+    The stride is rounded to a whole number of trace samples (and so of substeps), the stance
+    to whole substeps; each rounding is below one sample period.
+    """
+    every = substeps_per_sample
+    n = max(2 * every, 2 * every * round(gait.period / dt / (2 * every)))
+    n_stance = min(n - 1, max(1, round(gait.stance_time / dt)))
+    k = np.arange(1, n + 1)
+    ks = np.arange(0, n + 1, every)
+    angles, speeds, samples = [], [], []
     for shift in (0, n // 2):
-        k = (i + n - shift) % n  # substeps since this tripod's stance began
-        tau = k * dt
-        in_stance = k < n_stance
-        ang = np.where(in_stance, slow * tau, gait.sweep + fast * (tau - t_s))
-        ang = ang + gait.offset - 0.5 * gait.sweep
-        if shift:
-            # The second tripod is half a revolution ahead in the same stride.
-            ang = np.where(k >= shift, ang, ang + TWO_PI)
-        angles.append(ang)
-        speeds.append(np.where(in_stance, slow, fast))
-    unwrapped = np.stack(angles)
-    wrapped = (unwrapped + math.pi) % TWO_PI - math.pi
+        ang, spd = _reference(k, n, n_stance, dt, gait, shift)
+        angles.append((ang + math.pi) % TWO_PI - math.pi)
+        speeds.append(spd)
+        samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
     return ClockTable(
         n_substeps=n,
-        angle=(tuple(wrapped[0].tolist()), tuple(wrapped[1].tolist())),
+        angle=(tuple(angles[0].tolist()), tuple(angles[1].tolist())),
         speed=(tuple(speeds[0].tolist()), tuple(speeds[1].tolist())),
-        angle_unwrapped=unwrapped,
-        phase=i / n,
+        record=tuple(bool((i + 1) % every == 0) for i in range(n)),
+        sample_angle=np.stack(samples),
+        phase=ks[:-1] / n,
     )

@@ -39,6 +39,7 @@ class StrideRecord:
     x_end: float
     touchdowns: tuple[int, int]  # per leg, in this stride
     state_end: SimState = field(repr=False)
+    start_errors: tuple[float, float] = (0.0, 0.0)  # hip angle errors at the starting reset
 
 
 def nominal_speed(gait: Gait, robot: RobotParams) -> float:
@@ -82,7 +83,7 @@ class BipedSim:
         self.body.position = (x0, y0)
         self.body.velocity = (vx0, 0.0)
         for j, foot in enumerate(self.feet):
-            phi = table.angle[j][0]
+            phi = float(table.sample_angle[j, 0])
             fx = x0 - robot.leg_rest_length * math.sin(phi)
             fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
             foot.position = (fx, fy)
@@ -124,8 +125,9 @@ class BipedSim:
         td0 = (self.contacts[0].touchdowns, self.contacts[1].touchdowns)
         x0 = self.body_x()
         bodies = (self.body, *self.feet)
-        args = (self.contacts, table, self.robot, self.params.dt,
-                self.params.substeps_per_sample, self._ground_at, self.FALL_HEIGHT)
+        e0 = tuple(self.reset_sample(gait)[:2])
+        args = (self.contacts, table, self.robot, self.params.dt, self._ground_at,
+                self.FALL_HEIGHT)
         if plain_api:
             log = run_stride_plain(bodies, self.space, *args)
         else:
@@ -137,7 +139,7 @@ class BipedSim:
             log.diverged = True
         x1 = float(end.body[0]) if np.isfinite(end.body[0]) else x0
         td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
-        return StrideRecord(log, gait, table, x0, x1, td, end)
+        return StrideRecord(log, gait, table, x0, x1, td, end, e0)
 
     # -- traces -----------------------------------------------------------------------------
     def reset_sample(self, gait: Gait) -> np.ndarray:
@@ -153,41 +155,55 @@ class BipedSim:
                 _, _, _, phi, speed = hip_kinematics(r.x, r.y, w.x, w.y)
             except ZeroDivisionError:
                 return np.full(4, np.nan)
-            out[j] = wrap_angle(phi - table.angle[j][0])
+            out[j] = wrap_angle(phi - float(table.sample_angle[j, 0]))
             out[2 + j] = speed - table.speed[j][0]
         return out
 
     def stride_trace(self, rec: StrideRecord) -> dict[str, np.ndarray]:
-        """info["stride"]: the stride's proprioceptive channels at the trace rate.
+        """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
 
-        Arrays: t (n,) [s] since the stride's clock reset, phase (n,) in [0, 1), and (n, 2)
-        per leg: hip_angle [rad] (continuous, same revolution count as ref_angle), hip_speed
-        [rad/s], ref_angle, ref_speed, torque [N m]. A stride cut short by a fall repeats its
-        last sample; ``n_valid`` counts the real ones.
+        Arrays, sample k at t_k = k T, k = 0 .. n - 1, from the stride's clock reset:
+        t (n,) [s], phase (n,) in [0, 1), and (n, 2) per leg: hip_angle [rad] (continuous,
+        same revolution count as ref_angle), hip_speed [rad/s], ref_angle, ref_speed, torque
+        [N m]. Speeds are encoder differences over [t_k, t_k+1] (as a robot measures them;
+        the touchdown pin makes the instantaneous speed jump within a substep). torque is
+        the command of the substep ending at t_k+1. ``end_angle`` (2,): the hip angles at
+        the reset ending the stride. A stride cut short by a fall repeats its last sample;
+        ``n_valid`` counts the real ones.
         """
-        every = self.params.substeps_per_sample
         table = rec.table
-        n = table.n_substeps // every
+        n = table.sample_angle.shape[1] - 1
         samples = np.fromiter(itertools.chain.from_iterable(rec.log.samples), np.float64,
-                              6 * len(rec.log.samples)).reshape(-1, 6)
+                              4 * len(rec.log.samples)).reshape(-1, 4)
         n_valid = len(samples)
-        if n_valid == 0:
-            samples = np.zeros((1, 6))
-        if len(samples) < n:
-            samples = np.concatenate([samples, np.repeat(samples[-1:], n - len(samples), 0)])
-        ref_angle = table.angle_unwrapped[:, ::every].T
-        ref_speed = np.stack([np.asarray(table.speed[0][::every]),
-                              np.asarray(table.speed[1][::every])], axis=1)
+        if n_valid < n:
+            pad = samples[-1:] if n_valid else np.array([[*rec.start_errors, 0.0, 0.0]])
+            samples = np.concatenate([samples, np.repeat(pad, n - n_valid, 0)])
+        errors = np.concatenate([np.asarray(rec.start_errors)[None, :], samples[:, 0:2]])
+        ref = table.sample_angle.T  # (n + 1, 2)
+        angle = ref + errors
+        period = self.params.trace_period
         return {
-            "t": np.arange(n) * self.params.trace_period,
-            "phase": table.phase[::every].copy(),
-            "hip_angle": ref_angle + samples[:, 0:2],
-            "hip_speed": ref_speed + samples[:, 2:4],
-            "ref_angle": ref_angle.copy(),
-            "ref_speed": ref_speed,
-            "torque": samples[:, 4:6].copy(),
+            "t": np.arange(n) * period,
+            "phase": table.phase.copy(),
+            "hip_angle": angle[:-1],
+            "hip_speed": np.diff(angle, axis=0) / period,
+            "ref_angle": ref[:-1].copy(),
+            "ref_speed": np.diff(ref, axis=0) / period,
+            "torque": samples[:, 2:4].copy(),
+            "end_angle": angle[-1].copy(),
             "n_valid": n_valid,
         }
+
+    @staticmethod
+    def poincare_sample(stride: dict[str, np.ndarray]) -> np.ndarray:
+        """Proprioceptive Poincare sample at the reset ending the stride:
+        (e_1, e_2, de_1, de_2), angle errors at the reset [rad] and speed errors over the last
+        sample interval before it [rad/s] (both legs)."""
+        e_end = stride["end_angle"] - (stride["ref_angle"][-1] + stride["ref_speed"][-1]
+                                       * (stride["t"][1] - stride["t"][0]))
+        de_end = stride["hip_speed"][-1] - stride["ref_speed"][-1]
+        return np.concatenate([e_end, de_end])
 
     # -- pickling: the body views hold C pointers; rebuild them ----------------------------
     def __getstate__(self):
