@@ -16,13 +16,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python experiments/benchmark_classifier.py --track table1 --mode static --plot results/table1_static.png --json results/table1_static.json
+	$(BIN)/python experiments/walk_track.py --track table1
 
 test: $(STAMP)
 	$(BIN)/python -m ruff check .
-	$(BIN)/python -m pytest -q -m "not slow" --doctest-modules rhex_gym wrappers tests
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -q -m "not slow" --doctest-modules rhex_gym wrappers tests
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e ".[bench]"
 	$(BIN)/python experiments/benchmark_env.py
 
 clean:

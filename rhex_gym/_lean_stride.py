@@ -32,17 +32,20 @@ _PROBE_DOUBLES = 16  # cpBody starts with 2 function pointers and 6 doubles befo
 
 
 class BodyViews:
-    """Memoryviews of (p.x, p.y, v.x, v.y, f.x, f.y) of each body, or ``ok = False``."""
+    """Per body, a memoryview of (p.x, p.y, v.x, v.y) and one of (f.x, f.y); or ``ok = False``."""
 
     def __init__(self, bodies: tuple[pymunk.Body, ...]):
         self.bodies = bodies  # keeps the memory alive
         self.views: tuple[memoryview, ...] = ()
+        self.force_views: tuple[memoryview, ...] = ()
         self.ok = False
         try:
             offset = self._probe(bodies[0])
-            self.views = tuple(memoryview(ffi.buffer(ffi.cast("char *", b._body) + 8 * offset,
-                                                     48)).cast("d") for b in bodies)
-            self.ok = all(self._check(b, v) for b, v in zip(bodies, self.views, strict=True))
+            base = [ffi.cast("char *", b._body) + 8 * offset for b in bodies]
+            self.views = tuple(memoryview(ffi.buffer(p, 32)).cast("d") for p in base)
+            self.force_views = tuple(memoryview(ffi.buffer(p + 32, 16)).cast("d") for p in base)
+            self.ok = all(self._check(b, v, f) for b, v, f in zip(bodies, self.views,
+                                                                 self.force_views, strict=True))
         except Exception:  # noqa: BLE001 - any failure means: use the public API
             self.ok = False
 
@@ -60,9 +63,9 @@ class BodyViews:
         raise RuntimeError("cpBody layout not recognised")
 
     @staticmethod
-    def _check(body: pymunk.Body, view: memoryview) -> bool:
+    def _check(body: pymunk.Body, view: memoryview, force: memoryview) -> bool:
         p, v, f = body.position, body.velocity, body.force
-        return tuple(view) == (p.x, p.y, v.x, v.y, f.x, f.y)
+        return tuple(view) + tuple(force) == (p.x, p.y, v.x, v.y, f.x, f.y)
 
 
 @dataclass
@@ -74,7 +77,6 @@ class StrideLog:
     n_done: int  # substeps completed
     fell: bool
     diverged: bool
-    min_body_height: float  # [m]
     min_foot_height: float  # deepest foot position in contact (sink) [m]; inf: no contact
     slip_substeps: int
 
@@ -111,13 +113,14 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     sw1, sw2 = c1.swung, c2.swung
     clearance = TOUCHDOWN_CLEARANCE
     vb, va, vc = views.views
+    fb, fa, fc = views.force_views
     sp = space._space
     cp_step = lib.cpSpaceStep
     sqrt, atan2, copysign = math.sqrt, math.atan2, math.copysign
+    inf = math.inf
     samples = []
     append = samples.append
     energy = 0.0
-    min_by = math.inf
     min_fy = math.inf
     slips = 0
     fell = diverged = False
@@ -126,10 +129,11 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     ref1, ref2 = table.angle
     rsp1, rsp2 = table.speed
     try:
-        for i, r1, r2, s1, s2, rec in zip(range(n), ref1, ref2, rsp1, rsp2, table.record):
-            bx, by, bvx, bvy, _, _ = vb
-            ax, ay, avx, avy, _, _ = va
-            cx, cy, cvx, cvy, _, _ = vc
+        for i, r1, r2, s1, s2, rec in zip(range(n), ref1, ref2, rsp1, rsp2, table.record,  # noqa: B007
+                                          strict=True):
+            bx, by, bvx, bvy = vb
+            ax, ay, avx, avy = va
+            cx, cy, cvx, cvy = vc
             # predicted positions (what pymunk's position update will give)
             bx += bvx * dt
             by += bvy * dt
@@ -137,11 +141,9 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
             ay += avy * dt
             cx += cvx * dt
             cy += cvy * dt
-            if by < min_by:
-                min_by = by
-                if by < fall_height:
-                    fell = True
-                    break
+            if by < fall_height:
+                fell = True
+                break
             # ---------------- leg 1 ----------------
             if ay < 0.0 and not in1:  # touchdown, located within the substep
                 in1 = True
@@ -176,7 +178,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 sl1 = False
                 if ay > clearance:
                     sw1 = True
-                inertia_dt = m * length * length / dt
+                inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
                 pd0 = -kp * e1 + kd * s1
                 wn = (base + pd0) / (inertia_dt + kd)
@@ -190,7 +192,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     t1 = -ts - ts * wn / wnl
                 pw = t1 * speed + t1 * t1 * rloss
                 if pw > 0.0:
-                    energy += pw * dt
+                    energy += pw
                 ft = t1 / length
                 f0x = fs * ux + ft * uy
                 f0y = fs * uy - ft * ux
@@ -210,7 +212,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     t1 = lo
                 pw = t1 * speed + t1 * t1 * rloss
                 if pw > 0.0:
-                    energy += pw * dt
+                    energy += pw
                 ft = t1 / length
                 f0x = fs * ux + ft * uy
                 f0y = fs * uy - ft * ux
@@ -232,7 +234,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 l1y = f0y + fd * uy
                 g1x = m_dt * (vxn - avx) - l1x
                 sl1 = False
-                if abs(g1x) > muc1 * g1y:
+                if muc1 < inf and abs(g1x) > muc1 * g1y:
                     sl1 = True
                     g1x = copysign(muc1 * g1y, g1x) if g1y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
@@ -284,7 +286,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 sl2 = False
                 if cy > clearance:
                     sw2 = True
-                inertia_dt = m * length * length / dt
+                inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
                 pd0 = -kp * e2 + kd * s2
                 wn = (base + pd0) / (inertia_dt + kd)
@@ -298,7 +300,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     t2 = -ts - ts * wn / wnl
                 pw = t2 * speed + t2 * t2 * rloss
                 if pw > 0.0:
-                    energy += pw * dt
+                    energy += pw
                 ft = t2 / length
                 f0x = fs * ux + ft * uy
                 f0y = fs * uy - ft * ux
@@ -318,7 +320,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     t2 = lo
                 pw = t2 * speed + t2 * t2 * rloss
                 if pw > 0.0:
-                    energy += pw * dt
+                    energy += pw
                 ft = t2 / length
                 f0x = fs * ux + ft * uy
                 f0y = fs * uy - ft * ux
@@ -340,7 +342,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 l2y = f0y + fd * uy
                 g2x = m_dt * (vxn - cvx) - l2x
                 sl2 = False
-                if abs(g2x) > muc2 * g2y:
+                if muc2 < inf and abs(g2x) > muc2 * g2y:
                     sl2 = True
                     g2x = copysign(muc2 * g2y, g2x) if g2y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
@@ -361,12 +363,12 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
             if sl1 or sl2:
                 slips += 1
             # ---------------- write forces, step ----------------
-            vb[4] = -l1x + -l2x
-            vb[5] = -l1y + -l2y
-            va[4] = l1x + g1x
-            va[5] = l1y + g1y
-            vc[4] = l2x + g2x
-            vc[5] = l2y + g2y
+            fb[0] = -l1x + -l2x
+            fb[1] = -l1y + -l2y
+            fa[0] = l1x + g1x
+            fa[1] = l1y + g1y
+            fc[0] = l2x + g2x
+            fc[1] = l2y + g2y
             cp_step(sp, dt)
             if rec:
                 append((e1, e2, t1, t2))
@@ -379,7 +381,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     c1.touchdowns, c2.touchdowns = td1, td2
     c1.slipping, c2.slipping = sl1, sl2
     c1.swung, c2.swung = sw1, sw2
-    return StrideLog(samples, energy, i, fell, diverged, min_by, min_fy, slips)
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips)
 
 
 def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_lookup,
@@ -389,7 +391,7 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
     c1, c2 = contacts
     samples = []
     energy = 0.0
-    min_by = min_fy = math.inf
+    min_fy = math.inf
     slips = 0
     fell = diverged = False
     i = 0
@@ -399,11 +401,9 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
             pb, vb = body.position + body.velocity * dt, body.velocity
             p1, v1 = foot1.position + foot1.velocity * dt, foot1.velocity
             p2, v2 = foot2.position + foot2.velocity * dt, foot2.velocity
-            if pb.y < min_by:
-                min_by = pb.y
-                if pb.y < fall_height:
-                    fell = True
-                    break
+            if pb.y < fall_height:
+                fell = True
+                break
             outs = []
             for j, (pf, vf, c) in enumerate(((p1, v1, c1), (p2, v2, c2))):
                 outs.append(leg_step(tuple(pb), tuple(vb), tuple(pf), tuple(vf),
@@ -423,7 +423,7 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
             space.step(dt)
             for o in outs:
                 if o.power > 0.0:
-                    energy += o.power * dt
+                    energy += o.power
             if c1.slipping or c2.slipping:
                 slips += 1
             if table.record[i]:
@@ -432,4 +432,4 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
         diverged = True
-    return StrideLog(samples, energy, i, fell, diverged, min_by, min_fy, slips)
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips)

@@ -117,7 +117,7 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         # Hip: the swinging foot is the stiffest degree of freedom, so the PD's derivative term
         # and the motor's back-EMF act on the new hip speed wn (implicit), from
         # m l^2 (wn - w) / dt = tau(wn) + m g u_x l, tau = clip(PD, envelope).
-        inertia_dt = m * length * length / dt
+        inertia_dt = m_dt * length * length
         base = inertia_dt * speed + m * GRAVITY * ux * length
         pd0 = -robot.hip_kp * err + robot.hip_kd * ref_speed
         wn = (base + pd0) / (inertia_dt + robot.hip_kd)
@@ -175,7 +175,7 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
     fly = f0y + fd * uy
     fgx = m_dt * (vxn - vf[0]) - flx
     contact.slipping = False
-    if abs(fgx) > muc * fgy:  # Coulomb: slide at the friction limit
+    if muc < math.inf and abs(fgx) > muc * fgy:  # Coulomb: slide at the friction limit
         contact.slipping = True
         fgx = math.copysign(muc * fgy, fgx) if fgy > 0.0 else 0.0
         a00 = m_dt + mu * ux * ux

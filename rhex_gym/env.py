@@ -86,7 +86,7 @@ class BipedRHexEnv(gym.Env):
 
     | Parameter | Type | Default | Description |
     |---|---|---|---|
-    | track | str, path, Track, list | "table1" | "table1", "uniform:K", "random", a .toml path, a Track or a list of segment dicts |
+    | track | str, Track, list | "table1" | preset, .toml path, Track or list of segments |
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
     | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
     | privileged | bool | False | append the true stiffness to the observation |

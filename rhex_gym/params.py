@@ -12,12 +12,14 @@ from dataclasses import dataclass, fields
 GRAVITY = 9.81  # [m/s^2]
 
 
-def _check_positive(obj: object) -> None:
+def _check_positive(obj: object, may_be_zero: tuple[str, ...] = ()) -> None:
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, "
-                             f"got {value!r}")
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            math.isfinite(value) and (value > 0 or (value == 0 and f.name in may_be_zero))
+        if not ok:
+            kind = "a finite number >= 0" if f.name in may_be_zero else "a positive finite number"
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be {kind}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,7 @@ class RobotParams:
     no_load_speed: float = 31.0  # w_nl [rad/s], at the output shaft
 
     def __post_init__(self) -> None:
-        _check_positive(self)
+        _check_positive(self, may_be_zero=("leg_damping", "hip_kp", "hip_kd"))
 
     @property
     def total_mass(self) -> float:

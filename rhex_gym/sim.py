@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,6 +19,44 @@ from .dynamics import FootContact, hip_kinematics
 from .gait import ClockTable, Gait, build_clock_table, wrap_angle
 from .params import GRAVITY, RobotParams, SimParams
 from .track import Track
+
+
+class StrideTrace(Mapping):
+    """Read-only mapping of a stride's channels (``info["stride"]``).
+
+    Not a dict on purpose: Gymnasium's vector envs stack dict-valued info arrays, which fails
+    for strides of different gaits (different lengths); a Mapping is kept as one object per env.
+    """
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data: dict):
+        self._data = dict(data)
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, StrideTrace) or set(self._data) != set(other._data):
+            return False
+        return all(np.array_equal(self._data[k], other._data[k]) for k in self._data)
+
+    __hash__ = None  # mutable arrays inside
+
+    def __repr__(self) -> str:
+        return f"StrideTrace({len(self._data['t'])} samples: {', '.join(self._data)})"
+
+    def __getstate__(self):
+        return self._data
+
+    def __setstate__(self, state):
+        self._data = state
 
 
 @dataclass
@@ -159,7 +198,7 @@ class BipedSim:
             out[2 + j] = speed - table.speed[j][0]
         return out
 
-    def stride_trace(self, rec: StrideRecord) -> dict[str, np.ndarray]:
+    def stride_trace(self, rec: StrideRecord) -> StrideTrace:
         """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
 
         Arrays, sample k at t_k = k T, k = 0 .. n - 1, from the stride's clock reset:
@@ -183,7 +222,7 @@ class BipedSim:
         ref = table.sample_angle.T  # (n + 1, 2)
         angle = ref + errors
         period = self.params.trace_period
-        return {
+        return StrideTrace({
             "t": np.arange(n) * period,
             "phase": table.phase.copy(),
             "hip_angle": angle[:-1],
@@ -193,10 +232,10 @@ class BipedSim:
             "torque": samples[:, 2:4].copy(),
             "end_angle": angle[-1].copy(),
             "n_valid": n_valid,
-        }
+        })
 
     @staticmethod
-    def poincare_sample(stride: dict[str, np.ndarray]) -> np.ndarray:
+    def poincare_sample(stride: Mapping) -> np.ndarray:
         """Proprioceptive Poincare sample at the reset ending the stride:
         (e_1, e_2, de_1, de_2), angle errors at the reset [rad] and speed errors over the last
         sample interval before it [rad/s] (both legs)."""

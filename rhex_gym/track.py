@@ -4,7 +4,8 @@ A segment carries the ground of paper Eq. 7 (stiffness k_g, damping mu_g) and, o
 Coulomb friction coefficient (absent: the foothold never slips, as in the paper).
 
 Tracks load from TOML (DESIGN.md format), from Python lists of dicts or Segments, or from a
-preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m) and ``"random"``
+preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m), ``"rigid"`` (100 m
+of near-rigid ground) and ``"random"``
 (drawn at each reset from the env's RNG, see :func:`random_track`).
 """
 
@@ -21,6 +22,11 @@ from typing import Any
 import numpy as np
 
 DEFAULT_GROUND_DAMPING = 100.0  # mu_g [N s/m]; not in the paper, makes contact over-damped
+
+# Near-rigid ground: 33x the stiffest Table I value, damped beyond critical (2 sqrt(k M_f) =
+# 447 N s/m) so that a foot lands without bouncing. Sink under the robot's weight: about 0.3 mm.
+RIGID_STIFFNESS = 1.0e6  # [N/m]
+RIGID_DAMPING = 500.0  # [N s/m]
 
 TABLE1_STIFFNESS = (30000.0, 15000.0, 10000.0, 8000.0, 5000.0)  # [N/m], paper Table I
 TABLE1_SEGMENT_LENGTH = 10.0  # [m]
@@ -122,7 +128,7 @@ class Track:
         return self.segments[self.segment_index(x)]
 
     def to_toml(self) -> str:
-        lines = ["# lengths in m, stiffness in N/m, damping in N*s/m, friction = Coulomb coefficient"]
+        lines = ["# lengths in m, stiffness in N/m, damping in N*s/m, friction: Coulomb"]
         for s in self.segments:
             lines += ["[[segment]]", f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
                       f"damping = {s.damping!r}"]
@@ -184,7 +190,7 @@ def load_track_toml(path: str | Path) -> Track:
     return Track(segs)
 
 
-PRESETS = ("table1", "uniform:K", "random")
+PRESETS = ("table1", "uniform:K", "rigid", "random")
 
 
 def resolve_track(spec: Any) -> Track | str:
@@ -200,6 +206,8 @@ def resolve_track(spec: Any) -> Track | str:
             return table1_track()
         if s == "random":
             return "random"
+        if s == "rigid":
+            return uniform_track(RIGID_STIFFNESS, damping=RIGID_DAMPING)
         if s.startswith("uniform:"):
             try:
                 k = float(s.split(":", 1)[1])

@@ -1,0 +1,114 @@
+"""Simulator speed: simulated seconds per wall second of BipedRHex-v0 at step().
+
+    python experiments/benchmark_env.py [--runs 7] [--strides 100] [--seed 0] [--json OUT]
+
+Measures the whole stride at ``env.step()`` (substeps, observation and ``info``), the median
+of several runs; the lean substep against the plain-API reference substep (same physics,
+bit-identical results) in the same run; and Gymnasium's BipedalWalker-v3 when Box2D is
+installed (``pip install box2d``), also in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym  # noqa: E402
+
+import rhex_gym  # noqa: E402,F401
+from experiments._common import machine, write_json_atomic  # noqa: E402
+
+
+def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, float]:
+    """(simulated s per wall s at step(), us per substep)."""
+    env = gym.make("rhex_gym:BipedRHex-v0", track="uniform:15000").unwrapped
+    env.reset(seed=seed)
+    if plain_api:  # time the reference substep through the same env machinery
+        sim = env.sim
+        gait = env.gait_for(env.default_action)
+        t0 = time.perf_counter()
+        for _ in range(strides):
+            sim.run_stride(gait, plain_api=True)
+        wall = time.perf_counter() - t0
+        n_sub = strides * sim.clock_table(gait).n_substeps
+        return strides * gait.period / wall, wall / n_sub * 1e6
+    t0 = time.perf_counter()
+    sim_time = 0.0
+    for _ in range(strides):
+        _, _, term, trunc, info = env.step(env.default_action)
+        sim_time += info["gait"]["period"]
+        if term or trunc:
+            env.reset()
+    wall = time.perf_counter() - t0
+    n_sub = sim_time / env.sim_params.dt
+    return sim_time / wall, wall / n_sub * 1e6
+
+
+def walker_rate(steps: int, seed: int) -> float | None:
+    try:
+        env = gym.make("BipedalWalker-v3")
+    except Exception:  # noqa: BLE001 - Box2D missing
+        return None
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    dt = 1.0 / env.metadata.get("render_fps", 50)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    return steps * dt / (time.perf_counter() - t0)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--runs", type=int, default=7, help="repetitions (median reported)")
+    p.add_argument("--strides", type=int, default=100, help="strides per run")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    args = p.parse_args(argv)
+    if args.runs < 1 or args.strides < 1:
+        p.error(f"--runs and --strides must be >= 1, got {args.runs}, {args.strides}")
+
+    lean, plain, walker = [], [], []
+    for r in range(args.runs):  # interleaved, so that machine noise hits all alike
+        lean.append(rhex_rate(args.strides, args.seed + r))
+        plain.append(rhex_rate(max(5, args.strides // 10), args.seed + r, plain_api=True))
+        w = walker_rate(args.strides * 30, args.seed + r)
+        if w is not None:
+            walker.append(w)
+    med = statistics.median
+    out = {
+        "rhex_realtime_factor": med(x for x, _ in lean),
+        "rhex_us_per_substep_at_step": med(u for _, u in lean),
+        "plain_api_us_per_substep": med(u for _, u in plain),
+        "plain_api_realtime_factor": med(x for x, _ in plain),
+        "lean_speedup_over_plain_api": med(p[1] / lo[1] for lo, p in zip(lean, plain,
+                                                                        strict=True)),
+        "bipedal_walker_realtime_factor": med(walker) if walker else None,
+        "runs": args.runs, "strides_per_run": args.strides, "dt_s": 0.0005,
+        "machine": machine(),
+    }
+    print(f"BipedRHex-v0, one env, whole step(): {out['rhex_realtime_factor']:.0f}x real time "
+          f"({out['rhex_us_per_substep_at_step']:.2f} us per 0.5 ms substep), "
+          f"median of {args.runs} runs")
+    print(f"plain-API reference substep: {out['plain_api_us_per_substep']:.1f} us "
+          f"({out['plain_api_realtime_factor']:.0f}x); lean is "
+          f"{out['lean_speedup_over_plain_api']:.1f}x faster")
+    if walker:
+        print(f"BipedalWalker-v3 (Box2D), same run: {out['bipedal_walker_realtime_factor']:.0f}x "
+              "real time")
+    else:
+        print("BipedalWalker-v3: Box2D not installed (pip install box2d), skipped")
+    if args.json:
+        write_json_atomic(args.json, out)
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+import math
+
+import numpy as np
+import pytest
+
+from rhex_gym.gait import Gait, build_clock_table, clock_reference
+from rhex_gym.gaits import GAIT_LIBRARY, gait_from_continuous, library
+from rhex_gym.motor import electrical_power, hip_torque, torque_limits
+from rhex_gym.params import RobotParams
+
+
+@pytest.mark.parametrize("gait", list(GAIT_LIBRARY.values()))
+def test_table_matches_clock_and_tripods_half_period_apart(gait):
+    dt = 0.0005
+    table = build_clock_table(gait, dt, 2)
+    n = table.n_substeps
+    assert n * dt == pytest.approx(gait.period, abs=2 * dt)
+    # substep i holds the reference at (i + 1) dt
+    for i in (0, 17, n // 3, n - 1):
+        ref, speed = clock_reference((i + 1) * dt, gait)
+        assert math.remainder(table.angle[0][i] - ref, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+        assert table.speed[0][i] == pytest.approx(speed)
+        ref2, _ = clock_reference((i + 1) * dt + n * dt / 2, gait)  # second tripod: t_c/2 later
+        assert math.remainder(table.angle[1][i] - ref2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+    # one revolution per stride, continuous and increasing at the sample times
+    for leg in range(2):
+        turn = table.sample_angle[leg, -1] - table.sample_angle[leg, 0]
+        assert turn == pytest.approx(2 * math.pi)
+        assert np.all(np.diff(table.sample_angle[leg]) > 0)
+    assert table.sample_angle[0, 0] == pytest.approx(gait.offset - gait.sweep / 2)
+    assert sum(table.record) == n // 2
+
+
+def test_clock_rates():
+    g = Gait(0.6, 0.6, 0.9, 0.0)
+    assert g.stance_rate == pytest.approx(0.9 / 0.36)
+    assert g.recirculation_rate == pytest.approx((2 * math.pi - 0.9) / 0.24)
+    a, _ = clock_reference(0.36 - 1e-9, g)
+    b, _ = clock_reference(0.36 + 1e-9, g)
+    assert a == pytest.approx(b, abs=1e-6)  # continuous at the phase switch
+
+
+@pytest.mark.parametrize("field, value", [("period", 0.0), ("duty", 1.2), ("sweep", -0.1),
+                                          ("offset", math.nan), ("period", "fast")])
+def test_invalid_gait(field, value):
+    kwargs = {"period": 0.6, "duty": 0.6, "sweep": 0.9, "offset": 0.0, field: value}
+    with pytest.raises(ValueError, match=f"Gait.{field}"):
+        Gait(**kwargs)
+
+
+def test_library_names():
+    assert [n for n, _ in library(["slow", "default"])] == ["slow", "default"]
+    with pytest.raises(ValueError, match="unknown gait name 'sprint'"):
+        library(["default", "sprint"])
+    with pytest.raises(ValueError, match="at least one"):
+        library([])
+
+
+def test_continuous_mapping_covers_documented_ranges():
+    lo = gait_from_continuous(np.full(4, -1.0))
+    hi = gait_from_continuous(np.full(4, 1.0))
+    assert (lo.period, lo.duty, lo.sweep, lo.offset) == pytest.approx((0.5, 0.55, 0.6, -0.2))
+    assert (hi.period, hi.duty, hi.sweep, hi.offset) == pytest.approx((0.8, 0.7, 1.2, 0.2))
+
+
+def test_motor_envelope():
+    r = RobotParams()
+    assert torque_limits(0.0, r) == (-6.0, 6.0)
+    assert torque_limits(r.no_load_speed, r) == (-12.0, 0.0)
+    assert hip_torque(-10.0, 0.0, 0.0, r) == 6.0  # saturates at stall
+    assert hip_torque(0.01, 0.0, 0.0, r) == pytest.approx(-0.2)
+    # winding loss: at stall all electrical power is heat, tau_stall^2 R / k^2 = tau_stall w_nl
+    assert electrical_power(6.0, 0.0, r) == pytest.approx(6.0 * 31.0)
+    # at no load the mechanical output equals the input minus nothing: P = tau w with tau = 0
+    assert electrical_power(0.0, 31.0, r) == 0.0

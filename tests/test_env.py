@@ -1,0 +1,227 @@
+"""The Gymnasium contract of BipedRHex-v0."""
+
+import math
+import os
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rhex_gym  # noqa: F401  (registers the env)
+
+# Warnings the checkers may print that are accepted (none at present).
+WARNING_WHITELIST: tuple[str, ...] = ()
+
+CONFIGS = [{}, {"action_mode": "continuous"}, {"privileged": True, "track": "random"},
+           {"gaits": ["slow", "default"], "track": "uniform:5000"}]
+
+
+def make(**kwargs):
+    return gym.make("rhex_gym:BipedRHex-v0", **kwargs)
+
+
+def _unexpected(caught):
+    return [str(w.message) for w in caught
+            if not any(ok in str(w.message) for ok in WARNING_WHITELIST)]
+
+
+@pytest.mark.parametrize("kwargs", CONFIGS, ids=str)
+def test_gymnasium_check_env(kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(make(**kwargs).unwrapped)
+    assert _unexpected(caught) == []
+
+
+@pytest.mark.parametrize("kwargs", CONFIGS, ids=str)
+def test_sb3_check_env(kwargs):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(make(**kwargs))
+    assert _unexpected(caught) == []
+
+
+def test_make_without_prior_import():
+    code = ("import gymnasium as gym; e = gym.make('rhex_gym:BipedRHex-v0'); e.reset(seed=0); "
+            "print(e.step(0)[1] > 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=os.path.dirname(__file__) + "/..")
+    assert out.stdout.strip() == "True"
+
+
+def test_make_vec_steps():
+    envs = gym.make_vec("rhex_gym:BipedRHex-v0", num_envs=2)
+    obs, _ = envs.reset(seed=1)
+    assert obs.shape == (2, *envs.single_observation_space.shape)
+    obs, rew, term, trunc, info = envs.step(np.array([0, 1]))
+    assert rew.shape == (2,) and np.all(np.isfinite(rew)) and "x" in info
+    envs.close()
+
+
+def _rollout(env, seed, n, actions):
+    obs, info = env.reset(seed=seed)
+    out = [obs]
+    for a in actions[:n]:
+        obs, rew, term, trunc, info = env.step(a)
+        out.append((obs, rew, term, trunc, info["x"], info["stride"]["hip_angle"]))
+        if term or trunc:
+            break
+    return out
+
+
+def _same(a, b):
+    if isinstance(a, tuple):
+        return all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
+def test_same_seed_bit_identical_different_seed_differs():
+    actions = [i % 5 for i in range(12)]
+    a = _rollout(make(track="random"), 7, 12, actions)
+    b = _rollout(make(track="random"), 7, 12, actions)
+    c = _rollout(make(track="random"), 8, 12, actions)
+    assert all(_same(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(_same(x, y) for x, y in zip(a, c, strict=False))
+
+
+def test_pickle_round_trip_mid_episode():
+    env = make().unwrapped
+    env.reset(seed=3)
+    for _ in range(4):
+        env.step(0)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in (1, 2, 0):
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        assert np.array_equal(o1, o2) and r1 == r2
+
+
+@pytest.mark.parametrize("kwargs", CONFIGS[:3], ids=str)
+def test_rollout_stays_in_observation_space_and_reward_terms_sum(kwargs):
+    env = make(**kwargs)
+    env.action_space.seed(0)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    for _ in range(30):
+        obs, rew, term, trunc, info = env.step(env.action_space.sample())
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+        assert isinstance(term, bool) and isinstance(trunc, bool)
+        assert rew == info["reward_forward"] + info["reward_energy"]
+        stride = info["stride"]
+        n = len(stride["t"])
+        for key in ("hip_angle", "hip_speed", "ref_angle", "ref_speed", "torque"):
+            assert stride[key].shape == (n, 2)
+        assert info["poincare"].shape == (4,)
+        assert set(info["terrain"]) == {"stiffness", "damping", "friction"}
+        assert info["gait"]["period"] > 0
+        if term or trunc:
+            obs, info = env.reset()
+
+
+def test_observation_slices_cover_space():
+    env = make(privileged=True).unwrapped
+    covered = sorted(i for s in env.obs_slices.values() for i in range(s.start, s.stop))
+    assert covered == list(range(env.observation_space.shape[0]))
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(0)
+    assert obs[env.obs_slices["log10_stiffness"]][0] == pytest.approx(math.log10(30000.0))
+    assert obs[env.obs_slices["gait"]] == pytest.approx([0.6, 0.6, 0.9, 0.0])
+    assert "| 0-1 | hip_angle_error_rms" in type(env).__doc__
+
+
+@pytest.mark.parametrize("kwargs, action", [
+    ({}, 5), ({}, -1), ({}, 1.5), ({}, "0"), ({}, True), ({}, np.array([0, 1])),
+    ({"action_mode": "continuous"}, np.array([0.0, 0.0, np.nan, 0.0], np.float32)),
+    ({"action_mode": "continuous"}, np.array([0.0, 0.0, 1.5, 0.0], np.float32)),
+    ({"action_mode": "continuous"}, np.zeros(3, np.float32)),
+])
+def test_invalid_actions_raise(kwargs, action):
+    env = make(**kwargs)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be"):
+        env.unwrapped.step(action)
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    ({"gaits": ["default", "gallop"]}, "unknown gait name 'gallop'"),
+    ({"action_mode": "joystick"}, "action_mode must be"),
+    ({"energy_cost_weight": -1.0}, "energy_cost_weight must be"),
+    ({"track": [{"length": 1.0, "stiffness": -3.0}]}, "segment 0: field 'stiffness'"),
+    ({"track": "nowhere"}, "unknown preset"),
+])
+def test_invalid_arguments_raise(kwargs, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        make(**kwargs)
+
+
+def test_invalid_render_mode():
+    from rhex_gym.env import BipedRHexEnv
+
+    with pytest.raises(ValueError, match="render_mode must be"):
+        BipedRHexEnv(render_mode="ascii")
+
+
+def test_step_before_reset():
+    with pytest.raises(RuntimeError, match="before reset"):
+        make().unwrapped.step(0)
+
+
+def test_non_finite_state_terminates_with_flag_not_exception():
+    env = make().unwrapped
+    env.reset(seed=0)
+    env.sim.body.velocity = (math.nan, 0.0)
+    obs, rew, term, trunc, info = env.step(0)
+    assert term and info["diverged"] and rew == 0.0
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+
+
+def test_fall_terminates():
+    """Legs too soft to carry the body (2 x 100 N/m against 25 N): it sinks below 5 cm."""
+    from rhex_gym.params import RobotParams
+
+    env = make(robot=RobotParams(leg_stiffness=100.0))
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, rew, term, trunc, info = env.step(0)
+        if term:
+            break
+    assert term and info["fell"] and not info["diverged"] and not trunc
+    assert info["stride"]["n_valid"] < len(info["stride"]["t"])
+    assert env.observation_space.contains(obs)
+
+
+def test_truncation_at_track_end():
+    env = make(track=[{"length": 1.5, "stiffness": 20000.0}])
+    env.reset(seed=0)
+    for n in range(1, 21):  # noqa: B007 (n is read after the loop)
+        *_, term, trunc, info = env.step(0)
+        if trunc:
+            break
+    assert trunc and not term and info["x"] >= 1.5 and n < 10
+
+
+def test_rgb_array_render_and_video(tmp_path):
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    env = make(render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (360, 640, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3  # robot, legs, ground, sky
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(make(render_mode="rgb_array"), str(tmp_path / "video"), disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(0)
+    env.close()
+    assert any(p.suffix == ".mp4" for p in (tmp_path / "video").iterdir())

@@ -1,0 +1,31 @@
+"""Property test: any valid track and any actions give finite observations and rewards."""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rhex_gym.env import BipedRHexEnv
+from rhex_gym.track import RIGID_STIFFNESS
+
+segment = st.fixed_dictionaries(
+    {"length": st.floats(0.3, 12.0), "stiffness": st.floats(2000.0, RIGID_STIFFNESS)},
+    optional={"damping": st.floats(0.0, 400.0), "friction": st.floats(0.05, 2.0)},
+)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(segments=st.lists(segment, min_size=1, max_size=5),
+       continuous=st.booleans(), seed=st.integers(0, 2**16),
+       actions=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+                        min_size=1, max_size=6))
+def test_random_tracks_and_actions_stay_finite(segments, continuous, seed, actions):
+    env = BipedRHexEnv(track=segments, action_mode="continuous" if continuous else "discrete")
+    obs, _ = env.reset(seed=seed)
+    assert np.all(np.isfinite(obs))
+    for a in actions:
+        action = np.asarray(a, np.float32) if continuous else int(abs(a[0]) * 4.99)
+        obs, rew, term, trunc, info = env.step(action)
+        assert np.all(np.isfinite(obs)) and np.isfinite(rew)
+        assert env.observation_space.contains(obs)
+        if term or trunc:
+            break

@@ -1,0 +1,64 @@
+"""The lean substep (memoryviews on pymunk's bodies, inlined physics) against the plain-API
+reference (body.position / body.force / space.step and dynamics.leg_step): bit-identical."""
+
+import numpy as np
+import pytest
+
+from rhex_gym.gaits import GAIT_LIBRARY
+from rhex_gym.params import RobotParams, SimParams
+from rhex_gym.sim import BipedSim
+from rhex_gym.track import RIGID_DAMPING, RIGID_STIFFNESS, Track
+
+TRACK = Track([
+    {"length": 2.0, "stiffness": RIGID_STIFFNESS, "damping": RIGID_DAMPING},
+    {"length": 2.0, "stiffness": 30000.0},
+    {"length": 2.0, "stiffness": 5000.0, "friction": 0.25},  # slips
+    {"length": 2.0, "stiffness": 10000.0, "damping": 0.0, "friction": 0.7},
+    {"length": 5.0, "stiffness": 8000.0, "damping": 250.0},
+])
+
+
+def test_probe_finds_the_body_layout():
+    sim = BipedSim(RobotParams(), SimParams(), TRACK, GAIT_LIBRARY["default"])
+    assert sim.views.ok
+    body = sim.body
+    body.velocity = (0.125, -0.25)
+    assert tuple(sim.views.views[0][2:4]) == (0.125, -0.25)
+    body.force = (3.0, 4.0)
+    assert tuple(sim.views.force_views[0]) == (3.0, 4.0)
+
+
+@pytest.mark.parametrize("gait_name", ["default", "short", "long"])
+def test_lean_stride_is_bit_identical_to_plain_api(gait_name):
+    gait = GAIT_LIBRARY[gait_name]
+    lean = BipedSim(RobotParams(), SimParams(), TRACK, gait)
+    plain = BipedSim(RobotParams(), SimParams(), TRACK, gait)
+    slips = 0
+    for _ in range(60):
+        a, b = lean.run_stride(gait), plain.run_stride(gait, plain_api=True)
+        sa, sb = lean.state(), plain.state()
+        assert np.array_equal(sa.body, sb.body) and np.array_equal(sa.feet, sb.feet)
+        assert a.log.samples == b.log.samples
+        assert (a.log.energy, a.log.slip_substeps, a.touchdowns, a.log.min_foot_height) == \
+            (b.log.energy, b.log.slip_substeps, b.touchdowns, b.log.min_foot_height)
+        assert [c.hold_x for c in lean.contacts] == [c.hold_x for c in plain.contacts]
+        slips += a.log.slip_substeps
+        if sa.body[0] > TRACK.length:
+            break
+    assert slips > 0, "the slippery segment was not exercised"
+    assert lean.body_x() > 8.0, "the last segments were not reached"
+
+
+def test_pickled_sim_continues_identically():
+    import pickle
+
+    gait = GAIT_LIBRARY["default"]
+    a = BipedSim(RobotParams(), SimParams(), TRACK, gait)
+    for _ in range(3):
+        a.run_stride(gait)
+    b = pickle.loads(pickle.dumps(a))
+    assert b.views.ok
+    for _ in range(3):
+        a.run_stride(gait)
+        b.run_stride(gait)
+    assert np.array_equal(a.state().body, b.state().body)

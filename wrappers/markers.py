@@ -1,0 +1,54 @@
+"""Stride markers and the distances of the paper (Eqs. 3, 8, 9), pure numpy.
+
+A stride record is the env's ``info["stride"]`` (or the same channels from a robot's log):
+arrays ``hip_angle``, ``ref_angle``, ``hip_speed``, ``ref_speed`` of shape (n, 2), sampled
+uniformly over one clock period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+DEFAULT_K = 100  # marker samples per stride
+
+MARKER_COLUMNS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
+                  "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
+
+
+def resample_bins(x: np.ndarray, k: int) -> np.ndarray:
+    """Means of x (n, c) over k equal bins of the stride (n >= k): the uniform resampling of
+    footnote 5 with a box filter, so that no narrow event (a touchdown) is aliased."""
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    if k < 1 or n < k:
+        raise ValueError(f"resample_bins: need 1 <= k <= n samples, got k={k}, n={n}")
+    edges = (np.arange(k) * n) // k
+    sums = np.add.reduceat(x, edges, axis=0)
+    counts = np.diff(np.append(edges, n))
+    return sums / counts[:, None]
+
+
+def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(n, 4): hip angle errors phi - phi_ref and speed errors dphi - dphi_ref of both legs."""
+    e = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
+    de = np.asarray(stride["hip_speed"]) - np.asarray(stride["ref_speed"])
+    return np.concatenate([e, de], axis=1)
+
+
+def stride_marker(stride: Mapping[str, np.ndarray], k: int = DEFAULT_K) -> np.ndarray:
+    """The stride marker m = [phi_e(t), dphi_e(t)] of both legs (Eq. 8), resampled to k points:
+    shape (k, 4), columns MARKER_COLUMNS."""
+    return resample_bins(stride_errors(stride), k)
+
+
+def poincare_distance(p: np.ndarray, q: np.ndarray) -> float:
+    """d_i = ||p_i - p_(i-1)||_2 (Eq. 3)."""
+    return float(np.linalg.norm(np.asarray(p, dtype=np.float64) - np.asarray(q, np.float64)))
+
+
+def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """s_j = sum_k ||m(t_k) - m_j(t_k)||_2 (Eq. 9) against every entry of ``table`` (M, k, c)."""
+    diff = np.asarray(table)[:, :, :] - np.asarray(marker)[None, :, :]
+    return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
