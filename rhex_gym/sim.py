@@ -207,7 +207,7 @@ class BipedSim:
         [N m]. Speeds are encoder differences over [t_k, t_k+1] (as a robot measures them;
         the touchdown pin makes the instantaneous speed jump within a substep). torque is
         the command of the substep ending at t_k+1. ``end_angle`` (2,): the hip angles at
-        the reset ending the stride. A stride cut short by a fall repeats its last sample;
+        the reset ending the stride. ``gait`` (4,): the clock (t_c, duty, phi_s, phi_0). A stride cut short by a fall repeats its last sample;
         ``n_valid`` counts the real ones.
         """
         table = rec.table
@@ -232,6 +232,7 @@ class BipedSim:
             "torque": samples[:, 2:4].copy(),
             "end_angle": angle[-1].copy(),
             "n_valid": n_valid,
+            "gait": rec.gait.as_array().astype(np.float64),
         })
 
     @staticmethod

@@ -52,3 +52,44 @@ def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     """s_j = sum_k ||m(t_k) - m_j(t_k)||_2 (Eq. 9) against every entry of ``table`` (M, k, c)."""
     diff = np.asarray(table)[:, :, :] - np.asarray(marker)[None, :, :]
     return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
+
+
+def sample_period(stride: Mapping[str, np.ndarray]) -> float:
+    """Trace sampling period T [s]."""
+    t = np.asarray(stride["t"])
+    return float(t[1] - t[0])
+
+
+def add_sensor_noise(stride: Mapping[str, np.ndarray], sigma: float,
+                     rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """A copy of ``stride`` as seen through noisy hip encoders.
+
+    Noise model: zero-mean Gaussian noise of ``sigma`` rad, independent per sample and leg, on
+    every hip-angle reading (the n samples and the end-of-stride reading). Hip speeds are encoder
+    differences over one sample period T, so they carry the matching noise
+    (nu_(k+1) - nu_k) / T (standard deviation sigma sqrt(2) / T, correlated between neighbours).
+    """
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"add_sensor_noise: sigma must be a finite number >= 0, got {sigma!r}")
+    out = dict(stride)
+    angle = np.asarray(stride["hip_angle"], dtype=np.float64)
+    nu = rng.normal(0.0, sigma, size=(len(angle) + 1, angle.shape[1])) if sigma > 0 else \
+        np.zeros((len(angle) + 1, angle.shape[1]))
+    out["hip_angle"] = angle + nu[:-1]
+    out["end_angle"] = np.asarray(stride["end_angle"], dtype=np.float64) + nu[-1]
+    out["hip_speed"] = np.asarray(stride["hip_speed"], dtype=np.float64) + \
+        np.diff(nu, axis=0) / sample_period(stride)
+    return out
+
+
+def marker_noise(rng: np.random.Generator, n: int, k: int, sigma: float, period: float,
+                 size: int) -> np.ndarray:
+    """``size`` draws (size, k, 4) of the marker error that ``add_sensor_noise`` causes, without
+    a trace: bin means of the angle noise and of its differences (used to train matchers)."""
+    nu = rng.normal(0.0, sigma, size=(size, n + 1, 2))
+    edges = (np.arange(k) * n) // k
+    counts = np.diff(np.append(edges, n))[None, :, None]
+    angle = np.add.reduceat(nu[:, :-1], edges, axis=1) / counts
+    ends = np.append(edges, n)
+    speed = (nu[:, ends[1:]] - nu[:, ends[:-1]]) / (counts * period)
+    return np.concatenate([angle, speed], axis=2)

@@ -1,0 +1,125 @@
+"""Matching a stride marker against table entries.
+
+- ``TemplateMatcher``: the paper's Eq. 9, s_j = sum_k ||m(t_k) - m_j(t_k)||_2, label argmin.
+- ``LdaMatcher``: linear discriminant analysis on the flattened markers, trained on the
+  entries' steady markers with sensor-noise augmentation (``markers.marker_noise``) at several
+  levels, with a shrunk pooled covariance. It learns which parts of the stride carry the ground
+  and which carry noise, which Eq. 9 weighs alike.
+
+Both give scores per entry (lower is better) and a margin in [0, 1]; the stiffness
+interpolation is shared.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .markers import marker_distances, marker_noise
+
+
+def distance_margin(scores: np.ndarray) -> float:
+    """(s_second - s_best) / s_second in [0, 1] for distances: 0 ambiguous, 1 clear-cut."""
+    if len(scores) < 2:
+        return 1.0
+    a, b = np.partition(scores, 1)[:2]
+    return float((b - a) / b) if b > 0 else 0.0
+
+
+def interpolate_stiffness(marker: np.ndarray, markers: np.ndarray, stiffness: np.ndarray,
+                          scores: np.ndarray) -> float:
+    """Continuous stiffness estimate [N/m] between the two best entries with known stiffness.
+
+    The marker is projected on the segment between their markers; log k is interpolated
+    linearly along it (markers move about linearly in log k over Table I, see
+    tests/test_physics.py). Outside the segment the estimate is the nearer entry's stiffness.
+    """
+    known = np.flatnonzero(np.isfinite(stiffness))
+    if len(known) == 0:
+        return math.nan
+    if len(known) == 1:
+        return float(stiffness[known[0]])
+    i, j = known[np.argsort(scores[known])[:2]]
+    a, b = markers[i].ravel(), markers[j].ravel()
+    ab = b - a
+    t = float(np.clip(np.dot(marker.ravel() - a, ab) / max(np.dot(ab, ab), 1e-300), 0.0, 1.0))
+    return float(math.exp((1 - t) * math.log(stiffness[i]) + t * math.log(stiffness[j])))
+
+
+class TemplateMatcher:
+    name = "template"
+
+    def fit(self, markers: np.ndarray, samples: list[np.ndarray], gait_periods: list[float],
+            sample_period: float) -> TemplateMatcher:
+        self.markers = np.asarray(markers)
+        return self
+
+    def scores(self, marker: np.ndarray) -> np.ndarray:
+        return marker_distances(marker, self.markers)
+
+    @staticmethod
+    def margin(scores: np.ndarray) -> float:
+        return distance_margin(scores)
+
+
+class LdaMatcher:
+    """Shrinkage LDA; scores are negative log posteriors (equal priors) up to a constant."""
+
+    name = "learned"
+
+    def __init__(self, noise_levels: tuple[float, ...] = (0.0, 0.001, 0.002, 0.005),
+                 draws: int = 24, shrinkage: float = 0.2, seed: int = 0):
+        self.noise_levels, self.draws, self.shrinkage, self.seed = \
+            noise_levels, draws, shrinkage, seed
+
+    def fit(self, markers: np.ndarray, samples: list[np.ndarray], gait_periods: list[float],
+            sample_period: float) -> LdaMatcher:
+        rng = np.random.default_rng(self.seed)
+        markers = np.asarray(markers)
+        n_entries, k, c = markers.shape
+        xs, ys = [], []
+        for j in range(n_entries):
+            base = samples[j] if len(samples[j]) else markers[j][None]
+            n_samples = round(gait_periods[j] / sample_period)
+            for sigma in self.noise_levels:
+                pick = base[rng.integers(len(base), size=self.draws)]
+                noise = marker_noise(rng, n_samples, k, sigma, sample_period, self.draws) \
+                    if sigma > 0 else 0.0
+                xs.append((pick + noise).reshape(self.draws, -1))
+                ys.append(np.full(self.draws, j))
+        x, y = np.concatenate(xs), np.concatenate(ys)
+        self.scale = x.std(axis=0) + 1e-9
+        z = x / self.scale
+        self.means = np.array([z[y == j].mean(axis=0) for j in range(n_entries)])
+        resid = z - self.means[y]
+        cov = resid.T @ resid / max(1, len(z) - n_entries)
+        d = cov.shape[0]
+        cov = (1 - self.shrinkage) * cov + self.shrinkage * np.trace(cov) / d * np.eye(d)
+        self.precision_means = np.linalg.solve(cov, self.means.T).T  # (E, D)
+        self.offsets = 0.5 * np.einsum("ed,ed->e", self.means, self.precision_means)
+        return self
+
+    def scores(self, marker: np.ndarray) -> np.ndarray:
+        z = marker.ravel() / self.scale
+        return self.offsets - self.precision_means @ z
+
+    @staticmethod
+    def margin(scores: np.ndarray) -> float:
+        """Posterior probability of the best entry minus that of the second."""
+        if len(scores) < 2:
+            return 1.0
+        p = np.exp(-(scores - scores.min()))
+        p /= p.sum()
+        a, b = np.sort(p)[::-1][:2]
+        return float(a - b)
+
+
+MATCHERS = {"template": TemplateMatcher, "learned": LdaMatcher}
+
+
+def make_matcher(name: str):
+    try:
+        return MATCHERS[name]()
+    except KeyError:
+        raise ValueError(f"matcher must be one of {sorted(MATCHERS)}, got {name!r}") from None

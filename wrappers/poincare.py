@@ -1,0 +1,103 @@
+"""Steady-state detection on the Poincare section at the clock reset (paper Section II-B1).
+
+The Poincare sample is estimated from the stride's own trace, so that it works on noisy logs:
+over the last ``window`` samples before the reset, the mean hip-angle error of each leg [rad]
+and the mean hip-speed error [rad/s] (the encoder difference across the window). Without noise,
+and with a window of one sample, this is the env's ``info["poincare"]``.
+
+The steady-state threshold on d (Eq. 3) is ``max(base, z * d_noise)``: ``base`` = 0.01 as in
+the paper, and d_noise the standard deviation of d that sensor noise alone would produce,
+computed from the noise level estimated in each stride's trace (``estimate_sensor_noise``). So
+the threshold is the paper's on clean data and rises with the noise floor instead of declaring
+every noisy stride a transient.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .markers import sample_period
+
+DEFAULT_WINDOW = 20  # samples (20 ms at 1 kHz)
+DEFAULT_BASE_THRESHOLD = 0.01  # paper Section IV-B
+DEFAULT_Z = 4.0  # noise-floor multiple
+
+
+def poincare_from_trace(stride: Mapping[str, np.ndarray], window: int = DEFAULT_WINDOW
+                        ) -> np.ndarray:
+    """(e_1, e_2, de_1, de_2): mean angle and speed errors over the last ``window`` samples."""
+    angle = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
+    speed = np.asarray(stride["hip_speed"]) - np.asarray(stride["ref_speed"])
+    w = min(window, len(angle))
+    return np.concatenate([angle[-w:].mean(axis=0), speed[-w:].mean(axis=0)])
+
+
+def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
+    """Robust estimate of the per-sample hip-angle noise [rad] from the trace itself.
+
+    The third difference of a smooth signal is small; of white noise it has variance 20 sigma^2.
+    The median absolute value (scaled by 1.4826 for a Gaussian) ignores the few samples at
+    touchdown and lift-off where the true signal is not smooth.
+    """
+    e = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
+    d3 = np.diff(e, n=3, axis=0)
+    return float(1.4826 * np.median(np.abs(d3)) / math.sqrt(20.0))
+
+
+def noise_floor_of_d(sigma: float, window: int, period: float) -> float:
+    """Standard deviation of d = ||p_i - p_(i-1)|| caused by angle noise sigma alone.
+
+    Per leg, the window mean of the angle error has variance sigma^2 / w and the window speed
+    (an encoder difference across the window) variance 2 sigma^2 / (w T)^2; the difference of
+    two independent samples doubles each.
+    """
+    var_angle = sigma ** 2 / window
+    var_speed = 2.0 * sigma ** 2 / (window * period) ** 2
+    return math.sqrt(2.0 * 2.0 * (var_angle + var_speed))
+
+
+@dataclass
+class SteadyState:
+    d: float  # Eq. 3 distance to the previous Poincare sample (inf for the first stride)
+    threshold: float
+    steady: bool  # d inside the ball
+    disturbance: bool  # abrupt rise of d out of the ball
+    sigma: float  # noise estimate used for the threshold [rad]
+
+
+class SteadyDetector:
+    """Feeds on one Poincare sample per stride; tells steady strides from transients."""
+
+    def __init__(self, base_threshold: float = DEFAULT_BASE_THRESHOLD, z: float = DEFAULT_Z,
+                 window: int = DEFAULT_WINDOW, noise_memory: int = 15):
+        for name, value in (("base_threshold", base_threshold), ("z", z)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SteadyDetector: {name} must be a positive number, got {value!r}")
+        if window < 1:
+            raise ValueError(f"SteadyDetector: window must be >= 1, got {window!r}")
+        self.base_threshold, self.z, self.window = base_threshold, z, window
+        self._sigmas: deque[float] = deque(maxlen=noise_memory)
+        self.reset()
+
+    def reset(self) -> None:
+        self._previous: np.ndarray | None = None
+        self._was_steady = False
+        self._sigmas.clear()
+
+    def update(self, stride: Mapping[str, np.ndarray]) -> SteadyState:
+        p = poincare_from_trace(stride, self.window)
+        self._sigmas.append(estimate_sensor_noise(stride))
+        sigma = float(np.median(self._sigmas))
+        threshold = max(self.base_threshold,
+                        self.z * noise_floor_of_d(sigma, self.window, sample_period(stride)))
+        d = math.inf if self._previous is None else float(np.linalg.norm(p - self._previous))
+        self._previous = p
+        steady = d < threshold
+        disturbance = self._was_steady and not steady
+        self._was_steady = steady
+        return SteadyState(d, threshold, steady, disturbance, sigma)

@@ -1,0 +1,164 @@
+"""The marker lookup table (paper Section IV-A): one entry per (gait, ground).
+
+Each entry holds the mean steady marker (K, 4), the steady markers it was averaged from (used
+to train the learned matcher), the gait (t_c, duty, phi_s, phi_0), a terrain id shared by the
+entries of the same ground under different gaits, a name and, when known, the ground's
+stiffness [N/m]. Saved as ``.npz`` with a JSON metadata record (format version, K, threshold,
+robot and simulation parameters); loading checks all of it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_VERSION = 1
+
+
+def gait_key(gait: np.ndarray | tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hashable gait identity, rounded to 1e-6 (robust to float32 round trips)."""
+    g = np.asarray(gait, dtype=np.float64).ravel()
+    if g.shape != (4,):
+        raise ValueError(f"gait must have 4 components (t_c, duty, phi_s, phi_0), got {g!r}")
+    return tuple(round(float(x), 5) for x in g)  # type: ignore[return-value]
+
+
+@dataclass
+class TableEntry:
+    marker: np.ndarray  # (K, 4) mean steady marker
+    gait: tuple[float, float, float, float]
+    terrain_id: int
+    name: str
+    stiffness: float = math.nan  # [N/m]; nan when unknown (dynamic entries)
+    samples: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 4)))  # (S, K, 4)
+
+
+class TableError(ValueError):
+    """A marker table file that is corrupt or made for other parameters."""
+
+
+class MarkerTable:
+    """Entries plus metadata. ``entries_for(gait)`` gives the entries of one gait."""
+
+    def __init__(self, k: int, metadata: dict[str, Any] | None = None,
+                 entries: list[TableEntry] | None = None):
+        if k < 1:
+            raise ValueError(f"MarkerTable: k must be >= 1, got {k}")
+        self.k = int(k)
+        self.metadata = dict(metadata or {})
+        self.entries: list[TableEntry] = []
+        for e in entries or []:
+            self.add(e)
+
+    # -- content --------------------------------------------------------------------------
+    def add(self, entry: TableEntry) -> int:
+        m = np.asarray(entry.marker, dtype=np.float64)
+        if m.shape != (self.k, 4) or not np.all(np.isfinite(m)):
+            raise ValueError(f"MarkerTable.add: marker must be a finite ({self.k}, 4) array, "
+                             f"got shape {m.shape}")
+        entry.marker = m
+        entry.gait = gait_key(entry.gait)
+        self.entries.append(entry)
+        return len(self.entries) - 1
+
+    def entries_for(self, gait) -> list[int]:
+        key = gait_key(gait)
+        return [i for i, e in enumerate(self.entries) if e.gait == key]
+
+    @property
+    def terrain_ids(self) -> list[int]:
+        return sorted({e.terrain_id for e in self.entries})
+
+    def terrain_name(self, terrain_id: int) -> str:
+        for e in self.entries:
+            if e.terrain_id == terrain_id:
+                return e.name
+        return f"terrain-{terrain_id}"
+
+    def terrain_stiffness(self, terrain_id: int) -> float:
+        for e in self.entries:
+            if e.terrain_id == terrain_id:
+                return e.stiffness
+        return math.nan
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __repr__(self) -> str:
+        gaits = len({e.gait for e in self.entries})
+        return (f"MarkerTable({len(self)} entries, {len(self.terrain_ids)} terrains, "
+                f"{gaits} gaits, K={self.k})")
+
+    # -- files ------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write atomically (temporary file, then rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        n_s = max([len(e.samples) for e in self.entries] + [0])
+        samples = np.full((len(self), n_s, self.k, 4), np.nan, np.float32)
+        for i, e in enumerate(self.entries):
+            if len(e.samples):
+                samples[i, :len(e.samples)] = e.samples
+        meta = dict(self.metadata, format_version=FORMAT_VERSION, k=self.k)
+        arrays = {
+            "metadata": np.array(json.dumps(meta, sort_keys=True)),
+            "markers": np.array([e.marker for e in self.entries]).reshape(-1, self.k, 4),
+            "samples": samples,
+            "gaits": np.array([e.gait for e in self.entries], np.float64).reshape(-1, 4),
+            "terrain_ids": np.array([e.terrain_id for e in self.entries], np.int64),
+            "names": np.array([e.name for e in self.entries], dtype=str),
+            "stiffness": np.array([e.stiffness for e in self.entries], np.float64),
+        }
+        tmp = path.with_name(f".{path.name}.tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path, expect: dict[str, Any] | None = None) -> MarkerTable:
+        """Load a table; ``expect`` maps metadata keys to required values (for example the
+        robot and simulation parameters the table will be used with)."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+            meta = json.loads(str(data["metadata"]))
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # noqa: BLE001 - any decoding failure is a corrupt file
+            raise TableError(f"marker table {path}: cannot be read ({type(e).__name__}: {e})") \
+                from None
+        required = ("markers", "samples", "gaits", "terrain_ids", "names", "stiffness")
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise TableError(f"marker table {path}: missing arrays {missing}")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise TableError(f"marker table {path}: format_version "
+                             f"{meta.get('format_version')!r}, this code reads {FORMAT_VERSION}")
+        k = meta.get("k")
+        n = len(data["markers"])
+        shapes_ok = (isinstance(k, int) and data["markers"].shape == (n, k, 4)
+                     and data["gaits"].shape == (n, 4) and len(data["terrain_ids"]) == n
+                     and len(data["names"]) == n and len(data["stiffness"]) == n
+                     and data["samples"].shape[0] == n and data["samples"].shape[2:] == (k, 4))
+        if not shapes_ok or not np.all(np.isfinite(data["markers"])):
+            raise TableError(f"marker table {path}: arrays have inconsistent shapes or "
+                             "non-finite markers")
+        for key, want in (expect or {}).items():
+            have = meta.get(key)
+            if have != want:
+                raise TableError(f"marker table {path} was made for {key} = {have!r}, "
+                                 f"but is used with {want!r}; rebuild it with "
+                                 "experiments/build_marker_table.py")
+        table = cls(k, {kk: v for kk, v in meta.items() if kk not in ("format_version", "k")})
+        for i in range(n):
+            s = data["samples"][i]
+            s = s[np.all(np.isfinite(s), axis=(1, 2))].astype(np.float64)
+            table.add(TableEntry(data["markers"][i], tuple(data["gaits"][i]),
+                                 int(data["terrain_ids"][i]), str(data["names"][i]),
+                                 float(data["stiffness"][i]), s))
+        return table
