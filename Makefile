@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python experiments/walk_track.py --track table1
+	$(BIN)/python experiments/benchmark_classifier.py --track table1 --mode static \
+		--json results/table1_static.json --plot results/table1_static.png
 
 test: $(STAMP)
 	$(BIN)/python -m ruff check .

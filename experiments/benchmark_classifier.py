@@ -177,8 +177,8 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
     for i, (a, b, seg) in enumerate(zip(track.starts, track.ends, track.segments, strict=True)):
         for ax in (ax0, ax2):
             ax.axvspan(a, b, color="0.85" if i % 2 else "0.93", zorder=0)
-        ax0.text((a + b) / 2, 1.02, f"{seg.stiffness / 1000:g}k", transform=ax0.get_xaxis_transform(),
-                 ha="center", fontsize=8)
+        ax0.text((a + b) / 2, 1.02, f"{seg.stiffness / 1000:g}k", ha="center", fontsize=8,
+                 transform=ax0.get_xaxis_transform())
     ax0.step(x, truth, where="post", color="k", lw=1, label="true k_g")
     ax0.plot(x[~steady], lab[~steady], "o", ms=3, mfc="none", color="0.5", label="transient")
     ax0.plot(x[steady], lab[steady], "o", ms=3, color="tab:red", label="steady")

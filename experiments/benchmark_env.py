@@ -49,6 +49,47 @@ def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, 
     return sim_time / wall, wall / n_sub * 1e6
 
 
+def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
+    """us per stride: the full static classifier update, and marker + Eq. 9 against all 25
+    entries of the shipped table; and the wrapper's share of a wrapped env step."""
+    import numpy as np
+
+    from wrappers import TerrainLabelObservation
+    from wrappers.classifier import TerrainClassifier
+    from wrappers.markers import marker_distances, stride_marker
+    from wrappers.observation import DEFAULT_TABLE
+    from wrappers.table import MarkerTable
+
+    table = MarkerTable.load(DEFAULT_TABLE)
+    env = gym.make("rhex_gym:BipedRHex-v0", track="table1")
+    env.reset(seed=seed)
+    traces = [env.step(0)[4]["stride"] for _ in range(strides)]
+    clf = TerrainClassifier(table)
+    t0 = time.perf_counter()
+    for tr in traces:
+        clf.update(tr)
+    update_us = (time.perf_counter() - t0) / strides * 1e6
+    all_markers = np.array([e.marker for e in table.entries])
+    t0 = time.perf_counter()
+    for tr in traces:
+        int(np.argmin(marker_distances(stride_marker(tr, table.k), all_markers)))
+    match25_us = (time.perf_counter() - t0) / strides * 1e6
+    plain = gym.make("rhex_gym:BipedRHex-v0", track="table1")
+    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0", track="table1"))
+    costs = {"plain": [], "wrapped": []}
+    for rep in range(10):  # interleaved
+        for name, e in (("plain", plain), ("wrapped", wrapped)):
+            e.reset(seed=seed + rep)
+            t0 = time.perf_counter()
+            for _ in range(40):
+                e.step(0)
+            costs[name].append(time.perf_counter() - t0)
+    overhead = statistics.median(w / p - 1 for w, p in zip(costs["wrapped"], costs["plain"],
+                                                            strict=True))
+    return {"classifier_update_us": update_us, "marker_and_eq9_vs_25_entries_us": match25_us,
+            "wrapper_overhead_fraction": overhead, "table_entries": len(table)}
+
+
 def walker_rate(steps: int, seed: int) -> float | None:
     try:
         env = gym.make("BipedalWalker-v3")
@@ -83,7 +124,9 @@ def main(argv: list[str] | None = None) -> dict:
         if w is not None:
             walker.append(w)
     med = statistics.median
+    clf = classifier_costs(args.seed)
     out = {
+        **clf,
         "rhex_realtime_factor": med(x for x, _ in lean),
         "rhex_us_per_substep_at_step": med(u for _, u in lean),
         "plain_api_us_per_substep": med(u for _, u in plain),
@@ -100,6 +143,10 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"plain-API reference substep: {out['plain_api_us_per_substep']:.1f} us "
           f"({out['plain_api_realtime_factor']:.0f}x); lean is "
           f"{out['lean_speedup_over_plain_api']:.1f}x faster")
+    print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9); "
+          f"marker + Eq. 9 against all {clf['table_entries']} entries "
+          f"{clf['marker_and_eq9_vs_25_entries_us']:.0f} us; TerrainLabelObservation adds "
+          f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")
     if walker:
         print(f"BipedalWalker-v3 (Box2D), same run: {out['bipedal_walker_realtime_factor']:.0f}x "
               "real time")

@@ -126,11 +126,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     fell = diverged = False
     i = 0
     n = table.n_substeps
-    ref1, ref2 = table.angle
-    rsp1, rsp2 = table.speed
     try:
-        for i, r1, r2, s1, s2, rec in zip(range(n), ref1, ref2, rsp1, rsp2, table.record,  # noqa: B007
-                                          strict=True):
+        for i, r1, r2, s1, s2, rec in table.rows:  # noqa: B007 (i is read after the loop)
             bx, by, bvx, bvy = vb
             ax, ay, avx, avy = va
             cx, cy, cvx, cvy = vc

@@ -183,21 +183,27 @@ class BipedRHexEnv(gym.Env):
     def _terrain(self, x: float) -> dict[str, float | None]:
         return self.track.segment_at(x).as_dict()
 
-    def _observation(self, rec: StrideRecord | None, stride: dict, poincare: np.ndarray,
+    def _observation(self, rec: StrideRecord | None, stride, poincare: np.ndarray,
                      gait: Gait) -> np.ndarray:
-        parts = []
-        if rec is None:  # at reset: no stride yet
-            parts = [np.zeros(6), poincare[:2], poincare[2:], [0.0], gait.as_array()]
-        else:
-            e = stride["hip_angle"] - stride["ref_angle"]
-            de = stride["hip_speed"] - stride["ref_speed"]
-            parts = [np.sqrt(np.mean(e * e, axis=0)), np.sqrt(np.mean(de * de, axis=0)),
-                     np.sqrt(np.mean(stride["torque"] ** 2, axis=0)), poincare[:2],
-                     poincare[2:], [rec.log.energy], gait.as_array()]
+        """The observation vector (see the table in the class docstring), clipped to bounds."""
+        obs = np.zeros(self.observation_space.shape, np.float64)
+        sl = self.obs_slices
+        if rec is not None:
+            n = len(stride["t"])
+            chan = np.empty((n, 6))
+            np.subtract(stride["hip_angle"], stride["ref_angle"], out=chan[:, 0:2])
+            np.subtract(stride["hip_speed"], stride["ref_speed"], out=chan[:, 2:4])
+            chan[:, 4:6] = stride["torque"]
+            obs[0:6] = np.sqrt(np.einsum("ij,ij->j", chan, chan) / n)
+            obs[sl["motor_energy"]] = rec.log.energy
+        obs[sl["hip_angle_error_reset"]] = poincare[:2]
+        obs[sl["hip_speed_error_reset"]] = poincare[2:]
+        obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         if self.privileged:
-            parts.append([math.log10(self.track.segment_at(self.sim.body_x()).stiffness)])
-        obs = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
-        obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+            obs[sl["log10_stiffness"]] = math.log10(
+                self.track.segment_at(self.sim.body_x()).stiffness)
+        if not np.isfinite(obs).all():
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(
             np.float32)
 

@@ -98,6 +98,8 @@ class ClockTable:
     record: tuple[bool, ...]
     sample_angle: np.ndarray
     phase: np.ndarray
+    rows: tuple[tuple[int, float, float, float, float, bool], ...] = ()  # per substep:
+    # (i, angle_1, angle_2, speed_1, speed_2, record), what the hot loop iterates over
 
 
 def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
@@ -134,11 +136,11 @@ def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> Cl
         angles.append((ang + math.pi) % TWO_PI - math.pi)
         speeds.append(spd)
         samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
+    angle = (tuple(angles[0].tolist()), tuple(angles[1].tolist()))
+    speed = (tuple(speeds[0].tolist()), tuple(speeds[1].tolist()))
+    record = tuple(bool((i + 1) % every == 0) for i in range(n))
     return ClockTable(
-        n_substeps=n,
-        angle=(tuple(angles[0].tolist()), tuple(angles[1].tolist())),
-        speed=(tuple(speeds[0].tolist()), tuple(speeds[1].tolist())),
-        record=tuple(bool((i + 1) % every == 0) for i in range(n)),
-        sample_angle=np.stack(samples),
-        phase=ks[:-1] / n,
+        n_substeps=n, angle=angle, speed=speed, record=record,
+        sample_angle=np.stack(samples), phase=ks[:-1] / n,
+        rows=tuple(zip(range(n), angle[0], angle[1], speed[0], speed[1], record, strict=True)),
     )

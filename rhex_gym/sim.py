@@ -9,7 +9,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pymunk
@@ -77,7 +77,6 @@ class StrideRecord:
     x_start: float
     x_end: float
     touchdowns: tuple[int, int]  # per leg, in this stride
-    state_end: SimState = field(repr=False)
     start_errors: tuple[float, float] = (0.0, 0.0)  # hip angle errors at the starting reset
 
 
@@ -173,12 +172,13 @@ class BipedSim:
             log = run_stride(bodies, self.space, self.views, *args)
         self.time += log.n_done * self.params.dt
         self.energy += log.energy
-        end = self.state()
-        if not (np.all(np.isfinite(end.body)) and np.all(np.isfinite(end.feet))):
+        end = [self.body.position, self.body.velocity] + \
+            [v for f in self.feet for v in (f.position, f.velocity)]
+        if not all(math.isfinite(c) for v in end for c in v):
             log.diverged = True
-        x1 = float(end.body[0]) if np.isfinite(end.body[0]) else x0
+        x1 = end[0].x if math.isfinite(end[0].x) else x0
         td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
-        return StrideRecord(log, gait, table, x0, x1, td, end, e0)
+        return StrideRecord(log, gait, table, x0, x1, td, e0)
 
     # -- traces -----------------------------------------------------------------------------
     def reset_sample(self, gait: Gait) -> np.ndarray:
@@ -207,8 +207,8 @@ class BipedSim:
         [N m]. Speeds are encoder differences over [t_k, t_k+1] (as a robot measures them;
         the touchdown pin makes the instantaneous speed jump within a substep). torque is
         the command of the substep ending at t_k+1. ``end_angle`` (2,): the hip angles at
-        the reset ending the stride. ``gait`` (4,): the clock (t_c, duty, phi_s, phi_0). A stride cut short by a fall repeats its last sample;
-        ``n_valid`` counts the real ones.
+        the reset ending the stride. ``gait`` (4,): the clock (t_c, duty, phi_s, phi_0).
+        A stride cut short by a fall repeats its last sample; ``n_valid`` counts the real ones.
         """
         table = rec.table
         n = table.sample_angle.shape[1] - 1

@@ -23,13 +23,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .markers import DEFAULT_K, sample_period, stride_marker
+from .markers import DEFAULT_K, resample_bins, sample_period, stride_errors
 from .matchers import interpolate_stiffness, make_matcher
 from .poincare import SteadyDetector
 from .table import MarkerTable, TableEntry, gait_key
 
-DEFAULT_NOVELTY = 0.5  # novelty: best distance > NOVELTY x the smallest inter-entry distance...
-DEFAULT_NOVELTY_FLOOR = 4.0  # ...or, with fewer than two entries, > this many run spreads
+# Novelty (dynamic mode): a steady marker is a new ground when its Eq. 9 distance to every entry
+# of its gait exceeds NOVELTY_REL x its own size (sum_k ||m(t_k)||; markers move by up to 3.5%
+# of that when dt is halved, tests/test_physics.py) plus NOVELTY_Z x the distance that sensor
+# noise alone puts between two markers of one ground (from the detector's noise estimate).
+DEFAULT_NOVELTY_REL = 0.05
+DEFAULT_NOVELTY_Z = 3.0
 MIN_RUN = 4  # steady strides needed before a new entry is made
 
 
@@ -60,9 +64,9 @@ class _Run:
 class TerrainClassifier:
     def __init__(self, table: MarkerTable | None = None, mode: str = "static",
                  matcher: str = "template", k: int | None = None,
-                 detector: SteadyDetector | None = None, novelty: float = DEFAULT_NOVELTY,
-                 novelty_floor: float = DEFAULT_NOVELTY_FLOOR, min_run: int = MIN_RUN,
-                 max_terrains: int | None = None):
+                 detector: SteadyDetector | None = None,
+                 novelty_rel: float = DEFAULT_NOVELTY_REL, novelty_z: float = DEFAULT_NOVELTY_Z,
+                 min_run: int = MIN_RUN, max_terrains: int | None = None):
         if mode not in ("static", "dynamic"):
             raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
         if mode == "static" and (table is None or len(table) == 0):
@@ -76,7 +80,7 @@ class TerrainClassifier:
         self.table = table if table is not None else MarkerTable(self.k)
         self.initial_entries = len(self.table)
         self.detector = detector or SteadyDetector()
-        self.novelty, self.novelty_floor, self.min_run = novelty, novelty_floor, min_run
+        self.novelty_rel, self.novelty_z, self.min_run = novelty_rel, novelty_z, min_run
         self.max_terrains = max_terrains
         self._matchers: dict[tuple, tuple] = {}
         self.reset()
@@ -90,34 +94,36 @@ class TerrainClassifier:
         self._gait: tuple | None = None
         self._carry: int | None = None
         self._run: _Run | None = None
+        self._noise_distance = 0.0
         self.history: list[StrideLabel] = []
 
     def _matcher_for(self, key: tuple):
-        """(entry indices, fitted matcher) for one gait; refitted when entries change."""
-        idx = self.table.entries_for(key)
+        """(entry indices, fitted matcher, markers, stiffnesses) for one gait; refitted when the
+        table's entries of that gait change."""
         cached = self._matchers.get(key)
-        if cached is not None and cached[0] == idx:
-            return cached
+        if cached is not None and cached[4] == len(self.table):
+            return cached[:4]
+        idx = self.table.entries_for(key)
         if not idx:
-            return idx, None
+            return idx, None, None, None
         m = make_matcher(self.matcher_name)
         entries = [self.table.entries[i] for i in idx]
-        m.fit(np.array([e.marker for e in entries]), [e.samples for e in entries],
-              [e.gait[0] for e in entries], self._period)
-        self._matchers[key] = (idx, m)
-        return idx, m
+        markers = np.array([e.marker for e in entries])
+        m.fit(markers, [e.samples for e in entries], [e.gait[0] for e in entries], self._period)
+        stiffness = np.array([e.stiffness for e in entries])
+        self._matchers[key] = (idx, m, markers, stiffness, len(self.table))
+        return idx, m, markers, stiffness
 
-    def _novelty_threshold(self, markers: np.ndarray, run: _Run | None) -> float:
-        """Eq. 9 distance beyond which a steady marker is a new ground."""
-        if len(markers) >= 2:
-            d = [np.linalg.norm(a - b, axis=1).sum() for i, a in enumerate(markers)
-                 for b in markers[i + 1:]]
-            return self.novelty * float(min(d))
-        if run is not None and len(run.markers) >= 2:
-            mean = np.mean(run.markers, axis=0)
-            spread = np.mean([np.linalg.norm(m - mean, axis=1).sum() for m in run.markers])
-            return self.novelty_floor * float(spread) + 1e-9
-        return math.inf if len(markers) == 0 else 0.0
+    def _novelty_threshold(self, marker: np.ndarray) -> float:
+        """Eq. 9 distance beyond which a steady marker is not the ground of an entry."""
+        size = float(np.linalg.norm(marker, axis=1).sum())
+        return self.novelty_rel * size + self.novelty_z * self._noise_distance
+
+    def _eq9(self, marker: np.ndarray, idx: list[int]) -> np.ndarray:
+        if not idx:
+            return np.zeros(0)
+        markers = np.array([self.table.entries[i].marker for i in idx])
+        return np.linalg.norm(markers - marker[None], axis=2).sum(1)
 
     # -- per stride ---------------------------------------------------------------------------
     def update(self, stride: Mapping[str, np.ndarray]) -> StrideLabel:
@@ -129,39 +135,41 @@ class TerrainClassifier:
             if self._run is not None:
                 self._close_run()
         self._gait = key
-        st = self.detector.update(stride)
-        marker = stride_marker(stride, self.k)
+        errors = stride_errors(stride)
+        st = self.detector.update(stride, errors)
+        marker = resample_bins(errors, self.k)
         label, margin, est, best = -1, 0.0, math.nan, math.inf
         new_entry = False
 
-        idx, matcher = self._matcher_for(key)
+        idx, matcher, markers, stiff = self._matcher_for(key)
         if matcher is not None:
             scores = matcher.scores(marker)
             j = int(np.argmin(scores))
             label = self.table.entries[idx[j]].terrain_id
             margin = matcher.margin(scores)
             best = float(scores[j])
-            markers = np.array([self.table.entries[i].marker for i in idx])
-            stiff = np.array([self.table.entries[i].stiffness for i in idx])
-            est = interpolate_stiffness(marker, markers, stiff,
-                                        np.linalg.norm(markers - marker[None], axis=2).sum(1))
+            eq9 = scores if matcher.name == "template" else \
+                np.linalg.norm(markers - marker[None], axis=2).sum(1)
+            est = interpolate_stiffness(marker, markers, stiff, eq9)
 
         if self.mode == "dynamic":
+            self._noise_distance = noise_eq9(st.sigma, len(stride["t"]), self.k, self._period)
             if st.steady and not gait_changed:
-                markers = np.array([self.table.entries[i].marker for i in idx]) \
-                    if idx else np.zeros((0, self.k, 4))
-                eq9 = np.linalg.norm(markers - marker[None], axis=2).sum(1) if idx else []
-                novel = (not idx) or (self._run is not None and self._run.gait == key) or \
-                    float(np.min(eq9)) > self._novelty_threshold(markers, self._run)
-                if novel:
-                    if self._run is None:
-                        self._run = _Run(gait=key, terrain_id=self._next_terrain_id())
-                    if self._run.markers and self._run_is_other_ground(marker, key):
-                        new_entry = self._close_run()
-                        self._run = _Run(gait=key, terrain_id=self._next_terrain_id())
-                    self._run.markers.append(marker)
-                    self._run.strides.append(self._stride)
-                    label, margin, est = self._run.terrain_id, 0.0, math.nan
+                limit = self._novelty_threshold(marker)
+                run = self._run
+                if run is not None:
+                    mean = np.mean(run.markers, axis=0)
+                    if float(np.linalg.norm(marker - mean, axis=1).sum()) > limit:
+                        new_entry = self._close_run()  # a boundary crossed without a transient
+                        run = None
+                if run is None:
+                    eq9 = self._eq9(marker, idx)
+                    if len(eq9) == 0 or float(eq9.min()) > limit:
+                        self._run = run = _Run(gait=key, terrain_id=self._next_terrain_id())
+                if run is not None:
+                    run.markers.append(marker)
+                    run.strides.append(self._stride)
+                    label, margin, est = run.terrain_id, 0.0, math.nan
             elif not st.steady and self._run is not None:
                 new_entry = self._close_run()
         if st.steady and label >= 0:
@@ -187,16 +195,6 @@ class TerrainClassifier:
         pending = [self._run.terrain_id] if self._run else []
         return max(ids + pending + [-1]) + 1
 
-    def _run_is_other_ground(self, marker: np.ndarray, key: tuple) -> bool:
-        """A steady marker far from the run's own mean: a boundary crossed without a transient."""
-        run = self._run
-        if len(run.markers) < 2:
-            return False
-        mean = np.mean(run.markers, axis=0)
-        spread = max(np.linalg.norm(m - mean, axis=1).sum() for m in run.markers)
-        return float(np.linalg.norm(marker - mean, axis=1).sum()) > \
-            self.novelty_floor * spread + 1e-9 and spread > 0
-
     def _close_run(self) -> bool:
         run, self._run = self._run, None
         if run is None or len(run.markers) < self.min_run:
@@ -205,12 +203,11 @@ class TerrainClassifier:
             return False
         mean = np.mean(run.markers, axis=0)
         idx = self.table.entries_for(run.gait)
-        if idx:  # merge into an existing entry if the run's mean matches it after all
-            markers = np.array([self.table.entries[i].marker for i in idx])
-            eq9 = np.linalg.norm(markers - mean[None], axis=2).sum(1)
-            if float(eq9.min()) <= self._novelty_threshold(markers, None) and len(idx) >= 2:
-                self._relabel(run.strides, self.table.entries[idx[int(eq9.argmin())]].terrain_id)
-                return False
+        eq9 = self._eq9(mean, idx)
+        if len(eq9) and float(eq9.min()) <= self._novelty_threshold(mean):
+            # the run's mean matches an entry after all (its first strides were off): merge
+            self._relabel(run.strides, self.table.entries[idx[int(eq9.argmin())]].terrain_id)
+            return False
         self.table.add(TableEntry(mean, run.gait, run.terrain_id,
                                   f"dynamic-{run.terrain_id}", math.nan, np.array(run.markers)))
         return True
@@ -219,6 +216,18 @@ class TerrainClassifier:
         for i in strides:
             if i < len(self.history):
                 self.history[i].label = terrain_id
+
+
+def noise_eq9(sigma: float, n: int, k: int, period: float) -> float:
+    """Expected Eq. 9 distance between two markers of the same limit cycle that sensor noise
+    sigma [rad] alone causes: K bins, each a 4-vector of bin-mean angle noise (variance
+    sigma^2 / w per leg, w = n / K samples) and bin speed noise (2 sigma^2 / (w T)^2), doubled
+    for the difference of two markers."""
+    if sigma <= 0:
+        return 0.0
+    w = n / k
+    var = 2.0 * (2.0 * sigma ** 2 / w + 2.0 * 2.0 * sigma ** 2 / (w * period) ** 2)
+    return k * math.sqrt(var)
 
 
 def gap_fill(labels: Sequence[int], steady: Sequence[bool]) -> np.ndarray:

@@ -32,9 +32,10 @@ def resample_bins(x: np.ndarray, k: int) -> np.ndarray:
 
 def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:
     """(n, 4): hip angle errors phi - phi_ref and speed errors dphi - dphi_ref of both legs."""
-    e = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
-    de = np.asarray(stride["hip_speed"]) - np.asarray(stride["ref_speed"])
-    return np.concatenate([e, de], axis=1)
+    out = np.empty((len(stride["hip_angle"]), 4))
+    np.subtract(stride["hip_angle"], stride["ref_angle"], out=out[:, :2])
+    np.subtract(stride["hip_speed"], stride["ref_speed"], out=out[:, 2:])
+    return out
 
 
 def stride_marker(stride: Mapping[str, np.ndarray], k: int = DEFAULT_K) -> np.ndarray:

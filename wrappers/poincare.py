@@ -15,13 +15,14 @@ every noisy stride a transient.
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from .markers import sample_period
+from .markers import sample_period, stride_errors
 
 DEFAULT_WINDOW = 20  # samples (20 ms at 1 kHz)
 DEFAULT_BASE_THRESHOLD = 0.01  # paper Section IV-B
@@ -31,10 +32,13 @@ DEFAULT_Z = 4.0  # noise-floor multiple
 def poincare_from_trace(stride: Mapping[str, np.ndarray], window: int = DEFAULT_WINDOW
                         ) -> np.ndarray:
     """(e_1, e_2, de_1, de_2): mean angle and speed errors over the last ``window`` samples."""
-    angle = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
-    speed = np.asarray(stride["hip_speed"]) - np.asarray(stride["ref_speed"])
-    w = min(window, len(angle))
-    return np.concatenate([angle[-w:].mean(axis=0), speed[-w:].mean(axis=0)])
+    return poincare_from_errors(stride_errors(stride), window)
+
+
+def poincare_from_errors(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np.ndarray:
+    """``poincare_from_trace`` on the (n, 4) error array of ``markers.stride_errors``."""
+    w = min(window, len(errors))
+    return errors[-w:].sum(axis=0) / w
 
 
 def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
@@ -44,9 +48,15 @@ def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
     The median absolute value (scaled by 1.4826 for a Gaussian) ignores the few samples at
     touchdown and lift-off where the true signal is not smooth.
     """
-    e = np.asarray(stride["hip_angle"]) - np.asarray(stride["ref_angle"])
-    d3 = np.diff(e, n=3, axis=0)
-    return float(1.4826 * np.median(np.abs(d3)) / math.sqrt(20.0))
+    return noise_from_errors(stride_errors(stride))
+
+
+def noise_from_errors(errors: np.ndarray) -> float:
+    """``estimate_sensor_noise`` on the (n, 4) error array (angle columns 0-1)."""
+    e = errors[:, :2]
+    d3 = np.abs(e[3:] - 3.0 * e[2:-1] + 3.0 * e[1:-2] - e[:-3]).ravel()
+    half = len(d3) // 2
+    return float(1.4826 * np.partition(d3, half)[half] / math.sqrt(20.0))
 
 
 def noise_floor_of_d(sigma: float, window: int, period: float) -> float:
@@ -89,10 +99,13 @@ class SteadyDetector:
         self._was_steady = False
         self._sigmas.clear()
 
-    def update(self, stride: Mapping[str, np.ndarray]) -> SteadyState:
-        p = poincare_from_trace(stride, self.window)
-        self._sigmas.append(estimate_sensor_noise(stride))
-        sigma = float(np.median(self._sigmas))
+    def update(self, stride: Mapping[str, np.ndarray],
+               errors: np.ndarray | None = None) -> SteadyState:
+        """One stride; ``errors`` (n, 4) may be passed when already computed."""
+        errors = stride_errors(stride) if errors is None else errors
+        p = poincare_from_errors(errors, self.window)
+        self._sigmas.append(noise_from_errors(errors))
+        sigma = float(statistics.median(self._sigmas))
         threshold = max(self.base_threshold,
                         self.z * noise_floor_of_d(sigma, self.window, sample_period(stride)))
         d = math.inf if self._previous is None else float(np.linalg.norm(p - self._previous))

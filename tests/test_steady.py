@@ -1,0 +1,56 @@
+import math
+
+import numpy as np
+import pytest
+
+from tests.synthetic import make_stride, shape, walk
+from wrappers.markers import add_sensor_noise
+from wrappers.poincare import (
+    SteadyDetector,
+    estimate_sensor_noise,
+    noise_floor_of_d,
+    poincare_from_trace,
+)
+
+
+def test_converging_sequence_becomes_steady_and_a_jump_is_a_disturbance():
+    strides, _ = walk([0.0, 1.0], 12, decay=0.1)
+    det = SteadyDetector()
+    states = [det.update(s) for s in strides]
+    assert math.isinf(states[0].d) and not states[0].steady
+    assert all(s.steady for s in states[2:12])
+    assert not states[12].steady and states[12].disturbance  # the change of ground
+    d_after = [s.d for s in states[12:]]
+    assert all(b < a for a, b in zip(d_after, d_after[1:], strict=False))  # monotone decay
+    assert any(s.steady for s in states[13:17])
+
+
+def test_poincare_sample_window():
+    e = shape(0.5)
+    p = poincare_from_trace(make_stride(e), window=10)
+    assert np.allclose(p, e[-10:].mean(axis=0))
+
+
+def test_noise_estimate_and_threshold_follow_sensor_noise():
+    rng = np.random.default_rng(0)
+    stride = make_stride(shape(1.0))
+    assert estimate_sensor_noise(stride) < 1e-5  # smooth signal: (almost) no noise
+    for sigma in (0.001, 0.004):
+        est = np.median([estimate_sensor_noise(add_sensor_noise(stride, sigma, rng))
+                         for _ in range(20)])
+        assert est == pytest.approx(sigma, rel=0.15)
+    det = SteadyDetector()
+    clean = [det.update(stride) for _ in range(3)]
+    assert clean[-1].threshold == 0.01
+    det.reset()
+    noisy = [det.update(add_sensor_noise(stride, 0.004, rng)) for _ in range(40)]
+    assert noisy[-1].threshold > 0.01
+    assert np.mean([s.steady for s in noisy[1:]]) > 0.95  # noise alone is not a transient
+    assert noise_floor_of_d(0.0, 20, 0.001) == 0.0
+
+
+def test_invalid_detector_settings():
+    with pytest.raises(ValueError, match="base_threshold"):
+        SteadyDetector(base_threshold=0.0)
+    with pytest.raises(ValueError, match="window"):
+        SteadyDetector(window=0)

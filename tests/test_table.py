@@ -1,0 +1,61 @@
+import numpy as np
+import pytest
+
+from tests.test_classifier import synthetic_table
+from wrappers.observation import DEFAULT_TABLE
+from wrappers.table import MarkerTable, TableError
+
+
+def test_round_trip(tmp_path):
+    t = synthetic_table()
+    t.metadata["robot"] = {"body_mass": 2.5}
+    path = tmp_path / "t.npz"
+    t.save(path)
+    u = MarkerTable.load(path, expect={"robot": {"body_mass": 2.5}})
+    assert len(u) == len(t) and u.k == t.k and u.terrain_ids == t.terrain_ids
+    for a, b in zip(t.entries, u.entries, strict=True):
+        assert np.allclose(a.marker, b.marker) and a.gait == b.gait and a.name == b.name
+        assert a.stiffness == b.stiffness and b.samples.shape == a.samples.shape
+
+
+def test_corrupt_and_foreign_tables_raise_clearly(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a table at all")
+    with pytest.raises(TableError, match="cannot be read"):
+        MarkerTable.load(bad)
+    t = synthetic_table()
+    t.metadata["robot"] = {"body_mass": 2.5}
+    good = tmp_path / "good.npz"
+    t.save(good)
+    with pytest.raises(TableError, match="made for robot"):
+        MarkerTable.load(good, expect={"robot": {"body_mass": 3.0}})
+    with np.load(good) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["metadata"] = np.array(str(arrays["metadata"]).replace('"format_version": 1',
+                                                                  '"format_version": 99'))
+    np.savez(tmp_path / "v99.npz", **arrays)
+    with pytest.raises(TableError, match="format_version 99"):
+        MarkerTable.load(tmp_path / "v99.npz")
+    with pytest.raises(FileNotFoundError):
+        MarkerTable.load(tmp_path / "missing.npz")
+
+
+def test_add_rejects_wrong_shapes():
+    t = MarkerTable(10)
+    from wrappers.table import TableEntry
+
+    with pytest.raises(ValueError, match=r"\(10, 4\)"):
+        t.add(TableEntry(np.zeros((9, 4)), (0.6, 0.6, 0.9, 0.0), 0, "x"))
+    with pytest.raises(ValueError, match="4 components"):
+        t.add(TableEntry(np.zeros((10, 4)), (0.6, 0.6), 0, "x"))
+
+
+def test_shipped_table_covers_every_library_gait_on_table1():
+    from rhex_gym.gaits import GAIT_LIBRARY
+    from rhex_gym.track import TABLE1_STIFFNESS
+
+    t = MarkerTable.load(DEFAULT_TABLE)
+    assert len(t.terrain_ids) == 5
+    for gait in GAIT_LIBRARY.values():
+        idx = t.entries_for(gait.as_array())
+        assert sorted(t.entries[i].stiffness for i in idx) == sorted(TABLE1_STIFFNESS)

@@ -1,0 +1,132 @@
+"""TerrainLabelObservation: spaces, state, vector envs, SB3, and a stub env with no terrain."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import rhex_gym  # noqa: F401
+from tests.synthetic import make_stride, shape
+from tests.test_classifier import synthetic_table
+from wrappers import TerrainLabelObservation
+
+
+class StubEnv(gym.Env):
+    """Emits synthetic periodic strides whose pattern follows a hidden level; no terrain, no
+    physics, no info["terrain"]."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def __init__(self, levels=(0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 2.0, 2.0, 2.0)):
+        self.levels = levels
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.i = 0
+        self.current = shape(self.levels[0])
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action):
+        target = shape(self.levels[min(self.i, len(self.levels) - 1)])
+        self.current = target + 0.1 * (self.current - target)
+        self.i += 1
+        return (np.zeros(3, np.float32), 0.0, False, self.i >= len(self.levels),
+                {"stride": make_stride(self.current)})
+
+
+def test_stub_env_without_terrain_static():
+    env = TerrainLabelObservation(StubEnv(), table=synthetic_table(), mode="static")
+    n = len(synthetic_table().terrain_ids)
+    assert env.observation_space.shape == (3 + n + 4,)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and not obs[3:3 + n].any()
+    labels = []
+    for _ in range(10):
+        obs, _, _, _, info = env.step(0)
+        assert env.observation_space.contains(obs)
+        labels.append(int(np.argmax(obs[3:3 + n])) if obs[3:3 + n].any() else -1)
+    assert labels[2:5] == [0, 0, 0] and labels[-1] == 2
+    assert info["terrain_label"]["steady"]
+
+
+def test_stub_env_dynamic_mode_and_reset_clears_state():
+    from wrappers.table import MarkerTable
+
+    env = TerrainLabelObservation(StubEnv(), table=MarkerTable(50), mode="dynamic",
+                                  max_terrains=4)
+    assert env.observation_space.shape == (3 + 4 + 4,)
+    env.reset(seed=0)
+    for _ in range(10):
+        obs, *_ = env.step(0)
+    assert obs[3:7].sum() == 1.0
+    obs, _ = env.reset()
+    assert not obs[3:7].any() and obs[7] == 0.0  # no label, not steady after reset
+    assert env.classifier.history == []
+
+
+def test_dict_observation():
+    env = TerrainLabelObservation(StubEnv(), table=synthetic_table(), flatten=False)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"observation", "terrain"} and env.observation_space.contains(obs)
+
+
+def test_type_and_value_errors():
+    class DiscreteObs(StubEnv):
+        observation_space = spaces.Discrete(3)
+
+    with pytest.raises(TypeError, match="TerrainLabelObservation"):
+        TerrainLabelObservation(DiscreteObs(), table=synthetic_table())
+    with pytest.raises(ValueError, match="mode must be"):
+        TerrainLabelObservation(StubEnv(), table=synthetic_table(), mode="oracle")
+    with pytest.raises(ValueError, match="max_terrains"):
+        TerrainLabelObservation(StubEnv(), mode="dynamic", max_terrains=0)
+
+
+@pytest.mark.parametrize("mode", ["static", "dynamic"])
+def test_sb3_check_env_on_wrapped_env(mode):
+    import warnings
+
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0"), mode=mode))
+    assert [str(w.message) for w in caught] == []
+
+
+def test_wrapper_labels_table1_grounds():
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0", track="uniform:10000"))
+    env.reset(seed=0)
+    for _ in range(8):
+        *_, info = env.step(0)
+    assert info["terrain_label"]["steady"]
+    assert abs(info["terrain_label"]["estimate"] - 10000.0) < 100.0
+
+
+def test_make_vec_and_sb3_make_vec_env():
+    envs = gym.make_vec("rhex_gym:BipedRHex-v0", num_envs=2,
+                        wrappers=[TerrainLabelObservation])
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, envs.single_observation_space.shape[0])
+    for _ in range(3):
+        obs, *_ = envs.step(np.array([0, 0]))
+    assert envs.single_observation_space.contains(obs[0])
+    envs.close()
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("rhex_gym:BipedRHex-v0", n_envs=2, seed=0,
+                        wrapper_class=TerrainLabelObservation,
+                        wrapper_kwargs={"mode": "dynamic"})
+    venv.reset()
+    obs, *_ = venv.step(np.array([0, 1]))
+    assert obs.shape == (2, venv.observation_space.shape[0])
+
+
+def test_table_for_other_robot_is_refused():
+    from rhex_gym.params import RobotParams
+    from wrappers.table import TableError
+
+    env = gym.make("rhex_gym:BipedRHex-v0", robot=RobotParams(body_mass=3.0))
+    with pytest.raises(TableError, match="made for robot"):
+        TerrainLabelObservation(env)

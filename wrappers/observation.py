@@ -1,0 +1,157 @@
+"""``TerrainLabelObservation``: the dynamic-coupling terrain label in the observation."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import RecordConstructorArgs
+
+from .classifier import TerrainClassifier
+from .table import MarkerTable
+
+DEFAULT_TABLE = Path(__file__).resolve().parent / "tables" / "table1.npz"
+DEFAULT_MAX_TERRAINS = 8
+LOG_D_RANGE = (-16.0, 3.0)
+
+EXTRA_FIELDS = ("steady", "log10_d", "margin", "log10_stiffness_estimate")
+
+
+class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
+    """Appends the terrain label of the dynamic-coupling classifier to the observation.
+
+    After every step the wrapper classifies the stride from ``info["stride"]`` (the
+    proprioceptive trace: hip angles and speeds, their clock references, the gait) and appends:
+
+    - the label as a one-hot over the table's terrains (static mode) or over ``max_terrains``
+      slots (dynamic mode); all zeros until the first steady stride. The label held is the one
+      of the last steady stride (what the robot believes during a transient);
+    - ``steady``: 1 if this stride was steady (Poincare distance inside the ball), else 0;
+    - ``log10_d``: log10 of the Poincare distance (Eq. 3), clipped to [-16, 3];
+    - ``margin``: how clearly the best entry beat the second, in [0, 1];
+    - ``log10_stiffness_estimate``: log10 of the stiffness estimate [N/m], 0 if unknown.
+
+    It reads nothing else: not the true terrain, not the simulator. ``info["terrain_label"]``
+    carries the classifier's full answer for the stride. State is cleared on reset; what dynamic
+    mode learned (its table) is kept across episodes.
+
+    Args:
+        env: an env whose ``info["stride"]`` has the channels of BipedRHex-v0 and whose
+            observation space is a ``Box``.
+        table: a ``MarkerTable``, a path, or None for the shipped Table I table (static mode)
+            or an empty table (dynamic mode).
+        mode: ``"static"`` (paper Section IV) or ``"dynamic"`` (Section V).
+        matcher: ``"template"`` (Eq. 9) or ``"learned"`` (LDA on the same markers).
+        flatten: True: a flat ``Box`` (observation, then the terrain part); False: a
+            ``Dict`` with keys ``"observation"`` and ``"terrain"``.
+        max_terrains: one-hot size in dynamic mode.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> import rhex_gym
+        >>> from wrappers import TerrainLabelObservation
+        >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0"))
+        >>> obs, info = env.reset(seed=0)
+        >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]
+        9
+        >>> for _ in range(6):
+        ...     obs, *_ , info = env.step(0)
+        >>> info["terrain_label"]["steady"], round(info["terrain_label"]["estimate"])
+        (True, 30000)
+        >>> obs[-9:-4]  # one-hot over the five Table I grounds
+        array([1., 0., 0., 0., 0.], dtype=float32)
+    """
+
+    def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
+                 mode: str = "static", matcher: str = "template", flatten: bool = True,
+                 max_terrains: int = DEFAULT_MAX_TERRAINS):
+        RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
+                                       flatten=flatten, max_terrains=max_terrains)
+        gym.ObservationWrapper.__init__(self, env)
+        if not isinstance(env.observation_space, spaces.Box) or \
+                len(env.observation_space.shape) != 1:
+            raise TypeError("TerrainLabelObservation needs a flat Box observation space, got "
+                            f"{env.observation_space}")
+        if mode not in ("static", "dynamic"):
+            raise ValueError(f"TerrainLabelObservation: mode must be 'static' or 'dynamic', "
+                             f"got {mode!r}")
+        if isinstance(max_terrains, bool) or not isinstance(max_terrains, int) or \
+                max_terrains < 1:
+            raise ValueError(f"TerrainLabelObservation: max_terrains must be an int >= 1, "
+                             f"got {max_terrains!r}")
+        table = self._resolve_table(env, table, mode)
+        self.classifier = TerrainClassifier(
+            table, mode=mode, matcher=matcher,
+            max_terrains=max_terrains if mode == "dynamic" else None)
+        self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
+        self.n_labels = len(self.terrain_ids)
+        self.flatten = flatten
+        low = np.concatenate([np.zeros(self.n_labels), [0.0, LOG_D_RANGE[0], 0.0, 0.0]])
+        high = np.concatenate([np.ones(self.n_labels), [1.0, LOG_D_RANGE[1], 1.0, 9.0]])
+        self.terrain_space = spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                        dtype=np.float32)
+        inner = env.observation_space
+        if flatten:
+            self.observation_space = spaces.Box(
+                np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
+                np.concatenate([inner.high, self.terrain_space.high]).astype(np.float32),
+                dtype=np.float32)
+        else:
+            self.observation_space = spaces.Dict({"observation": inner,
+                                                  "terrain": self.terrain_space})
+        self._terrain = np.zeros(self.terrain_space.shape, np.float32)
+        self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]
+
+    @staticmethod
+    def _resolve_table(env: gym.Env, table, mode: str) -> MarkerTable:
+        if isinstance(table, MarkerTable):
+            return table
+        if table is None and mode == "dynamic":
+            return MarkerTable(100)
+        path = DEFAULT_TABLE if table is None else Path(table)
+        expect = {}
+        base = env.unwrapped
+        if hasattr(base, "robot") and hasattr(base, "sim_params"):
+            expect = {"robot": dataclasses.asdict(base.robot),
+                      "sim": dataclasses.asdict(base.sim_params)}
+        return MarkerTable.load(path, expect=expect)
+
+    def _terrain_vector(self, lab) -> np.ndarray:
+        v = np.zeros(self.terrain_space.shape, np.float64)
+        if lab.held_label in self.terrain_ids:
+            v[self.terrain_ids.index(lab.held_label)] = 1.0
+        n = self.n_labels
+        v[n] = float(lab.steady)
+        v[n + 1] = math.log10(lab.d) if 0 < lab.d < math.inf else \
+            (LOG_D_RANGE[0] if lab.d == 0 else LOG_D_RANGE[1])
+        v[n + 2] = lab.margin if math.isfinite(lab.margin) else 0.0
+        v[n + 3] = math.log10(lab.estimate) if math.isfinite(lab.estimate) and \
+            lab.estimate > 0 else 0.0
+        return np.clip(v, self.terrain_space.low, self.terrain_space.high).astype(np.float32)
+
+    def observation(self, observation: np.ndarray):
+        if self.flatten:
+            return np.concatenate([np.asarray(observation, np.float32), self._terrain])
+        return {"observation": observation, "terrain": self._terrain.copy()}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.classifier.reset()
+        self._terrain = np.zeros(self.terrain_space.shape, np.float32)
+        self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self.observation(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        lab = self.classifier.update(info["stride"])
+        self._terrain = self._terrain_vector(lab)
+        info = dict(info)
+        info["terrain_label"] = {"label": lab.held_label, "steady": lab.steady, "d": lab.d,
+                                 "margin": lab.margin, "estimate": lab.estimate,
+                                 "stride_label": lab.label}
+        return self.observation(obs), reward, terminated, truncated, info
