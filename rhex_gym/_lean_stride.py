@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
-from .dynamics import TOUCHDOWN_CLEARANCE, FootContact, leg_step
+from .dynamics import BOG_DEPTH, TOUCHDOWN_CLEARANCE, FootContact, leg_step
 from .params import GRAVITY
 
 PI = math.pi
@@ -79,6 +79,7 @@ class StrideLog:
     diverged: bool
     min_foot_height: float  # deepest foot position in contact (sink) [m]; inf: no contact
     slip_substeps: int
+    bogged: bool = False  # a footprint passed BOG_DEPTH (penetrable ground)
 
 
 def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, FootContact],
@@ -108,6 +109,10 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     c1, c2 = contacts
     in1, hx1, kg1, mug1, muc1 = c1.in_contact, c1.hold_x, c1.stiffness, c1.damping, c1.friction
     in2, hx2, kg2, mug2, muc2 = c2.in_contact, c2.hold_x, c2.stiffness, c2.damping, c2.friction
+    fb1, kh1, muf1, h1, yd1 = c1.bearing, c1.hardening, c1.flow_friction, c1.footprint, c1.yielding
+    fb2, kh2, muf2, h2, yd2 = c2.bearing, c2.hardening, c2.flow_friction, c2.footprint, c2.yielding
+    bog = -BOG_DEPTH
+    bogged = False
     td1, td2 = c1.touchdowns, c2.touchdowns
     sl1, sl2 = c1.slipping, c2.slipping
     sw1, sw2 = c1.swung, c2.swung
@@ -142,16 +147,16 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 fell = True
                 break
             # ---------------- leg 1 ----------------
-            if ay < 0.0 and not in1:  # touchdown, located within the substep
+            if ay < h1 and not in1:  # touchdown, located within the substep
                 in1 = True
-                q = ay / (avy * dt) if avy < 0.0 else 0.0
+                q = (ay - h1) / (avy * dt) if avy < 0.0 else 0.0
                 if q > 1.0:
                     q = 1.0
                 hx1 = ax - q * avx * dt
                 avx = avx - q * avx
                 va[2] = avx
                 ax = hx1
-                kg1, mug1, muc1 = track_lookup(hx1)
+                kg1, mug1, muc1, fb1, kh1, muf1 = track_lookup(hx1)
                 if sw1:
                     td1 += 1
                     sw1 = False
@@ -170,11 +175,13 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e1 += TWO_PI
             fs = -k * (length - l0)
             uvb = ux * bvx + uy * bvy
-            if ay >= 0.0:
+            if ay >= h1:
                 in1 = False
                 sl1 = False
+                yd1 = False
                 if ay > clearance:
                     sw1 = True
+                    h1 = 0.0
                 inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
                 pd0 = -kp * e1 + kd * s1
@@ -217,23 +224,35 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     min_fy = ay
                 if sl1:
                     hx1 = ax
-                kg, mug = kg1, mug1
+                kg, mug, muc = kg1, mug1, muc1
                 vxn = (hx1 - ax) / dt
                 rest = m_dt * avy - mg + f0y + mu * uy * uvb
-                spring = -kg * ay
+                spring = -kg * (ay - h1)
                 vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
                 g1y = spring - mug * vyn
                 if g1y < 0.0:
                     kg = mug = spring = g1y = 0.0
                     vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+                yd1 = False
+                if g1y > fb1 - kh1 * h1:
+                    yd1 = True
+                    hn = (fb1 + kg1 * ay) / (kg1 + kh1)
+                    if hn < h1:
+                        h1 = hn
+                        if hn < bog:
+                            bogged = True
+                    spring = g1y = fb1 - kh1 * h1
+                    mug = 0.0
+                    vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy)
+                    muc = muf1
                 fd = -mu * (ux * vxn + uy * vyn - uvb)
                 l1x = f0x + fd * ux
                 l1y = f0y + fd * uy
                 g1x = m_dt * (vxn - avx) - l1x
                 sl1 = False
-                if muc1 < inf and abs(g1x) > muc1 * g1y:
+                if muc < inf and abs(g1x) > muc * g1y:
                     sl1 = True
-                    g1x = copysign(muc1 * g1y, g1x) if g1y > 0.0 else 0.0
+                    g1x = copysign(muc * g1y, g1x) if g1y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
                     a11 = m_dt + mu * uy * uy + mug
@@ -250,16 +269,16 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     l1y = f0y + fd * uy
                     hx1 = ax
             # ---------------- leg 2 ----------------
-            if cy < 0.0 and not in2:  # touchdown, located within the substep
+            if cy < h2 and not in2:  # touchdown, located within the substep
                 in2 = True
-                q = cy / (cvy * dt) if cvy < 0.0 else 0.0
+                q = (cy - h2) / (cvy * dt) if cvy < 0.0 else 0.0
                 if q > 1.0:
                     q = 1.0
                 hx2 = cx - q * cvx * dt
                 cvx = cvx - q * cvx
                 vc[2] = cvx
                 cx = hx2
-                kg2, mug2, muc2 = track_lookup(hx2)
+                kg2, mug2, muc2, fb2, kh2, muf2 = track_lookup(hx2)
                 if sw2:
                     td2 += 1
                     sw2 = False
@@ -278,11 +297,13 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e2 += TWO_PI
             fs = -k * (length - l0)
             uvb = ux * bvx + uy * bvy
-            if cy >= 0.0:
+            if cy >= h2:
                 in2 = False
                 sl2 = False
+                yd2 = False
                 if cy > clearance:
                     sw2 = True
+                    h2 = 0.0
                 inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
                 pd0 = -kp * e2 + kd * s2
@@ -325,23 +346,35 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     min_fy = cy
                 if sl2:
                     hx2 = cx
-                kg, mug = kg2, mug2
+                kg, mug, muc = kg2, mug2, muc2
                 vxn = (hx2 - cx) / dt
                 rest = m_dt * cvy - mg + f0y + mu * uy * uvb
-                spring = -kg * cy
+                spring = -kg * (cy - h2)
                 vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
                 g2y = spring - mug * vyn
                 if g2y < 0.0:
                     kg = mug = spring = g2y = 0.0
                     vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+                yd2 = False
+                if g2y > fb2 - kh2 * h2:
+                    yd2 = True
+                    hn = (fb2 + kg2 * cy) / (kg2 + kh2)
+                    if hn < h2:
+                        h2 = hn
+                        if hn < bog:
+                            bogged = True
+                    spring = g2y = fb2 - kh2 * h2
+                    mug = 0.0
+                    vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy)
+                    muc = muf2
                 fd = -mu * (ux * vxn + uy * vyn - uvb)
                 l2x = f0x + fd * ux
                 l2y = f0y + fd * uy
                 g2x = m_dt * (vxn - cvx) - l2x
                 sl2 = False
-                if muc2 < inf and abs(g2x) > muc2 * g2y:
+                if muc < inf and abs(g2x) > muc * g2y:
                     sl2 = True
-                    g2x = copysign(muc2 * g2y, g2x) if g2y > 0.0 else 0.0
+                    g2x = copysign(muc * g2y, g2x) if g2y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
                     a11 = m_dt + mu * uy * uy + mug
@@ -369,6 +402,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
             cp_step(sp, dt)
             if rec:
                 append((e1, e2, t1, t2))
+            if bogged:
+                break
         else:
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
@@ -378,7 +413,12 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     c1.touchdowns, c2.touchdowns = td1, td2
     c1.slipping, c2.slipping = sl1, sl2
     c1.swung, c2.swung = sw1, sw2
-    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips)
+    c1.bearing, c1.hardening, c1.flow_friction, c1.footprint, c1.yielding = fb1, kh1, muf1, h1, yd1
+    c2.bearing, c2.hardening, c2.flow_friction, c2.footprint, c2.yielding = fb2, kh2, muf2, h2, yd2
+    c1.bogged = c2.bogged = bogged
+    if bogged:
+        i += 1  # the substep that bogged down was completed
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bogged)
 
 
 def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_lookup,
@@ -390,7 +430,7 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
     energy = 0.0
     min_fy = math.inf
     slips = 0
-    fell = diverged = False
+    fell = diverged = bogged = False
     i = 0
     n = table.n_substeps
     try:
@@ -425,8 +465,13 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
                 slips += 1
             if table.record[i]:
                 samples.append((o1.angle_error, o2.angle_error, o1.torque, o2.torque))
+            if c1.bogged or c2.bogged:
+                bogged = True
+                c1.bogged = c2.bogged = True
+                i += 1
+                break
         else:
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
         diverged = True
-    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips)
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bogged)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .motor import electrical_power, hip_torque, swing_torque
 from .params import GRAVITY, RobotParams
 
 PI = math.pi
@@ -27,6 +28,8 @@ TWO_PI = 2.0 * math.pi
 # A landing counts as a touchdown only if the foot rose above this height since the last one:
 # at lift-off from stiff ground the unilateral contact chatters at the micrometre scale.
 TOUCHDOWN_CLEARANCE = 1e-3  # [m]
+# Penetrable ground: a footprint deeper than this bogs the robot down (a third of l0).
+BOG_DEPTH = 0.05  # [m]
 
 
 @dataclass
@@ -41,6 +44,12 @@ class FootContact:
     touchdowns: int = 0  # landings after a swing above TOUCHDOWN_CLEARANCE
     slipping: bool = False
     swung: bool = True  # rose above TOUCHDOWN_CLEARANCE since the last touchdown
+    bearing: float = math.inf  # F_b: load at which the ground yields at the surface [N]
+    hardening: float = 0.0  # k_p: growth of the yield load with footprint depth [N/m]
+    flow_friction: float = math.inf  # horizontal resistance coefficient while yielding
+    footprint: float = 0.0  # h_y: bottom of the current footprint [m] (<= 0)
+    yielding: bool = False
+    bogged: bool = False  # the footprint passed BOG_DEPTH
 
 
 @dataclass
@@ -52,6 +61,18 @@ class LegOutput:
     speed_error: float  # dphi - dphi_ref [rad/s]
     power: float  # motor electrical power [W]
     foot_vx: float | None = None  # touchdown: the foot's corrected horizontal velocity [m/s]
+
+
+def max_stable_stiffness(damping: float, robot: RobotParams, dt: float) -> float:
+    """Largest ground stiffness [N/m] the substep integrates well, with a factor 2 of margin.
+
+    The foot on the ground is a spring (explicit, k_g + k) with implicit dampers (mu_g + mu);
+    symplectic Euler stays stable while (k_g + k) dt^2 / M_f < 4 + 2 (mu_g + mu) dt / M_f.
+    Beyond, a foot would be launched without any non-finite state to flag it.
+    """
+    m = robot.foot_mass
+    limit = (4.0 + 2.0 * (damping + robot.leg_damping) * dt / m) * m / (dt * dt)
+    return 0.5 * limit - robot.leg_stiffness
 
 
 def hip_kinematics(rx: float, ry: float, wx: float, wy: float) -> tuple[float, float, float,
@@ -74,13 +95,15 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
              contact: FootContact, track_lookup, robot: RobotParams, dt: float) -> LegOutput:
     """Forces of one leg for one substep (pb, pf: predicted positions; vb, vf: velocities).
 
-    ``track_lookup(x) -> (k_g, mu_g, mu_c)`` gives the ground at a new foothold.
+    ``track_lookup(x) -> (k_g, mu_g, mu_c, F_b, k_p, mu_f)`` gives the ground at a new
+    foothold (firm ground: F_b = inf, k_p = 0).
     Updates ``contact`` in place.
     """
     m = robot.foot_mass
     mu = robot.leg_damping
     vx_override = None
-    if pf[1] < 0.0 and not contact.in_contact:
+    h = contact.footprint
+    if pf[1] < h and not contact.in_contact:
         # Touchdown, located within the substep: the foot crossed the surface a fraction q of
         # the substep ago; it stops there (inelastic, horizontally pinned), so its horizontal
         # velocity is cut to what carries it to the crossing point in this substep.
@@ -92,7 +115,8 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         vx_override = vf[0] - q * vf[0]
         pf = (contact.hold_x, pf[1])
         vf = (vx_override, vf[1])
-        contact.stiffness, contact.damping, contact.friction = track_lookup(contact.hold_x)
+        (contact.stiffness, contact.damping, contact.friction, contact.bearing,
+         contact.hardening, contact.flow_friction) = track_lookup(contact.hold_x)
         if contact.swung:
             contact.touchdowns += 1
             contact.swung = False
@@ -104,32 +128,24 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
     elif err < -PI:
         err += TWO_PI
     derr = speed - ref_speed
-    ts = robot.stall_torque
     fs = -robot.leg_stiffness * (length - robot.leg_rest_length)
     uvb = ux * vb[0] + uy * vb[1]
     m_dt = m / dt
 
-    if pf[1] >= 0.0:  # airborne
+    if pf[1] >= h:  # airborne (or lifted inside its footprint)
         contact.in_contact = False
         contact.slipping = False
+        contact.yielding = False
         if pf[1] > TOUCHDOWN_CLEARANCE:
             contact.swung = True
+            contact.footprint = 0.0
         # Hip: the swinging foot is the stiffest degree of freedom, so the PD's derivative term
         # and the motor's back-EMF act on the new hip speed wn (implicit), from
         # m l^2 (wn - w) / dt = tau(wn) + m g u_x l, tau = clip(PD, envelope).
         inertia_dt = m_dt * length * length
         base = inertia_dt * speed + m * GRAVITY * ux * length
-        pd0 = -robot.hip_kp * err + robot.hip_kd * ref_speed
-        wn = (base + pd0) / (inertia_dt + robot.hip_kd)
-        tau = pd0 - robot.hip_kd * wn
-        hi = ts - ts * wn / robot.no_load_speed
-        if tau > hi:
-            wn = (base + ts) / (inertia_dt + ts / robot.no_load_speed)
-            tau = ts - ts * wn / robot.no_load_speed
-        elif tau < hi - 2.0 * ts:
-            wn = (base - ts) / (inertia_dt + ts / robot.no_load_speed)
-            tau = -ts - ts * wn / robot.no_load_speed
-        power = tau * speed + tau * tau * robot.winding_loss_coefficient
+        tau = swing_torque(err, ref_speed, inertia_dt, base, robot)
+        power = electrical_power(tau, speed, robot)
         ft = tau / length
         f0x = fs * ux + ft * uy
         f0y = fs * uy - ft * ux
@@ -144,14 +160,8 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         return LegOutput((flx + fgx, fly + fgy), (-flx, -fly), tau, err, derr, power, vx_override)
 
     # Stance: the hip turns with the heavy body; PD on the measured speed, clipped.
-    hi = ts - ts * speed / robot.no_load_speed
-    lo = hi - 2.0 * ts
-    tau = -robot.hip_kp * err - robot.hip_kd * derr
-    if tau > hi:
-        tau = hi
-    elif tau < lo:
-        tau = lo
-    power = tau * speed + tau * tau * robot.winding_loss_coefficient
+    tau = hip_torque(err, derr, speed, robot)
+    power = electrical_power(tau, speed, robot)
     ft = tau / length
     f0x = fs * ux + ft * uy
     f0y = fs * uy - ft * ux
@@ -164,12 +174,28 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
     # solve the vertical velocity implicitly.
     vxn = (contact.hold_x - pf[0]) / dt
     rest = m_dt * vf[1] - m * GRAVITY + f0y + mu * uy * uvb
-    spring = -kg * pf[1]
+    spring = -kg * (pf[1] - h)
     vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
     fgy = spring - mug * vyn
     if fgy < 0.0:  # the ground never pulls
         kg = mug = spring = fgy = 0.0
         vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
+    contact.yielding = False
+    if fgy > contact.bearing - contact.hardening * h:
+        # Penetrable ground yields: the footprint bottom sinks to where the elastic force
+        # equals the yield load F_b + k_p depth; the ground then resists with that load, rate
+        # independent, and holds the foot only by the medium's flow friction.
+        contact.yielding = True
+        hn = (contact.bearing + contact.stiffness * pf[1]) / (contact.stiffness +
+                                                             contact.hardening)
+        if hn < h:
+            h = contact.footprint = hn
+            if hn < -BOG_DEPTH:
+                contact.bogged = True
+        spring = fgy = contact.bearing - contact.hardening * h
+        mug = 0.0
+        vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy)
+        muc = contact.flow_friction
     fd = -mu * (ux * vxn + uy * vyn - uvb)
     flx = f0x + fd * ux
     fly = f0y + fd * uy

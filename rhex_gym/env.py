@@ -15,8 +15,9 @@ from gymnasium import spaces
 from . import observation as obs_spec
 from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
+from .grounds import random_ground_track
 from .params import GRAVITY, RobotParams, SimParams
-from .sim import BipedSim, StrideRecord
+from .sim import BipedSim, StrideRecord, check_stiffness
 from .track import Track, random_track, resolve_track
 
 # Components of info["poincare"] (the proprioceptive Poincare sample at the clock reset).
@@ -38,7 +39,8 @@ class BipedRHexEnv(gym.Env):
     ## Action Space
 
     ``action_mode="discrete"`` (default): ``Discrete(G)``, index into the gait library
-    (``env.unwrapped.gait_names``; default library: default, slow, long, short, brisk).
+    (``env.unwrapped.gait_names``; default library: fast, default, long, short, slow,
+    cautious, crawl; see ``rhex_gym/gaits.py``).
 
     ``action_mode="continuous"``: ``Box(-1, 1, (4,), float32)`` mapped linearly onto:
 
@@ -65,9 +67,11 @@ class BipedRHexEnv(gym.Env):
 
     ``reward = reward_forward + reward_energy`` with
     ``reward_forward = forward_reward_weight * dx`` (dx: body progress in the stride [m]) and
-    ``reward_energy = -energy_cost_weight * E / (M g)`` (E: motor electrical energy of the
-    stride [J], M the robot's mass). Per stride, ``reward = dx (w_f - w_e CoT)`` with
-    CoT = E / (M g dx) the cost of transport. Both terms are in ``info``.
+    ``reward_energy = -energy_cost_weight * (E + P_idle t) / (M g)`` (E: motor electrical
+    energy of the stride [J], P_idle the electronics' power [W] over the stride's duration t,
+    M the robot's mass). Per stride, ``reward = dx (w_f - w_e CoT)`` with
+    CoT = (E + P_idle t) / (M g dx) the cost of transport: with the defaults, moving pays while
+    CoT < 4, and a slow gait pays for its time through P_idle. Both terms are in ``info``.
 
     ## Starting State
 
@@ -77,7 +81,11 @@ class BipedRHexEnv(gym.Env):
 
     ## Episode End
 
-    Termination: a fall (body height below 0.05 m) or a non-finite state
+    Track presets: table1, mixed, random (all grounds of ``grounds.py``), random-table1,
+    rigid, uniform:K.
+
+    Termination: a fall (body height below 0.05 m), a bog-down on penetrable ground (a
+    footprint deeper than 0.05 m, ``info["bogged"]``) or a non-finite state
     (``info["diverged"] = True``; the observation is then zeros, the reward 0).
     Truncation: the body passes the end of the track; ``max_episode_steps`` of the registration
     (1000 strides).
@@ -91,7 +99,8 @@ class BipedRHexEnv(gym.Env):
     | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
     | privileged | bool | False | append the true stiffness to the observation |
     | forward_reward_weight | float | 1.0 | w_f [1/m] |
-    | energy_cost_weight | float | 0.1 | w_e [1/m] |
+    | energy_cost_weight | float | 0.25 | w_e [-] |
+    | idle_power | float | 5.0 | P_idle [W], electronics (counted in the cost of transport) |
     | reset_noise_scale | float | 0.005 | initial-state noise [m, m/s] |
     | robot | RobotParams | default | robot parameters |
     | sim | SimParams | default | substep dt and trace rate |
@@ -114,9 +123,10 @@ class BipedRHexEnv(gym.Env):
 
     def __init__(self, track: Any = "table1", action_mode: str = "discrete",
                  gaits: list[str] | tuple[str, ...] | None = None, privileged: bool = False,
-                 forward_reward_weight: float = 1.0, energy_cost_weight: float = 0.1,
-                 reset_noise_scale: float = 0.005, robot: RobotParams | None = None,
-                 sim: SimParams | None = None, render_mode: str | None = None):
+                 forward_reward_weight: float = 1.0, energy_cost_weight: float = 0.25,
+                 idle_power: float = 5.0, reset_noise_scale: float = 0.005,
+                 robot: RobotParams | None = None, sim: SimParams | None = None,
+                 render_mode: str | None = None):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -124,6 +134,7 @@ class BipedRHexEnv(gym.Env):
                              f"None, got {render_mode!r}")
         for name, value in (("forward_reward_weight", forward_reward_weight),
                             ("energy_cost_weight", energy_cost_weight),
+                            ("idle_power", idle_power),
                             ("reset_noise_scale", reset_noise_scale)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -136,6 +147,7 @@ class BipedRHexEnv(gym.Env):
         self.privileged = bool(privileged)
         self.forward_reward_weight = float(forward_reward_weight)
         self.energy_cost_weight = float(energy_cost_weight)
+        self.idle_power = float(idle_power)
         self.reset_noise_scale = float(reset_noise_scale)
         self.robot = robot or RobotParams()
         self.sim_params = sim or SimParams()
@@ -153,6 +165,8 @@ class BipedRHexEnv(gym.Env):
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (len(CONTINUOUS_RANGES),), np.float32)
 
+        if isinstance(self._track_spec, Track):
+            check_stiffness(self._track_spec, self.robot, self.sim_params)
         self.track: Track | None = None
         self.sim: BipedSim | None = None
         self._renderer = None
@@ -210,7 +224,9 @@ class BipedRHexEnv(gym.Env):
     # -- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if isinstance(self._track_spec, str):  # "random"
+        if self._track_spec == "random":
+            self.track = random_ground_track(self.np_random)
+        elif self._track_spec == "random-table1":
             self.track = random_track(self.np_random)
         else:
             self.track = self._track_spec
@@ -244,10 +260,11 @@ class BipedRHexEnv(gym.Env):
             dx, reward_forward, reward_energy = 0.0, 0.0, 0.0
         else:
             reward_forward = self.forward_reward_weight * dx
-            reward_energy = -self.energy_cost_weight * log.energy / weight
+            reward_energy = -self.energy_cost_weight * (log.energy + self.idle_power * duration) \
+                / weight
         reward = reward_forward + reward_energy
         x = rec.x_end
-        terminated = bool(log.fell or diverged)
+        terminated = bool(log.fell or log.bogged or diverged)
         truncated = bool(not terminated and x >= self.track.length)
         obs = (np.zeros(self.observation_space.shape, np.float32) if diverged
                else self._observation(rec, stride, poincare, gait))
@@ -261,7 +278,9 @@ class BipedRHexEnv(gym.Env):
                      "offset": gait.offset},
             "forward_speed": dx / duration if duration > 0 else 0.0,
             "energy": log.energy,
-            "cost_of_transport": log.energy / (weight * dx) if dx > 1e-9 else math.inf,
+            "energy_total": log.energy + self.idle_power * duration,
+            "cost_of_transport": (log.energy + self.idle_power * duration) / (weight * dx)
+            if dx > 1e-9 else math.inf,
             "reward_forward": reward_forward,
             "reward_energy": reward_energy,
             "touchdowns": rec.touchdowns,
@@ -269,6 +288,8 @@ class BipedRHexEnv(gym.Env):
                 log.min_foot_height) else 0.0,
             "slip_fraction": log.slip_substeps / max(1, log.n_done),
             "fell": bool(log.fell),
+            "bogged": bool(log.bogged),
+            "max_footprint_depth": -min(c.footprint for c in self.sim.contacts),
             "diverged": bool(diverged),
         }
         if self.render_mode == "human":

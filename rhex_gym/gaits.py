@@ -1,7 +1,9 @@
 """The named gait library (the env's Discrete action space) and the continuous gait mapping.
 
-Every library gait is checked by ``tests/test_gaits.py`` to reach a unique steady gait on all
-five Table I stiffnesses. Recirculation rates stay below about 0.75 w_nl (DESIGN.md pitfall).
+Every library gait is checked by ``tests/test_gaits.py`` to reach a steady gait on all five
+Table I stiffnesses and near-rigid ground. The library spans a RHex operator's choices: fast
+and low-duty, cautious and high-duty, short-sweep; which wins depends on the ground (penetrable
+ground bogs down the gaits with high peak foot loads).
 """
 
 from __future__ import annotations
@@ -13,12 +15,15 @@ from .gait import Gait
 DEFAULT_GAIT = "default"
 
 GAIT_LIBRARY: dict[str, Gait] = {
-    # name: Gait(t_c [s], duty [-], phi_s [rad], phi_0 [rad])
-    "default": Gait(0.60, 0.60, 0.90, 0.00),  # DESIGN.md's checked gait
-    "slow": Gait(0.75, 0.60, 0.90, 0.00),  # same stride, longer period: cheaper, slower
-    "long": Gait(0.70, 0.60, 1.15, 0.00),  # longer sweep: longer stride
-    "short": Gait(0.50, 0.60, 0.60, 0.00),  # short, quick steps
-    "brisk": Gait(0.55, 0.60, 0.90, 0.00),  # faster clock, same sweep
+    # name: Gait(t_c [s], duty [-], phi_s [rad], phi_0 [rad]); what each is for, and the
+    # grounds of grounds.py it fails on (bogs down), from experiments/gait_sweep.py:
+    "fast": Gait(0.50, 0.55, 0.90, 0.00),  # quick, low duty: best on firm ground; bogs: sand, mud
+    "default": Gait(0.60, 0.60, 0.90, 0.00),  # DESIGN.md's checked gait; bogs: mud
+    "long": Gait(0.70, 0.60, 1.15, 0.00),  # long sweep, long stride; bogs: mud
+    "short": Gait(0.50, 0.60, 0.60, 0.00),  # short sweep, legs near vertical; bogs: none
+    "slow": Gait(0.75, 0.60, 0.90, 0.00),  # default stride, slower clock; bogs: none
+    "cautious": Gait(0.90, 0.75, 0.90, 0.00),  # high duty, long double support; bogs: none
+    "crawl": Gait(1.00, 0.70, 0.70, 0.00),  # slowest, short sweep; bogs: none
 }
 
 # Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0).

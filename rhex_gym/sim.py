@@ -15,7 +15,7 @@ import numpy as np
 import pymunk
 
 from ._lean_stride import BodyViews, StrideLog, run_stride, run_stride_plain
-from .dynamics import FootContact, hip_kinematics
+from .dynamics import FootContact, hip_kinematics, max_stable_stiffness
 from .gait import ClockTable, Gait, build_clock_table, wrap_angle
 from .params import GRAVITY, RobotParams, SimParams
 from .track import Track
@@ -80,6 +80,16 @@ class StrideRecord:
     start_errors: tuple[float, float] = (0.0, 0.0)  # hip angle errors at the starting reset
 
 
+def check_stiffness(track: Track, robot: RobotParams, sim: SimParams) -> None:
+    """Raise ValueError for a segment too stiff to integrate at this substep."""
+    for i, seg in enumerate(track.segments):
+        limit = max_stable_stiffness(seg.damping, robot, sim.dt)
+        if seg.stiffness > limit:
+            raise ValueError(f"segment {i}: field 'stiffness' = {seg.stiffness!r} N/m exceeds "
+                             f"{limit:.4g} N/m, the stable limit at dt = {sim.dt} s with damping "
+                             f"{seg.damping} N s/m; raise the damping or lower the substep")
+
+
 def nominal_speed(gait: Gait, robot: RobotParams) -> float:
     """Rough forward speed [m/s]: two stances per period, each of chord 2 l0 sin(phi_s / 2)."""
     return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
@@ -94,6 +104,7 @@ class BipedSim:
                  rng: np.random.Generator | None = None, noise_scale: float = 0.0,
                  start_x: float = 0.3):
         self.robot, self.params, self.track = robot, sim, track
+        check_stiffness(track, robot, sim)
         self.space = pymunk.Space()
         self.space.gravity = (0.0, -GRAVITY)
         inf = float("inf")
@@ -136,9 +147,8 @@ class BipedSim:
             self._tables[gait] = table
         return table
 
-    def _ground_at(self, x: float) -> tuple[float, float, float]:
-        seg = self.track.segment_at(x)
-        return seg.stiffness, seg.damping, math.inf if seg.friction is None else seg.friction
+    def _ground_at(self, x: float) -> tuple[float, float, float, float, float, float]:
+        return self.track.segment_at(x).contact_law()
 
     # -- read-outs --------------------------------------------------------------------------
     def state(self) -> SimState:

@@ -5,7 +5,8 @@ Coulomb friction coefficient (absent: the foothold never slips, as in the paper)
 
 Tracks load from TOML (DESIGN.md format), from Python lists of dicts or Segments, or from a
 preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m), ``"rigid"`` (100 m
-of near-rigid ground) and ``"random"``
+of near-rigid ground), ``"mixed"`` (every ground of ``grounds.py``), ``"random"`` (all grounds)
+and ``"random-table1"``
 (drawn at each reset from the env's RNG, see :func:`random_track`).
 """
 
@@ -37,21 +38,47 @@ RANDOM_SEGMENT_LENGTH = (3.0, 15.0)  # [m], uniform
 RANDOM_STIFFNESS_CHOICES = TABLE1_STIFFNESS  # [N/m], drawn uniformly
 
 
+# Granular media flowing past a yielding foot resist sideways motion about like their internal
+# friction: poppy seeds and dry sand have angles of repose near 22-30 deg (tan = 0.4-0.58).
+DEFAULT_FLOW_FRICTION = 0.4
+
+
 @dataclass(frozen=True)
 class Segment:
     """One stretch of ground.
 
     length: [m] > 0. stiffness: k_g [N/m] > 0. damping: mu_g [N s/m] >= 0.
     friction: Coulomb coefficient >= 0, or None for a foothold that never slips.
+    bearing: penetrable ground: the vertical load per foot [N] > 0 at which the ground yields
+        at the surface (None: firm ground that never yields). Beyond it the footprint sinks
+        plastically and stays where it is.
+    hardening: growth of the yield load with footprint depth [N/m] >= 0 (granular resistance
+        grows about linearly with depth, resistive-force theory).
+    flow_friction: horizontal resistance coefficient of the yielding medium >= 0 (only with
+        ``bearing``; default 0.4).
     """
 
     length: float
     stiffness: float
     damping: float = DEFAULT_GROUND_DAMPING
     friction: float | None = None
+    bearing: float | None = None
+    hardening: float = 0.0
+    flow_friction: float = DEFAULT_FLOW_FRICTION
 
     def as_dict(self) -> dict[str, float | None]:
-        return {"stiffness": self.stiffness, "damping": self.damping, "friction": self.friction}
+        return {"stiffness": self.stiffness, "damping": self.damping, "friction": self.friction,
+                "bearing": self.bearing, "hardening": self.hardening}
+
+    def contact_law(self) -> tuple[float, float, float, float, float, float]:
+        """(k_g, mu_g, mu_c, F_b, k_p, mu_f) for the substep: inf for 'never' (no slip, no
+        yield)."""
+        inf = math.inf
+        if self.bearing is None:
+            return (self.stiffness, self.damping,
+                    inf if self.friction is None else self.friction, inf, 0.0, inf)
+        return (self.stiffness, self.damping, inf if self.friction is None else self.friction,
+                self.bearing, self.hardening, self.flow_friction)
 
 
 _FIELDS = tuple(f.name for f in fields(Segment))
@@ -85,13 +112,22 @@ def make_segment(index: int, spec: Segment | Mapping[str, Any]) -> Segment:
     friction = spec.get("friction")
     if friction is not None:
         friction = _number(index, "friction", friction)
-    for name, value in (("length", length), ("stiffness", stiffness)):
-        if value <= 0:
+    bearing = spec.get("bearing")
+    if bearing is not None:
+        bearing = _number(index, "bearing", bearing)
+    hardening = _number(index, "hardening", spec.get("hardening", 0.0))
+    flow = _number(index, "flow_friction", spec.get("flow_friction", DEFAULT_FLOW_FRICTION))
+    for name, value in (("length", length), ("stiffness", stiffness), ("bearing", bearing)):
+        if value is not None and value <= 0:
             raise ValueError(f"segment {index}: field '{name}' must be > 0, got {value!r}")
-    for name, value in (("damping", damping), ("friction", friction)):
+    for name, value in (("damping", damping), ("friction", friction), ("hardening", hardening),
+                        ("flow_friction", flow)):
         if value is not None and value < 0:
             raise ValueError(f"segment {index}: field '{name}' must be >= 0, got {value!r}")
-    return Segment(length, stiffness, damping, friction)
+    if bearing is None and (hardening != 0.0 or flow != DEFAULT_FLOW_FRICTION):
+        raise ValueError(f"segment {index}: 'hardening' and 'flow_friction' need 'bearing' "
+                         "(they describe penetrable ground)")
+    return Segment(length, stiffness, damping, friction, bearing, hardening, flow)
 
 
 class Track:
@@ -134,6 +170,9 @@ class Track:
                       f"damping = {s.damping!r}"]
             if s.friction is not None:
                 lines.append(f"friction = {s.friction!r}")
+            if s.bearing is not None:
+                lines += [f"bearing = {s.bearing!r}", f"hardening = {s.hardening!r}",
+                          f"flow_friction = {s.flow_friction!r}"]
             lines.append("")
         return "\n".join(lines)
 
@@ -190,13 +229,14 @@ def load_track_toml(path: str | Path) -> Track:
     return Track(segs)
 
 
-PRESETS = ("table1", "uniform:K", "rigid", "random")
+PRESETS = ("table1", "uniform:K", "rigid", "mixed", "random", "random-table1")
 
 
 def resolve_track(spec: Any) -> Track | str:
     """A Track from a preset name, a TOML path, a Track or a list of segments.
 
-    Returns the string ``"random"`` unchanged (the env draws a new track at each reset).
+    Returns ``"random"`` (all grounds) and ``"random-table1"`` (Table I stiffnesses only)
+    unchanged: the env draws a new track at each reset.
     """
     if isinstance(spec, Track):
         return spec
@@ -204,8 +244,12 @@ def resolve_track(spec: Any) -> Track | str:
         s = str(spec)
         if s == "table1":
             return table1_track()
-        if s == "random":
-            return "random"
+        if s in ("random", "random-table1"):
+            return s
+        if s == "mixed":
+            from .grounds import mixed_track
+
+            return mixed_track()
         if s == "rigid":
             return uniform_track(RIGID_STIFFNESS, damping=RIGID_DAMPING)
         if s.startswith("uniform:"):

@@ -121,7 +121,7 @@ def test_rollout_stays_in_observation_space_and_reward_terms_sum(kwargs):
         for key in ("hip_angle", "hip_speed", "ref_angle", "ref_speed", "torque"):
             assert stride[key].shape == (n, 2)
         assert info["poincare"].shape == (4,)
-        assert set(info["terrain"]) == {"stiffness", "damping", "friction"}
+        assert set(info["terrain"]) == {"stiffness", "damping", "friction", "bearing", "hardening"}
         assert info["gait"]["period"] > 0
         if term or trunc:
             obs, info = env.reset()
@@ -132,14 +132,15 @@ def test_observation_slices_cover_space():
     covered = sorted(i for s in env.obs_slices.values() for i in range(s.start, s.stop))
     assert covered == list(range(env.observation_space.shape[0]))
     obs, _ = env.reset(seed=0)
-    obs, *_ = env.step(0)
+    assert env.gait_names[env.default_action] == "default"
+    obs, *_ = env.step(env.default_action)
     assert obs[env.obs_slices["log10_stiffness"]][0] == pytest.approx(math.log10(30000.0))
     assert obs[env.obs_slices["gait"]] == pytest.approx([0.6, 0.6, 0.9, 0.0])
     assert "| 0-1 | hip_angle_error_rms" in type(env).__doc__
 
 
 @pytest.mark.parametrize("kwargs, action", [
-    ({}, 5), ({}, -1), ({}, 1.5), ({}, "0"), ({}, True), ({}, np.array([0, 1])),
+    ({}, 7), ({}, -1), ({}, 1.5), ({}, "0"), ({}, True), ({}, np.array([0, 1])),
     ({"action_mode": "continuous"}, np.array([0.0, 0.0, np.nan, 0.0], np.float32)),
     ({"action_mode": "continuous"}, np.array([0.0, 0.0, 1.5, 0.0], np.float32)),
     ({"action_mode": "continuous"}, np.zeros(3, np.float32)),

@@ -8,7 +8,7 @@ from rhex_gym.env import BipedRHexEnv
 from rhex_gym.track import RIGID_STIFFNESS
 
 segment = st.fixed_dictionaries(
-    {"length": st.floats(0.3, 12.0), "stiffness": st.floats(2000.0, RIGID_STIFFNESS)},
+    {"length": st.floats(0.3, 12.0), "stiffness": st.floats(2000.0, 0.45 * RIGID_STIFFNESS)},
     optional={"damping": st.floats(0.0, 400.0), "friction": st.floats(0.05, 2.0)},
 )
 

@@ -17,8 +17,9 @@ def test_resample_bins_are_exact_means():
     assert np.array_equal(resample_bins(x, 3), [[1, 2], [5, 6], [9, 10]])
     y = np.arange(7, dtype=float)[:, None]
     assert np.allclose(resample_bins(y, 3)[:, 0], [0.5, 2.5, 5.0])  # bins of 2, 2, 3
-    with pytest.raises(ValueError, match="k <= n"):
-        resample_bins(x, 7)
+    assert np.allclose(resample_bins(x, 12)[::2], x)  # fewer samples than bins: upsampled
+    with pytest.raises(ValueError, match="at least one sample"):
+        resample_bins(x[:0], 3)
 
 
 def test_marker_of_a_stride_is_its_errors_binned():

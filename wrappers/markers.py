@@ -18,12 +18,16 @@ MARKER_COLUMNS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
 
 
 def resample_bins(x: np.ndarray, k: int) -> np.ndarray:
-    """Means of x (n, c) over k equal bins of the stride (n >= k): the uniform resampling of
-    footnote 5 with a box filter, so that no narrow event (a touchdown) is aliased."""
+    """Means of x (n, c) over k equal bins of the stride: the uniform resampling of footnote 5
+    with a box filter, so that no narrow event (a touchdown) is aliased. A stride with fewer
+    samples than bins (n < k) is first upsampled by repeating each sample."""
     x = np.asarray(x, dtype=np.float64)
     n = len(x)
-    if k < 1 or n < k:
-        raise ValueError(f"resample_bins: need 1 <= k <= n samples, got k={k}, n={n}")
+    if k < 1 or n < 1:
+        raise ValueError(f"resample_bins: need k >= 1 and at least one sample, got k={k}, n={n}")
+    if n < k:
+        x = np.repeat(x, -(-k // n), axis=0)
+        n = len(x)
     edges = (np.arange(k) * n) // k
     sums = np.add.reduceat(x, edges, axis=0)
     counts = np.diff(np.append(edges, n))

@@ -1,0 +1,204 @@
+"""Every gait on every ground: does the right gait depend on the ground?
+
+    python experiments/gait_sweep.py [--dt 0.0005] [--strides 30] [--seed 0]
+                                     [--json OUT] [--plot OUT.png]
+
+Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/grounds.py``:
+steady speed, cost of transport (motor energy plus idle power), reward per stride and per
+metre, falls and bog-downs. Part 2, the headroom: on the ``"mixed"`` track, the return of every
+single fixed gait, against the return of the per-ground best gait (switching by the true ground
+a stride ahead of the body, LOOKAHEAD; the upper bound of pure gait choice). Each (gait,
+ground) cell arrives in steady state from 3 m of firm ground, as on a real track.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import rhex_gym  # noqa: E402,F401
+from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.grounds import GROUNDS, ground_name, ground_segment  # noqa: E402
+from rhex_gym.params import SimParams  # noqa: E402
+from rhex_gym.track import Track  # noqa: E402
+
+GAITS = list(GAIT_LIBRARY)
+
+
+def make_env(track, dt: float, gaits=GAITS, max_steps: int = 2000):
+    return gym.make("rhex_gym:BipedRHex-v0", track=track, gaits=list(gaits),
+                    sim=SimParams(dt=dt), max_episode_steps=max_steps)
+
+
+APPROACH = 3.0  # [m] of firm k30000 ground to reach steady state before the ground under test
+LOOKAHEAD = 0.3  # [m]: the per-ground policy picks the gait for the ground a stride ahead
+
+
+def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int) -> dict:
+    """Arrive in steady state from firm ground, then walk ``strides`` strides on the ground."""
+    env = make_env(Track([ground_segment("k30000", APPROACH), ground_segment(ground, 1000.0)]),
+                   dt, [gait])
+    _, info = env.reset(seed=seed)
+    i, depth = -1, 0.0
+    while info["x"] < APPROACH + 0.3:
+        *_, term, _, info = env.step(0)
+        if term:
+            break
+    settle = strides // 3
+    dx = energy = t = rew = 0.0
+    for i in range(strides):
+        if not term:
+            _, r, term, trunc, info = env.step(0)
+            depth = max(depth, info["max_sink"])
+        if term:
+            return {"gait": gait, "ground": ground, "status": "bogged" if info["bogged"] else
+                    ("fell" if info["fell"] else "diverged"), "failed_at_stride": i,
+                    "max_sink": depth}
+        if i >= settle:
+            dx += info["forward_speed"] * info["gait"]["period"]
+            energy += info["energy_total"]
+            t += info["gait"]["period"]
+            rew += r
+    n = strides - settle
+    weight = env.unwrapped.robot.total_mass * 9.81
+    return {"gait": gait, "ground": ground, "status": "ok", "speed": dx / t,
+            "cost_of_transport": energy / (weight * dx), "reward_per_stride": rew / n,
+            "reward_per_metre": rew / dx, "max_sink": depth}
+
+
+def per_ground_policy(cells: dict, track):
+    """The per-ground best gait given the true ground: among the gaits that survive every
+    ground within LOOKAHEAD behind and ahead of the body (feet reach both ways), the one with
+    the best reward per metre on the ground under the body."""
+    def policy(x: float) -> int:
+        here = ground_name(track.segment_at(x))
+        near = {ground_name(track.segment_at(x + d)) for d in (-LOOKAHEAD, 0.0, LOOKAHEAD)}
+        safe = [g for g in GAITS if all(cells[g, gr]["status"] == "ok" for gr in near)]
+        pool = safe or GAITS
+        return GAITS.index(max(pool, key=lambda g: cells[g, here].get("reward_per_metre",
+                                                                    -math.inf)))
+    return policy
+
+
+def episode_return(track_name: str, dt: float, seed: int, policy) -> dict:
+    """One episode on a track; ``policy(x) -> gait index`` (x: body position [m])."""
+    env = make_env(track_name, dt)
+    _, info = env.reset(seed=seed)
+    track = env.unwrapped.track
+    ret, n, x = 0.0, 0, info["x"]
+    while True:
+        _, r, term, trunc, info = env.step(policy(x))
+        ret += r
+        n += 1
+        x = info["x"]
+        if term or trunc:
+            break
+    return {"return": ret, "strides": n, "x": x, "bogged": bool(info["bogged"]),
+            "fell": bool(info["fell"]), "completed": bool(trunc and not term)}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
+    p.add_argument("--strides", type=int, default=30, help="strides per (gait, ground)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--plot", type=Path, default=None)
+    a = p.parse_args(argv)
+    if not (math.isfinite(a.dt) and 0 < a.dt <= 0.002) or a.strides < 6:
+        p.error(f"--dt must be in (0, 0.002] s and --strides >= 6, got {a.dt}, {a.strides}")
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        def tqdm(x, **_):
+            return x
+    cells = [steady_on_ground(g, gr, a.dt, a.strides, a.seed)
+             for g, gr in tqdm([(g, gr) for g in GAITS for gr in GROUNDS], desc="gait x ground")]
+    table = {(c["gait"], c["ground"]): c for c in cells}
+    best = {}
+    for gr in GROUNDS:
+        ok = [c for c in cells if c["ground"] == gr and c["status"] == "ok"]
+        best[gr] = max(ok, key=lambda c: c["reward_per_metre"])["gait"] if ok else GAITS[0]
+
+    print(f"\nreward per metre (speed m/s, CoT) per gait and ground, dt = {a.dt * 1e3:g} ms; "
+          "BOG = bogged down, FELL = fell")
+    print(f"{'gait':<9}" + "".join(f"{gr:>19}" for gr in GROUNDS))
+    for g in GAITS:
+        row = []
+        for gr in GROUNDS:
+            c = table[g, gr]
+            row.append(f"{c['reward_per_metre']:5.2f} ({c['speed']:.2f},"
+                       f"{c['cost_of_transport']:4.1f})" if c["status"] == "ok"
+                       else c["status"].upper()[:4])
+        print(f"{g:<9}" + "".join(f"{s:>19}" for s in row))
+    print("best gait per ground: " + ", ".join(f"{gr}: {g}" for gr, g in best.items()))
+    print("deepest footprint [mm] on penetrable ground (bog-down beyond 50): " + "; ".join(
+        f"{gr}: " + ", ".join(f"{g} {1e3 * table[g, gr]['max_sink']:.0f}" for g in GAITS)
+        for gr in GROUNDS if GROUNDS[gr].get("bearing")))
+
+    fixed = {g: episode_return("mixed", a.dt, a.seed, lambda _x, i=i: i)
+             for i, g in enumerate(GAITS)}
+    from rhex_gym.grounds import mixed_track
+
+    oracle = episode_return("mixed", a.dt, a.seed, per_ground_policy(table, mixed_track()))
+    best_fixed = max(fixed, key=lambda g: fixed[g]["return"])
+    headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
+    print("\nmixed track: return of each fixed gait, and of the per-ground best gait")
+    for g, r in fixed.items():
+        end = "completed" if r["completed"] else ("BOGGED" if r["bogged"] else
+                                                  ("FELL" if r["fell"] else "stopped"))
+        print(f"  {g:<9} {r['return']:7.2f}  ({r['strides']} strides, x = {r['x']:.1f} m, {end})")
+    print(f"  {'per-ground':<9} {oracle['return']:7.2f}  ({oracle['strides']} strides, "
+          f"x = {oracle['x']:.1f} m)")
+    print(f"headroom: per-ground best beats the best fixed gait ({best_fixed}) by "
+          f"{100 * headroom:.1f}% of return")
+    out = {"dt": a.dt, "cells": cells, "best_gait_per_ground": best,
+           "mixed": {"fixed": fixed, "per_ground_best": oracle, "best_fixed_gait": best_fixed,
+                     "headroom_fraction": headroom},
+           "config": {k: str(v) for k, v in vars(a).items()}, "machine": machine()}
+    if a.json:
+        write_json_atomic(a.json, out)
+    if a.plot:
+        plot_heatmap(cells, a.plot, a.dt)
+        print(f"wrote {a.plot}")
+    return out
+
+
+def plot_heatmap(cells: list[dict], path: Path, dt: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    grounds = list(GROUNDS)
+    z = np.full((len(GAITS), len(grounds)), np.nan)
+    for c in cells:
+        if c["status"] == "ok":
+            z[GAITS.index(c["gait"]), grounds.index(c["ground"])] = c["reward_per_metre"]
+    fig, ax = plt.subplots(figsize=(8.5, 4.2))
+    im = ax.imshow(z, cmap="viridis", aspect="auto")
+    for i in range(len(GAITS)):
+        for j in range(len(grounds)):
+            ax.text(j, i, "bog" if np.isnan(z[i, j]) else f"{z[i, j]:.2f}", ha="center",
+                    va="center", color="w" if np.isnan(z[i, j]) or z[i, j] < 0.4 else "k",
+                    fontsize=8)
+    ax.set_xticks(range(len(grounds)), grounds)
+    ax.set_yticks(range(len(GAITS)), GAITS)
+    ax.set_title(f"Reward per metre by gait and ground (dt = {dt * 1e3:g} ms; blank: bogged)")
+    fig.colorbar(im, ax=ax, label="reward per metre")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
