@@ -30,12 +30,15 @@ import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.grounds import ground_name, random_ground_track  # noqa: E402
 from rhex_gym.track import random_track, resolve_track  # noqa: E402
 from wrappers.classifier import TerrainClassifier, gap_fill  # noqa: E402
 from wrappers.markers import add_sensor_noise  # noqa: E402
 from wrappers.table import MarkerTable  # noqa: E402
 
 DEFAULT_TABLE = Path(__file__).resolve().parents[1] / "wrappers" / "tables" / "table1.npz"
+GROUNDS_TABLE = DEFAULT_TABLE.with_name("grounds.npz")
 
 
 def walk(track, seed: int, gait: str = "default", max_strides: int = 1000) -> dict:
@@ -43,23 +46,26 @@ def walk(track, seed: int, gait: str = "default", max_strides: int = 1000) -> di
     env = gym.make("rhex_gym:BipedRHex-v0", track=track, gaits=[gait],
                    max_episode_steps=max_strides)
     env.reset(seed=seed)
-    traces, truth, xs, fell = [], [], [], False
+    traces, truth, names, xs, fell = [], [], [], [], False
+    track = env.unwrapped.track
     t0 = time.perf_counter()
     while True:
         _, _, term, trunc, info = env.step(0)
         traces.append(info["stride"])
         truth.append(info["terrain"]["stiffness"])
+        names.append(ground_name(track.segment_at(info["x"])))
         xs.append(info["x"])
         if term or trunc:
-            fell = bool(info["fell"] or info["diverged"])
+            fell = bool(info["fell"] or info["diverged"] or info["bogged"])
             break
-    return {"traces": traces, "truth": np.array(truth), "x": np.array(xs),
-            "track": env.unwrapped.track, "fell": fell, "walk_s": time.perf_counter() - t0}
+    return {"traces": traces, "truth": np.array(truth), "names": np.array(names),
+            "x": np.array(xs), "track": track, "fell": fell,
+            "walk_s": time.perf_counter() - t0}
 
 
-def _map_dynamic(labels: np.ndarray, truth: np.ndarray) -> dict[int, float]:
-    """Entries -> stiffness by majority, one to one (greedy on counts)."""
-    pairs = Counter((int(lab), float(k)) for lab, k in zip(labels, truth, strict=True)
+def _map_dynamic(labels: np.ndarray, truth: np.ndarray) -> dict[int, str]:
+    """Entries -> grounds by majority, one to one (greedy on counts)."""
+    pairs = Counter((int(lab), str(k)) for lab, k in zip(labels, truth, strict=True)
                     if lab >= 0)
     mapping, used = {}, set()
     for (lab, k), _ in pairs.most_common():
@@ -83,15 +89,20 @@ def classify(walked: dict, table: MarkerTable | None, mode: str, matcher: str,
     labels = np.array([h.label for h in hist])
     held = np.array([h.held_label for h in hist])
     steady = np.array([h.steady for h in hist])
-    truth = walked["truth"]
+    truth = walked["names"]  # a stride is correct when its label names the true ground
+    truth_k = walked["truth"]
     if mode == "static":
-        lab2k = {t: clf.table.terrain_stiffness(t) for t in clf.table.terrain_ids}
+        lab2name = {t: clf.table.terrain_name(t) for t in clf.table.terrain_ids}
     else:
-        lab2k = _map_dynamic(labels[steady], truth[steady])
-    to_k = np.vectorize(lambda lab: lab2k.get(int(lab), math.nan), otypes=[float])
+        lab2name = _map_dynamic(labels[steady], truth[steady])
+    name2k = {e.name: e.stiffness for e in clf.table.entries}
+    name2k.update({n: float(k) for n, k in zip(walked["names"], truth_k, strict=True)})
+    to_name = np.vectorize(lambda lab: lab2name.get(int(lab), "none"), otypes=[object])
     filled = gap_fill(labels, steady)
-    label_k, held_k, filled_k = to_k(labels), to_k(held), to_k(filled)
-    correct = label_k == truth
+    label_n, held_n, filled_n = to_name(labels), to_name(held), to_name(filled)
+    to_k = np.vectorize(lambda n: name2k.get(n, math.nan), otypes=[float])
+    label_k, held_k, filled_k = to_k(label_n), to_k(held_n), to_k(filled_n)
+    correct = label_n == truth
     est = np.array([h.estimate for h in hist])
     ok_est = steady & np.isfinite(est)
     # detection delay: from the first stride on a new segment to its first correct steady label
@@ -103,26 +114,28 @@ def classify(walked: dict, table: MarkerTable | None, mode: str, matcher: str,
                 j += 1
             if j < len(truth) and truth[j] == truth[i]:
                 delays.append(j - i)
-    changes = np.flatnonzero(held[1:] != held[:-1]) + 1  # integer labels: no nan != nan
-    false_switches = int(sum(1 for i in changes if held_k[i] != truth[i]))
+    changes = np.flatnonzero(held[1:] != held[:-1]) + 1
+    false_switches = int(sum(1 for i in changes if held_n[i] != truth[i]))
     entries = len(clf.table.entries_for(walked["traces"][0]["gait"]))
     summary = {
         "steady_accuracy": float(correct[steady].mean()) if steady.any() else math.nan,
-        "accuracy_with_gap_fill": float((filled_k == truth).mean()),
-        "causal_accuracy": float((held_k == truth).mean()),
+        "accuracy_with_gap_fill": float((filled_n == truth).mean()),
+        "causal_accuracy": float((held_n == truth).mean()),
         "n_strides": int(len(truth)),
         "n_steady": int(steady.sum()),
         "mean_detection_delay_strides": float(np.mean(delays)) if delays else math.nan,
         "max_detection_delay_strides": int(max(delays)) if delays else -1,
         "false_switches": false_switches,
         "n_table_entries": int(entries),
-        "stiffness_mae_rel": float(np.mean(np.abs(est[ok_est] - truth[ok_est]) / truth[ok_est]))
-        if ok_est.any() else math.nan,
+        "stiffness_mae_rel": float(np.mean(np.abs(est[ok_est] - truth_k[ok_est])
+                                           / truth_k[ok_est])) if ok_est.any() else math.nan,
         "wall_s": walked["walk_s"] + wall,
         "classify_us_per_stride": wall / max(1, len(truth)) * 1e6,
     }
-    strides = [{"i": i, "x": float(walked["x"][i]), "true_stiffness": float(truth[i]),
-                "label_stiffness": float(label_k[i]), "steady": bool(steady[i]),
+    strides = [{"i": i, "x": float(walked["x"][i]), "true_stiffness": float(truth_k[i]),
+                "label_stiffness": float(label_k[i]), "true_ground": str(truth[i]),
+                "label_ground": str(label_n[i]), "held_ground": str(held_n[i]),
+                "filled_ground": str(filled_n[i]), "steady": bool(steady[i]),
                 "d": float(hist[i].d), "estimate": float(est[i]), "held_stiffness":
                 float(held_k[i]), "filled_stiffness": float(filled_k[i]),
                 "threshold": float(hist[i].threshold)} for i in range(len(truth))]
@@ -130,19 +143,19 @@ def classify(walked: dict, table: MarkerTable | None, mode: str, matcher: str,
 
 
 def segment_table(result: dict, track) -> str:
-    rows = ["  seg  k_g [N/m]  strides  steady  correct(steady)  gap-filled  causal  est. k [N/m]"]
+    rows = ["  seg  ground     strides  steady  correct(steady)  gap-filled  causal  est. k [N/m]"]
     strides = result["strides"]
     for i, seg in enumerate(track.segments):
         s = [r for r in strides if track.segment_index(r["x"]) == i]
         if not s:
             continue
         st = [r for r in s if r["steady"]]
-        ok = sum(r["label_stiffness"] == r["true_stiffness"] for r in st)
-        fill = sum(r["filled_stiffness"] == r["true_stiffness"] for r in s)
-        causal = sum(r["held_stiffness"] == r["true_stiffness"] for r in s)
+        ok = sum(r["label_ground"] == r["true_ground"] for r in st)
+        fill = sum(r["filled_ground"] == r["true_ground"] for r in s)
+        causal = sum(r["held_ground"] == r["true_ground"] for r in s)
         est = [r["estimate"] for r in st if math.isfinite(r["estimate"])]
         est_s = f"{np.median(est):>12.0f}" if est else f"{'-':>12}"
-        rows.append(f"  {i:>3}  {seg.stiffness:>9.0f}  {len(s):>7}  {len(st):>6}  "
+        rows.append(f"  {i:>3}  {ground_name(seg):<9}  {len(s):>7}  {len(st):>6}  "
                     f"{ok:>7}/{len(st):<7}  {fill:>5}/{len(s):<4}  {causal:>3}/{len(s):<3}"
                     f"{est_s}")
     return "\n".join(rows)
@@ -204,10 +217,14 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--track", default="table1", help="table1, random, uniform:K or FILE.toml")
+    p.add_argument("--track", default="table1",
+                   help="table1, mixed, random (Table I grounds), uniform:K or FILE.toml")
     p.add_argument("--mode", choices=["static", "dynamic"], default="static")
     p.add_argument("--matcher", choices=["template", "learned"], default="template")
-    p.add_argument("--table", type=Path, default=DEFAULT_TABLE)
+    p.add_argument("--table", type=Path, default=None,
+                   help="marker table (default: Table I table for table1/random-table1/files, "
+                        "the all-grounds table otherwise)")
+    p.add_argument("--gait", default="default", help="library gait to walk with")
     p.add_argument("--noise", type=float, default=0.0, help="hip-angle noise SIGMA [rad]")
     p.add_argument("--tracks", type=int, default=1, help="random tracks to walk (--track random)")
     p.add_argument("--seed", type=int, default=0)
@@ -218,12 +235,19 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--noise must be a finite number >= 0, got {a.noise}")
     if a.tracks < 1:
         p.error(f"--tracks must be >= 1, got {a.tracks}")
+    if a.gait not in GAIT_LIBRARY:
+        p.error(f"--gait must be one of {list(GAIT_LIBRARY)}, got {a.gait!r}")
+    spec = resolve_track("random-table1" if a.track == "random" else a.track)
+    if a.table is None:
+        a.table = DEFAULT_TABLE if a.track in ("table1", "random") or \
+            a.track.endswith(".toml") else GROUNDS_TABLE
     table = MarkerTable.load(a.table)
-    spec = resolve_track(a.track)
     runs = []
     for n in range(a.tracks):
-        track = random_track(np.random.default_rng(a.seed + n)) if spec == "random" else spec
-        walked = walk(track, a.seed + n)
+        track = random_track(np.random.default_rng(a.seed + n)) if \
+            spec == "random-table1" else random_ground_track(np.random.default_rng(a.seed + n)) \
+            if spec == "random-grounds" else spec
+        walked = walk(track, a.seed + n, a.gait)
         res = classify(walked, table, a.mode, a.matcher, a.noise, a.seed + n)
         res["track"] = [s.__dict__ for s in track.segments]
         res["fell"] = walked["fell"]
@@ -240,11 +264,11 @@ def main(argv: list[str] | None = None) -> dict:
         all_strides = [r for _, res in runs for r in res["strides"]]
         steady = [r for r in all_strides if r["steady"]]
         summary = {
-            "steady_accuracy": float(np.mean([r["label_stiffness"] == r["true_stiffness"]
+            "steady_accuracy": float(np.mean([r["label_ground"] == r["true_ground"]
                                               for r in steady])),
-            "accuracy_with_gap_fill": float(np.mean([r["filled_stiffness"] == r["true_stiffness"]
+            "accuracy_with_gap_fill": float(np.mean([r["filled_ground"] == r["true_ground"]
                                                      for r in all_strides])),
-            "causal_accuracy": float(np.mean([r["held_stiffness"] == r["true_stiffness"]
+            "causal_accuracy": float(np.mean([r["held_ground"] == r["true_ground"]
                                               for r in all_strides])),
             "n_strides": len(all_strides), "n_steady": len(steady),
             "mean_detection_delay_strides": float(np.nanmean(
@@ -271,7 +295,7 @@ def main(argv: list[str] | None = None) -> dict:
         write_json_atomic(a.json, out)
     if a.plot:
         plot_fig6(runs[0][1], runs[0][0], a.plot,
-                  f"{a.track}, {a.mode} mode, {a.matcher} matcher, noise {a.noise} rad")
+                  f"{a.track}, {a.mode}, {a.matcher} matcher, noise {a.noise} rad, gait {a.gait}")
         print(f"wrote {a.plot}")
     return out
 

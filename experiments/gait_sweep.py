@@ -92,7 +92,6 @@ def episode_return(track_name: str, dt: float, seed: int, policy) -> dict:
     """One episode on a track; ``policy(x) -> gait index`` (x: body position [m])."""
     env = make_env(track_name, dt)
     _, info = env.reset(seed=seed)
-    track = env.unwrapped.track
     ret, n, x = 0.0, 0, info["x"]
     while True:
         _, r, term, trunc, info = env.step(policy(x))

@@ -50,12 +50,19 @@ def test_add_rejects_wrong_shapes():
         t.add(TableEntry(np.zeros((10, 4)), (0.6, 0.6), 0, "x"))
 
 
-def test_shipped_table_covers_every_library_gait_on_table1():
+def test_shipped_tables_cover_every_library_gait():
     from rhex_gym.gaits import GAIT_LIBRARY
+    from rhex_gym.grounds import GROUNDS
     from rhex_gym.track import TABLE1_STIFFNESS
 
-    t = MarkerTable.load(DEFAULT_TABLE)
-    assert len(t.terrain_ids) == 5
+    t1 = MarkerTable.load(DEFAULT_TABLE.with_name("table1.npz"))
+    assert len(t1.terrain_ids) == 5
     for gait in GAIT_LIBRARY.values():
-        idx = t.entries_for(gait.as_array())
-        assert sorted(t.entries[i].stiffness for i in idx) == sorted(TABLE1_STIFFNESS)
+        idx = t1.entries_for(gait.as_array())
+        assert sorted(t1.entries[i].stiffness for i in idx) == sorted(TABLE1_STIFFNESS)
+    t = MarkerTable.load(DEFAULT_TABLE)
+    assert {t.terrain_name(i) for i in t.terrain_ids} == set(GROUNDS)
+    missing = {f"{g} on {t.terrain_name(i)}" for g, gait in GAIT_LIBRARY.items()
+               for i in t.terrain_ids
+               if not any(t.entries[j].terrain_id == i for j in t.entries_for(gait.as_array()))}
+    assert missing == set(t.metadata["no_entry"])  # only where the gait bogs down

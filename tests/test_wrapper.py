@@ -99,7 +99,7 @@ def test_wrapper_labels_table1_grounds():
     env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0", track="uniform:10000"))
     env.reset(seed=0)
     for _ in range(8):
-        *_, info = env.step(0)
+        *_, info = env.step(1)  # the default gait
     assert info["terrain_label"]["steady"]
     assert abs(info["terrain_label"]["estimate"] - 10000.0) < 100.0
 

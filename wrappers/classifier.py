@@ -18,6 +18,7 @@ Nothing here reads the true terrain. ``gap_fill`` is the paper's offline filling
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -59,6 +60,7 @@ class _Run:
     strides: list[int] = field(default_factory=list)
     gait: tuple = ()
     terrain_id: int = -1
+    held_before: int = -1  # the held label when the run began (restored if it is dropped)
 
 
 class TerrainClassifier:
@@ -83,6 +85,7 @@ class TerrainClassifier:
         self.novelty_rel, self.novelty_z, self.min_run = novelty_rel, novelty_z, min_run
         self.max_terrains = max_terrains
         self._matchers: dict[tuple, tuple] = {}
+        self._warned: set[tuple] = set()
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
@@ -142,6 +145,11 @@ class TerrainClassifier:
         new_entry = False
 
         idx, matcher, markers, stiff = self._matcher_for(key)
+        if matcher is None and self.mode == "static" and key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(f"TerrainClassifier: the table has no entry for gait {key}; strides "
+                          "of this gait get no label (build a table for it with "
+                          "experiments/build_marker_table.py)", RuntimeWarning, stacklevel=2)
         if matcher is not None:
             scores = matcher.scores(marker)
             j = int(np.argmin(scores))
@@ -165,7 +173,8 @@ class TerrainClassifier:
                 if run is None:
                     eq9 = self._eq9(marker, idx)
                     if len(eq9) == 0 or float(eq9.min()) > limit:
-                        self._run = run = _Run(gait=key, terrain_id=self._next_terrain_id())
+                        self._run = run = _Run(gait=key, terrain_id=self._next_terrain_id(),
+                                               held_before=self._held)
                 if run is not None:
                     run.markers.append(marker)
                     run.strides.append(self._stride)
@@ -196,26 +205,37 @@ class TerrainClassifier:
         return max(ids + pending + [-1]) + 1
 
     def _close_run(self) -> bool:
+        """Turn the collected run into an entry; or merge it into a matching entry; or drop it
+        (too short, or the table is full). A dropped run's strides lose their provisional
+        label, which is then free again, so that no label ever names two grounds."""
         run, self._run = self._run, None
-        if run is None or len(run.markers) < self.min_run:
+        if run is None:
             return False
-        if self.max_terrains is not None and run.terrain_id >= self.max_terrains:
+        too_short = len(run.markers) < self.min_run
+        full = self.max_terrains is not None and run.terrain_id >= self.max_terrains
+        if too_short or full:
+            self._replace_label(run, -1, run.held_before)
             return False
         mean = np.mean(run.markers, axis=0)
         idx = self.table.entries_for(run.gait)
         eq9 = self._eq9(mean, idx)
         if len(eq9) and float(eq9.min()) <= self._novelty_threshold(mean):
             # the run's mean matches an entry after all (its first strides were off): merge
-            self._relabel(run.strides, self.table.entries[idx[int(eq9.argmin())]].terrain_id)
+            merged = self.table.entries[idx[int(eq9.argmin())]].terrain_id
+            self._replace_label(run, merged, merged)
             return False
         self.table.add(TableEntry(mean, run.gait, run.terrain_id,
                                   f"dynamic-{run.terrain_id}", math.nan, np.array(run.markers)))
         return True
 
-    def _relabel(self, strides: Sequence[int], terrain_id: int) -> None:
-        for i in strides:
+    def _replace_label(self, run: _Run, label: int, held: int) -> None:
+        for i in run.strides:
             if i < len(self.history):
-                self.history[i].label = terrain_id
+                self.history[i].label = label
+                if self.history[i].held_label == run.terrain_id:
+                    self.history[i].held_label = held
+        if self._held == run.terrain_id:
+            self._held = held
 
 
 def noise_eq9(sigma: float, n: int, k: int, period: float) -> float:

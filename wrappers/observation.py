@@ -15,7 +15,8 @@ from gymnasium.utils import RecordConstructorArgs
 from .classifier import TerrainClassifier
 from .table import MarkerTable
 
-DEFAULT_TABLE = Path(__file__).resolve().parent / "tables" / "table1.npz"
+# The shipped table: every library gait on every ground of rhex_gym/grounds.py (8 terrains).
+DEFAULT_TABLE = Path(__file__).resolve().parent / "tables" / "grounds.npz"
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
 
@@ -43,8 +44,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     Args:
         env: an env whose ``info["stride"]`` has the channels of BipedRHex-v0 and whose
             observation space is a ``Box``.
-        table: a ``MarkerTable``, a path, or None for the shipped Table I table (static mode)
-            or an empty table (dynamic mode).
+        table: a ``MarkerTable``, a path, or None for the shipped table of all grounds
+            (static mode) or an empty table (dynamic mode).
         mode: ``"static"`` (paper Section IV) or ``"dynamic"`` (Section V).
         matcher: ``"template"`` (Eq. 9) or ``"learned"`` (LDA on the same markers).
         flatten: True: a flat ``Box`` (observation, then the terrain part); False: a
@@ -57,14 +58,14 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         >>> from wrappers import TerrainLabelObservation
         >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v0"))
         >>> obs, info = env.reset(seed=0)
-        >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]
-        9
+        >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]  # 8 + 4
+        12
         >>> for _ in range(6):
-        ...     obs, *_ , info = env.step(0)
+        ...     obs, *_ , info = env.step(1)  # gait 1: "default"
         >>> info["terrain_label"]["steady"], round(info["terrain_label"]["estimate"])
         (True, 30000)
-        >>> obs[-9:-4]  # one-hot over the five Table I grounds
-        array([1., 0., 0., 0., 0.], dtype=float32)
+        >>> obs[-12:-4]  # one-hot over k30000 ... k5000, sand, mud, ice
+        array([1., 0., 0., 0., 0., 0., 0., 0.], dtype=float32)
     """
 
     def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
@@ -140,6 +141,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         return {"observation": observation, "terrain": self._terrain.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self.classifier.mode == "dynamic":
+            self.classifier.finish()  # keep the ground collected at the end of the episode
         self.classifier.reset()
         self._terrain = np.zeros(self.terrain_space.shape, np.float32)
         self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]

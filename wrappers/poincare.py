@@ -2,8 +2,9 @@
 
 The Poincare sample is estimated from the stride's own trace, so that it works on noisy logs:
 over the last ``window`` samples before the reset, the mean hip-angle error of each leg [rad]
-and the mean hip-speed error [rad/s] (the encoder difference across the window). Without noise,
-and with a window of one sample, this is the env's ``info["poincare"]``.
+and the mean hip-speed error [rad/s] (the encoder difference across the window). It is close
+to, but not the same as, the env's ``info["poincare"]`` (exact angle errors at the reset):
+both converge to a fixed point on a limit cycle.
 
 The steady-state threshold on d (Eq. 3) is ``max(base, z * d_noise)``: ``base`` = 0.01 as in
 the paper, and d_noise the standard deviation of d that sensor noise alone would produce,

@@ -21,7 +21,7 @@ FORMAT_VERSION = 1
 
 
 def gait_key(gait: np.ndarray | tuple[float, ...]) -> tuple[float, float, float, float]:
-    """Hashable gait identity, rounded to 1e-6 (robust to float32 round trips)."""
+    """Hashable gait identity, rounded to 1e-5 (robust to float32 round trips)."""
     g = np.asarray(gait, dtype=np.float64).ravel()
     if g.shape != (4,):
         raise ValueError(f"gait must have 4 components (t_c, duty, phi_s, phi_0), got {g!r}")
@@ -136,6 +136,14 @@ class MarkerTable:
         missing = [k for k in required if k not in data]
         if missing:
             raise TableError(f"marker table {path}: missing arrays {missing}")
+        if not isinstance(meta, dict):
+            raise TableError(f"marker table {path}: metadata must be a JSON object, got "
+                             f"{type(meta).__name__}")
+        kinds = {"markers": "f", "samples": "f", "gaits": "f", "stiffness": "f",
+                 "terrain_ids": "i", "names": "U"}
+        wrong = [k for k, kind in kinds.items() if data[k].dtype.kind != kind]
+        if wrong:
+            raise TableError(f"marker table {path}: arrays {wrong} have the wrong type")
         if meta.get("format_version") != FORMAT_VERSION:
             raise TableError(f"marker table {path}: format_version "
                              f"{meta.get('format_version')!r}, this code reads {FORMAT_VERSION}")
@@ -148,6 +156,11 @@ class MarkerTable:
         if not shapes_ok or not np.all(np.isfinite(data["markers"])):
             raise TableError(f"marker table {path}: arrays have inconsistent shapes or "
                              "non-finite markers")
+        stiff = data["stiffness"]
+        if not np.all(np.isfinite(data["gaits"])) or np.any(stiff[np.isfinite(stiff)] <= 0) \
+                or np.any(np.isinf(stiff)):
+            raise TableError(f"marker table {path}: gaits must be finite and stiffness > 0 "
+                             "(or nan for unknown)")
         for key, want in (expect or {}).items():
             have = meta.get(key)
             if have != want:
