@@ -112,7 +112,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     fb1, kh1, muf1, h1, yd1 = c1.bearing, c1.hardening, c1.flow_friction, c1.footprint, c1.yielding
     fb2, kh2, muf2, h2, yd2 = c2.bearing, c2.hardening, c2.flow_friction, c2.footprint, c2.yielding
     bog = -BOG_DEPTH
-    bogged = False
+    bogged = c1.bogged or c2.bogged  # once bogged down, a stride ends after one substep
     td1, td2 = c1.touchdowns, c2.touchdowns
     sl1, sl2 = c1.slipping, c2.slipping
     sw1, sw2 = c1.swung, c2.swung

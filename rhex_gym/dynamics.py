@@ -108,7 +108,7 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         # the substep ago; it stops there (inelastic, horizontally pinned), so its horizontal
         # velocity is cut to what carries it to the crossing point in this substep.
         contact.in_contact = True
-        q = pf[1] / (vf[1] * dt) if vf[1] < 0.0 else 0.0
+        q = (pf[1] - h) / (vf[1] * dt) if vf[1] < 0.0 else 0.0  # fraction of the substep in
         if q > 1.0:
             q = 1.0
         contact.hold_x = pf[0] - q * vf[0] * dt

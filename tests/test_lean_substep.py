@@ -13,7 +13,10 @@ TRACK = Track([
     {"length": 2.0, "stiffness": RIGID_STIFFNESS, "damping": RIGID_DAMPING},
     {"length": 2.0, "stiffness": 30000.0},
     {"length": 2.0, "stiffness": 5000.0, "friction": 0.25},  # slips
+    {"length": 2.0, "stiffness": 30000.0, "bearing": 25.0, "hardening": 250.0},  # yields
     {"length": 2.0, "stiffness": 10000.0, "damping": 0.0, "friction": 0.7},
+    {"length": 2.0, "stiffness": 30000.0, "bearing": 18.0, "hardening": 250.0,
+     "friction": 0.5, "flow_friction": 0.3},
     {"length": 5.0, "stiffness": 8000.0, "damping": 250.0},
 ])
 
@@ -34,7 +37,7 @@ def test_lean_stride_is_bit_identical_to_plain_api(gait_name):
     lean = BipedSim(RobotParams(), SimParams(), TRACK, gait)
     plain = BipedSim(RobotParams(), SimParams(), TRACK, gait)
     slips = 0
-    for _ in range(60):
+    for _ in range(90):
         a, b = lean.run_stride(gait), plain.run_stride(gait, plain_api=True)
         sa, sb = lean.state(), plain.state()
         assert np.array_equal(sa.body, sb.body) and np.array_equal(sa.feet, sb.feet)
@@ -43,10 +46,13 @@ def test_lean_stride_is_bit_identical_to_plain_api(gait_name):
             (b.log.energy, b.log.slip_substeps, b.touchdowns, b.log.min_foot_height)
         assert [c.hold_x for c in lean.contacts] == [c.hold_x for c in plain.contacts]
         slips += a.log.slip_substeps
-        if sa.body[0] > TRACK.length:
+        assert (a.log.fell, a.log.bogged) == (b.log.fell, b.log.bogged)
+        if sa.body[0] > TRACK.length or a.log.fell or a.log.bogged:
             break
     assert slips > 0, "the slippery segment was not exercised"
-    assert lean.body_x() > 8.0, "the last segments were not reached"
+    assert lean.body_x() > 8.5, "the penetrable segment was not reached"
+    assert any(c.footprint < 0 for c in lean.contacts) or a.log.bogged or \
+        lean.body_x() > 10.0
 
 
 def test_pickled_sim_continues_identically():
@@ -62,3 +68,26 @@ def test_pickled_sim_continues_identically():
         a.run_stride(gait)
         b.run_stride(gait)
     assert np.array_equal(a.state().body, b.state().body)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bit_identical_from_violent_starts(seed):
+    """Random kicks: fast feet (touchdown fraction clipped), hips spun backwards (negative
+    torque saturation, angle wrap), bodies dropped hard."""
+    gait = GAIT_LIBRARY["default"]
+    rng = np.random.default_rng(seed)
+    sims = [BipedSim(RobotParams(), SimParams(), TRACK, gait) for _ in range(2)]
+    kick = rng.uniform(-1, 1, size=(3, 2)) * np.array([[1.0, 2.0], [8.0, 8.0], [8.0, 8.0]])
+    for s in sims:
+        for body, (vx, vy) in zip((s.body, *s.feet), kick, strict=True):
+            body.velocity = (body.velocity.x + vx, body.velocity.y + vy)
+    for _ in range(4):
+        a, b = sims[0].run_stride(gait), sims[1].run_stride(gait, plain_api=True)
+        sa, sb = sims[0].state(), sims[1].state()
+        assert np.array_equal(sa.body, sb.body, equal_nan=True)
+        assert np.array_equal(sa.feet, sb.feet, equal_nan=True)
+        assert a.log.samples == b.log.samples or (a.log.diverged and b.log.diverged)
+        if a.log.fell or a.log.diverged or a.log.bogged:
+            assert (a.log.fell, a.log.diverged, a.log.bogged) == \
+                (b.log.fell, b.log.diverged, b.log.bogged)
+            break
