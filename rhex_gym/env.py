@@ -60,8 +60,9 @@ class BipedRHexEnv(gym.Env):
 
     OBS_TABLE
 
-    ``privileged=True`` appends ``log10_stiffness`` (true k_g under the body, log10 N/m), the
-    oracle arm of the RL experiments.
+    ``privileged=True`` appends the true ground under the body, the oracle arm of the RL
+    experiments: ``log10_stiffness`` [log10 N/m], ``bearing`` [N] (0: firm), ``hardening``
+    [N/m], ``friction`` (2: never slips).
 
     ## Rewards
 
@@ -214,8 +215,11 @@ class BipedRHexEnv(gym.Env):
         obs[sl["hip_speed_error_reset"]] = poincare[2:]
         obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         if self.privileged:
-            obs[sl["log10_stiffness"]] = math.log10(
-                self.track.segment_at(self.sim.body_x()).stiffness)
+            seg = self.track.segment_at(self.sim.body_x())
+            obs[sl["log10_stiffness"]] = math.log10(seg.stiffness)
+            obs[sl["bearing"]] = 0.0 if seg.bearing is None else seg.bearing
+            obs[sl["hardening"]] = seg.hardening
+            obs[sl["friction"]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
         if not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(

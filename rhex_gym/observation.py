@@ -45,6 +45,9 @@ def proprio_fields(robot: RobotParams) -> tuple[ObsField, ...]:
 PRIVILEGED_FIELDS = (
     ObsField("log10_stiffness", 1, 0.0, 9.0, "log10(N/m)",
              "true ground stiffness under the body (privileged=True only)"),
+    ObsField("bearing", 1, 0.0, 1000.0, "N", "true bearing capacity F_b; 0 on firm ground"),
+    ObsField("hardening", 1, 0.0, 1e5, "N/m", "true yield-load growth with depth k_p"),
+    ObsField("friction", 1, 0.0, 2.0, "-", "true Coulomb coefficient; 2 where it never slips"),
 )
 
 

@@ -1,0 +1,34 @@
+"""The five arms of the gait-adaptation experiment: how an observation is built for the policy.
+
+- ``proprio``: the plain proprioceptive observation;
+- ``history``: the last HISTORY observations stacked (implicit inference of the ground);
+- ``label``: plus the static terrain label (TerrainLabelObservation, shipped all-grounds table);
+- ``label-dynamic``: plus the label of the dynamic classifier (table built while walking);
+- ``oracle``: plus the true ground properties (``privileged=True``).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+
+import rhex_gym  # noqa: F401
+from wrappers import TerrainLabelObservation
+
+ARMS = ("proprio", "history", "label", "label-dynamic", "oracle")
+HISTORY = 4  # strides
+ENV_ID = "rhex_gym:BipedRHex-v0"
+
+
+def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
+    """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v0)."""
+    if arm not in ARMS:
+        raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
+    env = gym.make(ENV_ID, track=track, privileged=(arm == "oracle"), **env_kwargs)
+    if arm == "history":
+        env = FlattenObservation(FrameStackObservation(env, HISTORY))
+    elif arm == "label":
+        env = TerrainLabelObservation(env, mode="static")
+    elif arm == "label-dynamic":
+        env = TerrainLabelObservation(env, mode="dynamic")
+    return env

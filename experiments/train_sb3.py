@@ -1,0 +1,111 @@
+"""Train a PPO gait-choice policy (SB3, MlpPolicy) on random tracks over all grounds.
+
+    python experiments/train_sb3.py --arm proprio|history|label|label-dynamic|oracle
+        --timesteps N --seed S --out DIR [--n-envs 4] [--checkpoint-every N] [--resume]
+
+A new random track every episode (``track="random"``), through SB3's ``make_vec_env``.
+Writes into DIR: ``config.json`` (the resolved configuration), ``tb/`` (TensorBoard),
+``checkpoints/ckpt_<steps>_steps.zip``, and ``model.zip`` at the end. ``--resume`` continues
+from the newest checkpoint, so that an interrupted run ends with the same number of timesteps
+as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from experiments._common import machine, write_json_atomic  # noqa: E402
+from experiments.arms import ARMS, make_env  # noqa: E402
+
+PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
+                "learning_rate": 3e-4, "ent_coef": 0.01}
+
+
+def latest_checkpoint(out: Path) -> Path | None:
+    ckpts = sorted((out / "checkpoints").glob("ckpt_*_steps.zip"),
+                   key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    return ckpts[-1] if ckpts else None
+
+
+def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
+          checkpoint_every: int = 4096, resume: bool = False, progress: bool = True,
+          ppo_kwargs: dict | None = None, stop_after: int | None = None) -> dict:
+    """Train (or resume) one run; returns the run summary. ``stop_after``: stop early once
+    that many timesteps are done, as if killed (for the resume test)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
+              "track": "random", "checkpoint_every": checkpoint_every,
+              "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
+    cfg_path = out / "config.json"
+    if resume and cfg_path.exists():
+        old = json.loads(cfg_path.read_text())
+        for key in ("arm", "seed", "n_envs"):
+            if old[key] != config[key]:
+                raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
+                                 f"{old[key]!r} in {cfg_path}")
+    write_json_atomic(cfg_path, config)
+    venv = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
+    ckpt = latest_checkpoint(out) if resume else None
+    if ckpt is not None:
+        model = PPO.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
+        print(f"resuming from {ckpt.name} at {model.num_timesteps} timesteps")
+    else:
+        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
+                    **config["ppo"])
+    remaining = timesteps - model.num_timesteps
+    callbacks = [CheckpointCallback(max(1, checkpoint_every // n_envs),
+                                    str(out / "checkpoints"), name_prefix="ckpt")]
+
+    class StopAfter(BaseCallback):
+        def _on_step(self) -> bool:
+            return stop_after is None or self.model.num_timesteps < stop_after
+
+    callbacks.append(StopAfter())
+    t0 = time.perf_counter()
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+                    callback=callbacks, progress_bar=progress, tb_log_name="ppo")
+    wall = time.perf_counter() - t0
+    done = int(model.num_timesteps)
+    if stop_after is None or done >= timesteps:
+        model.save(out / "model.zip")
+    summary = {"timesteps": done, "wall_s": wall,
+               "strides_per_s": (done - (timesteps - remaining)) / wall if wall > 0 else 0.0}
+    write_json_atomic(out / "train_summary.json", {**config, **summary})
+    venv.close()
+    return summary
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--arm", choices=ARMS, required=True)
+    p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--n-envs", type=int, default=4)
+    p.add_argument("--checkpoint-every", type=int, default=4096, help="timesteps")
+    p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    if a.timesteps < 1 or a.n_envs < 1 or a.checkpoint_every < 1:
+        p.error("--timesteps, --n-envs and --checkpoint-every must be >= 1")
+    s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
+              not a.no_progress)
+    print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
+          f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
+    return s
+
+
+if __name__ == "__main__":
+    main()

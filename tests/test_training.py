@@ -1,0 +1,53 @@
+"""SB3 smoke tests: a tiny PPO run on the wrapped env, evaluation, and resume after a kill."""
+
+import json
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from experiments.arms import ARMS, make_env  # noqa: E402
+from experiments.evaluate_policies import interval, run_episode  # noqa: E402
+from experiments.train_sb3 import latest_checkpoint, train  # noqa: E402
+
+TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
+
+
+def test_every_arm_builds_an_env_sb3_accepts():
+    from stable_baselines3.common.env_checker import check_env
+
+    for arm in ARMS:
+        check_env(make_env(arm, track="uniform:15000"))
+    with pytest.raises(ValueError, match="arm must be one of"):
+        make_env("telepathy")
+
+
+def test_smoke_train_and_evaluate(tmp_path):
+    from stable_baselines3 import PPO
+
+    s = train("label", 128, 0, tmp_path / "run", n_envs=1, checkpoint_every=64,
+              progress=False, ppo_kwargs=TINY)
+    assert s["timesteps"] == 128
+    model = PPO.load(tmp_path / "run" / "model.zip")
+    ep = run_episode("label", [{"length": 2.0, "stiffness": 20000.0}], 0,
+                     lambda o, x, t: int(model.predict(o, deterministic=True)[0]))
+    assert ep["strides"] > 0 and ep["distance"] > 0
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 64
+    assert interval([1.0, 2.0, 3.0])[0] == 2.0
+
+
+def test_killed_training_resumes_to_the_same_timesteps(tmp_path):
+    out = tmp_path / "killed"
+    first = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
+                  ppo_kwargs=TINY, stop_after=128)
+    assert first["timesteps"] == 128 and not (out / "model.zip").exists()
+    assert latest_checkpoint(out) is not None
+    resumed = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
+                    ppo_kwargs=TINY, resume=True)
+    whole = train("proprio", 256, 1, tmp_path / "whole", n_envs=1, checkpoint_every=64,
+                  progress=False, ppo_kwargs=TINY)
+    assert resumed["timesteps"] == whole["timesteps"] == 256
+    assert (out / "model.zip").exists()
+    with pytest.raises(ValueError, match="--resume: seed"):
+        train("proprio", 256, 2, out, n_envs=1, progress=False, ppo_kwargs=TINY, resume=True)
