@@ -58,3 +58,22 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
 def machine() -> dict[str, Any]:
     return {"python": sys.version.split()[0], "platform": platform.platform(),
             "cpus": os.cpu_count()}
+
+
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend (imported only when plotting)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: str | Path) -> None:
+    """Lay out, write (creating the folder) and close a figure."""
+    path = Path(path)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)

@@ -29,7 +29,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import ground_name, random_ground_track  # noqa: E402
 from rhex_gym.track import random_track, resolve_track  # noqa: E402
@@ -172,10 +172,7 @@ def print_summary(summary: dict, title: str) -> None:
 
 
 def plot_fig6(result: dict, track, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     st = result["strides"]
     x = np.array([r["x"] for r in st])
@@ -209,10 +206,7 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
     ax2.set_ylabel("Poincare distance d")
     ax2.set_xlabel("body position x [m]")
     ax2.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> dict:

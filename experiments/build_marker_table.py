@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from experiments._common import pyplot, save_figure  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import GROUNDS  # noqa: E402
 from rhex_gym.params import RobotParams, SimParams  # noqa: E402
@@ -150,10 +151,7 @@ def build_table(gaits: list[str], grounds: dict[str, dict], k: int = DEFAULT_K,
 
 def plot_table(table: MarkerTable, path: Path, gait: str = "default") -> None:
     """Fig. 5 style: angle and speed error markers of one gait, one line per ground."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     key = tuple(GAIT_LIBRARY[gait].as_array().astype(float))
     idx = table.entries_for(key)
@@ -170,10 +168,7 @@ def plot_table(table: MarkerTable, path: Path, gait: str = "default") -> None:
     axes[1].set_xlabel("stride phase")
     axes[0].legend(fontsize=8)
     axes[0].set_title(f"Marker lookup table, gait '{gait}' (cf. paper Fig. 5)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> MarkerTable:

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.arms import make_env  # noqa: E402
 from experiments.gait_sweep import GAITS, per_ground_policy  # noqa: E402
 from rhex_gym.params import GRAVITY  # noqa: E402
@@ -148,10 +148,7 @@ def print_table(out: dict) -> None:
 
 
 def plot(out: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     arms = list(out["table"])
     means = [out["table"][a]["held_out_return"][0] for a in arms]
@@ -162,10 +159,7 @@ def plot(out: dict, path: Path) -> None:
     ax.set_yticks(range(len(arms)), arms, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("mean return on held-out random tracks (95% interval over seeds)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> dict:

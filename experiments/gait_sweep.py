@@ -24,7 +24,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import GROUNDS, ground_name, ground_segment  # noqa: E402
 from rhex_gym.params import SimParams  # noqa: E402
@@ -172,10 +172,7 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def plot_heatmap(cells: list[dict], path: Path, dt: float) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     grounds = list(GROUNDS)
     z = np.full((len(GAITS), len(grounds)), np.nan)
@@ -193,10 +190,7 @@ def plot_heatmap(cells: list[dict], path: Path, dt: float) -> None:
     ax.set_yticks(range(len(GAITS)), GAITS)
     ax.set_title(f"Reward per metre by gait and ground (dt = {dt * 1e3:g} ms; blank: bogged)")
     fig.colorbar(im, ax=ax, label="reward per metre")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -29,8 +29,12 @@ PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
 
 
 def latest_checkpoint(out: Path) -> Path | None:
+    """The newest checkpoint, or the final model of a finished run (to train it further)."""
     ckpts = sorted((out / "checkpoints").glob("ckpt_*_steps.zip"),
                    key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    final = out / "model.zip"
+    if final.exists() and (not ckpts or final.stat().st_mtime > ckpts[-1].stat().st_mtime):
+        return final
     return ckpts[-1] if ckpts else None
 
 
@@ -44,6 +48,12 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     from stable_baselines3.common.env_util import make_vec_env
 
     out.mkdir(parents=True, exist_ok=True)
+    import os
+
+    import torch
+
+    if "OMP_NUM_THREADS" in os.environ:  # one thread per run when runs share the cores
+        torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
