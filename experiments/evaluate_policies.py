@@ -29,7 +29,9 @@ from experiments.arms import make_env  # noqa: E402
 from experiments.gait_sweep import GAITS, per_ground_policy  # noqa: E402
 from rhex_gym.params import GRAVITY  # noqa: E402
 
-T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 8: 2.36, 10: 2.26}
+# Student t quantiles t_0.975(df), df = seeds - 1
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+       9: 2.262, 10: 2.228}
 SWEEP = Path(__file__).resolve().parents[1] / "results" / "gait_sweep.json"
 
 
@@ -75,7 +77,7 @@ def interval(values: list[float]) -> tuple[float, float]:
     v = np.asarray(values, float)
     if len(v) < 2:
         return float(v.mean()), math.nan
-    t = T95.get(len(v) - 1, 2.0)
+    t = T95.get(len(v) - 1, 1.96)
     return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
 
 

@@ -50,6 +50,7 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int)
     i, depth = -1, 0.0
     while info["x"] < APPROACH + 0.3:
         *_, term, _, info = env.step(0)
+        depth = max(depth, info["max_footprint_depth"])
         if term:
             break
     settle = strides // 3
@@ -57,7 +58,7 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int)
     for i in range(strides):
         if not term:
             _, r, term, trunc, info = env.step(0)
-            depth = max(depth, info["max_sink"])
+            depth = max(depth, info["max_footprint_depth"])
         if term:
             return {"gait": gait, "ground": ground, "status": "bogged" if info["bogged"] else
                     ("fell" if info["fell"] else "diverged"), "failed_at_stride": i,
@@ -68,10 +69,13 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int)
             t += info["gait"]["period"]
             rew += r
     n = strides - settle
+    if dx <= 0.0:
+        return {"gait": gait, "ground": ground, "status": "stalled", "failed_at_stride": -1,
+                "max_sink": depth}
     weight = env.unwrapped.robot.total_mass * 9.81
     return {"gait": gait, "ground": ground, "status": "ok", "speed": dx / t,
             "cost_of_transport": energy / (weight * dx), "reward_per_stride": rew / n,
-            "reward_per_metre": rew / dx, "max_sink": depth}
+            "reward_per_metre": rew / dx, "max_sink": depth}  # max_sink: deepest footprint
 
 
 def per_ground_policy(cells: dict, track):

@@ -5,16 +5,17 @@
 
 A new random track every episode (``track="random"``), through SB3's ``make_vec_env``.
 Writes into DIR: ``config.json`` (the resolved configuration), ``tb/`` (TensorBoard),
-``checkpoints/ckpt_<steps>_steps.zip``, and ``model.zip`` at the end. ``--resume`` continues
-from the newest checkpoint, so that an interrupted run ends with the same number of timesteps
-as an uninterrupted one.
+``checkpoints/ckpt_<steps>_steps.zip`` (after each update that crosses a multiple of
+``--checkpoint-every``; written atomically), and ``model.zip`` at the end. ``--resume``
+continues from the newest loadable checkpoint, so that an interrupted run ends with the same
+number of timesteps as an uninterrupted one.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,14 +29,26 @@ PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
                 "learning_rate": 3e-4, "ent_coef": 0.01}
 
 
+def checkpoints(out: Path) -> list[Path]:
+    """Checkpoints and the final model of a run, newest first."""
+    found = list((out / "checkpoints").glob("ckpt_*_steps.zip"))
+    if (out / "model.zip").exists():
+        found.append(out / "model.zip")
+    return sorted(found, key=lambda p: p.stat().st_mtime, reverse=True)
+
+
 def latest_checkpoint(out: Path) -> Path | None:
-    """The newest checkpoint, or the final model of a finished run (to train it further)."""
-    ckpts = sorted((out / "checkpoints").glob("ckpt_*_steps.zip"),
-                   key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
-    final = out / "model.zip"
-    if final.exists() and (not ckpts or final.stat().st_mtime > ckpts[-1].stat().st_mtime):
-        return final
-    return ckpts[-1] if ckpts else None
+    found = checkpoints(out)
+    return found[0] if found else None
+
+
+def save_atomic(model, path: Path) -> None:
+    """Save to a temporary file next to ``path``, then rename: a kill never leaves half a
+    checkpoint."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.partial.zip")
+    model.save(tmp)
+    os.replace(tmp, path)
 
 
 def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
@@ -44,12 +57,10 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     """Train (or resume) one run; returns the run summary. ``stop_after``: stop early once
     that many timesteps are done, as if killed (for the resume test)."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
     out.mkdir(parents=True, exist_ok=True)
-    import os
-
     import torch
 
     if "OMP_NUM_THREADS" in os.environ:  # one thread per run when runs share the cores
@@ -57,39 +68,55 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
+    rollout = config["ppo"]["n_steps"] * n_envs
+    if checkpoint_every % rollout:
+        raise ValueError(f"checkpoint_every = {checkpoint_every} must be a multiple of the "
+                         f"rollout n_steps x n_envs = {rollout}, so that a resumed run ends "
+                         "where an uninterrupted one does")
     cfg_path = out / "config.json"
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
-        for key in ("arm", "seed", "n_envs"):
-            if old[key] != config[key]:
+        for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every"):
+            if old.get(key) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
-                                 f"{old[key]!r} in {cfg_path}")
+                                 f"{old.get(key)!r} in {cfg_path}")
     write_json_atomic(cfg_path, config)
     venv = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
-    ckpt = latest_checkpoint(out) if resume else None
-    if ckpt is not None:
-        model = PPO.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
-        print(f"resuming from {ckpt.name} at {model.num_timesteps} timesteps")
-    else:
+    model = None
+    for ckpt in (checkpoints(out) if resume else []):
+        try:
+            model = PPO.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
+            print(f"resuming from {ckpt.name} at {model.num_timesteps} timesteps")
+            break
+        except Exception as e:  # noqa: BLE001 - a damaged file: fall back to an older one
+            print(f"cannot load {ckpt.name} ({type(e).__name__}); trying an older checkpoint")
+    fresh = model is None
+    if fresh:
         model = PPO("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
                     **config["ppo"])
     remaining = timesteps - model.num_timesteps
-    callbacks = [CheckpointCallback(max(1, checkpoint_every // n_envs),
-                                    str(out / "checkpoints"), name_prefix="ckpt")]
 
-    class StopAfter(BaseCallback):
+    class Checkpoint(BaseCallback):
+        """Saves at the start of a rollout, i.e. after the previous update: a resumed run
+        repeats no environment step and loses no update."""
+
+        def _on_rollout_start(self) -> None:
+            n = self.model.num_timesteps
+            if n > 0 and n % checkpoint_every == 0:
+                save_atomic(self.model, out / "checkpoints" / f"ckpt_{n}_steps.zip")
+
         def _on_step(self) -> bool:
             return stop_after is None or self.model.num_timesteps < stop_after
 
-    callbacks.append(StopAfter())
+    callbacks = [Checkpoint()]
     t0 = time.perf_counter()
     if remaining > 0:
-        model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+        model.learn(total_timesteps=remaining, reset_num_timesteps=fresh,
                     callback=callbacks, progress_bar=progress, tb_log_name="ppo")
     wall = time.perf_counter() - t0
     done = int(model.num_timesteps)
     if stop_after is None or done >= timesteps:
-        model.save(out / "model.zip")
+        save_atomic(model, out / "model.zip")
     summary = {"timesteps": done, "wall_s": wall,
                "strides_per_s": (done - (timesteps - remaining)) / wall if wall > 0 else 0.0}
     write_json_atomic(out / "train_summary.json", {**config, **summary})

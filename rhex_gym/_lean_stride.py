@@ -264,6 +264,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     g1y = spring - mug * vyn
                     if g1y < 0.0:
                         g1y = 0.0
+                    elif yd1 and g1y > spring:
+                        g1y = spring
                     fd = -mu * (ux * vxn + uy * vyn - uvb)
                     l1x = f0x + fd * ux
                     l1y = f0y + fd * uy
@@ -386,6 +388,8 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                     g2y = spring - mug * vyn
                     if g2y < 0.0:
                         g2y = 0.0
+                    elif yd2 and g2y > spring:
+                        g2y = spring
                     fd = -mu * (ux * vxn + uy * vyn - uvb)
                     l2x = f0x + fd * ux
                     l2y = f0y + fd * uy

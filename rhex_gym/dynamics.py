@@ -215,6 +215,8 @@ def leg_step(pb: tuple[float, float], vb: tuple[float, float], pf: tuple[float, 
         fgy = spring - mug * vyn
         if fgy < 0.0:
             fgy = 0.0
+        elif contact.yielding and fgy > spring:  # the yield load caps the sliding foot too
+            fgy = spring
         fd = -mu * (ux * vxn + uy * vyn - uvb)
         flx = f0x + fd * ux
         fly = f0y + fd * uy

@@ -98,7 +98,7 @@ class BipedRHexEnv(gym.Env):
     | track | str, Track, list | "table1" | preset, .toml path, Track or list of segments |
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
     | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
-    | privileged | bool | False | append the true stiffness to the observation |
+    | privileged | bool | False | append the true ground (stiffness, bearing, hardening, friction) |
     | forward_reward_weight | float | 1.0 | w_f [1/m] |
     | energy_cost_weight | float | 0.25 | w_e [-] |
     | idle_power | float | 5.0 | P_idle [W], electronics (counted in the cost of transport) |
@@ -112,8 +112,9 @@ class BipedRHexEnv(gym.Env):
     ``stride`` (trace at 1 kHz: t, phase, hip_angle, hip_speed, ref_angle, ref_speed, torque;
     (n, 2) per leg), ``poincare`` (4,) (components in ``POINCARE_COMPONENTS``), ``terrain``
     (true segment under the body; evaluation only), ``x``, ``gait``, ``forward_speed``,
-    ``energy``, ``cost_of_transport``, ``reward_forward``, ``reward_energy``, ``touchdowns``,
-    ``max_sink``, ``slip_fraction``, ``fell``, ``diverged``.
+    ``energy`` (motors) and ``energy_total`` (with idle power), ``cost_of_transport``,
+    ``reward_forward``, ``reward_energy``, ``touchdowns``, ``max_sink``, ``slip_fraction``,
+    ``fell``, ``bogged``, ``max_footprint_depth``, ``diverged``.
 
     ## Version History
 

@@ -68,7 +68,8 @@ class Segment:
 
     def as_dict(self) -> dict[str, float | None]:
         return {"stiffness": self.stiffness, "damping": self.damping, "friction": self.friction,
-                "bearing": self.bearing, "hardening": self.hardening}
+                "bearing": self.bearing, "hardening": self.hardening,
+                "flow_friction": self.flow_friction if self.bearing is not None else None}
 
     def contact_law(self) -> tuple[float, float, float, float, float, float]:
         """(k_g, mu_g, mu_c, F_b, k_p, mu_f) for the substep: inf for 'never' (no slip, no

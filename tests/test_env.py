@@ -121,7 +121,8 @@ def test_rollout_stays_in_observation_space_and_reward_terms_sum(kwargs):
         for key in ("hip_angle", "hip_speed", "ref_angle", "ref_speed", "torque"):
             assert stride[key].shape == (n, 2)
         assert info["poincare"].shape == (4,)
-        assert set(info["terrain"]) == {"stiffness", "damping", "friction", "bearing", "hardening"}
+        assert set(info["terrain"]) == {"stiffness", "damping", "friction", "bearing",
+                                        "hardening", "flow_friction"}
         assert info["gait"]["period"] > 0
         if term or trunc:
             obs, info = env.reset()

@@ -54,7 +54,7 @@ def test_stub_env_dynamic_mode_and_reset_clears_state():
     from wrappers.table import MarkerTable
 
     env = TerrainLabelObservation(StubEnv(), table=MarkerTable(50), mode="dynamic",
-                                  max_terrains=4)
+                                  max_terrains=4, dynamic_memory=True)
     assert env.observation_space.shape == (3 + 4 + 4,)
     env.reset(seed=0)
     for _ in range(10):
@@ -63,6 +63,13 @@ def test_stub_env_dynamic_mode_and_reset_clears_state():
     obs, _ = env.reset()
     assert not obs[3:7].any() and obs[7] == 0.0  # no label, not steady after reset
     assert env.classifier.history == []
+    assert len(env.classifier.table) >= 1  # memory: what was learned is kept across reset
+    fresh = TerrainLabelObservation(StubEnv(), table=MarkerTable(50), mode="dynamic")
+    fresh.reset(seed=0)
+    for _ in range(10):
+        fresh.step(0)
+    fresh.reset()
+    assert len(fresh.classifier.table) == 0  # default: each walk starts with no table
 
 
 def test_dict_observation():

@@ -134,9 +134,9 @@ class TerrainClassifier:
         key = gait_key(stride["gait"])
         gait_changed = self._gait is not None and key != self._gait
         if gait_changed:
-            self._carry = self._held  # r changed, e did not
             if self._run is not None:
                 self._close_run()
+            self._carry = self._held  # r changed, e did not (after the run closed or merged)
         self._gait = key
         errors = stride_errors(stride)
         st = self.detector.update(stride, errors)
@@ -145,11 +145,12 @@ class TerrainClassifier:
         new_entry = False
 
         idx, matcher, markers, stiff = self._matcher_for(key)
-        if matcher is None and self.mode == "static" and key not in self._warned:
+        if matcher is None and self.mode == "static" and not self._warned:
             self._warned.add(key)
             warnings.warn(f"TerrainClassifier: the table has no entry for gait {key}; strides "
-                          "of this gait get no label (build a table for it with "
-                          "experiments/build_marker_table.py)", RuntimeWarning, stacklevel=2)
+                          "of such gaits get no label (build a table for them with "
+                          "experiments/build_marker_table.py); warned once",
+                          RuntimeWarning, stacklevel=2)
         if matcher is not None:
             scores = matcher.scores(marker)
             j = int(np.argmin(scores))

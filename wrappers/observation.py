@@ -38,8 +38,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     - ``log10_stiffness_estimate``: log10 of the stiffness estimate [N/m], 0 if unknown.
 
     It reads nothing else: not the true terrain, not the simulator. ``info["terrain_label"]``
-    carries the classifier's full answer for the stride. State is cleared on reset; what dynamic
-    mode learned (its table) is kept across episodes.
+    carries the classifier's full answer for the stride. State is cleared on reset. In dynamic
+    mode each episode starts with an empty table (paper Section V: slot k is the k-th ground
+    met in this walk), unless ``dynamic_memory=True`` keeps what was learned across episodes
+    (then slot meanings differ between the envs of a vector env).
 
     Args:
         env: an env whose ``info["stride"]`` has the channels of BipedRHex-v0 and whose
@@ -51,6 +53,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         flatten: True: a flat ``Box`` (observation, then the terrain part); False: a
             ``Dict`` with keys ``"observation"`` and ``"terrain"``.
         max_terrains: one-hot size in dynamic mode.
+        dynamic_memory: keep the dynamic table across episodes.
 
     Example:
         >>> import gymnasium as gym
@@ -70,9 +73,11 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
-                 max_terrains: int = DEFAULT_MAX_TERRAINS):
+                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
-                                       flatten=flatten, max_terrains=max_terrains)
+                                       flatten=flatten, max_terrains=max_terrains,
+                                       dynamic_memory=dynamic_memory)
+        self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.observation_space, spaces.Box) or \
                 len(env.observation_space.shape) != 1:
@@ -142,7 +147,11 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if self.classifier.mode == "dynamic":
-            self.classifier.finish()  # keep the ground collected at the end of the episode
+            if self.dynamic_memory:
+                self.classifier.finish()  # keep the ground collected at the end of the episode
+            else:
+                self.classifier.table = MarkerTable(self.classifier.k)
+                self.classifier._matchers.clear()
         self.classifier.reset()
         self._terrain = np.zeros(self.terrain_space.shape, np.float32)
         self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]
