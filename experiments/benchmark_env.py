@@ -50,8 +50,9 @@ def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, 
 
 
 def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
-    """us per stride: the full static classifier update, and marker + Eq. 9 against all 25
-    entries of the shipped table; and the wrapper's share of a wrapped env step."""
+    """us per stride: the full static classifier update (shipped all-grounds table, 8 entries
+    per gait), and marker + Eq. 9 against 25 entries; and the wrapper's share of a wrapped env
+    step."""
     import numpy as np
 
     from wrappers import TerrainLabelObservation
@@ -69,7 +70,7 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     for tr in traces:
         clf.update(tr)
     update_us = (time.perf_counter() - t0) / strides * 1e6
-    all_markers = np.array([e.marker for e in table.entries])
+    all_markers = np.array([e.marker for e in table.entries[:25]])  # a 25-entry table
     t0 = time.perf_counter()
     for tr in traces:
         int(np.argmin(marker_distances(stride_marker(tr, table.k), all_markers)))
@@ -87,7 +88,7 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     overhead = statistics.median(w / p - 1 for w, p in zip(costs["wrapped"], costs["plain"],
                                                             strict=True))
     return {"classifier_update_us": update_us, "marker_and_eq9_vs_25_entries_us": match25_us,
-            "wrapper_overhead_fraction": overhead, "table_entries": len(table)}
+            "wrapper_overhead_fraction": overhead, "table_entries": len(all_markers)}
 
 
 def walker_rate(steps: int, seed: int) -> float | None:
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"({out['plain_api_realtime_factor']:.0f}x); lean is "
           f"{out['lean_speedup_over_plain_api']:.1f}x faster")
     print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9); "
-          f"marker + Eq. 9 against all {clf['table_entries']} entries "
+          f"marker + Eq. 9 against {clf['table_entries']} entries "
           f"{clf['marker_and_eq9_vs_25_entries_us']:.0f} us; TerrainLabelObservation adds "
           f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")
     if walker:
