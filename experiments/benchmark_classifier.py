@@ -180,23 +180,27 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
     steady = np.array([r["steady"] for r in st])
     d = np.array([r["d"] for r in st])
     thr = np.array([r["threshold"] for r in st])
-    filled = np.array([r["filled_stiffness"] for r in st])
     truth = np.array([r["true_stiffness"] for r in st])
     fig, (ax0, ax1, ax2) = plt.subplots(3, 1, figsize=(9, 6.5), sharex=True,
                                         gridspec_kw={"height_ratios": [3, 0.5, 2]})
     for i, (a, b, seg) in enumerate(zip(track.starts, track.ends, track.segments, strict=True)):
         for ax in (ax0, ax2):
             ax.axvspan(a, b, color="0.85" if i % 2 else "0.93", zorder=0)
-        ax0.text((a + b) / 2, 1.02, f"{seg.stiffness / 1000:g}k", ha="center", fontsize=8,
+        ax0.text((a + b) / 2, 1.02, ground_name(seg), ha="center", fontsize=8,
                  transform=ax0.get_xaxis_transform())
     ax0.step(x, truth, where="post", color="k", lw=1, label="true k_g")
     ax0.plot(x[~steady], lab[~steady], "o", ms=3, mfc="none", color="0.5", label="transient")
-    ax0.plot(x[steady], lab[steady], "o", ms=3, color="tab:red", label="steady")
+    right = np.array([r["label_ground"] == r["true_ground"] for r in st])
+    ax0.plot(x[steady & right], lab[steady & right], "o", ms=3, color="tab:red",
+             label="steady, right ground")
+    if np.any(steady & ~right):
+        ax0.plot(x[steady & ~right], lab[steady & ~right], "x", ms=5, color="k",
+                 label="steady, wrong ground")
     ax0.set_yscale("log")
     ax0.set_ylabel("label stiffness [N/m]")
     ax0.legend(fontsize=8, loc="lower left")
     fig.suptitle(title, fontsize=10)
-    ok = filled == truth
+    ok = np.array([r["filled_ground"] == r["true_ground"] for r in st])
     ax1.scatter(x, np.zeros_like(x), c=np.where(steady, "tab:red", "tab:blue"),
                 marker="s", s=12, alpha=np.where(ok, 1.0, 0.25))
     ax1.set_yticks([])
