@@ -161,12 +161,6 @@ class BipedSim:
     def body_x(self) -> float:
         return self.body.position.x
 
-    def body_height(self) -> float:
-        return self.body.position.y
-
-    def forward_velocity(self) -> float:
-        return self.body.velocity.x
-
     # -- stepping -------------------------------------------------------------------------------
     def run_stride(self, gait: Gait, plain_api: bool = False) -> StrideRecord:
         table = self.clock_table(gait)

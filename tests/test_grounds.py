@@ -70,17 +70,18 @@ def test_deep_footprint_bogs_down_and_terminates():
     assert info["max_footprint_depth"] > BOG_DEPTH
 
 
-def test_footprint_stays_where_the_foot_landed_while_it_holds():
+def test_low_load_gait_sinks_into_sand_without_bogging():
+    """(Footprint persistence itself is checked in the yield test above.)"""
     env = gym.make("rhex_gym:BipedRHex-v0", track="uniform:30000").unwrapped
     env.reset(seed=0)
     sand = Track([{"length": 100.0, **GROUNDS["sand"]}])
     env.track = env.sim.track = sand
     env.step(env.gait_names.index("short"))
-    holds = []
+    footprints = []
     for _ in range(3):
-        env.step(env.gait_names.index("short"))
-        holds.append([(c.in_contact, c.hold_x, c.footprint) for c in env.sim.contacts])
-    assert any(fp < 0 for step in holds for _, _, fp in step)  # it sank
+        *_, term, _, _ = env.step(env.gait_names.index("short"))
+        footprints += [c.footprint for c in env.sim.contacts]
+    assert any(fp < 0 for fp in footprints) and not term  # it sank, and walks on
 
 
 def test_ice_slips_within_the_friction_cone():

@@ -80,12 +80,6 @@ class MarkerTable:
                 return e.name
         return f"terrain-{terrain_id}"
 
-    def terrain_stiffness(self, terrain_id: int) -> float:
-        for e in self.entries:
-            if e.terrain_id == terrain_id:
-                return e.stiffness
-        return math.nan
-
     def __len__(self) -> int:
         return len(self.entries)
 
