@@ -104,8 +104,11 @@ class ClockTable:
 
 def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
                shift: int) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous reference angle and speed of the tripod delayed by ``shift`` substeps, at
-    substep times k dt (k may exceed n: the angle keeps growing by 2 pi per period)."""
+    """Continuous reference angle of the tripod delayed by ``shift`` substeps at substep times
+    k dt (k may exceed n: the angle keeps growing by 2 pi per period), and its speed over the
+    substep ending there, [(k - 1) dt, k dt]: the clock switches phase on substep boundaries, so
+    the substep ending at a switch still has the old phase's speed (sampling the speed at the
+    end would apply the new phase's torque one substep early, an O(dt) shift of the switch)."""
     t_s, t_c = n_stance * dt, n * dt
     slow = gait.sweep / t_s
     fast = (TWO_PI - gait.sweep) / (t_c - t_s)
@@ -116,7 +119,7 @@ def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
     ang = ang + gait.offset - 0.5 * gait.sweep + TWO_PI * (revs - 1)
     if shift:  # the second tripod is half a revolution ahead at the reset
         ang = ang + TWO_PI
-    return ang, np.where(in_stance, slow, fast)
+    return ang, np.where((kk - 1) % n < n_stance, slow, fast)
 
 
 def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockTable:

@@ -15,13 +15,18 @@ def test_table_matches_clock_and_tripods_half_period_apart(gait):
     table = build_clock_table(gait, dt, 2)
     n = table.n_substeps
     assert n * dt == pytest.approx(gait.period, abs=2 * dt)
-    # substep i holds the reference at (i + 1) dt
+    # substep i holds the reference angle at (i + 1) dt and the speed over [i dt, (i + 1) dt]
     for i in (0, 17, n // 3, n - 1):
-        ref, speed = clock_reference((i + 1) * dt, gait)
+        ref, _ = clock_reference((i + 1) * dt, gait)
+        _, speed = clock_reference((i + 0.5) * dt, gait)
         assert math.remainder(table.angle[0][i] - ref, 2 * math.pi) == pytest.approx(0, abs=1e-9)
         assert table.speed[0][i] == pytest.approx(speed)
         ref2, _ = clock_reference((i + 1) * dt + n * dt / 2, gait)  # second tripod: t_c/2 later
         assert math.remainder(table.angle[1][i] - ref2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+    # the substep ending at the phase switch still runs at the stance rate, the next one not
+    n_stance = round(gait.stance_time / dt)
+    assert table.speed[0][n_stance - 1] == pytest.approx(gait.stance_rate, rel=0.01)
+    assert table.speed[0][n_stance] == pytest.approx(gait.recirculation_rate, rel=0.01)
     # one revolution per stride, continuous and increasing at the sample times
     for leg in range(2):
         turn = table.sample_angle[leg, -1] - table.sample_angle[leg, 0]

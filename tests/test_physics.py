@@ -115,7 +115,7 @@ def test_dt_convergence_speed_and_marker(capsys):
         rows.append((k, dv, eq9, angle))
         assert abs(dv) < 0.01
         assert angle < 0.03
-        assert eq9 < 0.04  # 1.7-3.5%: touchdown/lift-off timing is quantized to dt
+        assert eq9 < 0.03
     with capsys.disabled():
         print("\n  dt 0.5 -> 0.25 ms:  k [N/m]  speed  marker(Eq.9)  angle-error marker")
         for k, dv, eq9, angle in rows:
@@ -134,8 +134,13 @@ def test_fig5_markers_differ_and_resolution_falls_as_ground_stiffens(capsys):
             if a != b:
                 assert dist[a, b] > 100 * noise_floor
     pairs = list(zip(ks[:-1], ks[1:], strict=True))
+    # Table I's neighbours are unevenly spaced (15000, 5000, 2000, 3000 N/m apart), so the
+    # distance is compared per unit of stiffness change, absolute and relative (log k): both
+    # fall as the ground stiffens.
     resolution = [dist[a, b] / abs(a - b) for a, b in pairs]  # marker distance per N/m
+    per_log = [dist[a, b] / math.log(a / b) for a, b in pairs]  # per unit of ln k
     assert all(x < y for x, y in zip(resolution, resolution[1:], strict=False)), resolution
+    assert all(x < y for x, y in zip(per_log, per_log[1:], strict=False)), per_log
     with capsys.disabled():
         print("\n  Fig. 5 in numbers: Eq. 9 distance between steady markers (K = 100)")
         print("  k [N/m] " + "".join(f"{b:>9.0f}" for b in ks))
@@ -144,3 +149,5 @@ def test_fig5_markers_differ_and_resolution_falls_as_ground_stiffens(capsys):
         print("  neighbours: " + ", ".join(f"{a:.0f}-{b:.0f}: {dist[a, b]:.2f} "
                                            f"({1e3 * r:.2f} per kN/m)"
                                            for (a, b), r in zip(pairs, resolution, strict=True)))
+        print("  per unit of ln k: " + ", ".join(f"{a:.0f}-{b:.0f}: {r:.1f}"
+                                                 for (a, b), r in zip(pairs, per_log, strict=True)))
