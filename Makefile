@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench tables clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -26,6 +26,13 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[bench]"
 	$(BIN)/python experiments/benchmark_env.py
+
+# The marker tables shipped in wrappers/tables/ (rebuild after any change to the physics).
+tables: $(STAMP)
+	$(BIN)/python experiments/build_marker_table.py --stiffness 30000 15000 10000 8000 5000 \
+		--out wrappers/tables/table1.npz --plot results/marker_table_table1.png
+	$(BIN)/python experiments/build_marker_table.py --stiffness 30000 15000 10000 8000 5000 \
+		--grounds sand mud ice --out wrappers/tables/grounds.npz
 
 clean:
 	rm -rf $(VENV) .pytest_cache
