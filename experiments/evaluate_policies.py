@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.arms import make_env  # noqa: E402
 from experiments.gait_sweep import GAITS, per_ground_policy  # noqa: E402
+from experiments.train_sb3 import load_policy  # noqa: E402
 from rhex_gym.params import GRAVITY  # noqa: E402
 
 # Student t quantiles t_0.975(df), df = seeds - 1
@@ -82,8 +83,6 @@ def interval(values: list[float]) -> tuple[float, float]:
 
 
 def evaluate(run_dirs: list[Path], n_tracks: int, seed: int) -> dict:
-    from stable_baselines3 import PPO
-
     tracks = [("random", seed + i) for i in range(n_tracks)] + [("mixed", seed)]
     cells = {(c["gait"], c["ground"]): c for c in json.loads(SWEEP.read_text())["cells"]}
 
@@ -95,10 +94,10 @@ def evaluate(run_dirs: list[Path], n_tracks: int, seed: int) -> dict:
     results: dict[str, list] = defaultdict(list)
     for d in run_dirs:
         cfg = json.loads((d / "config.json").read_text())
-        model = PPO.load(d / "model.zip", device="cpu")
+        policy = load_policy(d)
 
-        def act(obs, _x, _t, model=model):
-            return int(model.predict(obs, deterministic=True)[0])
+        def act(obs, _x, _t, policy=policy):
+            return policy(obs)
 
         res = evaluate_policy(cfg["arm"], act)
         res["run"] = str(d)

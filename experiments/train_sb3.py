@@ -6,7 +6,11 @@
 A new random track every episode (``track="random"``), through SB3's ``make_vec_env``.
 Writes into DIR: ``config.json`` (the resolved configuration), ``tb/`` (TensorBoard),
 ``checkpoints/ckpt_<steps>_steps.zip`` (after each update that crosses a multiple of
-``--checkpoint-every``; written atomically), and ``model.zip`` at the end. ``--resume``
+``--checkpoint-every``; written atomically), and ``model.zip`` at the end. Observations are
+normalised by SB3's ``VecNormalize`` (running mean and variance, rewards left as they are):
+the fields differ in scale by four orders of magnitude (hip angles in rad, motor energy in J,
+the oracle's hardening in N/m). Its statistics are saved beside every model as
+``<name>.vecnormalize.pkl``; ``load_policy`` applies them at evaluation. ``--resume``
 continues from the newest loadable checkpoint, so that an interrupted run ends with the same
 number of timesteps as an uninterrupted one.
 """
@@ -42,13 +46,47 @@ def latest_checkpoint(out: Path) -> Path | None:
     return found[0] if found else None
 
 
+def stats_path(model_path: Path) -> Path:
+    """The VecNormalize statistics saved beside a model or checkpoint."""
+    return model_path.with_name(f"{model_path.stem}.vecnormalize.pkl")
+
+
 def save_atomic(model, path: Path) -> None:
-    """Save to a temporary file next to ``path``, then rename: a kill never leaves half a
-    checkpoint."""
+    """Save the observation statistics, then the model, each to a temporary file next to its
+    path and then renamed: a kill never leaves half a checkpoint, and a model file always has
+    its statistics."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    venv = model.get_env()
+    if hasattr(venv, "obs_rms"):
+        stats = stats_path(path)
+        tmp_stats = stats.with_name(f".{stats.name}.partial")
+        venv.save(tmp_stats)
+        os.replace(tmp_stats, stats)
     tmp = path.with_name(f".{path.stem}.partial.zip")
     model.save(tmp)
     os.replace(tmp, path)
+
+
+def load_policy(run_dir: Path):
+    """``act(obs) -> gait index`` of a finished run (deterministic), with its observation
+    normalisation applied."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run_dir / "model.zip", device="cpu")
+    stats = stats_path(run_dir / "model.zip")
+    norm = None
+    if stats.exists():
+        with stats.open("rb") as f:
+            norm = pickle.load(f)  # a VecNormalize without its env; only its statistics used
+        norm.training = False
+
+    def act(obs):
+        o = norm.normalize_obs(obs) if norm is not None else obs
+        return int(model.predict(o, deterministic=True)[0])
+
+    return act
 
 
 def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
@@ -59,6 +97,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     out.mkdir(parents=True, exist_ok=True)
     import torch
@@ -67,6 +106,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
+              "normalize_observations": True,
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
@@ -76,15 +116,17 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     cfg_path = out / "config.json"
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
-        for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every"):
+        for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every",
+                    "normalize_observations"):
             if old.get(key) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
     write_json_atomic(cfg_path, config)
-    venv = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
+    raw = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
     model = None
     for ckpt in (checkpoints(out) if resume else []):
         try:
+            venv = VecNormalize.load(str(stats_path(ckpt)), raw)
             model = PPO.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
             print(f"resuming from {ckpt.name} at {model.num_timesteps} timesteps")
             break
@@ -92,6 +134,8 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
             print(f"cannot load {ckpt.name} ({type(e).__name__}); trying an older checkpoint")
     fresh = model is None
     if fresh:
+        venv = VecNormalize(raw, norm_obs=True, norm_reward=False, clip_obs=10.0,
+                            gamma=config["ppo"]["gamma"])
         model = PPO("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
                     **config["ppo"])
     remaining = timesteps - model.num_timesteps

@@ -8,7 +8,7 @@ pytest.importorskip("stable_baselines3")
 
 from experiments.arms import ARMS, make_env  # noqa: E402
 from experiments.evaluate_policies import interval, run_episode  # noqa: E402
-from experiments.train_sb3 import latest_checkpoint, train  # noqa: E402
+from experiments.train_sb3 import latest_checkpoint, load_policy, stats_path, train  # noqa: E402
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
 
@@ -23,14 +23,13 @@ def test_every_arm_builds_an_env_sb3_accepts():
 
 
 def test_smoke_train_and_evaluate(tmp_path):
-    from stable_baselines3 import PPO
-
     s = train("label", 128, 0, tmp_path / "run", n_envs=1, checkpoint_every=64,
               progress=False, ppo_kwargs=TINY)
     assert s["timesteps"] == 128
-    model = PPO.load(tmp_path / "run" / "model.zip")
+    assert stats_path(tmp_path / "run" / "model.zip").exists()  # observation statistics
+    policy = load_policy(tmp_path / "run")
     ep = run_episode("label", [{"length": 2.0, "stiffness": 20000.0}], 0,
-                     lambda o, x, t: int(model.predict(o, deterministic=True)[0]))
+                     lambda o, x, t: policy(o))
     assert ep["strides"] > 0 and ep["distance"] > 0
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 64
