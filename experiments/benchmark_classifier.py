@@ -2,16 +2,19 @@
 
     python experiments/benchmark_classifier.py --track table1|random|FILE.toml
         --mode static|dynamic [--matcher template|learned] [--table FILE] [--noise SIGMA]
-        [--tracks N] [--seed N] [--json OUT.json] [--plot OUT.png]
+        [--gait NAME] [--max-period N] [--tracks N] [--seed N] [--json OUT.json]
+        [--plot OUT.png]
 
 Walks the track with the default gait, classifies every stride from its proprioceptive trace
 (``info["stride"]``) and prints a per-segment table. ``--noise`` adds zero-mean Gaussian noise
 of SIGMA rad to every hip-angle reading; speeds are encoder differences and carry the matching
 noise (``wrappers.markers.add_sensor_noise``). ``--tracks N`` with ``--track random`` walks N
-seeded random tracks and prints the summary over all of them.
+seeded random tracks and prints the summary over all of them. ``--max-period N`` also accepts
+limit cycles of period up to N as steady (``wrappers.poincare.SteadyDetector``; 1 is the
+paper's Eq. 3).
 
-A stride is correct when its label's stiffness is the true stiffness under the body at the
-end of the stride; in dynamic mode, entries are mapped to stiffnesses by majority, one to one.
+A stride is correct when its label names the true ground under the body at the end of the
+stride; in dynamic mode, entries are mapped to grounds by majority, one to one.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from rhex_gym.grounds import ground_name, random_ground_track  # noqa: E402
 from rhex_gym.track import random_track, resolve_track  # noqa: E402
 from wrappers.classifier import TerrainClassifier, gap_fill  # noqa: E402
 from wrappers.markers import add_sensor_noise  # noqa: E402
+from wrappers.poincare import SteadyDetector  # noqa: E402
 from wrappers.table import MarkerTable  # noqa: E402
 
 DEFAULT_TABLE = Path(__file__).resolve().parents[1] / "wrappers" / "tables" / "table1.npz"
@@ -76,10 +80,11 @@ def _map_dynamic(labels: np.ndarray, truth: np.ndarray) -> dict[int, str]:
 
 
 def classify(walked: dict, table: MarkerTable | None, mode: str, matcher: str,
-             noise: float, seed: int) -> dict:
+             noise: float, seed: int, max_period: int = 1) -> dict:
     rng = np.random.default_rng(seed)
     clf = TerrainClassifier(table if mode == "static" else None, mode=mode, matcher=matcher,
-                            k=None if mode == "static" else (table.k if table else None))
+                            k=None if mode == "static" else (table.k if table else None),
+                            detector=SteadyDetector(max_period=max_period))
     t0 = time.perf_counter()
     for tr in walked["traces"]:
         clf.update(add_sensor_noise(tr, noise, rng) if noise > 0 else tr)
@@ -224,6 +229,8 @@ def main(argv: list[str] | None = None) -> dict:
                         "the all-grounds table otherwise)")
     p.add_argument("--gait", default="default", help="library gait to walk with")
     p.add_argument("--noise", type=float, default=0.0, help="hip-angle noise SIGMA [rad]")
+    p.add_argument("--max-period", type=int, default=1,
+                   help="steady on limit cycles of period <= N (1: the paper's Eq. 3)")
     p.add_argument("--tracks", type=int, default=1, help="random tracks to walk (--track random)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None)
@@ -231,6 +238,8 @@ def main(argv: list[str] | None = None) -> dict:
     a = p.parse_args(argv)
     if not (math.isfinite(a.noise) and a.noise >= 0):
         p.error(f"--noise must be a finite number >= 0, got {a.noise}")
+    if a.max_period < 1:
+        p.error(f"--max-period must be >= 1, got {a.max_period}")
     if a.tracks < 1:
         p.error(f"--tracks must be >= 1, got {a.tracks}")
     if a.gait not in GAIT_LIBRARY:
@@ -246,7 +255,7 @@ def main(argv: list[str] | None = None) -> dict:
             spec == "random-table1" else random_ground_track(np.random.default_rng(a.seed + n)) \
             if spec == "random-grounds" else spec
         walked = walk(track, a.seed + n, a.gait)
-        res = classify(walked, table, a.mode, a.matcher, a.noise, a.seed + n)
+        res = classify(walked, table, a.mode, a.matcher, a.noise, a.seed + n, a.max_period)
         res["track"] = [s.__dict__ for s in track.segments]
         res["fell"] = walked["fell"]
         runs.append((track, res))

@@ -135,3 +135,20 @@ def test_invalid_classifier_arguments():
         TerrainClassifier(synthetic_table(), mode="psychic")
     with pytest.raises(ValueError, match="matcher must be"):
         TerrainClassifier(synthetic_table(), matcher="oracle")
+
+
+def test_period_2_ground_is_matched_by_its_mean_over_the_cycle():
+    from wrappers.poincare import SteadyDetector
+
+    k = 50
+    pair = [stride_marker(make_stride(shape(lv)), k) for lv in (0.7, 1.3)]  # alternates
+    table = synthetic_table([0.0, 2.0], k)
+    cycle_mean = np.mean(pair, axis=0)
+    table.add(TableEntry(cycle_mean, tuple(GAIT), 2, "period-2 ground", 12000.0,
+                         np.repeat(cycle_mean[None], 4, axis=0)))
+    strides = [make_stride(shape(0.7 if i % 2 == 0 else 1.3)) for i in range(12)]
+    paper = TerrainClassifier(table)
+    assert not any(paper.update(s).steady for s in strides)
+    clf = TerrainClassifier(table, detector=SteadyDetector(max_period=2))
+    out = [clf.update(s) for s in strides]
+    assert all(o.steady and o.label == 2 for o in out[2:])

@@ -54,3 +54,29 @@ def test_invalid_detector_settings():
         SteadyDetector(base_threshold=0.0)
     with pytest.raises(ValueError, match="window"):
         SteadyDetector(window=0)
+
+
+def _period_2_walk(n: int) -> list[dict]:
+    """A period-2 cycle: the error pattern alternates between two shapes, stride after stride."""
+    return [make_stride(shape(0.5 + (0.3 if i % 2 else -0.3))) for i in range(n)]
+
+
+def test_period_2_cycle_is_steady_only_with_max_period_2():
+    strides = _period_2_walk(10)
+    paper, det = SteadyDetector(), SteadyDetector(max_period=3)
+    assert not any(paper.update(s).steady for s in strides)  # Eq. 3 with n = 1 never settles
+    states = [det.update(s) for s in strides]
+    assert not states[0].steady and not states[1].steady  # no stride two back yet
+    assert all(s.steady and s.period == 2 for s in states[2:])
+    assert all(s.d > s.threshold for s in states[1:])  # d stays Eq. 3's d_1
+
+
+def test_period_1_cycle_reports_period_1_and_transients_stay_unsteady():
+    strides, _ = walk([0.0, 1.0], 12, decay=0.5)
+    det, paper = SteadyDetector(max_period=3), SteadyDetector()
+    states = [det.update(s) for s in strides]
+    assert [s.steady for s in states] == [paper.update(s).steady for s in strides]
+    assert not states[12].steady  # a converging transient is not mistaken for a cycle
+    assert all(s.period == (1 if s.steady else 0) for s in states)
+    with pytest.raises(ValueError, match="max_period must be an int >= 1, got 0"):
+        SteadyDetector(max_period=0)

@@ -12,6 +12,10 @@ next transient and then averaged into a new entry. A gait switch by the agent ch
 the first novel run after a switch is stored as the *current* terrain under the new gait, not
 as a new terrain.
 
+With a detector of ``max_period`` > 1, a stride steady on a period-n cycle is matched by the
+mean marker of the cycle's last n strides (one stride's marker alternates along the cycle; the
+mean over a period does not).
+
 Nothing here reads the true terrain. ``gap_fill`` is the paper's offline filling of transients.
 """
 
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -98,6 +103,7 @@ class TerrainClassifier:
         self._carry: int | None = None
         self._run: _Run | None = None
         self._noise_distance = 0.0
+        self._recent: deque[np.ndarray] = deque(maxlen=self.detector.max_period)
         self.history: list[StrideLabel] = []
 
     def _matcher_for(self, key: tuple):
@@ -137,10 +143,14 @@ class TerrainClassifier:
             if self._run is not None:
                 self._close_run()
             self._carry = self._held  # r changed, e did not (after the run closed or merged)
+            self._recent.clear()
         self._gait = key
         errors = stride_errors(stride)
         st = self.detector.update(stride, errors)
         marker = resample_bins(errors, self.k)
+        self._recent.append(marker)
+        if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle
+            marker = np.mean(list(self._recent)[-st.period:], axis=0)
         label, margin, est, best = -1, 0.0, math.nan, math.inf
         new_entry = False
 

@@ -6,6 +6,11 @@ and the mean hip-speed error [rad/s] (the encoder difference across the window).
 to, but not the same as, the env's ``info["poincare"]`` (exact angle errors at the reset):
 both converge to a fixed point on a limit cycle.
 
+Beyond the paper, ``max_period`` > 1 also accepts limit cycles of period n <= max_period
+(fixed points of the n-th return map, d_n = ||p_i - p_(i-n)|| inside the ball): on penetrable
+ground some gaits settle into period-2 or period-3 cycles (alternating footprints), which
+Eq. 3 with n = 1 never calls steady. The default, 1, is the paper's test.
+
 The steady-state threshold on d (Eq. 3) is ``max(base, z * d_noise)``: ``base`` = 0.01 as in
 the paper, and d_noise the standard deviation of d that sensor noise alone would produce,
 computed from the noise level estimated in each stride's trace (``estimate_sensor_noise``). So
@@ -79,24 +84,28 @@ class SteadyState:
     steady: bool  # d inside the ball
     disturbance: bool  # abrupt rise of d out of the ball
     sigma: float  # noise estimate used for the threshold [rad]
+    period: int = 1  # the smallest n with d_n inside the ball; 0 when not steady
 
 
 class SteadyDetector:
     """Feeds on one Poincare sample per stride; tells steady strides from transients."""
 
     def __init__(self, base_threshold: float = DEFAULT_BASE_THRESHOLD, z: float = DEFAULT_Z,
-                 window: int = DEFAULT_WINDOW, noise_memory: int = 15):
+                 window: int = DEFAULT_WINDOW, noise_memory: int = 15, max_period: int = 1):
         for name, value in (("base_threshold", base_threshold), ("z", z)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SteadyDetector: {name} must be a positive number, got {value!r}")
         if window < 1:
             raise ValueError(f"SteadyDetector: window must be >= 1, got {window!r}")
+        if isinstance(max_period, bool) or not isinstance(max_period, int) or max_period < 1:
+            raise ValueError(f"SteadyDetector: max_period must be an int >= 1, got {max_period!r}")
         self.base_threshold, self.z, self.window = base_threshold, z, window
+        self.max_period = max_period
         self._sigmas: deque[float] = deque(maxlen=noise_memory)
         self.reset()
 
     def reset(self) -> None:
-        self._previous: np.ndarray | None = None
+        self._previous: deque[np.ndarray] = deque(maxlen=self.max_period)  # newest last
         self._was_steady = False
         self._sigmas.clear()
 
@@ -109,9 +118,12 @@ class SteadyDetector:
         sigma = float(statistics.median(self._sigmas))
         threshold = max(self.base_threshold,
                         self.z * noise_floor_of_d(sigma, self.window, sample_period(stride)))
-        d = math.inf if self._previous is None else float(np.linalg.norm(p - self._previous))
-        self._previous = p
-        steady = d < threshold
+        # d_n for n = 1 .. max_period (only as far back as this walk goes)
+        dn = [float(np.linalg.norm(p - q)) for q in reversed(self._previous)]
+        self._previous.append(p)
+        d = dn[0] if dn else math.inf
+        period = next((n for n, dist in enumerate(dn, 1) if dist < threshold), 0)
+        steady = period > 0
         disturbance = self._was_steady and not steady
         self._was_steady = steady
-        return SteadyState(d, threshold, steady, disturbance, sigma)
+        return SteadyState(d, threshold, steady, disturbance, sigma, period)
