@@ -36,7 +36,8 @@ def finished(out: Path, timesteps: int) -> bool:
     summary = out / "train_summary.json"
     if not ((out / "model.zip").exists() and summary.exists()):
         return False
-    return json.loads(summary.read_text()).get("timesteps") == timesteps
+    # PPO ends on a whole rollout, so a run may end a little past the budget
+    return json.loads(summary.read_text()).get("timesteps", 0) >= timesteps
 
 
 def train_one(arm: str, seed: int, timesteps: int, runs: Path) -> tuple[str, int]:
@@ -72,9 +73,17 @@ def main(argv: list[str] | None = None) -> int:
     if a.timesteps < 1 or a.jobs < 1 or a.tracks < 1:
         p.error(f"--timesteps, --jobs and --tracks must be >= 1, got {a.timesteps}, {a.jobs}, "
                 f"{a.tracks}")
-    jobs = [(arm, seed) for seed in a.seeds for arm in a.arms]
-    with ThreadPoolExecutor(a.jobs) as pool:
+    if min(a.seeds) < 0:
+        p.error(f"--seeds must be >= 0, got {a.seeds}")
+    # each (arm, seed) once: two trainings must never share a run directory
+    jobs = list(dict.fromkeys((arm, seed) for seed in a.seeds for arm in a.arms))
+    pool = ThreadPoolExecutor(a.jobs)
+    try:
         results = list(pool.map(lambda j: train_one(*j, a.timesteps, a.runs), jobs))
+    except KeyboardInterrupt:  # start no queued run; the running ones stop with the signal
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown()
     failed = [name for name, code in results if code != 0]
     for name, code in results:
         print(f"  {name}: {'done' if code == 0 else f'FAILED (exit {code}), see train.log'}")

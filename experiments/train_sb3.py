@@ -76,8 +76,12 @@ def load_policy(run_dir: Path):
 
     model = PPO.load(run_dir / "model.zip", device="cpu")
     stats = stats_path(run_dir / "model.zip")
+    config = json.loads((run_dir / "config.json").read_text())
     norm = None
-    if stats.exists():
+    if config.get("normalize_observations"):
+        if not stats.exists():
+            raise FileNotFoundError(f"{run_dir}: trained on normalised observations but "
+                                    f"{stats.name} is missing")
         with stats.open("rb") as f:
             norm = pickle.load(f)  # a VecNormalize without its env; only its statistics used
         norm.training = False
@@ -159,6 +163,11 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
                     callback=callbacks, progress_bar=progress, tb_log_name="ppo")
     wall = time.perf_counter() - t0
     done = int(model.num_timesteps)
+    if remaining <= 0:  # already finished: keep the run's own summary and timing
+        venv.close()
+        summary_path = out / "train_summary.json"
+        return json.loads(summary_path.read_text()) if summary_path.exists() else \
+            {"timesteps": done, "wall_s": 0.0, "strides_per_s": 0.0}
     if stop_after is None or done >= timesteps:
         save_atomic(model, out / "model.zip")
     summary = {"timesteps": done, "wall_s": wall,

@@ -22,6 +22,8 @@ def test_table_matches_clock_and_tripods_half_period_apart(gait):
         assert math.remainder(table.angle[0][i] - ref, 2 * math.pi) == pytest.approx(0, abs=1e-9)
         assert table.speed[0][i] == pytest.approx(speed)
         ref2, _ = clock_reference((i + 1) * dt + n * dt / 2, gait)  # second tripod: t_c/2 later
+        _, speed2 = clock_reference((i + 0.5) * dt + n * dt / 2, gait)
+        assert table.speed[1][i] == pytest.approx(speed2)
         assert math.remainder(table.angle[1][i] - ref2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
     # the substep ending at the phase switch still runs at the stance rate, the next one not
     n_stance = round(gait.stance_time / dt)

@@ -36,7 +36,7 @@ def test_smoke_train_and_evaluate(tmp_path):
     assert interval([1.0, 2.0, 3.0])[0] == 2.0
 
 
-def test_killed_training_resumes_to_the_same_timesteps(tmp_path):
+def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
     out = tmp_path / "killed"
     first = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
                   ppo_kwargs=TINY, stop_after=128)
@@ -44,6 +44,8 @@ def test_killed_training_resumes_to_the_same_timesteps(tmp_path):
     assert latest_checkpoint(out) is not None
     resumed = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
                     ppo_kwargs=TINY, resume=True)
+    # the kill came mid-rollout: the resume starts from the last update's checkpoint
+    assert "resuming from ckpt_64_steps.zip at 64 timesteps" in capsys.readouterr().out
     whole = train("proprio", 256, 1, tmp_path / "whole", n_envs=1, checkpoint_every=64,
                   progress=False, ppo_kwargs=TINY)
     assert resumed["timesteps"] == whole["timesteps"] == 256
