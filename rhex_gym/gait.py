@@ -87,7 +87,8 @@ class ClockTable:
     Substep i integrates [i dt, (i + 1) dt] with forces evaluated at the end of it, so
     ``angle[j][i]`` (wrapped to [-pi, pi)) is leg j's reference angle at t = (i + 1) dt and
     ``speed[j][i]`` its reference speed over the substep (the clock switches phase on substep
-    boundaries, so this is one phase's rate). ``record[i]`` is True where (i + 1) dt is a trace sample time. For traces:
+    boundaries, so this is one phase's rate). ``record[i]`` is True where (i + 1) dt is a trace
+    sample time. For traces:
     ``sample_angle`` (2, n_samples + 1), the continuous reference at the sample times
     t_k = k T, k = 0 .. n_samples (the last is the next clock reset), and ``phase`` (n_samples,)
     the clock phase at t_k.
