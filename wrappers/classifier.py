@@ -35,7 +35,7 @@ from .poincare import SteadyDetector
 from .table import MarkerTable, TableEntry, gait_key
 
 # Novelty (dynamic mode): a steady marker is a new ground when its Eq. 9 distance to every entry
-# of its gait exceeds NOVELTY_REL x its own size (sum_k ||m(t_k)||; markers move by up to 3.5%
+# of its gait exceeds NOVELTY_REL x its own size (sum_k ||m(t_k)||; markers move by up to 2.5%
 # of that when dt is halved, tests/test_physics.py) plus NOVELTY_Z x the distance that sensor
 # noise alone puts between two markers of one ground (from the detector's noise estimate).
 DEFAULT_NOVELTY_REL = 0.05
