@@ -12,11 +12,18 @@ order; ``tests/test_lean_substep.py`` checks that the lean loop and ``run_stride
 (``body.position``, ``body.force``, ``space.step``, ``dynamics.leg_step``) give bit-identical
 trajectories. The two legs are written out rather than looped over because a Python call per
 leg costs about as much as the rest of the leg's arithmetic (benchmark_env.py measures both).
+
+Statements that only matter on penetrable (``# soil``) or slippery (``# slip``) ground are
+tagged; ``run_stride_compliant``, used on tracks of the paper's Eq. 7 ground only, is
+``run_stride`` recompiled without them (``specialise``), so the two cannot drift apart.
 """
 
 from __future__ import annotations
 
+import inspect
+import linecache
 import math
+import textwrap
 import warnings
 from dataclasses import dataclass
 
@@ -95,6 +102,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     k = robot.leg_stiffness
     l0 = robot.leg_rest_length
     kp = robot.hip_kp
+    nkp, nk, nmu = -kp, -k, -mu  # (-kp) * e is what -kp * e computes
     kd = robot.hip_kd
     ts = robot.stall_torque
     ts2 = 2.0 * ts
@@ -173,18 +181,18 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e1 -= TWO_PI
             elif e1 < -PI:
                 e1 += TWO_PI
-            fs = -k * (length - l0)
+            fs = nk * (length - l0)
             uvb = ux * bvx + uy * bvy
             if ay >= h1:
                 in1 = False
-                sl1 = False
-                yd1 = False
+                sl1 = False  # slip
+                yd1 = False  # soil
                 if ay > clearance:
                     sw1 = True
                     h1 = 0.0
                 inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
-                pd0 = -kp * e1 + kd * s1
+                pd0 = nkp * e1 + kd * s1
                 wn = (base + pd0) / (inertia_dt + kd)
                 t1 = pd0 - kd * wn
                 hi = ts - ts * wn / wnl
@@ -202,14 +210,14 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 f0y = fs * uy - ft * ux
                 uvn = (ux * avx + uy * avy + (ux * f0x + uy * f0y) / m_dt - dtg * uy
                        + a * uvb) / a1
-                fd = -mu * (uvn - uvb)
+                fd = nmu * (uvn - uvb)
                 l1x = f0x + fd * ux
                 l1y = f0y + fd * uy
                 g1x = g1y = 0.0
             else:
                 hi = ts - ts * speed / wnl
                 lo = hi - ts2
-                t1 = -kp * e1 - kd * (speed - s1)
+                t1 = nkp * e1 - kd * (speed - s1)
                 if t1 > hi:
                     t1 = hi
                 elif t1 < lo:
@@ -222,19 +230,23 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 f0y = fs * uy - ft * ux
                 if ay < min_fy:
                     min_fy = ay
-                if sl1:
+                if sl1:  # slip
                     hx1 = ax
-                kg, mug, muc = kg1, mug1, muc1
+                mug = mug1
+                muc = muc1  # slip
                 vxn = (hx1 - ax) / dt
-                rest = m_dt * avy - mg + f0y + mu * uy * uvb
-                spring = -kg * (ay - h1)
-                vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
+                muy = mu * uy
+                cross = muy * ux * vxn
+                den = m_dt + muy * uy
+                rest = m_dt * avy - mg + f0y + muy * uvb
+                spring = -kg1 * (ay - h1)
+                vyn = (rest - cross + spring) / (den + mug)
                 g1y = spring - mug * vyn
                 if g1y < 0.0:
-                    kg = mug = spring = g1y = 0.0
-                    vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
-                yd1 = False
-                if g1y > fb1 - kh1 * h1:
+                    mug = spring = g1y = 0.0
+                    vyn = (rest - cross) / den
+                yd1 = False  # soil
+                if g1y > fb1 - kh1 * h1:  # soil
                     yd1 = True
                     hn = (fb1 + kg1 * ay) / (kg1 + kh1)
                     if hn < h1:
@@ -243,19 +255,19 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                             bogged = True
                     spring = g1y = fb1 - kh1 * h1
                     mug = 0.0
-                    vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy)
+                    vyn = (rest - cross + spring) / den
                     muc = muf1
-                fd = -mu * (ux * vxn + uy * vyn - uvb)
+                fd = nmu * (ux * vxn + uy * vyn - uvb)
                 l1x = f0x + fd * ux
                 l1y = f0y + fd * uy
                 g1x = m_dt * (vxn - avx) - l1x
-                sl1 = False
-                if muc < inf and abs(g1x) > muc * g1y:
+                sl1 = False  # slip
+                if muc < inf and abs(g1x) > muc * g1y:  # slip
                     sl1 = True
                     g1x = copysign(muc * g1y, g1x) if g1y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
-                    a11 = m_dt + mu * uy * uy + mug
+                    a11 = den + mug
                     b0 = m_dt * avx + f0x + mu * ux * uvb + g1x
                     b1 = rest + spring
                     det = a00 * a11 - a01 * a01
@@ -266,7 +278,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                         g1y = 0.0
                     elif yd1 and g1y > spring:
                         g1y = spring
-                    fd = -mu * (ux * vxn + uy * vyn - uvb)
+                    fd = nmu * (ux * vxn + uy * vyn - uvb)
                     l1x = f0x + fd * ux
                     l1y = f0y + fd * uy
                     hx1 = ax
@@ -297,18 +309,18 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 e2 -= TWO_PI
             elif e2 < -PI:
                 e2 += TWO_PI
-            fs = -k * (length - l0)
+            fs = nk * (length - l0)
             uvb = ux * bvx + uy * bvy
             if cy >= h2:
                 in2 = False
-                sl2 = False
-                yd2 = False
+                sl2 = False  # slip
+                yd2 = False  # soil
                 if cy > clearance:
                     sw2 = True
                     h2 = 0.0
                 inertia_dt = m_dt * length * length
                 base = inertia_dt * speed + mg * ux * length
-                pd0 = -kp * e2 + kd * s2
+                pd0 = nkp * e2 + kd * s2
                 wn = (base + pd0) / (inertia_dt + kd)
                 t2 = pd0 - kd * wn
                 hi = ts - ts * wn / wnl
@@ -326,14 +338,14 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 f0y = fs * uy - ft * ux
                 uvn = (ux * cvx + uy * cvy + (ux * f0x + uy * f0y) / m_dt - dtg * uy
                        + a * uvb) / a1
-                fd = -mu * (uvn - uvb)
+                fd = nmu * (uvn - uvb)
                 l2x = f0x + fd * ux
                 l2y = f0y + fd * uy
                 g2x = g2y = 0.0
             else:
                 hi = ts - ts * speed / wnl
                 lo = hi - ts2
-                t2 = -kp * e2 - kd * (speed - s2)
+                t2 = nkp * e2 - kd * (speed - s2)
                 if t2 > hi:
                     t2 = hi
                 elif t2 < lo:
@@ -346,19 +358,23 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                 f0y = fs * uy - ft * ux
                 if cy < min_fy:
                     min_fy = cy
-                if sl2:
+                if sl2:  # slip
                     hx2 = cx
-                kg, mug, muc = kg2, mug2, muc2
+                mug = mug2
+                muc = muc2  # slip
                 vxn = (hx2 - cx) / dt
-                rest = m_dt * cvy - mg + f0y + mu * uy * uvb
-                spring = -kg * (cy - h2)
-                vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy + mug)
+                muy = mu * uy
+                cross = muy * ux * vxn
+                den = m_dt + muy * uy
+                rest = m_dt * cvy - mg + f0y + muy * uvb
+                spring = -kg2 * (cy - h2)
+                vyn = (rest - cross + spring) / (den + mug)
                 g2y = spring - mug * vyn
                 if g2y < 0.0:
-                    kg = mug = spring = g2y = 0.0
-                    vyn = (rest - mu * uy * ux * vxn) / (m_dt + mu * uy * uy)
-                yd2 = False
-                if g2y > fb2 - kh2 * h2:
+                    mug = spring = g2y = 0.0
+                    vyn = (rest - cross) / den
+                yd2 = False  # soil
+                if g2y > fb2 - kh2 * h2:  # soil
                     yd2 = True
                     hn = (fb2 + kg2 * cy) / (kg2 + kh2)
                     if hn < h2:
@@ -367,19 +383,19 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                             bogged = True
                     spring = g2y = fb2 - kh2 * h2
                     mug = 0.0
-                    vyn = (rest - mu * uy * ux * vxn + spring) / (m_dt + mu * uy * uy)
+                    vyn = (rest - cross + spring) / den
                     muc = muf2
-                fd = -mu * (ux * vxn + uy * vyn - uvb)
+                fd = nmu * (ux * vxn + uy * vyn - uvb)
                 l2x = f0x + fd * ux
                 l2y = f0y + fd * uy
                 g2x = m_dt * (vxn - cvx) - l2x
-                sl2 = False
-                if muc < inf and abs(g2x) > muc * g2y:
+                sl2 = False  # slip
+                if muc < inf and abs(g2x) > muc * g2y:  # slip
                     sl2 = True
                     g2x = copysign(muc * g2y, g2x) if g2y > 0.0 else 0.0
                     a00 = m_dt + mu * ux * ux
                     a01 = mu * ux * uy
-                    a11 = m_dt + mu * uy * uy + mug
+                    a11 = den + mug
                     b0 = m_dt * cvx + f0x + mu * ux * uvb + g2x
                     b1 = rest + spring
                     det = a00 * a11 - a01 * a01
@@ -390,11 +406,11 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
                         g2y = 0.0
                     elif yd2 and g2y > spring:
                         g2y = spring
-                    fd = -mu * (ux * vxn + uy * vyn - uvb)
+                    fd = nmu * (ux * vxn + uy * vyn - uvb)
                     l2x = f0x + fd * ux
                     l2y = f0y + fd * uy
                     hx2 = cx
-            if sl1 or sl2:
+            if sl1 or sl2:  # slip
                 slips += 1
             # ---------------- write forces, step ----------------
             fb[0] = -l1x + -l2x
@@ -406,7 +422,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
             cp_step(sp, dt)
             if rec:
                 append((e1, e2, t1, t2))
-            if bogged:
+            if bogged:  # soil
                 break
         else:
             i = n
@@ -423,6 +439,47 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     if bogged:
         i += 1  # the substep that bogged down was completed
     return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bogged)
+
+
+GROUND_TAGS = ("soil", "slip")  # statements of run_stride tagged "# soil" or "# slip"
+
+
+def specialise(func, drop: tuple[str, ...], name: str):
+    """``func`` recompiled without its statements tagged ``# <tag>`` for a tag in ``drop``.
+
+    A tagged statement goes with its whole indented body. Used for tracks of the paper's Eq. 7
+    ground only (``Track.compliant_only``): there no foot yields (``# soil``) or slips
+    (``# slip``), so those statements compute nothing and dropping them leaves every result
+    bit-identical (``tests/test_lean_substep.py``) while saving about 15% of the substep.
+    Returns ``func`` itself if its source cannot be read (a build without ``.py`` files).
+    """
+    try:
+        source = textwrap.dedent(inspect.getsource(func))
+    except (OSError, TypeError):  # pragma: no cover - no source shipped
+        return func
+    kept, body_indent = [], None
+    for line in source.splitlines(keepends=True):
+        indent = len(line) - len(line.lstrip())
+        if body_indent is not None:
+            if not line.strip() or indent > body_indent:
+                continue
+            body_indent = None
+        if any(line.rstrip().endswith(f"# {tag}") for tag in drop):
+            body_indent = indent
+            continue
+        kept.append(line)
+    text = "".join(kept).replace(f"def {func.__name__}(", f"def {name}(", 1)
+    filename = f"<rhex_gym._lean_stride.{name}>"
+    linecache.cache[filename] = (len(text), None, text.splitlines(keepends=True), filename)
+    namespace = func.__globals__  # the module's: names defined later resolve at call time
+    exec(compile(text, filename, "exec"), namespace)  # noqa: S102 - our own source, filtered
+    out = namespace[name]
+    out.__doc__ = (f"``{func.__name__}`` without its {' and '.join(drop)} statements (for "
+                   "tracks of Eq. 7 ground only; bit-identical there).")
+    return out
+
+
+run_stride_compliant = specialise(run_stride, GROUND_TAGS, "run_stride_compliant")
 
 
 def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_lookup,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from ._lean_stride import BodyViews, StrideLog, run_stride, run_stride_plain
+from ._lean_stride import BodyViews, StrideLog, run_stride, run_stride_compliant, run_stride_plain
 from .dynamics import FootContact, hip_kinematics, max_stable_stiffness
 from .gait import ClockTable, Gait, build_clock_table, wrap_angle
 from .params import GRAVITY, RobotParams, SimParams
@@ -173,7 +173,8 @@ class BipedSim:
         if plain_api:
             log = run_stride_plain(bodies, self.space, *args)
         else:
-            log = run_stride(bodies, self.space, self.views, *args)
+            lean = run_stride_compliant if self.track.compliant_only else run_stride
+            log = lean(bodies, self.space, self.views, *args)
         self.time += log.n_done * self.params.dt
         self.energy += log.energy
         end = [self.body.position, self.body.velocity] + \
@@ -186,8 +187,9 @@ class BipedSim:
 
     # -- traces -----------------------------------------------------------------------------
     def reset_sample(self, gait: Gait) -> np.ndarray:
-        """Poincare sample now (at a clock reset): (e_1, e_2, de_1, de_2), errors against the
-        clock reference at phase 0 of ``gait`` [rad, rad, rad/s, rad/s]."""
+        """Poincare sample now (at a clock reset): (e_1, e_2, de_1, de_2) [rad, rad, rad/s,
+        rad/s]: angle errors against the clock reference at phase 0 of ``gait``, speed errors
+        against the reference rate just before the reset, as in ``poincare_sample``."""
         table = self.clock_table(gait)
         b = self.body
         out = np.zeros(4)
@@ -199,7 +201,7 @@ class BipedSim:
             except ZeroDivisionError:
                 return np.full(4, np.nan)
             out[j] = wrap_angle(phi - float(table.sample_angle[j, 0]))
-            out[2 + j] = speed - table.speed[j][0]
+            out[2 + j] = speed - table.speed[j][-1]
         return out
 
     def stride_trace(self, rec: StrideRecord) -> StrideTrace:

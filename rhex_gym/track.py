@@ -157,6 +157,11 @@ class Track:
     def starts(self) -> tuple[float, ...]:
         return (0.0,) + self.ends[:-1]
 
+    @property
+    def compliant_only(self) -> bool:
+        """True when every segment is the paper's Eq. 7 ground: no foot can yield or slip."""
+        return all(s.bearing is None and s.friction is None for s in self.segments)
+
     def segment_index(self, x: float) -> int:
         """Index of the segment under position x [m]."""
         return min(bisect.bisect_right(self.ends, x), len(self.segments) - 1)

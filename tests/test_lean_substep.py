@@ -55,6 +55,54 @@ def test_lean_stride_is_bit_identical_to_plain_api(gait_name):
         lean.body_x() > 10.0
 
 
+COMPLIANT = Track([
+    {"length": 2.0, "stiffness": RIGID_STIFFNESS, "damping": RIGID_DAMPING},
+    {"length": 3.0, "stiffness": 30000.0},
+    {"length": 3.0, "stiffness": 5000.0, "damping": 0.0},
+    {"length": 10.0, "stiffness": 8000.0, "damping": 250.0},
+])
+
+
+def test_compliant_loop_drops_exactly_the_ground_statements():
+    import inspect
+    import linecache
+
+    from rhex_gym import _lean_stride
+
+    full = inspect.getsource(_lean_stride.run_stride)
+    lean = "".join(linecache.getlines("<rhex_gym._lean_stride.run_stride_compliant>"))
+    assert full.count("# soil") >= 5 and full.count("# slip") >= 9
+    assert "# soil" not in lean and "# slip" not in lean and "track_lookup(hx1)" in lean
+    assert len(lean.splitlines()) < len(full.splitlines()) - 60
+    assert COMPLIANT.compliant_only and not TRACK.compliant_only
+
+
+@pytest.mark.parametrize("gait_name", ["default", "fast", "cautious"])
+def test_compliant_loop_is_bit_identical(gait_name, monkeypatch):
+    """On Eq. 7 ground only, the sim uses run_stride_compliant: same results as the full lean
+    loop and as the plain API."""
+    from rhex_gym import _lean_stride, sim
+
+    gait = GAIT_LIBRARY[gait_name]
+    sims = [BipedSim(RobotParams(), SimParams(), COMPLIANT, gait) for _ in range(3)]
+    calls = []
+    monkeypatch.setattr(sim, "run_stride_compliant",
+                        lambda *a: calls.append(1) or _lean_stride.run_stride_compliant(*a))
+    for _ in range(40):
+        a = sims[0].run_stride(gait)
+        b = _lean_stride.run_stride((sims[1].body, *sims[1].feet), sims[1].space, sims[1].views,
+                                    sims[1].contacts, sims[1].clock_table(gait), sims[1].robot,
+                                    sims[1].params.dt, sims[1]._ground_at, sims[1].FALL_HEIGHT)
+        c = sims[2].run_stride(gait, plain_api=True)
+        states = [s.state() for s in sims]
+        for other in states[1:]:
+            assert np.array_equal(states[0].body, other.body)
+            assert np.array_equal(states[0].feet, other.feet)
+        assert a.log.samples == b.samples == c.log.samples
+        assert a.log.energy == b.energy == c.log.energy
+    assert len(calls) == 40 and sims[0].body_x() > 5.5  # past the undamped segment
+
+
 def test_pickled_sim_continues_identically():
     import pickle
 

@@ -66,6 +66,24 @@ def _internal_energy(sim: BipedSim) -> float:
     return e
 
 
+@pytest.mark.parametrize("gait_name", ["default", "fast", "cautious"])
+def test_reset_sample_is_on_the_reference_of_poincare_sample(gait_name):
+    """The observation at reset and the one after every stride use the same references: the
+    angle errors agree exactly; the speed errors (instantaneous against encoder difference
+    over the last sample) agree to within the stride's speed variation over one sample."""
+    from rhex_gym.gaits import GAIT_LIBRARY
+
+    gait = GAIT_LIBRARY[gait_name]
+    sim = BipedSim(RobotParams(), SimParams(), uniform_track(15000.0), gait)
+    for _ in range(15):
+        rec = sim.run_stride(gait)
+    from_trace = sim.poincare_sample(sim.stride_trace(rec))
+    now = sim.reset_sample(gait)
+    np.testing.assert_allclose(now[:2], from_trace[:2], atol=1e-9)
+    assert np.all(np.abs(now[2:] - from_trace[2:]) < 0.3 * np.abs(from_trace[2:]) + 0.5), \
+        (now, from_trace)
+
+
 def test_free_fall_momentum_internal_forces_cancel():
     """In the air, legs and hips are internal: total momentum changes by -M g t exactly."""
     sim = _air_sim(RobotParams())
