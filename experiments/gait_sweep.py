@@ -48,11 +48,13 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int)
                    dt, [gait])
     _, info = env.reset(seed=seed)
     i, depth = -1, 0.0
-    while info["x"] < APPROACH + 0.3:
-        *_, term, _, info = env.step(0)
+    term = trunc = False
+    while info["x"] < APPROACH + 0.3 and not (term or trunc):
+        *_, term, trunc, info = env.step(0)
         depth = max(depth, info["max_footprint_depth"])
-        if term:
-            break
+    if trunc and not term:  # too slow to reach the ground in max_steps strides
+        return {"gait": gait, "ground": ground, "status": "stalled", "failed_at_stride": -1,
+                "max_sink": depth}
     settle = strides // 3
     dx = energy = t = rew = 0.0
     for i in range(strides):

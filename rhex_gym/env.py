@@ -40,7 +40,7 @@ class BipedRHexEnv(gym.Env):
 
     ``action_mode="discrete"`` (default): ``Discrete(G)``, index into the gait library
     (``env.unwrapped.gait_names``; default library: fast, default, long, short, slow,
-    cautious, crawl; see ``rhex_gym/gaits.py``).
+    cautious, crawl, run, allround; see ``rhex_gym/gaits.py``).
 
     ``action_mode="continuous"``: ``Box(-1, 1, (4,), float32)`` mapped linearly onto:
 

@@ -4,6 +4,17 @@ Every library gait is checked by ``tests/test_gaits.py`` to reach a steady gait 
 Table I stiffnesses and near-rigid ground. The library spans a RHex operator's choices: fast
 and low-duty, cautious and high-duty, short-sweep; which wins depends on the ground (penetrable
 ground bogs down the gaits with high peak foot loads).
+
+The last two come from a grid search of the clock (``experiments/gait_search.py``), among
+clocks the motors can follow (recirculation rate below the 31 rad/s no-load speed, as for every
+library gait): ``run`` is the most economical gait on firm ground away from the falls near
+t_c = 0.30-0.35 s. It runs: each foot is down for 18% of the cycle and the robot flies for 64%,
+at 0.9 m/s; the leg springs return the bounce and the idle power is paid over less time, so its
+cost of transport is half the walkers'. Its landings load a foot hardest, so it bogs down on
+sand and mud. ``allround`` is the best single gait of the search over every ground of the mixed
+track: high duty with the sweep centred 0.1 rad ahead of vertical keeps the peak foot load low,
+so it crosses sand and mud (mud footprint 47 mm, 3 mm inside the bog-down limit); its
+recirculation (30.8 rad/s) is at the edge of what the motors can follow.
 """
 
 from __future__ import annotations
@@ -24,6 +35,9 @@ GAIT_LIBRARY: dict[str, Gait] = {
     "slow": Gait(0.75, 0.60, 0.90, 0.00),  # default stride, slower clock; bogs: none
     "cautious": Gait(0.90, 0.75, 0.90, 0.00),  # high duty, long double support; bogs: none
     "crawl": Gait(1.00, 0.70, 0.70, 0.00),  # slowest, short sweep; bogs: none
+    # From the grid search of experiments/gait_search.py (400 + 180 clocks):
+    "run": Gait(0.40, 0.55, 1.50, 0.10),  # running, flight phase: best on firm; bogs: sand, mud
+    "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best single gait found; bogs: none
 }
 
 # Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0).

@@ -13,6 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rhex_gym  # noqa: F401  (registers the env)
+from rhex_gym.gaits import GAIT_LIBRARY
 
 # Warnings the checkers may print that are accepted (none at present).
 WARNING_WHITELIST: tuple[str, ...] = ()
@@ -141,7 +142,7 @@ def test_observation_slices_cover_space():
 
 
 @pytest.mark.parametrize("kwargs, action", [
-    ({}, 7), ({}, -1), ({}, 1.5), ({}, "0"), ({}, True), ({}, np.array([0, 1])),
+    ({}, len(GAIT_LIBRARY)), ({}, -1), ({}, 1.5), ({}, "0"), ({}, True), ({}, np.array([0, 1])),
     ({"action_mode": "continuous"}, np.array([0.0, 0.0, np.nan, 0.0], np.float32)),
     ({"action_mode": "continuous"}, np.array([0.0, 0.0, 1.5, 0.0], np.float32)),
     ({"action_mode": "continuous"}, np.zeros(3, np.float32)),

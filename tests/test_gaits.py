@@ -5,11 +5,18 @@ import numpy as np
 import pytest
 
 from rhex_gym.gaits import GAIT_LIBRARY
+from rhex_gym.params import RobotParams
 from rhex_gym.track import RIGID_DAMPING, RIGID_STIFFNESS, TABLE1_STIFFNESS, uniform_track
 from tests.physics_helpers import run_strides
 from wrappers.markers import poincare_distance
 
 GROUNDS = [(k, {}) for k in TABLE1_STIFFNESS] + [(RIGID_STIFFNESS, {"damping": RIGID_DAMPING})]
+
+
+@pytest.mark.parametrize("name", list(GAIT_LIBRARY))
+def test_library_clock_is_one_the_motors_can_follow(name):
+    gait = GAIT_LIBRARY[name]
+    assert max(gait.stance_rate, gait.recirculation_rate) < RobotParams().no_load_speed, name
 
 
 @pytest.mark.parametrize("name", list(GAIT_LIBRARY))
