@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments.arms import ARMS  # noqa: E402
+from experiments.train_sb3 import check_gaits  # noqa: E402
 
 RUN_SUMMARIES = ROOT / "results" / "rl_runs"
 
@@ -36,8 +37,10 @@ def finished(out: Path, timesteps: int) -> bool:
     summary = out / "train_summary.json"
     if not ((out / "model.zip").exists() and summary.exists()):
         return False
+    done = json.loads(summary.read_text())
+    check_gaits(out, done)  # a run of another gait library is not a finished run of this one
     # PPO ends on a whole rollout, so a run may end a little past the budget
-    return json.loads(summary.read_text()).get("timesteps", 0) >= timesteps
+    return done.get("timesteps", 0) >= timesteps
 
 
 def train_one(arm: str, seed: int, timesteps: int, runs: Path) -> tuple[str, int]:

@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.arms import ARMS, make_env  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
                 "learning_rate": 3e-4, "ent_coef": 0.01}
@@ -67,6 +68,14 @@ def save_atomic(model, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def check_gaits(run_dir: Path, config: dict) -> None:
+    """A policy's actions index the gait library it was trained with: refuse another one."""
+    if config.get("gaits") != list(GAIT_LIBRARY):
+        raise ValueError(f"{run_dir}: trained with gaits {config.get('gaits')} (None: before "
+                         f"they were recorded), but the library is now {list(GAIT_LIBRARY)}; "
+                         "retrain it in a new directory")
+
+
 def load_policy(run_dir: Path):
     """``act(obs) -> gait index`` of a finished run (deterministic), with its observation
     normalisation applied."""
@@ -77,6 +86,7 @@ def load_policy(run_dir: Path):
     model = PPO.load(run_dir / "model.zip", device="cpu")
     stats = stats_path(run_dir / "model.zip")
     config = json.loads((run_dir / "config.json").read_text())
+    check_gaits(run_dir, config)
     norm = None
     if config.get("normalize_observations"):
         if not stats.exists():
@@ -110,7 +120,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
-              "normalize_observations": True,
+              "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
@@ -121,7 +131,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every",
-                    "normalize_observations"):
+                    "normalize_observations", "gaits"):
             if old.get(key) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
