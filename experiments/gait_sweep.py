@@ -7,7 +7,7 @@ Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/g
 steady speed, cost of transport (motor energy plus idle power), reward per stride and per
 metre, falls and bog-downs. Part 2, the headroom: on the ``"mixed"`` track, the return of every
 single fixed gait, against the return of the per-ground best gait (switching by the true ground
-a stride ahead of the body, LOOKAHEAD; the upper bound of pure gait choice). Each (gait,
+LOOKAHEAD ahead of the body; the upper bound of pure gait choice). Each (gait,
 ground) cell arrives in steady state from 3 m of firm ground, as on a real track.
 """
 
@@ -39,7 +39,11 @@ def make_env(track, dt: float, gaits=GAITS, max_steps: int = 2000):
 
 
 APPROACH = 3.0  # [m] of firm k30000 ground to reach steady state before the ground under test
-LOOKAHEAD = 0.3  # [m]: the per-ground policy picks the gait for the ground a stride ahead
+# [m]: the per-ground policy changes gait this far before a new ground, about 3 strides of the
+# walking gaits, so that the new gait's limit cycle has settled (it converges in 2-5 strides).
+# At 0.3 m (one stride) the runner's landings carried into mud and bogged `allround` down on 2
+# of 3 seeds; at 1.0 m the return is 0.7% lower (more ground walked instead of run).
+LOOKAHEAD = 0.6
 
 
 def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int) -> dict:
