@@ -46,10 +46,12 @@ APPROACH = 3.0  # [m] of firm k30000 ground to reach steady state before the gro
 LOOKAHEAD = 0.6
 
 
-def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int) -> dict:
-    """Arrive in steady state from firm ground, then walk ``strides`` strides on the ground."""
+def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int,
+                     max_steps: int = 2000) -> dict:
+    """Arrive in steady state from firm ground, then walk ``strides`` strides on the ground;
+    "stalled" if the approach takes more than ``max_steps`` strides."""
     env = make_env(Track([ground_segment("k30000", APPROACH), ground_segment(ground, 1000.0)]),
-                   dt, [gait])
+                   dt, [gait], max_steps)
     _, info = env.reset(seed=seed)
     i, depth = -1, 0.0
     term = trunc = False
