@@ -58,7 +58,7 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int,
     while info["x"] < APPROACH + 0.3 and not (term or trunc):
         *_, term, trunc, info = env.step(0)
         depth = max(depth, info["max_footprint_depth"])
-    if trunc and not term:  # too slow to reach the ground in max_steps strides
+    if trunc and not term and info["x"] < APPROACH + 0.3:  # too slow: max_steps strides
         return {"gait": gait, "ground": ground, "status": "stalled", "failed_at_stride": -1,
                 "max_sink": depth}
     settle = strides // 3
@@ -86,23 +86,28 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int,
             "reward_per_metre": rew / dx, "max_sink": depth}  # max_sink: deepest footprint
 
 
-def per_ground_policy(cells: dict, track):
+def per_ground_policy(cells: dict, track, gaits: list[str] | None = None,
+                      lookahead: float = LOOKAHEAD):
     """The per-ground best gait given the true ground: among the gaits that survive every
-    ground within LOOKAHEAD behind and ahead of the body (feet reach both ways), the one with
-    the best reward per metre on the ground under the body."""
+    ground within ``lookahead`` [m] behind and ahead of the body (feet reach both ways), the
+    one with the best reward per metre on the ground under the body. Returns an index into
+    ``gaits`` (default: the library)."""
+    gaits = GAITS if gaits is None else gaits
+
     def policy(x: float) -> int:
         here = ground_name(track.segment_at(x))
-        near = {ground_name(track.segment_at(x + d)) for d in (-LOOKAHEAD, 0.0, LOOKAHEAD)}
-        safe = [g for g in GAITS if all(cells[g, gr]["status"] == "ok" for gr in near)]
-        pool = safe or GAITS
-        return GAITS.index(max(pool, key=lambda g: cells[g, here].get("reward_per_metre",
+        near = {ground_name(track.segment_at(x + d)) for d in (-lookahead, 0.0, lookahead)}
+        safe = [g for g in gaits if all(cells[g, gr]["status"] == "ok" for gr in near)]
+        pool = safe or gaits
+        return gaits.index(max(pool, key=lambda g: cells[g, here].get("reward_per_metre",
                                                                     -math.inf)))
     return policy
 
 
-def episode_return(track_name: str, dt: float, seed: int, policy) -> dict:
-    """One episode on a track; ``policy(x) -> gait index`` (x: body position [m])."""
-    env = make_env(track_name, dt)
+def episode_return(track_name: str, dt: float, seed: int, policy,
+                   gaits: list[str] | None = None) -> dict:
+    """One episode on a track; ``policy(x) -> index into gaits`` (x: body position [m])."""
+    env = make_env(track_name, dt, GAITS if gaits is None else gaits)
     _, info = env.reset(seed=seed)
     ret, n, x = 0.0, 0, info["x"]
     while True:
@@ -121,9 +126,16 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
     p.add_argument("--strides", type=int, default=30, help="strides per (gait, ground)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--gaits", nargs="+", default=GAITS, choices=GAITS, metavar="GAIT",
+                   help="the library gaits to offer (default: all)")
+    p.add_argument("--lookahead", type=float, default=LOOKAHEAD,
+                   help="per-ground policy: switch gait this far before a new ground [m]")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--plot", type=Path, default=None)
     a = p.parse_args(argv)
+    if not (math.isfinite(a.lookahead) and 0.0 <= a.lookahead <= 5.0):
+        p.error(f"--lookahead must be in [0, 5] m, got {a.lookahead}")
+    gaits = list(dict.fromkeys(a.gaits))
     if not (math.isfinite(a.dt) and 0 < a.dt <= 0.002) or a.strides < 6:
         p.error(f"--dt must be in (0, 0.002] s and --strides >= 6, got {a.dt}, {a.strides}")
     try:
@@ -132,17 +144,17 @@ def main(argv: list[str] | None = None) -> dict:
         def tqdm(x, **_):
             return x
     cells = [steady_on_ground(g, gr, a.dt, a.strides, a.seed)
-             for g, gr in tqdm([(g, gr) for g in GAITS for gr in GROUNDS], desc="gait x ground")]
+             for g, gr in tqdm([(g, gr) for g in gaits for gr in GROUNDS], desc="gait x ground")]
     table = {(c["gait"], c["ground"]): c for c in cells}
     best = {}
     for gr in GROUNDS:
         ok = [c for c in cells if c["ground"] == gr and c["status"] == "ok"]
-        best[gr] = max(ok, key=lambda c: c["reward_per_metre"])["gait"] if ok else GAITS[0]
+        best[gr] = max(ok, key=lambda c: c["reward_per_metre"])["gait"] if ok else gaits[0]
 
     print(f"\nreward per metre (speed m/s, CoT) per gait and ground, dt = {a.dt * 1e3:g} ms; "
           "BOG = bogged down, FELL = fell")
     print(f"{'gait':<9}" + "".join(f"{gr:>19}" for gr in GROUNDS))
-    for g in GAITS:
+    for g in gaits:
         row = []
         for gr in GROUNDS:
             c = table[g, gr]
@@ -152,14 +164,15 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{g:<9}" + "".join(f"{s:>19}" for s in row))
     print("best gait per ground: " + ", ".join(f"{gr}: {g}" for gr, g in best.items()))
     print("deepest footprint [mm] on penetrable ground (bog-down beyond 50): " + "; ".join(
-        f"{gr}: " + ", ".join(f"{g} {1e3 * table[g, gr]['max_sink']:.0f}" for g in GAITS)
+        f"{gr}: " + ", ".join(f"{g} {1e3 * table[g, gr]['max_sink']:.0f}" for g in gaits)
         for gr in GROUNDS if GROUNDS[gr].get("bearing")))
 
-    fixed = {g: episode_return("mixed", a.dt, a.seed, lambda _x, i=i: i)
-             for i, g in enumerate(GAITS)}
+    fixed = {g: episode_return("mixed", a.dt, a.seed, lambda _x, i=i: i, gaits)
+             for i, g in enumerate(gaits)}
     from rhex_gym.grounds import mixed_track
 
-    oracle = episode_return("mixed", a.dt, a.seed, per_ground_policy(table, mixed_track()))
+    oracle = episode_return("mixed", a.dt, a.seed,
+                            per_ground_policy(table, mixed_track(), gaits, a.lookahead), gaits)
     best_fixed = max(fixed, key=lambda g: fixed[g]["return"])
     headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
     print("\nmixed track: return of each fixed gait, and of the per-ground best gait")
@@ -174,33 +187,36 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"dt": a.dt, "cells": cells, "best_gait_per_ground": best,
            "mixed": {"fixed": fixed, "per_ground_best": oracle, "best_fixed_gait": best_fixed,
                      "headroom_fraction": headroom},
+           "lookahead": a.lookahead, "gaits": gaits,
            "config": {k: str(v) for k, v in vars(a).items()}, "machine": machine()}
     if a.json:
         write_json_atomic(a.json, out)
     if a.plot:
-        plot_heatmap(cells, a.plot, a.dt)
+        plot_heatmap(cells, a.plot, a.dt, gaits)
         print(f"wrote {a.plot}")
     return out
 
 
-def plot_heatmap(cells: list[dict], path: Path, dt: float) -> None:
+def plot_heatmap(cells: list[dict], path: Path, dt: float, gaits: list[str]) -> None:
     plt = pyplot()
+    status = {(c["gait"], c["ground"]): c["status"] for c in cells}
 
     grounds = list(GROUNDS)
-    z = np.full((len(GAITS), len(grounds)), np.nan)
+    z = np.full((len(gaits), len(grounds)), np.nan)
     for c in cells:
         if c["status"] == "ok":
-            z[GAITS.index(c["gait"]), grounds.index(c["ground"])] = c["reward_per_metre"]
+            z[gaits.index(c["gait"]), grounds.index(c["ground"])] = c["reward_per_metre"]
     fig, ax = plt.subplots(figsize=(8.5, 4.2))
     im = ax.imshow(z, cmap="viridis", aspect="auto")
-    for i in range(len(GAITS)):
-        for j in range(len(grounds)):
-            ax.text(j, i, "bog" if np.isnan(z[i, j]) else f"{z[i, j]:.2f}", ha="center",
+    for i, g in enumerate(gaits):
+        for j, gr in enumerate(grounds):
+            ax.text(j, i, status[g, gr][:5] if np.isnan(z[i, j]) else f"{z[i, j]:.2f}",
+                    ha="center",
                     va="center", color="w" if np.isnan(z[i, j]) or z[i, j] < 0.4 else "k",
                     fontsize=8)
     ax.set_xticks(range(len(grounds)), grounds)
-    ax.set_yticks(range(len(GAITS)), GAITS)
-    ax.set_title(f"Reward per metre by gait and ground (dt = {dt * 1e3:g} ms; blank: bogged)")
+    ax.set_yticks(range(len(gaits)), gaits)
+    ax.set_title(f"Reward per metre by gait and ground (dt = {dt * 1e3:g} ms)")
     fig.colorbar(im, ax=ax, label="reward per metre")
     save_figure(fig, path)
 

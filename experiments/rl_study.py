@@ -38,7 +38,6 @@ def finished(out: Path, timesteps: int) -> bool:
     if not ((out / "model.zip").exists() and summary.exists()):
         return False
     done = json.loads(summary.read_text())
-    check_gaits(out, done)  # a run of another gait library is not a finished run of this one
     # PPO ends on a whole rollout, so a run may end a little past the budget
     return done.get("timesteps", 0) >= timesteps
 
@@ -80,6 +79,13 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--seeds must be >= 0, got {a.seeds}")
     # each (arm, seed) once: two trainings must never share a run directory
     jobs = list(dict.fromkeys((arm, seed) for seed in a.seeds for arm in a.arms))
+    for arm, seed in jobs:  # a run of another gait library can be neither resumed nor reused
+        config = a.runs / f"{arm}-s{seed}" / "config.json"
+        if config.exists():
+            try:
+                check_gaits(config.parent, json.loads(config.read_text()))
+            except ValueError as e:
+                p.error(str(e))
     pool = ThreadPoolExecutor(a.jobs)
     try:
         results = list(pool.map(lambda j: train_one(*j, a.timesteps, a.runs), jobs))

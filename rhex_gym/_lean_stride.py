@@ -447,11 +447,13 @@ GROUND_TAGS = ("soil", "slip")  # statements of run_stride tagged "# soil" or "#
 def specialise(func, drop: tuple[str, ...], name: str):
     """``func`` recompiled without its statements tagged ``# <tag>`` for a tag in ``drop``.
 
-    A tagged statement goes with its whole indented body. Used for tracks of the paper's Eq. 7
-    ground only (``Track.compliant_only``): there no foot yields (``# soil``) or slips
-    (``# slip``), so those statements compute nothing and dropping them leaves every result
-    bit-identical (``tests/test_lean_substep.py``) while saving about 15% of the substep.
-    Returns ``func`` itself if its source cannot be read (a build without ``.py`` files).
+    Tag the first line of a statement; the statement goes with every following line indented
+    deeper (its body, or its continuation lines). Used on Eq. 7 ground only (``Track.
+    compliant_only``, and no foot still on other ground): there no foot yields (``# soil``) or
+    slips (``# slip``), so those statements compute nothing and dropping them leaves every
+    result bit-identical (``tests/test_lean_substep.py``); it saves 1-3% of the substep. The
+    generated source is kept as ``func.source``. Returns ``func`` itself if its source cannot
+    be read (a build without ``.py`` files).
     """
     try:
         source = textwrap.dedent(inspect.getsource(func))
@@ -474,6 +476,7 @@ def specialise(func, drop: tuple[str, ...], name: str):
     namespace = func.__globals__  # the module's: names defined later resolve at call time
     exec(compile(text, filename, "exec"), namespace)  # noqa: S102 - our own source, filtered
     out = namespace[name]
+    out.source = text
     out.__doc__ = (f"``{func.__name__}`` without its {' and '.join(drop)} statements (for "
                    "tracks of Eq. 7 ground only; bit-identical there).")
     return out

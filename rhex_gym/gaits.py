@@ -5,16 +5,20 @@ Table I stiffnesses and near-rigid ground. The library spans a RHex operator's c
 and low-duty, cautious and high-duty, short-sweep; which wins depends on the ground (penetrable
 ground bogs down the gaits with high peak foot loads).
 
-The last two come from a grid search of the clock (``experiments/gait_search.py``), among
-clocks the motors can follow (recirculation rate below the 31 rad/s no-load speed, as for every
-library gait): ``run`` is the most economical gait on firm ground away from the falls near
-t_c = 0.30-0.35 s. It runs: each foot is down for 18% of the cycle and the robot flies for 64%,
-at 0.9 m/s; the leg springs return the bounce and the idle power is paid over less time, so its
-cost of transport is half the walkers'. Its landings load a foot hardest, so it bogs down on
-sand and mud. ``allround`` is the best single gait of the search over every ground of the mixed
-track: high duty with the sweep centred 0.1 rad ahead of vertical keeps the peak foot load low,
-so it crosses sand and mud (mud footprint 47 mm, 3 mm inside the bog-down limit); its
-recirculation (30.8 rad/s) is at the edge of what the motors can follow.
+The last two come from a grid search of the clock (``experiments/gait_search.py``, 320 + 138
++ 92 clocks), among clocks whose hip rates stay below the motor's 31 rad/s no-load speed, as
+for every library gait (necessary for the motors to follow them; the continuous action space
+is not restricted). ``run`` is a running gait: on k30000 each foot is down for 18% of the
+cycle and the robot flies for 64%, at 0.87-0.93 m/s; the leg springs return the bounce and the
+idle power is paid over less time, so its cost of transport is about half the walkers'. It
+was taken from inside the region of efficient running clocks at t_c = 0.40 s, away from the
+falls at t_c <= 0.375 s, not at its best point: its six measured neighbours differ by 0.4-4.7%
+in reward per metre, and the best followable clock at t_c = 0.40 s scores 3.6% more. Its
+landings load a foot hardest, so it bogs down on sand and mud. ``allround`` is the best single
+gait of the search summed over the grounds of the mixed track: high duty with the sweep
+centred 0.1 rad ahead of vertical keeps the peak foot load low, so it crosses sand and mud;
+but on mud it is at an edge (footprint 47 mm of the 50 mm limit; 3 of its 5 followable grid
+neighbours bog down there), and its recirculation (30.8 rad/s) is at the motor's limit.
 """
 
 from __future__ import annotations
@@ -28,14 +32,14 @@ DEFAULT_GAIT = "default"
 GAIT_LIBRARY: dict[str, Gait] = {
     # name: Gait(t_c [s], duty [-], phi_s [rad], phi_0 [rad]); what each is for, and the
     # grounds of grounds.py it fails on (bogs down), from experiments/gait_sweep.py:
-    "fast": Gait(0.50, 0.55, 0.90, 0.00),  # quick, low duty: best on firm ground; bogs: sand, mud
+    "fast": Gait(0.50, 0.55, 0.90, 0.00),  # quick, low duty: best walker on ice; bogs: sand, mud
     "default": Gait(0.60, 0.60, 0.90, 0.00),  # DESIGN.md's checked gait; bogs: mud
     "long": Gait(0.70, 0.60, 1.15, 0.00),  # long sweep, long stride; bogs: mud
     "short": Gait(0.50, 0.60, 0.60, 0.00),  # short sweep, legs near vertical; bogs: none
     "slow": Gait(0.75, 0.60, 0.90, 0.00),  # default stride, slower clock; bogs: none
     "cautious": Gait(0.90, 0.75, 0.90, 0.00),  # high duty, long double support; bogs: none
     "crawl": Gait(1.00, 0.70, 0.70, 0.00),  # slowest, short sweep; bogs: none
-    # From the grid search of experiments/gait_search.py (400 + 180 clocks):
+    # From the grid search of experiments/gait_search.py (see above):
     "run": Gait(0.40, 0.55, 1.50, 0.10),  # running, flight phase: best on firm; bogs: sand, mud
     "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best single gait found; bogs: none
 }

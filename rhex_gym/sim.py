@@ -173,7 +173,7 @@ class BipedSim:
         if plain_api:
             log = run_stride_plain(bodies, self.space, *args)
         else:
-            lean = run_stride_compliant if self.track.compliant_only else run_stride
+            lean = run_stride_compliant if self._compliant_now() else run_stride
             log = lean(bodies, self.space, self.views, *args)
         self.time += log.n_done * self.params.dt
         self.energy += log.energy
@@ -184,6 +184,13 @@ class BipedSim:
         x1 = end[0].x if math.isfinite(end[0].x) else x0
         td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
         return StrideRecord(log, gait, table, x0, x1, td, e0)
+
+    def _compliant_now(self) -> bool:
+        """Eq. 7 ground only, under the feet too (a foot keeps its footprint's ground until it
+        lifts off, even if ``track`` was replaced): the loop without soil and slip applies."""
+        return self.track.compliant_only and all(
+            c.bearing == math.inf and c.friction == math.inf and c.footprint == 0.0
+            and not (c.bogged or c.slipping or c.yielding) for c in self.contacts)
 
     # -- traces -----------------------------------------------------------------------------
     def reset_sample(self, gait: Gait) -> np.ndarray:

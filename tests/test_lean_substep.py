@@ -1,6 +1,8 @@
 """The lean substep (memoryviews on pymunk's bodies, inlined physics) against the plain-API
 reference (body.position / body.force / space.step and dynamics.leg_step): bit-identical."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -64,17 +66,38 @@ COMPLIANT = Track([
 
 
 def test_compliant_loop_drops_exactly_the_ground_statements():
+    """The generated loop is run_stride minus each statement whose first line is tagged, found
+    independently here through the syntax tree."""
+    import ast
     import inspect
-    import linecache
+    import textwrap
 
     from rhex_gym import _lean_stride
 
-    full = inspect.getsource(_lean_stride.run_stride)
-    lean = "".join(linecache.getlines("<rhex_gym._lean_stride.run_stride_compliant>"))
-    assert full.count("# soil") >= 5 and full.count("# slip") >= 9
-    assert "# soil" not in lean and "# slip" not in lean and "track_lookup(hx1)" in lean
-    assert len(lean.splitlines()) < len(full.splitlines()) - 60
+    full = textwrap.dedent(inspect.getsource(_lean_stride.run_stride))
+    lines = full.splitlines(keepends=True)
+    drop = set()
+    for node in ast.walk(ast.parse(full)):
+        if isinstance(node, ast.stmt) and lines[node.lineno - 1].rstrip().endswith(
+                ("# soil", "# slip")):
+            drop.update(range(node.lineno - 1, node.end_lineno))
+    expected = "".join(line for i, line in enumerate(lines) if i not in drop)
+    expected = expected.replace("def run_stride(", "def run_stride_compliant(", 1)
+    assert _lean_stride.run_stride_compliant.source == expected
+    assert full.count("# soil") >= 5 and full.count("# slip") >= 9 and len(drop) > 60
     assert COMPLIANT.compliant_only and not TRACK.compliant_only
+
+
+def test_a_foot_still_on_penetrable_ground_keeps_the_full_loop():
+    gait = GAIT_LIBRARY["fast"]
+    sim = BipedSim(RobotParams(), SimParams(), TRACK, gait)
+    sim.track = COMPLIANT  # replaced under the robot: its feet keep their grounds' laws
+    sim.contacts[0].bearing, sim.contacts[0].in_contact = 25.0, True
+    assert not sim._compliant_now()
+    sim.contacts[0].bearing, sim.contacts[0].friction = math.inf, 0.3
+    assert not sim._compliant_now()
+    sim.contacts[0].friction = math.inf
+    assert sim._compliant_now()
 
 
 @pytest.mark.parametrize("gait_name", ["default", "fast", "cautious"])
