@@ -15,10 +15,11 @@ with depth as in resistive-force theory, Li, Zhang and Goldman 2013), the footpr
 where it is; sideways the yielding medium holds the foot only with its flow friction 0.4. The
 robot weighs 25 N, so a foot in single support yields on both; a footprint deeper than 5 cm
 bogs the robot down. F_b is set between the peak foot loads of the library's gaits, so that
-the gaits split (measured by experiments/gait_sweep.py): on sand only the quick low-duty gait
-bogs down, the others' footprints staying at 1-3.5 cm (15 mm or more from the limit); on mud
-the three gaits with the highest foot loads bog down and the others' footprints reach
-3.9-4.4 cm, closer to the limit (6-11 mm).
+the gaits split (measured by experiments/gait_sweep.py): on sand the quick low-duty walker
+``fast`` and the runner ``run`` bog down, the others' footprints staying at 0.9-3.3 cm (17 mm
+or more from the limit); on mud those two and ``default`` and ``long`` bog down, and the
+others' footprints reach 3.9-4.8 cm, close to the limit (2-11 mm; ``crawl`` 48 mm and
+``allround`` 47 mm are the edge cells).
 With 25 N over a SandBot-sized foot of a few cm^2 these are bearing pressures of tens of kPa,
 in the range of loose sand and soft mud (SandBot, Li et al. PNAS 2009).
 """
