@@ -1,7 +1,8 @@
 """Every gait on every ground: does the right gait depend on the ground?
 
     python experiments/gait_sweep.py [--dt 0.0005] [--strides 30] [--seed 0]
-                                     [--json OUT] [--plot OUT.png]
+                                     [--gaits G ...] [--extra NAME T_C DUTY PHI_S PHI_0]
+                                     [--lookahead 0.6] [--json OUT] [--plot OUT.png]
 
 Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/grounds.py``:
 steady speed, cost of transport (motor energy plus idle power), reward per stride and per
@@ -25,6 +26,7 @@ import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
+from rhex_gym.gait import Gait  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import GROUNDS, ground_name, ground_segment  # noqa: E402
 from rhex_gym.params import SimParams  # noqa: E402
@@ -128,6 +130,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--gaits", nargs="+", default=GAITS, choices=GAITS, metavar="GAIT",
                    help="the library gaits to offer (default: all)")
+    p.add_argument("--extra", nargs=5, action="append", default=[],
+                   metavar=("NAME", "T_C", "DUTY", "PHI_S", "PHI_0"),
+                   help="also sweep this clock (added to the library for this run only)")
     p.add_argument("--lookahead", type=float, default=LOOKAHEAD,
                    help="per-ground policy: switch gait this far before a new ground [m]")
     p.add_argument("--json", type=Path, default=None)
@@ -136,6 +141,14 @@ def main(argv: list[str] | None = None) -> dict:
     if not (math.isfinite(a.lookahead) and 0.0 <= a.lookahead <= 5.0):
         p.error(f"--lookahead must be in [0, 5] m, got {a.lookahead}")
     gaits = list(dict.fromkeys(a.gaits))
+    for name, *values in a.extra:
+        if name in GAIT_LIBRARY:
+            p.error(f"--extra: {name!r} is already a library gait")
+        try:
+            GAIT_LIBRARY[name] = Gait(*(float(v) for v in values))
+        except ValueError as e:
+            p.error(f"--extra {name}: {e}")
+        gaits.append(name)
     if not (math.isfinite(a.dt) and 0 < a.dt <= 0.002) or a.strides < 6:
         p.error(f"--dt must be in (0, 0.002] s and --strides >= 6, got {a.dt}, {a.strides}")
     try:
