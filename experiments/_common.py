@@ -38,6 +38,12 @@ def _finite(o: Any) -> Any:
     return o
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write JSON to a temporary file next to ``path`` and rename it into place, so that an
     interrupted run never leaves a half-written result."""
@@ -45,6 +51,7 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; a result is shared
         with os.fdopen(fd, "w") as f:
             json.dump(_finite(data), f, indent=1, default=_default, allow_nan=False)
             f.write("\n")

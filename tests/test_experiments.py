@@ -28,3 +28,52 @@ def test_gait_sweep_cells_of_library_gaits():
     assert cell["status"] == "bogged" and cell["max_sink"] > 0.05
     cell = steady_on_ground("allround", "k30000", 0.0005, 6, 0)
     assert cell["status"] == "ok" and 0.3 < cell["speed"] < 0.6
+
+
+def _cell(rpm: float | None) -> dict:
+    return {"status": "ok", "reward_per_metre": rpm} if rpm is not None else {"status": "bogged"}
+
+
+def test_grid_headroom_on_synthetic_cells():
+    # Two grounds, 1 m each. A runner is best on firm, bogs on sand; a walker crosses both.
+    # The walker's neighbour along t_c bogs on sand: it is at an edge there.
+    from experiments.grid_headroom import headroom, neighbours, robust_on
+
+    runner, walker, edge, safe = ((0.4, 0.55, 1.5, 0.1), (0.5, 0.65, 0.9, -0.1),
+                                  (0.55, 0.65, 0.9, -0.1), (0.5, 0.7, 0.9, -0.1))
+    cells = {runner: {"firm": _cell(0.8), "sand": _cell(None)},
+             walker: {"firm": _cell(0.6), "sand": _cell(0.5)},
+             edge: {"firm": _cell(0.55), "sand": _cell(None)},
+             safe: {"firm": _cell(0.5), "sand": _cell(0.45)}}
+    lengths = {"firm": 1.0, "sand": 1.0}
+    r = headroom(cells, lengths, list(cells))
+    assert tuple(r["fixed"]) == walker and r["fixed_estimate"] == 1.1
+    assert tuple(r["per_ground"]["firm"]["clock"]) == runner
+    assert r["per_ground_estimate"] == 1.3
+    assert abs(r["headroom_fraction"] - (1.3 / 1.1 - 1.0)) < 1e-12
+    assert set(neighbours(cells, walker, "sand")) == {edge, safe}
+    assert not robust_on(cells, walker, "sand") and robust_on(cells, walker, "firm")
+    robust = headroom(cells, lengths, list(cells), robust=True)  # the walker is out on sand
+    assert tuple(robust["fixed"]) == safe
+    assert tuple(robust["per_ground"]["sand"]["clock"]) == safe
+
+
+def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path):
+    import json
+    import os
+    import stat
+
+    import pytest
+
+    from experiments._common import write_json_atomic
+
+    out = tmp_path / "r.json"
+    write_json_atomic(out, {"a": float("nan"), "b": [1.0, float("inf")]})
+    assert json.loads(out.read_text()) == {"a": None, "b": [1.0, None]}
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask  # not owner-only
+    with pytest.raises(TypeError, match="not JSON serialisable"):
+        write_json_atomic(out, {"a": object()})
+    assert json.loads(out.read_text())["b"] == [1.0, None]  # the old result survives
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]  # no temporary left behind
