@@ -135,6 +135,9 @@ def main(argv: list[str] | None = None) -> dict:
         "lean_speedup_over_plain_api": med(p[1] / lo[1] for lo, p in zip(lean, plain,
                                                                         strict=True)),
         "bipedal_walker_realtime_factor": med(walker) if walker else None,
+        # per run, both measured within seconds of each other: robust to the machine's drift
+        "rhex_over_bipedal_walker": med(x / w for (x, _), w in zip(lean, walker, strict=True))
+        if walker else None,
         "runs": args.runs, "strides_per_run": args.strides, "dt_s": 0.0005,
         "machine": machine(),
     }
@@ -150,7 +153,8 @@ def main(argv: list[str] | None = None) -> dict:
           f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")
     if walker:
         print(f"BipedalWalker-v3 (Box2D), same run: {out['bipedal_walker_realtime_factor']:.0f}x "
-              "real time")
+              f"real time; BipedRHex-v0 / BipedalWalker-v3, run by run: "
+              f"{out['rhex_over_bipedal_walker']:.2f} (median)")
     else:
         print("BipedalWalker-v3: Box2D not installed (pip install box2d), skipped")
     if args.json:
