@@ -68,12 +68,26 @@ def save_atomic(model, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def gait_params() -> dict[str, list[float]]:
+    """The library as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
+    return {n: [g.period, g.duty, g.sweep, g.offset] for n, g in GAIT_LIBRARY.items()}
+
+
 def check_gaits(run_dir: Path, config: dict) -> None:
-    """A policy's actions index the gait library it was trained with: refuse another one."""
+    """A policy's actions index the gait library it was trained with: refuse another one, by
+    names and, where the run recorded them (``gait_params``), by clock parameters too."""
     if config.get("gaits") != list(GAIT_LIBRARY):
         raise ValueError(f"{run_dir}: trained with gaits {config.get('gaits')} (None: before "
                          f"they were recorded), but the library is now {list(GAIT_LIBRARY)}; "
                          "retrain it in a new directory")
+    recorded = config.get("gait_params")
+    if recorded is not None:
+        now = gait_params()
+        changed = [n for n in now if recorded.get(n) != now[n]]
+        if changed:
+            raise ValueError(f"{run_dir}: gait {changed[0]!r} was {recorded.get(changed[0])} "
+                             f"(t_c, duty, phi_s, phi_0) in training, but is now "
+                             f"{now[changed[0]]}; retrain it in a new directory")
 
 
 def load_policy(run_dir: Path):
@@ -121,6 +135,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
               "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
+              "gait_params": gait_params(),
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
@@ -131,10 +146,11 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every",
-                    "normalize_observations", "gaits"):
+                    "normalize_observations"):
             if old.get(key) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
+        check_gaits(out, old)
     write_json_atomic(cfg_path, config)
     raw = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
     model = None

@@ -59,3 +59,18 @@ def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
     assert (out / "model.zip").exists()
     with pytest.raises(ValueError, match="--resume: seed"):
         train("proprio", 256, 2, out, n_envs=1, progress=False, ppo_kwargs=TINY, resume=True)
+
+
+def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
+    from experiments import train_sb3
+    from rhex_gym.gait import Gait
+    from rhex_gym.gaits import GAIT_LIBRARY
+
+    config = {"gaits": list(GAIT_LIBRARY), "gait_params": train_sb3.gait_params()}
+    train_sb3.check_gaits("run", config)
+    train_sb3.check_gaits("run", {"gaits": list(GAIT_LIBRARY)})  # recorded before gait_params
+    with pytest.raises(ValueError, match="trained with gaits"):
+        train_sb3.check_gaits("run", {**config, "gaits": list(GAIT_LIBRARY)[:-1]})
+    monkeypatch.setitem(GAIT_LIBRARY, "run", Gait(0.45, 0.55, 1.50, 0.10))  # same name, new clock
+    with pytest.raises(ValueError, match="gait 'run' was"):
+        train_sb3.check_gaits("run", config)
