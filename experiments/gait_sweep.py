@@ -2,14 +2,17 @@
 
     python experiments/gait_sweep.py [--dt 0.0005] [--strides 30] [--seed 0]
                                      [--gaits G ...] [--extra NAME T_C DUTY PHI_S PHI_0]
-                                     [--lookahead 0.6] [--json OUT] [--plot OUT.png]
+                                     [--lookahead 0.6] [--lags 0 1.0] [--json OUT]
+                                     [--plot OUT.png]
 
 Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/grounds.py``:
 steady speed, cost of transport (motor energy plus idle power), reward per stride and per
 metre, falls and bog-downs. Part 2, the headroom: on the ``"mixed"`` track, the return of every
 single fixed gait, against the return of the per-ground best gait (switching by the true ground
-LOOKAHEAD ahead of the body; the upper bound of pure gait choice). Each (gait,
-ground) cell arrives in steady state from 3 m of firm ground, as on a real track.
+LOOKAHEAD ahead of the body; the upper bound of pure gait choice), and of the per-ground best
+gait without preview (the ground ``--lags`` metres behind the body: what a terrain label that
+identifies the ground under the robot allows). Each (gait, ground) cell arrives in steady
+state from 3 m of firm ground, as on a real track.
 """
 
 from __future__ import annotations
@@ -106,6 +109,20 @@ def per_ground_policy(cells: dict, track, gaits: list[str] | None = None,
     return policy
 
 
+def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: float = 0.0):
+    """The best gait for the ground the body was on ``lag`` [m] ago, with no preview: what a
+    terrain label that identifies the ground under the robot, ``lag`` late, allows at best
+    (a perfect classifier; the real one needs 2-5 strides of steady state). Greedy: it does
+    not know what comes next, so it does not avoid gaits that fail on other grounds."""
+    gaits = GAITS if gaits is None else gaits
+
+    def policy(x: float) -> int:
+        here = ground_name(track.segment_at(max(0.0, x - lag)))
+        return gaits.index(max(gaits, key=lambda g: cells[g, here].get("reward_per_metre",
+                                                                       -math.inf)))
+    return policy
+
+
 def episode_return(track_name: str, dt: float, seed: int, policy,
                    gaits: list[str] | None = None) -> dict:
     """One episode on a track; ``policy(x) -> index into gaits`` (x: body position [m])."""
@@ -135,9 +152,14 @@ def main(argv: list[str] | None = None) -> dict:
                    help="also sweep this clock (added to the library for this run only)")
     p.add_argument("--lookahead", type=float, default=LOOKAHEAD,
                    help="per-ground policy: switch gait this far before a new ground [m]")
+    p.add_argument("--lags", type=float, nargs="*", default=[0.0, 1.0],
+                   help="also play the per-ground best gait without preview, for the ground "
+                        "this far behind the body [m] (a terrain label's delay)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--plot", type=Path, default=None)
     a = p.parse_args(argv)
+    if not all(math.isfinite(v) and 0.0 <= v <= 5.0 for v in a.lags):
+        p.error(f"--lags must be in [0, 5] m, got {a.lags}")
     if not (math.isfinite(a.lookahead) and 0.0 <= a.lookahead <= 5.0):
         p.error(f"--lookahead must be in [0, 5] m, got {a.lookahead}")
     gaits = list(dict.fromkeys(a.gaits))
@@ -186,6 +208,9 @@ def main(argv: list[str] | None = None) -> dict:
 
     oracle = episode_return("mixed", a.dt, a.seed,
                             per_ground_policy(table, mixed_track(), gaits, a.lookahead), gaits)
+    reactive = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
+                                           reactive_policy(table, mixed_track(), gaits, lag),
+                                           gaits) for lag in a.lags}
     best_fixed = max(fixed, key=lambda g: fixed[g]["return"])
     headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
     print("\nmixed track: return of each fixed gait, and of the per-ground best gait")
@@ -197,9 +222,14 @@ def main(argv: list[str] | None = None) -> dict:
           f"x = {oracle['x']:.1f} m)")
     print(f"headroom: per-ground best beats the best fixed gait ({best_fixed}) by "
           f"{100 * headroom:.1f}% of return")
+    for lag, r in reactive.items():
+        end = "completed" if r["completed"] else ("BOGGED" if r["bogged"] else
+                                                  ("FELL" if r["fell"] else "stopped"))
+        print(f"no preview: the best gait for the ground {lag} m behind the body returns "
+              f"{r['return']:.2f} ({r['strides']} strides, x = {r['x']:.1f} m, {end})")
     out = {"dt": a.dt, "cells": cells, "best_gait_per_ground": best,
            "mixed": {"fixed": fixed, "per_ground_best": oracle, "best_fixed_gait": best_fixed,
-                     "headroom_fraction": headroom},
+                     "headroom_fraction": headroom, "reactive_by_lag_m": reactive},
            "lookahead": a.lookahead, "gaits": gaits,
            "config": {k: str(v) for k, v in vars(a).items()}, "machine": machine()}
     if a.json:

@@ -77,3 +77,17 @@ def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path):
         write_json_atomic(out, {"a": object()})
     assert json.loads(out.read_text())["b"] == [1.0, None]  # the old result survives
     assert [p.name for p in tmp_path.iterdir()] == ["r.json"]  # no temporary left behind
+
+
+def test_reactive_policy_plays_the_ground_behind_the_body():
+    from experiments.gait_sweep import reactive_policy
+    from rhex_gym.grounds import ground_segment
+    from rhex_gym.track import Track
+
+    track = Track([ground_segment("k30000", 2.0), ground_segment("sand", 2.0)])
+    cells = {("run", "k30000"): _cell(0.8), ("run", "sand"): _cell(None),
+             ("allround", "k30000"): _cell(0.6), ("allround", "sand"): _cell(0.6)}
+    gaits = ["run", "allround"]
+    assert reactive_policy(cells, track, gaits, 0.0)(2.5) == 1  # on sand now: allround
+    assert reactive_policy(cells, track, gaits, 1.0)(2.5) == 0  # 1 m late: still runs
+    assert reactive_policy(cells, track, gaits, 1.0)(0.2) == 0  # before the start: the first
