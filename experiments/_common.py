@@ -38,10 +38,13 @@ def _finite(o: Any) -> Any:
     return o
 
 
-def _umask() -> int:
-    mask = os.umask(0)
+def _read_umask() -> int:
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()  # once, at import: os.umask cannot be read without setting it
 
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
@@ -51,8 +54,14 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; a result is shared
-        with os.fdopen(fd, "w") as f:
+        f = os.fdopen(fd, "w")
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
+    try:
+        with f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # mkstemp makes it owner-only
             json.dump(_finite(data), f, indent=1, default=_default, allow_nan=False)
             f.write("\n")
         os.replace(tmp, path)

@@ -31,6 +31,17 @@ t_c <= 0.35 s; ``allround`` the best summed over the mixed track's grounds:
         --duties 0.60 0.65 0.70 0.75 --sweeps 0.75 0.9 1.05 --offsets -0.3 -0.2 -0.1 0.0 \
         --gate -100 --json results/gait_search.json
 
+``results/gait_search_unrestricted.json`` (for ``grid_headroom.py``) is a copy of that file
+extended without the motor limit, on every ground (about 2 min here):
+
+    cp results/gait_search.json results/gait_search_unrestricted.json
+    python experiments/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
+        --periods 0.45 0.50 0.55 --duties 0.60 0.65 0.70 0.75 --sweeps 0.75 0.9 1.05 \
+        --offsets -0.2 -0.1 0.0 --json results/gait_search_unrestricted.json
+    python experiments/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
+        --periods 0.35 0.375 0.40 0.425 --duties 0.50 0.55 0.60 --sweeps 1.2 1.35 1.5 \
+        --offsets 0.1 0.2 0.3 --json results/gait_search_unrestricted.json
+
 Resumable: if ``--json OUT`` exists, its finished cells (matched by gait parameters, ground, dt,
 strides and seed) are reused; the file is rewritten every few candidates.
 """

@@ -113,11 +113,14 @@ def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: flo
     """The best gait for the ground the body was on ``lag`` [m] ago, with no preview: what a
     terrain label that identifies the ground under the robot, ``lag`` late, allows at best
     (a perfect classifier; the real one needs 2-5 strides of steady state). Greedy: it does
-    not know what comes next, so it does not avoid gaits that fail on other grounds."""
+    not know what comes next, so it does not avoid gaits that fail on other grounds. Like
+    every policy here it is asked at the start of a stride, with x where the last one ended,
+    so lag 0 switches at the first stride that starts on the new ground. Before the track's
+    start it plays the first segment's ground."""
     gaits = GAITS if gaits is None else gaits
 
     def policy(x: float) -> int:
-        here = ground_name(track.segment_at(max(0.0, x - lag)))
+        here = ground_name(track.segment_at(x - lag))
         return gaits.index(max(gaits, key=lambda g: cells[g, here].get("reward_per_metre",
                                                                        -math.inf)))
     return policy
@@ -125,19 +128,24 @@ def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: flo
 
 def episode_return(track_name: str, dt: float, seed: int, policy,
                    gaits: list[str] | None = None) -> dict:
-    """One episode on a track; ``policy(x) -> index into gaits`` (x: body position [m])."""
+    """One episode on a track; ``policy(x) -> index into gaits`` (x: body position [m]).
+    ``trace``: per stride, [x at its end [m], gait index, forward speed [m/s], reward]."""
     env = make_env(track_name, dt, GAITS if gaits is None else gaits)
     _, info = env.reset(seed=seed)
     ret, n, x = 0.0, 0, info["x"]
+    trace = []
     while True:
-        _, r, term, trunc, info = env.step(policy(x))
+        action = policy(x)
+        _, r, term, trunc, info = env.step(action)
         ret += r
         n += 1
         x = info["x"]
+        trace.append([round(x, 4), action, round(info["forward_speed"], 4), round(r, 5)])
         if term or trunc:
             break
     return {"return": ret, "strides": n, "x": x, "bogged": bool(info["bogged"]),
-            "fell": bool(info["fell"]), "completed": bool(trunc and not term)}
+            "fell": bool(info["fell"]), "completed": bool(trunc and not term),
+            "trace": trace}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -210,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
                             per_ground_policy(table, mixed_track(), gaits, a.lookahead), gaits)
     reactive = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                            reactive_policy(table, mixed_track(), gaits, lag),
-                                           gaits) for lag in a.lags}
+                                           gaits) for lag in dict.fromkeys(a.lags)}
     best_fixed = max(fixed, key=lambda g: fixed[g]["return"])
     headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
     print("\nmixed track: return of each fixed gait, and of the per-ground best gait")

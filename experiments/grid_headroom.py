@@ -11,16 +11,20 @@ that the answer does not hang on which gaits the library holds. From the steady-
 ``sum over grounds of segment length [m] x reward per metre``; the best single clock is the one
 with the highest estimate among clocks that survive every ground, and the per-ground best takes,
 ground by ground, the best clock that survives that ground. Transitions between grounds are not
-in the estimate: ``gait_sweep.py --extra`` (the command is printed) plays the chosen clocks on
-the mixed track itself.
+in the estimate. The printed ``gait_sweep.py --extra`` command offers the chosen clocks (and
+``allround``) on the mixed track itself, where ``gait_sweep.py`` picks again from its own
+30-stride cells, with its 0.6 m safety margin at boundaries: a check of the estimate, not a
+replay of it.
 
 Two filters, each applied to both sides alike:
 
 - ``followable``: hip rates (stance and recirculation) below the motor's no-load speed, the
   library's rule; ``all``: no rate limit.
-- ``robust``: the clock's grid neighbours (the next measured value up and down along each of
-  t_c, duty, phi_s, phi_0, the other three held) also survive the ground(s) it is picked for,
-  so that no pick sits at a bog-down, fall or divergence edge.
+- ``robust``: the clock's measured grid neighbours (the next measured value up and down along
+  each of t_c, duty, phi_s, phi_0, the other three held) also survive the ground(s) it is
+  picked for, so that no pick sits at a bog-down, fall or divergence edge. Neighbours never
+  measured on that ground (gait_search's stage-1 gate skips them) and the far side of the
+  grid's border do not count against a clock.
 """
 
 from __future__ import annotations

@@ -151,6 +151,8 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
         check_gaits(out, old)
+        if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
+            del config["gait_params"]
     write_json_atomic(cfg_path, config)
     raw = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
     model = None

@@ -1,6 +1,7 @@
 """The experiment scripts' own logic, on tiny budgets."""
 
 import gymnasium as gym
+import pytest
 
 from experiments import gait_sweep
 from experiments.gait_sweep import steady_on_ground
@@ -58,21 +59,23 @@ def test_grid_headroom_on_synthetic_cells():
     assert tuple(robust["per_ground"]["sand"]["clock"]) == safe
 
 
-def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path):
+def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path, monkeypatch):
     import json
     import os
     import stat
 
-    import pytest
-
+    from experiments import _common
     from experiments._common import write_json_atomic
 
     out = tmp_path / "r.json"
-    write_json_atomic(out, {"a": float("nan"), "b": [1.0, float("inf")]})
+    old_mask = os.umask(0o022)
+    try:
+        monkeypatch.setattr(_common, "_UMASK", 0o022)
+        write_json_atomic(out, {"a": float("nan"), "b": [1.0, float("inf")]})
+    finally:
+        os.umask(old_mask)
     assert json.loads(out.read_text()) == {"a": None, "b": [1.0, None]}
-    mask = os.umask(0)
-    os.umask(mask)
-    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask  # not owner-only
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644  # not mkstemp's owner-only 0600
     with pytest.raises(TypeError, match="not JSON serialisable"):
         write_json_atomic(out, {"a": object()})
     assert json.loads(out.read_text())["b"] == [1.0, None]  # the old result survives
@@ -90,4 +93,29 @@ def test_reactive_policy_plays_the_ground_behind_the_body():
     gaits = ["run", "allround"]
     assert reactive_policy(cells, track, gaits, 0.0)(2.5) == 1  # on sand now: allround
     assert reactive_policy(cells, track, gaits, 1.0)(2.5) == 0  # 1 m late: still runs
-    assert reactive_policy(cells, track, gaits, 1.0)(0.2) == 0  # before the start: the first
+    assert reactive_policy(cells, track, gaits, 1.0)(3.5) == 1  # 1 m into the sand
+
+
+def test_grid_headroom_loads_cells_of_one_setting_and_finds_nearest_neighbours(tmp_path):
+    import json
+
+    from experiments.grid_headroom import load_cells, neighbours
+
+    def c(params, ground, dt=0.0005, strides=24, seed=0):
+        return {"params": params, "ground": ground, "dt": dt, "strides": strides, "seed": seed,
+                "status": "ok", "reward_per_metre": 0.5}
+
+    cells = [c([0.5, 0.65, 0.9, -0.1 + 1e-12], "mud"),  # float noise: the same clock
+             c([0.5, 0.65, 0.9, -0.1], "sand", dt=0.00025),  # another dt: left out
+             c([0.5, 0.65, 0.9, -0.1], "ice", seed=1),  # another seed: left out
+             c([0.4, 0.65, 0.9, -0.1], "mud"), c([0.45, 0.65, 0.9, -0.1], "mud"),
+             c([0.6, 0.65, 0.9, -0.1], "mud"), c([0.45, 0.65, 0.9, 0.0], "mud")]
+    path = tmp_path / "search.json"
+    path.write_text(json.dumps({"cells": cells}))
+    loaded = load_cells([path], 0.0005, 24, 0)
+    assert set(loaded[(0.5, 0.65, 0.9, -0.1)]) == {"mud"}
+    # along t_c the nearest measured values either side: 0.45 and 0.6, not 0.4
+    assert set(neighbours(loaded, (0.5, 0.65, 0.9, -0.1), "mud")) == {
+        (0.45, 0.65, 0.9, -0.1), (0.6, 0.65, 0.9, -0.1)}
+    with pytest.raises(ValueError, match="cannot read"):
+        load_cells([tmp_path / "missing.json"], 0.0005, 24, 0)
