@@ -1,10 +1,13 @@
-"""The five arms of the gait-adaptation experiment: how an observation is built for the policy.
+"""The arms of the gait-adaptation experiment: how an observation is built for the policy.
 
 - ``proprio``: the plain proprioceptive observation;
 - ``history``: the last HISTORY observations stacked (implicit inference of the ground);
 - ``label``: plus the static terrain label (TerrainLabelObservation, shipped all-grounds table);
 - ``label-dynamic``: plus the label of the dynamic classifier (table built while walking);
-- ``oracle``: plus the true ground properties (``privileged=True``).
+- ``oracle``: plus the true ground properties under the body (``privileged=True``);
+- ``oracle-preview``: plus those of the ground PREVIEW ahead too (``privileged_preview``): a
+  look-ahead sensor, which no proprioceptive label can be. The per-ground best gait of
+  ``gait_sweep.py`` needs that preview; without it, it bogs down at the first sand.
 """
 
 from __future__ import annotations
@@ -15,8 +18,9 @@ from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 import rhex_gym  # noqa: F401
 from wrappers import TerrainLabelObservation
 
-ARMS = ("proprio", "history", "label", "label-dynamic", "oracle")
+ARMS = ("proprio", "history", "label", "label-dynamic", "oracle", "oracle-preview")
 HISTORY = 4  # strides
+PREVIEW = 0.6  # [m], gait_sweep.LOOKAHEAD: the per-ground best's switching distance
 ENV_ID = "rhex_gym:BipedRHex-v0"
 
 
@@ -24,7 +28,8 @@ def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
     """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v0)."""
     if arm not in ARMS:
         raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
-    env = gym.make(ENV_ID, track=track, privileged=(arm == "oracle"), **env_kwargs)
+    env = gym.make(ENV_ID, track=track, privileged=arm.startswith("oracle"),
+                   privileged_preview=PREVIEW if arm == "oracle-preview" else 0.0, **env_kwargs)
     if arm == "history":
         env = FlattenObservation(FrameStackObservation(env, HISTORY))
     elif arm == "label":

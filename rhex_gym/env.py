@@ -62,7 +62,9 @@ class BipedRHexEnv(gym.Env):
 
     ``privileged=True`` appends the true ground under the body, the oracle arm of the RL
     experiments: ``log10_stiffness`` [log10 N/m], ``bearing`` [N] (0: firm), ``hardening``
-    [N/m], ``friction`` (2: never slips).
+    [N/m], ``friction`` (2: never slips). ``privileged_preview=d`` (> 0, in metres) appends
+    the same four for the ground ``d`` ahead of the body (``log10_stiffness_ahead``, ...): a
+    look-ahead sensor, which no proprioceptive classifier can be.
 
     ## Rewards
 
@@ -99,6 +101,7 @@ class BipedRHexEnv(gym.Env):
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
     | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
     | privileged | bool | False | append the true ground (stiffness, bearing, hardening, friction) |
+    | privileged_preview | float | 0.0 | d [m]: if > 0, append the true ground d ahead of the body |
     | forward_reward_weight | float | 1.0 | w_f [1/m] |
     | energy_cost_weight | float | 0.25 | w_e [-] |
     | idle_power | float | 5.0 | P_idle [W], electronics (counted in the cost of transport) |
@@ -125,6 +128,7 @@ class BipedRHexEnv(gym.Env):
 
     def __init__(self, track: Any = "table1", action_mode: str = "discrete",
                  gaits: list[str] | tuple[str, ...] | None = None, privileged: bool = False,
+                 privileged_preview: float = 0.0,
                  forward_reward_weight: float = 1.0, energy_cost_weight: float = 0.25,
                  idle_power: float = 5.0, reset_noise_scale: float = 0.005,
                  robot: RobotParams | None = None, sim: SimParams | None = None,
@@ -137,7 +141,8 @@ class BipedRHexEnv(gym.Env):
         for name, value in (("forward_reward_weight", forward_reward_weight),
                             ("energy_cost_weight", energy_cost_weight),
                             ("idle_power", idle_power),
-                            ("reset_noise_scale", reset_noise_scale)):
+                            ("reset_noise_scale", reset_noise_scale),
+                            ("privileged_preview", privileged_preview)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         self._track_spec = resolve_track(track)
@@ -147,6 +152,7 @@ class BipedRHexEnv(gym.Env):
         names = [n for n, _ in self.gait_library]
         self.default_action = names.index(DEFAULT_GAIT) if DEFAULT_GAIT in names else 0
         self.privileged = bool(privileged)
+        self.privileged_preview = float(privileged_preview)
         self.forward_reward_weight = float(forward_reward_weight)
         self.energy_cost_weight = float(energy_cost_weight)
         self.idle_power = float(idle_power)
@@ -158,6 +164,8 @@ class BipedRHexEnv(gym.Env):
         fields = obs_spec.proprio_fields(self.robot)
         if self.privileged:
             fields = fields + obs_spec.PRIVILEGED_FIELDS
+        if self.privileged_preview > 0.0:
+            fields = fields + obs_spec.PREVIEW_FIELDS
         self.obs_fields = fields
         self.obs_slices = obs_spec.layout(fields)
         low, high = obs_spec.bounds(fields)
@@ -199,6 +207,14 @@ class BipedRHexEnv(gym.Env):
     def _terrain(self, x: float) -> dict[str, float | None]:
         return self.track.segment_at(x).as_dict()
 
+    def _write_ground(self, obs: np.ndarray, x: float, suffix: str) -> None:
+        """The privileged fields (``suffix`` "" or "_ahead") for the true ground at x [m]."""
+        sl, seg = self.obs_slices, self.track.segment_at(x)
+        obs[sl["log10_stiffness" + suffix]] = math.log10(seg.stiffness)
+        obs[sl["bearing" + suffix]] = 0.0 if seg.bearing is None else seg.bearing
+        obs[sl["hardening" + suffix]] = seg.hardening
+        obs[sl["friction" + suffix]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
+
     def _observation(self, rec: StrideRecord | None, stride, poincare: np.ndarray,
                      gait: Gait) -> np.ndarray:
         """The observation vector (see the table in the class docstring), clipped to bounds."""
@@ -216,11 +232,9 @@ class BipedRHexEnv(gym.Env):
         obs[sl["hip_speed_error_reset"]] = poincare[2:]
         obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         if self.privileged:
-            seg = self.track.segment_at(self.sim.body_x())
-            obs[sl["log10_stiffness"]] = math.log10(seg.stiffness)
-            obs[sl["bearing"]] = 0.0 if seg.bearing is None else seg.bearing
-            obs[sl["hardening"]] = seg.hardening
-            obs[sl["friction"]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
+            self._write_ground(obs, self.sim.body_x(), "")
+        if self.privileged_preview > 0.0:
+            self._write_ground(obs, self.sim.body_x() + self.privileged_preview, "_ahead")
         if not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(

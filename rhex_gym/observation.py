@@ -51,6 +51,13 @@ PRIVILEGED_FIELDS = (
 )
 
 
+PREVIEW_FIELDS = tuple(  # the same ground properties, privileged_preview metres ahead
+    ObsField(f.name + "_ahead", f.size, f.low, f.high, f.unit,
+             f.description.replace("under the body (privileged=True only)", "ahead")
+             + " (privileged_preview ahead of the body)")
+    for f in PRIVILEGED_FIELDS)
+
+
 def layout(fields: tuple[ObsField, ...]) -> dict[str, slice]:
     """Name -> slice into the flat observation vector."""
     out, i = {}, 0

@@ -19,6 +19,7 @@ from rhex_gym.gaits import GAIT_LIBRARY
 WARNING_WHITELIST: tuple[str, ...] = ()
 
 CONFIGS = [{}, {"action_mode": "continuous"}, {"privileged": True, "track": "random"},
+           {"privileged": True, "privileged_preview": 0.6, "track": "random"},
            {"gaits": ["slow", "default"], "track": "uniform:5000"}]
 
 
@@ -139,6 +140,27 @@ def test_observation_slices_cover_space():
     assert obs[env.obs_slices["log10_stiffness"]][0] == pytest.approx(math.log10(30000.0))
     assert obs[env.obs_slices["gait"]] == pytest.approx([0.6, 0.6, 0.9, 0.0])
     assert "| 0-1 | hip_angle_error_rms" in type(env).__doc__
+
+
+def test_privileged_preview_shows_the_ground_ahead():
+    from rhex_gym.grounds import ground_segment
+    from rhex_gym.track import Track
+
+    track = Track([ground_segment("k30000", 1.0), ground_segment("sand", 5.0)])
+    env = make(track=track, privileged=True, privileged_preview=0.6).unwrapped
+    sl = env.obs_slices
+    env.reset(seed=0)
+    for _ in range(8):
+        obs, *_ = env.step(env.default_action)
+        x = env.sim.body_x()
+        under, ahead = track.segment_at(x), track.segment_at(x + 0.6)
+        assert obs[sl["bearing"]][0] == (under.bearing or 0.0)
+        assert obs[sl["bearing_ahead"]][0] == (ahead.bearing or 0.0)
+        if x < 1.0 <= x + 0.6:  # firm under the body, sand ahead: the preview tells
+            assert obs[sl["bearing"]][0] == 0.0 and obs[sl["bearing_ahead"]][0] == 25.0
+    assert make(privileged_preview=0.0).observation_space.shape == make().observation_space.shape
+    with pytest.raises(ValueError, match="privileged_preview must be a finite number >= 0"):
+        make(privileged_preview=-0.5)
 
 
 @pytest.mark.parametrize("kwargs, action", [
