@@ -24,12 +24,17 @@ PREVIEW = 0.6  # [m], gait_sweep.LOOKAHEAD: the per-ground best's switching dist
 ENV_ID = "rhex_gym:BipedRHex-v0"
 
 
+def arm_preview(arm: str) -> float:
+    """The look-ahead [m] an arm's env is given (0: none)."""
+    return PREVIEW if arm == "oracle-preview" else 0.0
+
+
 def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
     """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v0)."""
     if arm not in ARMS:
         raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
     env = gym.make(ENV_ID, track=track, privileged=arm.startswith("oracle"),
-                   privileged_preview=PREVIEW if arm == "oracle-preview" else 0.0, **env_kwargs)
+                   privileged_preview=arm_preview(arm), **env_kwargs)
     if arm == "history":
         env = FlattenObservation(FrameStackObservation(env, HISTORY))
     elif arm == "label":

@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.arms import ARMS, make_env  # noqa: E402
+from experiments.arms import ARMS, arm_preview, make_env  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
@@ -97,10 +97,14 @@ def load_policy(run_dir: Path):
 
     from stable_baselines3 import PPO
 
-    model = PPO.load(run_dir / "model.zip", device="cpu")
-    stats = stats_path(run_dir / "model.zip")
     config = json.loads((run_dir / "config.json").read_text())
     check_gaits(run_dir, config)
+    trained = config.get("privileged_preview", 0.0)  # runs before it was recorded had none
+    if trained != arm_preview(config["arm"]):
+        raise ValueError(f"{run_dir}: trained with privileged_preview = {trained} m, but the "
+                         f"{config['arm']!r} arm now has {arm_preview(config['arm'])} m")
+    model = PPO.load(run_dir / "model.zip", device="cpu")
+    stats = stats_path(run_dir / "model.zip")
     norm = None
     if config.get("normalize_observations"):
         if not stats.exists():
@@ -135,7 +139,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "track": "random", "checkpoint_every": checkpoint_every,
               "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
-              "gait_params": gait_params(),
+              "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
               "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:

@@ -62,9 +62,10 @@ class BipedRHexEnv(gym.Env):
 
     ``privileged=True`` appends the true ground under the body, the oracle arm of the RL
     experiments: ``log10_stiffness`` [log10 N/m], ``bearing`` [N] (0: firm), ``hardening``
-    [N/m], ``friction`` (2: never slips). ``privileged_preview=d`` (> 0, in metres) appends
-    the same four for the ground ``d`` ahead of the body (``log10_stiffness_ahead``, ...): a
-    look-ahead sensor, which no proprioceptive classifier can be.
+    [N/m], ``friction`` (2: never slips). ``privileged_preview=d`` (> 0, in metres; with or
+    without ``privileged``) appends, last, the same four for the ground at the single point
+    ``d`` ahead of the body (``log10_stiffness_ahead``, ...; past the track's end, its last
+    segment): a look-ahead sensor, which no proprioceptive classifier can be.
 
     ## Rewards
 

@@ -146,18 +146,29 @@ def test_privileged_preview_shows_the_ground_ahead():
     from rhex_gym.grounds import ground_segment
     from rhex_gym.track import Track
 
-    track = Track([ground_segment("k30000", 1.0), ground_segment("sand", 5.0)])
+    track = Track([ground_segment("k30000", 1.0), ground_segment("ice", 1.0),
+                   ground_segment("sand", 5.0)])
     env = make(track=track, privileged=True, privileged_preview=0.6).unwrapped
     sl = env.obs_slices
-    env.reset(seed=0)
-    for _ in range(8):
-        obs, *_ = env.step(env.default_action)
+    obs, _ = env.reset(seed=0)
+    seen = set()
+    for _ in range(12):
         x = env.sim.body_x()
         under, ahead = track.segment_at(x), track.segment_at(x + 0.6)
         assert obs[sl["bearing"]][0] == (under.bearing or 0.0)
         assert obs[sl["bearing_ahead"]][0] == (ahead.bearing or 0.0)
-        if x < 1.0 <= x + 0.6:  # firm under the body, sand ahead: the preview tells
-            assert obs[sl["bearing"]][0] == 0.0 and obs[sl["bearing_ahead"]][0] == 25.0
+        assert obs[sl["friction_ahead"]][0] == pytest.approx(min(ahead.friction or 2.0, 2.0))
+        assert obs[sl["log10_stiffness_ahead"]][0] == pytest.approx(math.log10(ahead.stiffness))
+        seen.add((under.friction is None and under.bearing is None, ahead.bearing is not None,
+                  ahead.friction is not None))
+        obs, _, term, trunc, _ = env.step(env.default_action)
+        if term or trunc:
+            break
+    assert (True, False, True) in seen  # firm under the body, ice ahead
+    assert (False, True, False) in seen  # ice under the body, sand ahead
+    only_ahead = make(track=track, privileged_preview=0.6).unwrapped  # without privileged
+    assert list(only_ahead.obs_slices)[-4:] == ["log10_stiffness_ahead", "bearing_ahead",
+                                                "hardening_ahead", "friction_ahead"]
     assert make(privileged_preview=0.0).observation_space.shape == make().observation_space.shape
     with pytest.raises(ValueError, match="privileged_preview must be a finite number >= 0"):
         make(privileged_preview=-0.5)

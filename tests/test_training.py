@@ -74,3 +74,14 @@ def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
     monkeypatch.setitem(GAIT_LIBRARY, "run", Gait(0.45, 0.55, 1.50, 0.10))  # same name, new clock
     with pytest.raises(ValueError, match="gait 'run' was"):
         train_sb3.check_gaits("run", config)
+
+
+def test_load_policy_refuses_a_run_trained_with_another_preview(tmp_path):
+    from experiments import train_sb3
+    from rhex_gym.gaits import GAIT_LIBRARY
+
+    config = {"arm": "oracle-preview", "gaits": list(GAIT_LIBRARY),
+              "gait_params": train_sb3.gait_params(), "privileged_preview": 0.3}
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="privileged_preview = 0.3 m"):
+        load_policy(tmp_path)
