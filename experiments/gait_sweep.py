@@ -91,6 +91,11 @@ def steady_on_ground(gait: str, ground: str, dt: float, strides: int, seed: int,
             "reward_per_metre": rew / dx, "max_sink": depth}  # max_sink: deepest footprint
 
 
+def best_on(cells: dict, gaits: list[str], ground: str) -> str:
+    """The gait of ``gaits`` with the best reward per metre on ``ground`` (failed: -inf)."""
+    return max(gaits, key=lambda g: cells[g, ground].get("reward_per_metre", -math.inf))
+
+
 def per_ground_policy(cells: dict, track, gaits: list[str] | None = None,
                       lookahead: float = LOOKAHEAD):
     """The per-ground best gait given the true ground: among the gaits that survive every
@@ -103,9 +108,7 @@ def per_ground_policy(cells: dict, track, gaits: list[str] | None = None,
         here = ground_name(track.segment_at(x))
         near = {ground_name(track.segment_at(x + d)) for d in (-lookahead, 0.0, lookahead)}
         safe = [g for g in gaits if all(cells[g, gr]["status"] == "ok" for gr in near)]
-        pool = safe or gaits
-        return gaits.index(max(pool, key=lambda g: cells[g, here].get("reward_per_metre",
-                                                                    -math.inf)))
+        return gaits.index(best_on(cells, safe or gaits, here))
     return policy
 
 
@@ -120,9 +123,7 @@ def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: flo
     gaits = GAITS if gaits is None else gaits
 
     def policy(x: float) -> int:
-        here = ground_name(track.segment_at(x - lag))
-        return gaits.index(max(gaits, key=lambda g: cells[g, here].get("reward_per_metre",
-                                                                       -math.inf)))
+        return gaits.index(best_on(cells, gaits, ground_name(track.segment_at(x - lag))))
     return policy
 
 
@@ -146,6 +147,11 @@ def episode_return(track_name: str, dt: float, seed: int, policy,
     return {"return": ret, "strides": n, "x": x, "bogged": bool(info["bogged"]),
             "fell": bool(info["fell"]), "completed": bool(trunc and not term),
             "trace": trace}
+
+
+def episode_end(r: dict) -> str:
+    return "completed" if r["completed"] else ("BOGGED" if r["bogged"] else
+                                               ("FELL" if r["fell"] else "stopped"))
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -223,18 +229,16 @@ def main(argv: list[str] | None = None) -> dict:
     headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
     print("\nmixed track: return of each fixed gait, and of the per-ground best gait")
     for g, r in fixed.items():
-        end = "completed" if r["completed"] else ("BOGGED" if r["bogged"] else
-                                                  ("FELL" if r["fell"] else "stopped"))
-        print(f"  {g:<9} {r['return']:7.2f}  ({r['strides']} strides, x = {r['x']:.1f} m, {end})")
+        print(f"  {g:<9} {r['return']:7.2f}  ({r['strides']} strides, x = {r['x']:.1f} m, "
+              f"{episode_end(r)})")
     print(f"  {'per-ground':<9} {oracle['return']:7.2f}  ({oracle['strides']} strides, "
           f"x = {oracle['x']:.1f} m)")
     print(f"headroom: per-ground best beats the best fixed gait ({best_fixed}) by "
           f"{100 * headroom:.1f}% of return")
     for lag, r in reactive.items():
-        end = "completed" if r["completed"] else ("BOGGED" if r["bogged"] else
-                                                  ("FELL" if r["fell"] else "stopped"))
         print(f"no preview: the best gait for the ground {lag} m behind the body returns "
-              f"{r['return']:.2f} ({r['strides']} strides, x = {r['x']:.1f} m, {end})")
+              f"{r['return']:.2f} ({r['strides']} strides, x = {r['x']:.1f} m, "
+              f"{episode_end(r)})")
     out = {"dt": a.dt, "cells": cells, "best_gait_per_ground": best,
            "mixed": {"fixed": fixed, "per_ground_best": oracle, "best_fixed_gait": best_fixed,
                      "headroom_fraction": headroom, "reactive_by_lag_m": reactive},

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments.arms import ARMS  # noqa: E402
-from experiments.train_sb3 import check_gaits  # noqa: E402
+from experiments.train_sb3 import check_run  # noqa: E402
 
 RUN_SUMMARIES = ROOT / "results" / "rl_runs"
 
@@ -79,11 +79,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--seeds must be >= 0, got {a.seeds}")
     # each (arm, seed) once: two trainings must never share a run directory
     jobs = list(dict.fromkeys((arm, seed) for seed in a.seeds for arm in a.arms))
-    for arm, seed in jobs:  # a run of another gait library can be neither resumed nor reused
+    for arm, seed in jobs:  # a run of another library or preview: neither resumed nor reused
         config = a.runs / f"{arm}-s{seed}" / "config.json"
         if config.exists():
             try:
-                check_gaits(config.parent, json.loads(config.read_text()))
+                check_run(config.parent, json.loads(config.read_text()))
             except ValueError as e:
                 p.error(str(e))
     pool = ThreadPoolExecutor(a.jobs)

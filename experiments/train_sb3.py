@@ -90,6 +90,16 @@ def check_gaits(run_dir: Path, config: dict) -> None:
                              f"{now[changed[0]]}; retrain it in a new directory")
 
 
+def check_run(run_dir: Path, config: dict) -> None:
+    """A run can be resumed, reused or loaded only with the gait library (``check_gaits``)
+    and the arm's look-ahead it was trained with."""
+    check_gaits(run_dir, config)
+    trained = config.get("privileged_preview", 0.0)  # runs before it was recorded had none
+    if trained != arm_preview(config["arm"]):
+        raise ValueError(f"{run_dir}: trained with privileged_preview = {trained} m, but the "
+                         f"{config['arm']!r} arm now has {arm_preview(config['arm'])} m")
+
+
 def load_policy(run_dir: Path):
     """``act(obs) -> gait index`` of a finished run (deterministic), with its observation
     normalisation applied."""
@@ -98,11 +108,7 @@ def load_policy(run_dir: Path):
     from stable_baselines3 import PPO
 
     config = json.loads((run_dir / "config.json").read_text())
-    check_gaits(run_dir, config)
-    trained = config.get("privileged_preview", 0.0)  # runs before it was recorded had none
-    if trained != arm_preview(config["arm"]):
-        raise ValueError(f"{run_dir}: trained with privileged_preview = {trained} m, but the "
-                         f"{config['arm']!r} arm now has {arm_preview(config['arm'])} m")
+    check_run(run_dir, config)
     model = PPO.load(run_dir / "model.zip", device="cpu")
     stats = stats_path(run_dir / "model.zip")
     norm = None
@@ -154,7 +160,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
             if old.get(key) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
-        check_gaits(out, old)
+        check_run(out, old)
         if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
             del config["gait_params"]
     write_json_atomic(cfg_path, config)
