@@ -2,8 +2,8 @@
 
     python experiments/gait_sweep.py [--dt 0.0005] [--strides 30] [--seed 0]
                                      [--gaits G ...] [--extra NAME T_C DUTY PHI_S PHI_0]
-                                     [--lookahead 0.6] [--lags 0 1.0] [--json OUT]
-                                     [--plot OUT.png]
+                                     [--lookahead 0.6] [--lags 0 1.0] [--min-segment 3]
+                                     [--json OUT] [--plot OUT.png]
 
 Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/grounds.py``:
 steady speed, cost of transport (motor energy plus idle power), reward per stride and per
@@ -11,8 +11,9 @@ metre, falls and bog-downs. Part 2, the headroom: on the ``"mixed"`` track, the 
 single fixed gait, against the return of the per-ground best gait (switching by the true ground
 LOOKAHEAD ahead of the body; the upper bound of pure gait choice), and of the per-ground best
 gait without preview (the ground ``--lags`` metres behind the body: what a terrain label that
-identifies the ground under the robot allows). Each (gait, ground) cell arrives in steady
-state from 3 m of firm ground, as on a real track.
+identifies the ground under the robot allows), and of that label plus odometry and the prior
+that no segment is shorter than ``--min-segment`` (``segment_prior_policy``). Each (gait,
+ground) cell arrives in steady state from 3 m of firm ground, as on a real track.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from rhex_gym.gait import Gait  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import GROUNDS, ground_name, ground_segment  # noqa: E402
 from rhex_gym.params import SimParams  # noqa: E402
-from rhex_gym.track import Track  # noqa: E402
+from rhex_gym.track import RANDOM_SEGMENT_LENGTH, Track  # noqa: E402
 
 GAITS = list(GAIT_LIBRARY)
 
@@ -127,6 +128,32 @@ def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: flo
     return policy
 
 
+def segment_prior_policy(cells: dict, track, gaits: list[str] | None = None, lag: float = 0.0,
+                         min_length: float = RANDOM_SEGMENT_LENGTH[0],
+                         margin: float = LOOKAHEAD):
+    """A perfect terrain label ``lag`` [m] late, plus odometry and the prior that no segment
+    is shorter than ``min_length`` [m] (the "random" preset's shortest): no preview. When the
+    label changes, the new segment began after the last stride start that still had the old
+    label (less the lag), so it cannot end before that point plus ``min_length``. Until the
+    body is within ``margin`` of that point (the per-ground policy's switching distance), it
+    plays the best gait for the labelled ground; after it, the best of the gaits that survive
+    every ground. The first segment starts at the track's origin. Stateful: one per episode,
+    asked once per stride in order."""
+    gaits = GAITS if gaits is None else gaits
+    safe = [g for g in gaits if all(cells[g, gr]["status"] == "ok" for gr in GROUNDS)] or gaits
+    label, last_x, earliest_end = None, None, 0.0
+
+    def policy(x: float) -> int:
+        nonlocal label, last_x, earliest_end
+        now = ground_name(track.segment_at(x - lag))
+        if now != label:
+            earliest_end = (0.0 if last_x is None else last_x - lag) + min_length
+            label = now
+        last_x = x
+        return gaits.index(best_on(cells, gaits if x + margin < earliest_end else safe, now))
+    return policy
+
+
 def episode_return(track_name: str, dt: float, seed: int, policy,
                    gaits: list[str] | None = None) -> dict:
     """One episode on a track; ``policy(x) -> index into gaits`` (x: body position [m]).
@@ -169,11 +196,16 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--lags", type=float, nargs="*", default=[0.0, 1.0],
                    help="also play the per-ground best gait without preview, for the ground "
                         "this far behind the body [m] (a terrain label's delay)")
+    p.add_argument("--min-segment", type=float, default=RANDOM_SEGMENT_LENGTH[0],
+                   help="the label policies' prior: no segment is shorter than this [m] "
+                        "(default: the random preset's shortest)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--plot", type=Path, default=None)
     a = p.parse_args(argv)
     if not all(math.isfinite(v) and 0.0 <= v <= 5.0 for v in a.lags):
         p.error(f"--lags must be in [0, 5] m, got {a.lags}")
+    if not (math.isfinite(a.min_segment) and a.min_segment > 0.0):
+        p.error(f"--min-segment must be a positive length [m], got {a.min_segment}")
     if not (math.isfinite(a.lookahead) and 0.0 <= a.lookahead <= 5.0):
         p.error(f"--lookahead must be in [0, 5] m, got {a.lookahead}")
     gaits = list(dict.fromkeys(a.gaits))
@@ -225,6 +257,10 @@ def main(argv: list[str] | None = None) -> dict:
     reactive = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                            reactive_policy(table, mixed_track(), gaits, lag),
                                            gaits) for lag in dict.fromkeys(a.lags)}
+    prior = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
+                                        segment_prior_policy(table, mixed_track(), gaits, lag,
+                                                             a.min_segment, a.lookahead),
+                                        gaits) for lag in dict.fromkeys(a.lags)}
     best_fixed = max(fixed, key=lambda g: fixed[g]["return"])
     headroom = oracle["return"] / fixed[best_fixed]["return"] - 1.0
     print("\nmixed track: return of each fixed gait, and of the per-ground best gait")
@@ -239,9 +275,15 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"no preview: the best gait for the ground {lag} m behind the body returns "
               f"{r['return']:.2f} ({r['strides']} strides, x = {r['x']:.1f} m, "
               f"{episode_end(r)})")
+    for lag, r in prior.items():
+        gain = r["return"] / fixed[best_fixed]["return"] - 1.0
+        print(f"no preview, segments >= {a.min_segment:g} m: the label {lag} m late plus "
+              f"odometry returns {r['return']:.2f} ({100 * gain:+.1f}% against {best_fixed}; "
+              f"{r['strides']} strides, x = {r['x']:.1f} m, {episode_end(r)})")
     out = {"dt": a.dt, "cells": cells, "best_gait_per_ground": best,
            "mixed": {"fixed": fixed, "per_ground_best": oracle, "best_fixed_gait": best_fixed,
-                     "headroom_fraction": headroom, "reactive_by_lag_m": reactive},
+                     "headroom_fraction": headroom, "reactive_by_lag_m": reactive,
+                     "segment_prior_by_lag_m": prior, "min_segment": a.min_segment},
            "lookahead": a.lookahead, "gaits": gaits,
            "config": {k: str(v) for k, v in vars(a).items()}, "machine": machine()}
     if a.json:

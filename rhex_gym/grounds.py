@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .track import TABLE1_STIFFNESS, Segment, Track
+from .track import RANDOM_SEGMENT_COUNT, RANDOM_SEGMENT_LENGTH, TABLE1_STIFFNESS, Segment, Track
 
 GROUNDS: dict[str, dict[str, Any]] = {
     **{f"k{k:.0f}": {"stiffness": k} for k in TABLE1_STIFFNESS},
@@ -65,8 +65,8 @@ def mixed_track() -> Track:
 
 
 def random_ground_track(rng: np.random.Generator, names: tuple[str, ...] = tuple(GROUNDS),
-                        count: tuple[int, int] = (3, 8),
-                        length: tuple[float, float] = (3.0, 15.0)) -> Track:
+                        count: tuple[int, int] = RANDOM_SEGMENT_COUNT,
+                        length: tuple[float, float] = RANDOM_SEGMENT_LENGTH) -> Track:
     """Segments drawn from the named grounds, neighbours different (the "random" preset)."""
     n = int(rng.integers(count[0], count[1] + 1))
     segs, last = [], None

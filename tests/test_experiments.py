@@ -119,3 +119,24 @@ def test_grid_headroom_loads_cells_of_one_setting_and_finds_nearest_neighbours(t
         (0.45, 0.65, 0.9, -0.1), (0.6, 0.65, 0.9, -0.1)}
     with pytest.raises(ValueError, match="cannot read"):
         load_cells([tmp_path / "missing.json"], 0.0005, 24, 0)
+
+
+def test_segment_prior_policy_runs_only_where_no_boundary_can_come():
+    from experiments.gait_sweep import segment_prior_policy
+    from rhex_gym.grounds import GROUNDS, ground_segment
+    from rhex_gym.track import Track
+
+    track = Track([ground_segment("sand", 4.0), ground_segment("k30000", 10.0)])
+    gaits = ["run", "allround"]
+    cells = {("allround", gr): _cell(0.6) for gr in GROUNDS}
+    cells.update({("run", gr): _cell(0.8 if gr.startswith("k") else None) for gr in GROUNDS})
+    # lag 0.5 m, segments >= 3 m, switch 0.6 m early: the label turns firm at the first
+    # stride start past x = 4.5; the last one before it was 4.4, so the firm segment began
+    # after 3.9 and cannot end before 6.9; run while x + 0.6 < 6.9
+    policy = segment_prior_policy(cells, track, gaits, lag=0.5, min_length=3.0, margin=0.6)
+    xs = [0.3, 1.5, 2.0, 4.4, 4.6, 5.0, 6.25, 6.35, 8.0, 12.0]
+    assert [policy(x) for x in xs] == [1, 1, 1, 1, 0, 0, 0, 1, 1, 1]
+    # on the first segment the track's origin bounds it: run while x + 0.6 < 3
+    first = segment_prior_policy(cells, Track([ground_segment("k30000", 10.0)]), gaits,
+                                 min_length=3.0, margin=0.6)
+    assert [first(x) for x in (0.3, 2.35, 2.45, 5.0)] == [0, 0, 1, 1]
