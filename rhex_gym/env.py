@@ -46,10 +46,14 @@ class BipedRHexEnv(gym.Env):
 
     | Num | Action | Min | Max | Unit |
     |---|---|---|---|---|
-    | 0 | clock period t_c | 0.50 | 0.80 | s |
-    | 1 | duty factor t_s / t_c | 0.55 | 0.70 | - |
-    | 2 | stance sweep phi_s | 0.60 | 1.20 | rad |
+    | 0 | clock period t_c | 0.40 | 1.00 | s |
+    | 1 | duty factor t_s / t_c | 0.55 | 0.75 | - |
+    | 2 | stance sweep phi_s | 0.60 | 1.50 | rad |
     | 3 | stance offset phi_0 | -0.20 | 0.20 | rad |
+
+    The smallest box holding every library gait; ``rhex_gym.gaits.continuous_from_gait``
+    gives the action of a library gait. Not every clock in it walks: some fall, some are
+    faster than the motors can follow.
 
     Actions outside the space (or NaN) raise ``ValueError``.
 

@@ -44,11 +44,15 @@ GAIT_LIBRARY: dict[str, Gait] = {
     "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best single gait found; bogs: none
 }
 
-# Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0).
+# Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0):
+# the smallest box holding every library gait (tests/test_clock.py checks), so that the
+# continuous space can play whatever the discrete one can. It also holds clocks that fall or
+# that the motors cannot follow (t_c <= 0.375 s falls when running; a short, fast clock
+# recirculates faster than the no-load speed): the agent learns to avoid them.
 CONTINUOUS_RANGES = (
-    ("period", 0.50, 0.80, "s"),
-    ("duty", 0.55, 0.70, "-"),
-    ("sweep", 0.60, 1.20, "rad"),
+    ("period", 0.40, 1.00, "s"),
+    ("duty", 0.55, 0.75, "-"),
+    ("sweep", 0.60, 1.50, "rad"),
     ("offset", -0.20, 0.20, "rad"),
 )
 
@@ -72,3 +76,16 @@ def gait_from_continuous(action: np.ndarray) -> Gait:
     values = [lo + (float(a) + 1.0) * 0.5 * (hi - lo)
               for a, (_, lo, hi, _) in zip(action, CONTINUOUS_RANGES, strict=True)]
     return Gait(*values)
+
+
+def continuous_from_gait(gait: Gait) -> np.ndarray:
+    """The continuous action (float32, in [-1, 1]^4) that plays ``gait``: the inverse of
+    ``gait_from_continuous`` (to float32 rounding). A clock outside CONTINUOUS_RANGES raises
+    ValueError naming the field."""
+    out = []
+    for value, (name, lo, hi, unit) in zip(gait.as_array(), CONTINUOUS_RANGES, strict=True):
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise ValueError(f"gait field {name!r} = {float(value)!r} {unit} is outside the "
+                             f"continuous range [{lo}, {hi}]")
+        out.append(min(1.0, max(-1.0, 2.0 * (value - lo) / (hi - lo) - 1.0)))
+    return np.asarray(out, np.float32)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rhex_gym.gait import Gait, build_clock_table, clock_reference
-from rhex_gym.gaits import GAIT_LIBRARY, gait_from_continuous, library
+from rhex_gym.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous, library
 from rhex_gym.motor import electrical_power, hip_torque, torque_limits
 from rhex_gym.params import RobotParams
 
@@ -66,8 +66,22 @@ def test_library_names():
 def test_continuous_mapping_covers_documented_ranges():
     lo = gait_from_continuous(np.full(4, -1.0))
     hi = gait_from_continuous(np.full(4, 1.0))
-    assert (lo.period, lo.duty, lo.sweep, lo.offset) == pytest.approx((0.5, 0.55, 0.6, -0.2))
-    assert (hi.period, hi.duty, hi.sweep, hi.offset) == pytest.approx((0.8, 0.7, 1.2, 0.2))
+    assert (lo.period, lo.duty, lo.sweep, lo.offset) == pytest.approx((0.4, 0.55, 0.6, -0.2))
+    assert (hi.period, hi.duty, hi.sweep, hi.offset) == pytest.approx((1.0, 0.75, 1.5, 0.2))
+
+
+def test_every_library_gait_is_a_continuous_action_and_the_box_is_their_hull():
+    actions = {name: continuous_from_gait(g) for name, g in GAIT_LIBRARY.items()}
+    for name, a in actions.items():
+        assert a.dtype == np.float32 and np.all(np.abs(a) <= 1.0), name
+        back = gait_from_continuous(a).as_array()
+        np.testing.assert_allclose(back, GAIT_LIBRARY[name].as_array(), atol=1e-6)
+    stacked = np.stack(list(actions.values()))
+    # each range is tight: its ends are library values (phi_0 is +-0.1 in the library: the
+    # offset range is wider on purpose, so only t_c, duty and phi_s are checked)
+    assert np.allclose(stacked[:, :3].min(0), -1.0) and np.allclose(stacked[:, :3].max(0), 1.0)
+    with pytest.raises(ValueError, match="'sweep' = 2.0 rad is outside"):
+        continuous_from_gait(Gait(0.5, 0.6, 2.0, 0.0))
 
 
 def test_motor_envelope():

@@ -261,3 +261,25 @@ def test_rgb_array_render_and_video(tmp_path):
         env.step(0)
     env.close()
     assert any(p.suffix == ".mp4" for p in (tmp_path / "video").iterdir())
+
+
+def test_continuous_action_of_a_library_gait_walks_like_it():
+    """The continuous space reaches the library: `run`'s action runs as `run` does."""
+    from rhex_gym.gaits import continuous_from_gait
+
+    speeds = {}
+    for mode in ("discrete", "continuous"):
+        env = gym.make("rhex_gym:BipedRHex-v0", track="uniform:30000", action_mode=mode)
+        env.reset(seed=0)
+        base = env.unwrapped
+        action = (base.gait_names.index("run") if mode == "discrete"
+                  else continuous_from_gait(GAIT_LIBRARY["run"]))
+        x0 = None
+        for i in range(16):
+            _, _, term, trunc, info = env.step(action)
+            assert not (term or trunc)
+            if i == 5:
+                x0, t0 = info["x"], base.sim.time
+        speeds[mode] = (info["x"] - x0) / (base.sim.time - t0)
+    assert speeds["discrete"] > 0.8  # m/s: the runner, not a walker (<= 0.62 m/s)
+    assert speeds["continuous"] == pytest.approx(speeds["discrete"], rel=0.01)
