@@ -128,6 +128,11 @@ def reactive_policy(cells: dict, track, gaits: list[str] | None = None, lag: flo
     return policy
 
 
+def safe_gaits(cells: dict, gaits: list[str]) -> list[str]:
+    """The gaits that survive every ground (steady-state status "ok"); all if none does."""
+    return [g for g in gaits if all(cells[g, gr]["status"] == "ok" for gr in GROUNDS)] or gaits
+
+
 def segment_prior_policy(cells: dict, track, gaits: list[str] | None = None, lag: float = 0.0,
                          min_length: float = RANDOM_SEGMENT_LENGTH[0],
                          margin: float = LOOKAHEAD):
@@ -140,7 +145,7 @@ def segment_prior_policy(cells: dict, track, gaits: list[str] | None = None, lag
     every ground. The first segment starts at the track's origin. Stateful: one per episode,
     asked once per stride in order."""
     gaits = GAITS if gaits is None else gaits
-    safe = [g for g in gaits if all(cells[g, gr]["status"] == "ok" for gr in GROUNDS)] or gaits
+    safe = safe_gaits(cells, gaits)
     label, last_x, earliest_end = None, None, 0.0
 
     def policy(x: float) -> int:

@@ -140,3 +140,25 @@ def test_segment_prior_policy_runs_only_where_no_boundary_can_come():
     first = segment_prior_policy(cells, Track([ground_segment("k30000", 10.0)]), gaits,
                                  min_length=3.0, margin=0.6)
     assert [first(x) for x in (0.3, 2.35, 2.45, 5.0)] == [0, 0, 1, 1]
+
+
+def test_classifier_prior_policy_bounds_the_segment_by_the_label_change():
+    from experiments.label_prior import ClassifierPriorPolicy, label_delays
+    from rhex_gym.grounds import GROUNDS, ground_segment
+    from rhex_gym.track import Track
+
+    gaits = ["run", "allround"]
+    cells = {("allround", gr): _cell(0.6) for gr in GROUNDS}
+    cells.update({("run", gr): _cell(0.8 if gr.startswith("k") else None) for gr in GROUNDS})
+    names = {0: "k30000", 5: "sand"}
+    policy = ClassifierPriorPolicy(cells, gaits, names, min_length=6.0, max_delay=1.5,
+                                   margin=0.6)
+    # unknown: the surviving gait; the label turns k30000 at x = 1.0: the ground began at
+    # -0.5 or later, so reaches 5.5; run while x + 0.6 < 5.5
+    steps = [(0.3, -1), (1.0, 0), (4.85, 0), (4.95, 0), (7.0, 5), (9.0, 5), (10.0, 0)]
+    assert [policy(x, lab) for x, lab in steps] == [1, 0, 0, 1, 1, 1, 0]
+    assert policy.changes == [(1.0, "k30000"), (7.0, "sand"), (10.0, "k30000")]
+    track = Track([ground_segment("k30000", 6.5), ground_segment("sand", 3.0),
+                   ground_segment("k30000", 5.0)])
+    assert [(d["ground"], round(d["delay"], 6)) for d in label_delays(track, policy.changes)
+            ] == [("k30000", 1.0), ("sand", 0.5), ("k30000", 0.5)]
