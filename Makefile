@@ -1,6 +1,9 @@
 # The two commands of the README: `make demo` (the main job) and `make test`.
 # Each creates .venv and installs what it needs; nothing has to be installed by hand.
-PY ?= python3
+# The interpreter of .venv: Debian's python3.11 where the machine has it, else python3. Debian's
+# is a statically linked build; the substep runs about 7% fewer instructions on it than on
+# pyenv's shared-library 3.11 (callgrind, same code, bit-identical results; README, Speed).
+PY ?= $(firstword $(wildcard /usr/bin/python3.11) python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed

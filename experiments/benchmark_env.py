@@ -117,13 +117,14 @@ def main(argv: list[str] | None = None) -> dict:
     if args.runs < 1 or args.strides < 1:
         p.error(f"--runs and --strides must be >= 1, got {args.runs}, {args.strides}")
 
-    lean, plain, walker = [], [], []
+    lean, plain, walker, ratio = [], [], [], []
     for r in range(args.runs):  # interleaved, so that machine noise hits all alike
         lean.append(rhex_rate(args.strides, args.seed + r))
         plain.append(rhex_rate(max(5, args.strides // 10), args.seed + r, plain_api=True))
         w = walker_rate(args.strides * 30, args.seed + r)
-        if w is not None:
+        if w is not None:  # (a failed make can succeed on a second try: pair run by run)
             walker.append(w)
+            ratio.append(lean[-1][0] / w)
     med = statistics.median
     clf = classifier_costs(args.seed)
     out = {
@@ -136,8 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
                                                                         strict=True)),
         "bipedal_walker_realtime_factor": med(walker) if walker else None,
         # per run, both measured within seconds of each other: robust to the machine's drift
-        "rhex_over_bipedal_walker": med(x / w for (x, _), w in zip(lean, walker, strict=True))
-        if walker else None,
+        "rhex_over_bipedal_walker": med(ratio) if ratio else None,
         "runs": args.runs, "strides_per_run": args.strides, "dt_s": 0.0005,
         "machine": machine(),
     }
