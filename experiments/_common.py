@@ -71,9 +71,22 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
         raise
 
 
+def libpython_shared() -> bool | None:
+    """Whether this interpreter runs from a shared libpython (slower: pyenv's default build)
+    or is linked statically (Debian's /usr/bin/python3.11); None where /proc cannot tell."""
+    try:
+        with open("/proc/self/maps") as maps:
+            return any("libpython" in line for line in maps)
+    except OSError:
+        return None
+
+
 def machine() -> dict[str, Any]:
-    return {"python": sys.version.split()[0], "platform": platform.platform(),
-            "cpus": os.cpu_count()}
+    """What a figure was measured on: the interpreter (its speed differs between builds of the
+    same version, see the README), the platform and the core count."""
+    return {"python": sys.version.split()[0], "executable": sys.executable,
+            "base_prefix": sys.base_prefix, "libpython_shared": libpython_shared(),
+            "platform": platform.platform(), "cpus": os.cpu_count()}
 
 
 def pyplot():

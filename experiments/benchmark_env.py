@@ -141,6 +141,10 @@ def main(argv: list[str] | None = None) -> dict:
         "runs": args.runs, "strides_per_run": args.strides, "dt_s": 0.0005,
         "machine": machine(),
     }
+    m = out["machine"]
+    build = {True: "shared libpython", False: "static", None: "build unknown"}[
+        m["libpython_shared"]]
+    print(f"interpreter: Python {m['python']} from {m['base_prefix']} ({build})")
     print(f"BipedRHex-v0, one env, whole step(): {out['rhex_realtime_factor']:.0f}x real time "
           f"({out['rhex_us_per_substep_at_step']:.2f} us per 0.5 ms substep), "
           f"median of {args.runs} runs")
