@@ -1,9 +1,11 @@
 # The two commands of the README: `make demo` (the main job) and `make test`.
 # Each creates .venv and installs what it needs; nothing has to be installed by hand.
-# The interpreter of .venv: Debian's python3.11 where the machine has it, else python3. Debian's
-# is a statically linked build; the substep runs about 7% fewer instructions on it than on
-# pyenv's shared-library 3.11 (callgrind, same code, bit-identical results; README, Speed).
-PY ?= $(firstword $(wildcard /usr/bin/python3.11) python3)
+# The interpreter of .venv: Debian's python3.11 where the machine has it with venv support,
+# else python3. Debian's is a statically linked build; the substep runs about 7% fewer
+# instructions on it than on pyenv's shared-library 3.11 (callgrind, same code, bit-identical
+# results; README, Speed).
+PY ?= $(shell /usr/bin/python3.11 -c 'import ensurepip, venv' >/dev/null 2>&1 \
+	&& echo /usr/bin/python3.11 || echo python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
@@ -11,7 +13,7 @@ STAMP := $(VENV)/.installed
 .PHONY: demo test lint bench tables clean
 
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	test -x $(BIN)/pip || { rm -rf $(VENV) && $(PY) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# torch first: 2.13.0 is the CPU wheel on this disk; a newer one would be a CUDA download.
 	$(BIN)/python -m pip install --quiet torch==2.13.0

@@ -143,7 +143,9 @@ def segment_prior_policy(cells: dict, track, gaits: list[str] | None = None, lag
     body is within ``margin`` of that point (the per-ground policy's switching distance), it
     plays the best gait for the labelled ground; after it, the best of the gaits that survive
     every ground. The first segment starts at the track's origin. Stateful: one per episode,
-    asked once per stride in order."""
+    asked once per stride in order. Unlike ``per_ground_policy`` it does not check the ground
+    behind the body: at lags below LOOKAHEAD it may switch while the rear foot is still on
+    the old ground (no bog-down came of it on the mixed track)."""
     gaits = GAITS if gaits is None else gaits
     safe = safe_gaits(cells, gaits)
     label, last_x, earliest_end = None, None, 0.0
@@ -262,6 +264,10 @@ def main(argv: list[str] | None = None) -> dict:
     reactive = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                            reactive_policy(table, mixed_track(), gaits, lag),
                                            gaits) for lag in dict.fromkeys(a.lags)}
+    shortest = min(seg.length for seg in mixed_track().segments)
+    if a.min_segment > shortest:
+        print(f"warning: --min-segment {a.min_segment:g} m is longer than the mixed track's "
+              f"shortest segment ({shortest:g} m): the prior is false there")
     prior = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                         segment_prior_policy(table, mixed_track(), gaits, lag,
                                                              a.min_segment, a.lookahead),

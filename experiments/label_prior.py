@@ -57,14 +57,21 @@ class ClassifierPriorPolicy:
     label to ground G at x means G began at ``x - max_delay`` or later, so reaches at least
     ``x - max_delay + min_length``; the best gait for G is played while the body is more than
     ``margin`` short of that, the best surviving gait otherwise, and while the label is
-    unknown. ``changes`` records (x, label) at every change."""
+    unknown. ``changes`` records (x, label) at every change.
+
+    Any change of the held label counts as a new segment, including a relabel within one
+    (none was seen on the tracks of this script: every change named the ground under the
+    body). ``max_delay`` is an assumption, checked only by ``label_delays`` afterwards: a label
+    that comes later than it makes the policy run past the segment's end. The trailing side is
+    not checked (as ``per_ground_policy`` does): the label comes only after steady strides on
+    the new ground, 0.44 m or more past the boundary here."""
 
     def __init__(self, cells: dict, gaits: list[str], names: dict[int, str], min_length: float,
                  max_delay: float, margin: float = LOOKAHEAD):
         self.cells, self.gaits, self.names = cells, gaits, names
         self.safe = safe_gaits(cells, gaits)
         self.fallback = max(self.safe, key=lambda g: sum(
-            cells[g, gr]["reward_per_metre"] for gr in GROUNDS))
+            cells[g, gr].get("reward_per_metre", -math.inf) for gr in GROUNDS))
         self.min_length, self.max_delay, self.margin = min_length, max_delay, margin
         self.label, self.earliest_end, self.changes = -1, -math.inf, []
 
@@ -170,6 +177,10 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--max-delay must be in [0, --min-segment) m, got {a.max_delay}")
     if a.tracks < 0:
         p.error(f"--tracks must be >= 0, got {a.tracks}")
+    shortest = min(seg.length for seg in mixed_track().segments)
+    if a.min_segment > shortest:
+        print(f"warning: --min-segment {a.min_segment:g} m is longer than the mixed track's "
+              f"shortest segment ({shortest:g} m): the prior is false there")
     out = evaluate(a.min_segment, a.max_delay, a.tracks, a.seed)
     base = out["summary"]["allround"]
     print(f"\nsegments >= {a.min_segment:g} m; classifier policy's delay bound "

@@ -46,9 +46,9 @@ GAIT_LIBRARY: dict[str, Gait] = {
 
 # Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0):
 # the smallest box holding every library gait (tests/test_clock.py checks), so that the
-# continuous space can play whatever the discrete one can. It also holds clocks that fall or
-# that the motors cannot follow (t_c <= 0.375 s falls when running; a short, fast clock
-# recirculates faster than the no-load speed): the agent learns to avoid them.
+# continuous space can play whatever the discrete one can. It also holds clocks that bog down
+# on sand or mud (396 of the 2056 clock-ground cells of gait_search.py inside it; none fell)
+# and clocks faster than the motors can follow: the agent learns to avoid them.
 CONTINUOUS_RANGES = (
     ("period", 0.40, 1.00, "s"),
     ("duty", 0.55, 0.75, "-"),
@@ -83,9 +83,11 @@ def continuous_from_gait(gait: Gait) -> np.ndarray:
     ``gait_from_continuous`` (to float32 rounding). A clock outside CONTINUOUS_RANGES raises
     ValueError naming the field."""
     out = []
-    for value, (name, lo, hi, unit) in zip(gait.as_array(), CONTINUOUS_RANGES, strict=True):
-        if not lo - 1e-9 <= value <= hi + 1e-9:
-            raise ValueError(f"gait field {name!r} = {float(value)!r} {unit} is outside the "
+    values = (gait.period, gait.duty, gait.sweep, gait.offset)  # Python floats, not float32
+    for value, (name, lo, hi, unit) in zip(values, CONTINUOUS_RANGES, strict=True):
+        tol = 1e-9 * (hi - lo)
+        if not lo - tol <= value <= hi + tol:
+            raise ValueError(f"gait field {name!r} = {value!r} {unit} is outside the "
                              f"continuous range [{lo}, {hi}]")
         out.append(min(1.0, max(-1.0, 2.0 * (value - lo) / (hi - lo) - 1.0)))
     return np.asarray(out, np.float32)

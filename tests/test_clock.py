@@ -82,6 +82,12 @@ def test_every_library_gait_is_a_continuous_action_and_the_box_is_their_hull():
     assert np.allclose(stacked[:, :3].min(0), -1.0) and np.allclose(stacked[:, :3].max(0), 1.0)
     with pytest.raises(ValueError, match="'sweep' = 2.0 rad is outside"):
         continuous_from_gait(Gait(0.5, 0.6, 2.0, 0.0))
+    with pytest.raises(ValueError, match=r"'period' = 0.39 s is outside the continuous range"):
+        continuous_from_gait(Gait(0.39, 0.6, 0.9, 0.0))
+    # the corners of the box are the ends of [-1, 1] exactly, and a mid-range value is 0
+    assert continuous_from_gait(Gait(1.0, 0.75, 1.5, 0.2)).tolist() == [1.0, 1.0, 1.0, 1.0]
+    assert continuous_from_gait(Gait(0.4, 0.55, 0.6, -0.2)).tolist() == [-1.0, -1.0, -1.0, -1.0]
+    np.testing.assert_allclose(continuous_from_gait(Gait(0.7, 0.65, 1.05, 0.0)), 0.0, atol=1e-6)
 
 
 def test_motor_envelope():
