@@ -51,9 +51,10 @@ class BipedRHexEnv(gym.Env):
     | 2 | stance sweep phi_s | 0.60 | 1.50 | rad |
     | 3 | stance offset phi_0 | -0.20 | 0.20 | rad |
 
-    The smallest box holding every library gait; ``rhex_gym.gaits.continuous_from_gait``
-    gives the action of a library gait. Not every clock in it walks: some fall, some are
-    faster than the motors can follow.
+    For t_c, duty and phi_s the smallest ranges holding every library gait (phi_0: twice the
+    library's +-0.1 rad); ``rhex_gym.gaits.continuous_from_gait`` gives the action of a
+    library gait. Not every clock in it crosses every ground: some bog down on sand or mud,
+    some are faster than the motors can follow.
 
     Actions outside the space (or NaN) raise ``ValueError``.
 

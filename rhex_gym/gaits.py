@@ -12,7 +12,7 @@ is not restricted). ``run`` is a running gait: on k30000 each foot is down for 1
 cycle and the robot flies for 64%, at 0.87-0.93 m/s; the leg springs return the bounce and the
 idle power is paid over less time, so its cost of transport is about half the walkers'. It
 was taken from inside the region of efficient running clocks at t_c = 0.40 s, away from the
-falls at t_c <= 0.375 s, not at its best point: its six measured neighbours differ by 0.4-4.7%
+falls at t_c <= 0.375 s, not at its best point: its six measured neighbours differ by 0.4-4.8%
 in reward per metre, and the best followable clock at t_c = 0.40 s scores 3.6% more. Its
 landings load a foot hardest, so it bogs down on sand and mud. ``allround`` is the best single
 gait of the search summed over the grounds of the mixed track: high duty with the sweep
@@ -45,10 +45,11 @@ GAIT_LIBRARY: dict[str, Gait] = {
 }
 
 # Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0):
-# the smallest box holding every library gait (tests/test_clock.py checks), so that the
-# continuous space can play whatever the discrete one can. It also holds clocks that bog down
-# on sand or mud (396 of the 2056 clock-ground cells of gait_search.py inside it; none fell)
-# and clocks faster than the motors can follow: the agent learns to avoid them.
+# for t_c, duty and phi_s the smallest ranges holding every library gait (tests/test_clock.py
+# checks), for phi_0 twice the library's +-0.1 rad; so the continuous space can play whatever
+# the discrete one can. It also holds clocks that bog down on sand or mud (396 of the 2056
+# clock-ground cells of gait_search.py inside it; none fell) and clocks faster than the
+# motors can follow: the agent learns to avoid them.
 CONTINUOUS_RANGES = (
     ("period", 0.40, 1.00, "s"),
     ("duty", 0.55, 0.75, "-"),
