@@ -115,12 +115,18 @@ def label_delays(track, changes: list[tuple[float, str]]) -> list[dict]:
     return out
 
 
+def mixed_shortest() -> float:
+    """The mixed track's shortest segment [m]."""
+    return min(seg.length for seg in mixed_track().segments)
+
+
 def evaluate(min_segment: float, max_delay: float, n_tracks: int, seed: int) -> dict:
     cells = {(c["gait"], c["ground"]): c for c in json.loads(SWEEP.read_text())["cells"]}
     table = MarkerTable.load(DEFAULT_TABLE)
     names = {i: table.terrain_name(i) for i in table.terrain_ids}
     rng = np.random.default_rng(seed)
-    tracks = {"mixed": mixed_track()} | {
+    # the prior must hold on every track played: mixed only if its segments are long enough
+    tracks = ({"mixed": mixed_track()} if min_segment <= mixed_shortest() else {}) | {
         f"random-{i}": random_ground_track(rng, length=(min_segment, RANDOM_SEGMENT_LENGTH[1]))
         for i in range(n_tracks)}
     allround = GAITS.index("allround")
@@ -142,9 +148,10 @@ def evaluate(min_segment: float, max_delay: float, n_tracks: int, seed: int) -> 
         results[name] = row
         print(f"  {name}: " + ", ".join(f"{p} {r['return']:.2f}" for p, r in row.items()))
     summary = {}
-    for p in results["mixed"]:
+    for p in next(iter(results.values())):
         eps = [results[t][p] for t in tracks if t != "mixed"]
-        summary[p] = {"mixed_return": results["mixed"][p]["return"],
+        summary[p] = {"mixed_return": results["mixed"][p]["return"] if "mixed" in results
+                      else math.nan,
                       "random_mean_return": float(np.mean([e["return"] for e in eps]))
                       if eps else math.nan,
                       "bog_downs": sum(results[t][p]["bogged"] for t in tracks),
@@ -177,10 +184,12 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--max-delay must be in [0, --min-segment) m, got {a.max_delay}")
     if a.tracks < 0:
         p.error(f"--tracks must be >= 0, got {a.tracks}")
-    shortest = min(seg.length for seg in mixed_track().segments)
-    if a.min_segment > shortest:
-        print(f"warning: --min-segment {a.min_segment:g} m is longer than the mixed track's "
-              f"shortest segment ({shortest:g} m): the prior is false there")
+    if a.min_segment > mixed_shortest():
+        if a.tracks == 0:
+            p.error(f"--min-segment {a.min_segment:g} m is longer than the mixed track's "
+                    f"shortest segment ({mixed_shortest():g} m) and --tracks is 0")
+        print(f"--min-segment {a.min_segment:g} m is longer than the mixed track's shortest "
+              f"segment ({mixed_shortest():g} m): the prior is false there, mixed left out")
     out = evaluate(a.min_segment, a.max_delay, a.tracks, a.seed)
     base = out["summary"]["allround"]
     print(f"\nsegments >= {a.min_segment:g} m; classifier policy's delay bound "
@@ -188,7 +197,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  {'policy':<32} {'mixed':>7} {'vs allround':>11} {'random, mean':>13} "
           f"{'vs allround':>11} {'bogged/fell':>11}")
     for name, s in out["summary"].items():
-        gain_m = 100 * (s["mixed_return"] / base["mixed_return"] - 1)
+        gain_m = 100 * (s["mixed_return"] / base["mixed_return"] - 1)  # nan: not played
         gain_r = 100 * (s["random_mean_return"] / base["random_mean_return"] - 1)
         print(f"  {name:<32} {s['mixed_return']:7.2f} {gain_m:+10.1f}% "
               f"{s['random_mean_return']:13.2f} {gain_r:+10.1f}% "
