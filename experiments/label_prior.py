@@ -6,8 +6,9 @@
 A greedy label policy bogs down at the first sand (``gait_sweep.py``, "no preview"). This one
 plays the per-ground best gait only where no boundary can come: if no segment is shorter than
 ``--min-segment`` [m], a ground just recognised reaches at least that far beyond where it began.
-On the "mixed" track (shortest segment 6 m) and on ``--tracks`` random tracks over all grounds
-with segments of ``--min-segment`` to 15 m (the "random" preset otherwise), it compares:
+On the "mixed" track (shortest segment 6 m; left out when ``--min-segment`` is longer, since
+the prior would be false there) and on ``--tracks`` random tracks over all grounds with
+segments of ``--min-segment`` to 15 m (the "random" preset otherwise), it compares:
 
 - ``allround``, the best fixed gait, and the per-ground best with 0.6 m of preview (the upper
   bound of ``gait_sweep.py``);
