@@ -32,7 +32,7 @@ import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.gait import Gait  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
-from rhex_gym.grounds import GROUNDS, ground_name, ground_segment  # noqa: E402
+from rhex_gym.grounds import GROUNDS, MIXED_SHORTEST, ground_name, ground_segment  # noqa: E402
 from rhex_gym.params import SimParams  # noqa: E402
 from rhex_gym.track import RANDOM_SEGMENT_LENGTH, Track  # noqa: E402
 
@@ -264,10 +264,9 @@ def main(argv: list[str] | None = None) -> dict:
     reactive = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                            reactive_policy(table, mixed_track(), gaits, lag),
                                            gaits) for lag in dict.fromkeys(a.lags)}
-    shortest = min(seg.length for seg in mixed_track().segments)
-    if a.min_segment > shortest:
+    if a.min_segment > MIXED_SHORTEST:
         print(f"warning: --min-segment {a.min_segment:g} m is longer than the mixed track's "
-              f"shortest segment ({shortest:g} m): the prior is false there")
+              f"shortest segment ({MIXED_SHORTEST:g} m): the prior is false there")
     prior = {f"{lag:g}": episode_return("mixed", a.dt, a.seed,
                                         segment_prior_policy(table, mixed_track(), gaits, lag,
                                                              a.min_segment, a.lookahead),

@@ -44,7 +44,13 @@ from experiments.gait_sweep import (  # noqa: E402
     safe_gaits,
     segment_prior_policy,
 )
-from rhex_gym.grounds import GROUNDS, ground_name, mixed_track, random_ground_track  # noqa: E402
+from rhex_gym.grounds import (  # noqa: E402
+    GROUNDS,
+    MIXED_SHORTEST,
+    ground_name,
+    mixed_track,
+    random_ground_track,
+)
 from rhex_gym.track import RANDOM_SEGMENT_LENGTH  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
 from wrappers.observation import DEFAULT_TABLE  # noqa: E402
@@ -116,18 +122,13 @@ def label_delays(track, changes: list[tuple[float, str]]) -> list[dict]:
     return out
 
 
-def mixed_shortest() -> float:
-    """The mixed track's shortest segment [m]."""
-    return min(seg.length for seg in mixed_track().segments)
-
-
 def evaluate(min_segment: float, max_delay: float, n_tracks: int, seed: int) -> dict:
     cells = {(c["gait"], c["ground"]): c for c in json.loads(SWEEP.read_text())["cells"]}
     table = MarkerTable.load(DEFAULT_TABLE)
     names = {i: table.terrain_name(i) for i in table.terrain_ids}
     rng = np.random.default_rng(seed)
     # the prior must hold on every track played: mixed only if its segments are long enough
-    tracks = ({"mixed": mixed_track()} if min_segment <= mixed_shortest() else {}) | {
+    tracks = ({"mixed": mixed_track()} if min_segment <= MIXED_SHORTEST else {}) | {
         f"random-{i}": random_ground_track(rng, length=(min_segment, RANDOM_SEGMENT_LENGTH[1]))
         for i in range(n_tracks)}
     allround = GAITS.index("allround")
@@ -185,12 +186,12 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--max-delay must be in [0, --min-segment) m, got {a.max_delay}")
     if a.tracks < 0:
         p.error(f"--tracks must be >= 0, got {a.tracks}")
-    if a.min_segment > mixed_shortest():
+    if a.min_segment > MIXED_SHORTEST:
         if a.tracks == 0:
             p.error(f"--min-segment {a.min_segment:g} m is longer than the mixed track's "
-                    f"shortest segment ({mixed_shortest():g} m) and --tracks is 0")
+                    f"shortest segment ({MIXED_SHORTEST:g} m) and --tracks is 0")
         print(f"--min-segment {a.min_segment:g} m is longer than the mixed track's shortest "
-              f"segment ({mixed_shortest():g} m): the prior is false there, mixed left out")
+              f"segment ({MIXED_SHORTEST:g} m): the prior is false there, mixed left out")
     out = evaluate(a.min_segment, a.max_delay, a.tracks, a.seed)
     base = out["summary"]["allround"]
     print(f"\nsegments >= {a.min_segment:g} m; classifier policy's delay bound "

@@ -42,6 +42,7 @@ GROUNDS: dict[str, dict[str, Any]] = {
 # The "mixed" preset: one fixed track through every ground, like Table I for this set.
 MIXED_SEQUENCE = (("k30000", 8.0), ("sand", 8.0), ("k15000", 6.0), ("ice", 8.0),
                   ("k8000", 6.0), ("mud", 8.0), ("k10000", 6.0), ("k5000", 6.0))
+MIXED_SHORTEST = min(length for _, length in MIXED_SEQUENCE)  # [m], the mixed track's shortest
 
 
 def ground_segment(name: str, length: float) -> Segment:
