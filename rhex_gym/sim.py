@@ -101,6 +101,66 @@ def nominal_speed(gait: Gait, robot: RobotParams) -> float:
     return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
 
 
+def stride_trace(table: ClockTable, samples: np.ndarray, start_errors, gait: Gait,
+                 period: float) -> StrideTrace:
+    """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
+
+    Arrays, sample k at t_k = k T, k = 0 .. n - 1, from the stride's clock reset:
+    t (n,) [s], phase (n,) in [0, 1), and (n, 2) per leg: hip_angle [rad] (continuous,
+    same revolution count as ref_angle), hip_speed [rad/s], ref_angle, ref_speed, torque
+    [N m]. Speeds are encoder differences over [t_k, t_k+1] (as a robot measures them;
+    the touchdown pin makes the instantaneous speed jump within a substep). torque is
+    the command of the substep ending at t_k+1. ``end_angle`` (2,): the hip angles at
+    the reset ending the stride. ``gait`` (4,): the clock (t_c, duty, phi_s, phi_0).
+    A stride cut short by a fall repeats its last sample; ``n_valid`` counts the real ones.
+
+    ``samples`` (n_valid, 4): (e_1, e_2, tau_1, tau_2) at each sample time after the start;
+    ``start_errors``: the hip angle errors at the starting reset; ``period``: T [s].
+    """
+    n = table.sample_angle.shape[1] - 1
+    n_valid = len(samples)
+    if n_valid < n:
+        pad = samples[-1:] if n_valid else np.array([[*start_errors, 0.0, 0.0]])
+        samples = np.concatenate([samples, np.repeat(pad, n - n_valid, 0)])
+    errors = np.concatenate([np.asarray(start_errors)[None, :], samples[:, 0:2]])
+    ref = table.sample_angle.T  # (n + 1, 2)
+    angle = ref + errors
+    return StrideTrace({
+        "t": np.arange(n) * period,
+        "phase": table.phase.copy(),
+        "hip_angle": angle[:-1],
+        "hip_speed": np.diff(angle, axis=0) / period,
+        "ref_angle": ref[:-1].copy(),
+        "ref_speed": np.diff(ref, axis=0) / period,
+        "torque": samples[:, 2:4].copy(),
+        "end_angle": angle[-1].copy(),
+        "n_valid": n_valid,
+        "gait": gait.as_array().astype(np.float64),
+    })
+
+
+def initial_state(gait: Gait, table: ClockTable, robot: RobotParams, x0: float, rng,
+                  noise_scale: float) -> tuple[tuple[float, ...], list[tuple[float, ...]]]:
+    """A favourable start: legs on their clock references at the reset, body moving at the
+    gait's nominal speed, feet at rest length or on the surface, whichever is higher.
+
+    Returns (x, y, vx, vy) of the body and of each foot [m, m/s]; draws two uniforms from
+    ``rng`` when ``noise_scale`` > 0 (body height [m], speed [m/s]).
+    """
+    y0 = robot.leg_rest_length * math.cos(0.5 * gait.sweep) * 0.97
+    vx0 = nominal_speed(gait, robot)
+    if rng is not None and noise_scale > 0:
+        y0 += noise_scale * float(rng.uniform(-1, 1))
+        vx0 += noise_scale * float(rng.uniform(-1, 1))
+    feet = []
+    for j in range(2):
+        phi = float(table.sample_angle[j, 0])
+        fx = x0 - robot.leg_rest_length * math.sin(phi)
+        fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
+        feet.append((fx, fy, 0.0 if fy == 0.0 else vx0, 0.0))
+    return (x0, y0, vx0, 0.0), feet
+
+
 class BipedSim:
     """The robot on a track. ``run_stride(gait)`` integrates one clock period."""
 
@@ -126,23 +186,11 @@ class BipedSim:
 
     # -- set-up ---------------------------------------------------------------------------
     def _place(self, gait: Gait, x0: float, rng, noise_scale: float) -> None:
-        """A favourable start: legs on their clock references at the reset, body moving at the
-        gait's nominal speed, feet at rest length or on the surface, whichever is higher."""
-        robot = self.robot
-        table = self.clock_table(gait)
-        y0 = robot.leg_rest_length * math.cos(0.5 * gait.sweep) * 0.97
-        vx0 = nominal_speed(gait, robot)
-        if rng is not None and noise_scale > 0:
-            y0 += noise_scale * float(rng.uniform(-1, 1))
-            vx0 += noise_scale * float(rng.uniform(-1, 1))
-        self.body.position = (x0, y0)
-        self.body.velocity = (vx0, 0.0)
-        for j, foot in enumerate(self.feet):
-            phi = float(table.sample_angle[j, 0])
-            fx = x0 - robot.leg_rest_length * math.sin(phi)
-            fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
-            foot.position = (fx, fy)
-            foot.velocity = (0.0 if fy == 0.0 else vx0, 0.0)
+        body, feet = initial_state(gait, self.clock_table(gait), self.robot, x0, rng,
+                                   noise_scale)
+        self.body.position, self.body.velocity = body[0:2], body[2:4]
+        for foot, f in zip(self.feet, feet, strict=True):
+            foot.position, foot.velocity = f[0:2], f[2:4]
 
     def clock_table(self, gait: Gait) -> ClockTable:
         table = self._tables.get(gait)
@@ -221,41 +269,11 @@ class BipedSim:
         return out
 
     def stride_trace(self, rec: StrideRecord) -> StrideTrace:
-        """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
-
-        Arrays, sample k at t_k = k T, k = 0 .. n - 1, from the stride's clock reset:
-        t (n,) [s], phase (n,) in [0, 1), and (n, 2) per leg: hip_angle [rad] (continuous,
-        same revolution count as ref_angle), hip_speed [rad/s], ref_angle, ref_speed, torque
-        [N m]. Speeds are encoder differences over [t_k, t_k+1] (as a robot measures them;
-        the touchdown pin makes the instantaneous speed jump within a substep). torque is
-        the command of the substep ending at t_k+1. ``end_angle`` (2,): the hip angles at
-        the reset ending the stride. ``gait`` (4,): the clock (t_c, duty, phi_s, phi_0).
-        A stride cut short by a fall repeats its last sample; ``n_valid`` counts the real ones.
-        """
-        table = rec.table
-        n = table.sample_angle.shape[1] - 1
+        """info["stride"] of ``rec`` (see ``stride_trace``)."""
         samples = np.fromiter(itertools.chain.from_iterable(rec.log.samples), np.float64,
                               4 * len(rec.log.samples)).reshape(-1, 4)
-        n_valid = len(samples)
-        if n_valid < n:
-            pad = samples[-1:] if n_valid else np.array([[*rec.start_errors, 0.0, 0.0]])
-            samples = np.concatenate([samples, np.repeat(pad, n - n_valid, 0)])
-        errors = np.concatenate([np.asarray(rec.start_errors)[None, :], samples[:, 0:2]])
-        ref = table.sample_angle.T  # (n + 1, 2)
-        angle = ref + errors
-        period = self.params.trace_period
-        return StrideTrace({
-            "t": np.arange(n) * period,
-            "phase": table.phase.copy(),
-            "hip_angle": angle[:-1],
-            "hip_speed": np.diff(angle, axis=0) / period,
-            "ref_angle": ref[:-1].copy(),
-            "ref_speed": np.diff(ref, axis=0) / period,
-            "torque": samples[:, 2:4].copy(),
-            "end_angle": angle[-1].copy(),
-            "n_valid": n_valid,
-            "gait": rec.gait.as_array().astype(np.float64),
-        })
+        return stride_trace(rec.table, samples, rec.start_errors, rec.gait,
+                            self.params.trace_period)
 
     @staticmethod
     def poincare_sample(stride: Mapping) -> np.ndarray:

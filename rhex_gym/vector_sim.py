@@ -1,0 +1,527 @@
+"""N robots in one pymunk Space, their forces in numpy: the simulator of the vector env.
+
+pymunk integrates; numpy computes the forces. Every substep reads the positions and velocities
+of all 3N bodies through pymunk's batch API, computes ``dynamics.leg_step`` for the 2N legs and
+``dynamics.belly_force`` for the N bodies as array operations, writes the forces back and steps
+the Space once. The arithmetic is the lean loop's (``_lean_stride.run_stride``), operation for
+operation, so each robot follows the single env's trajectory; numpy's ``arctan2`` differs from
+libm's ``atan2`` in the last bit for a few per cent of arguments, so the two agree to about
+1e-13 relative on a stable gait, not bit for bit (``tests/test_vector_env.py``).
+
+A stride is one clock period per robot, so robots whose gaits have different periods finish at
+different substeps. A finished (or fallen) robot's state is saved when it finishes; it keeps
+being integrated, untouched by anyone else (no shapes: robots never interact), and its saved
+state is written back when the slowest robot finishes. Those idle substeps are not counted as
+simulated time.
+
+Bodies are added in the order: N bodies, N first feet, N second feet, so the batch buffer of
+(x, y, vx, vy) per body reshapes to (3, N, 4) and the feet's part to legs of shape (2, N).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._body_block import BodyBlock
+from .dynamics import TOUCHDOWN_CLEARANCE
+from .gait import ClockTable, Gait, build_clock_table
+from .params import GRAVITY, RobotParams, SimParams
+from .sim import check_stiffness, initial_state
+from .track import Track
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+INF = math.inf
+N_LAW = 7  # (k_g, mu_g, mu_c, F_b, k_z, k_x, c), Segment.contact_law()
+
+
+class TrackArrays:
+    """The tracks of N robots as padded arrays, for vectorised ground look-ups.
+
+    ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
+    ``ground`` (N, S, 4) the privileged observation of each segment, ``belly_lo``/``belly_hi``
+    (N, S) the open intervals of body x over which the belly is over penetrable ground
+    (``Track.penetrable_near``; padding never contains x).
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        self.tracks: list[Track | None] = [None] * n
+        self._alloc(1)
+
+    def _alloc(self, s: int) -> None:
+        n = self.n
+        old = getattr(self, "ends", None)
+        self.capacity = s
+        self.ends = np.full((n, s), INF)
+        self.last = np.zeros(n, np.int64)
+        self.laws = np.zeros((n, s, N_LAW))
+        self.ground = np.zeros((n, s, 4))
+        self.length = np.zeros(n)
+        self.belly_lo = np.full((n, s), INF)
+        self.belly_hi = np.full((n, s), -INF)
+        if old is not None:
+            for i, t in enumerate(self.tracks):
+                if t is not None:
+                    self._fill(i, t)
+
+    def set(self, i: int, track: Track) -> None:
+        if self.tracks[i] is track:
+            return
+        self.tracks[i] = track
+        if len(track.segments) > self.capacity:
+            self._alloc(max(len(track.segments), 2 * self.capacity))
+        else:
+            self._fill(i, track)
+
+    def _fill(self, i: int, track: Track) -> None:
+        s, reach = len(track.segments), None
+        self.ends[i] = INF
+        self.ends[i, :s] = track.ends
+        self.last[i] = s - 1
+        self.length[i] = track.length
+        self.belly_lo[i], self.belly_hi[i] = INF, -INF
+        for k, (seg, lo, hi) in enumerate(zip(track.segments, track.starts, track.ends,
+                                              strict=True)):
+            self.laws[i, k] = seg.contact_law()
+            self.ground[i, k] = (math.log10(seg.stiffness),
+                                 0.0 if seg.bearing is None else seg.bearing, seg.hardening,
+                                 2.0 if seg.friction is None else min(seg.friction, 2.0))
+            if seg.penetrable:
+                reach = self._reach
+                self.belly_lo[i, k] = -INF if k == 0 else lo - reach
+                self.belly_hi[i, k] = INF if k == s - 1 else hi + reach
+
+    _reach = 0.0  # set by VectorSim: the belly's half-length [m]
+
+    def segment_index(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``Track.segment_index`` of x [m] on the tracks of ``rows``."""
+        idx = np.count_nonzero(self.ends[rows] <= x[:, None], axis=1)
+        return np.minimum(idx, self.last[rows])
+
+    def belly_on_soil(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``Track.penetrable_near(x, belly_half_length)`` on the tracks of ``rows``."""
+        xc = x[:, None]
+        return np.any((self.belly_lo[rows] < xc) & (xc < self.belly_hi[rows]), axis=1)
+
+
+@dataclass
+class BatchStride:
+    """One stride of N robots (arrays over robots unless noted)."""
+
+    n_done: np.ndarray  # substeps simulated (< n_substeps after a fall)
+    n_substeps: np.ndarray  # the stride's clock period in substeps
+    energy: np.ndarray  # motor electrical energy [J]
+    fell: np.ndarray
+    min_foot_height: np.ndarray  # [m]; inf: no foot in contact
+    slip_substeps: np.ndarray
+    belly_substeps: np.ndarray
+    samples: np.ndarray  # (n_samples_max, 4, N): (e_1, e_2, tau_1, tau_2) per trace sample
+    x_start: np.ndarray  # [m]
+    x_end: np.ndarray
+    touchdowns: np.ndarray  # (2, N) in this stride
+    start_errors: np.ndarray  # (2, N) hip angle errors at the starting reset [rad]
+    diverged: np.ndarray  # non-finite state at the end
+
+
+_LEG_FIELDS = ("inc", "hx", "kg", "mug", "muc", "fb", "kh", "kx", "vis", "h", "yd", "sl", "sw",
+               "td")
+
+
+class VectorSim:
+    """N robots, each on its own track, stepped one stride at a time."""
+
+    FALL_HEIGHT = 0.05  # as BipedSim
+
+    def __init__(self, n: int, robot: RobotParams, sim: SimParams):
+        self.n, self.robot, self.params = n, robot, sim
+        self.block = BodyBlock([robot.body_mass] * n + [robot.foot_mass] * (2 * n))
+        self.tracks = TrackArrays(n)
+        TrackArrays._reach = robot.belly_half_length
+        self._tables: dict[Gait, tuple[ClockTable, np.ndarray, np.ndarray]] = {}
+        self.time = np.zeros(n)  # [s] simulated since each robot's reset
+        # contact state per leg, (2, N); FootContact's defaults
+        self.leg = {name: None for name in _LEG_FIELDS}
+        self._new_legs()
+        self._view = self.block.pv.reshape(3, n, 4)  # (bodies, first feet, second feet)
+        self._force = self.block.force.reshape(3, n, 2)
+
+    def _new_legs(self) -> None:
+        n = self.n
+        defaults = {"inc": False, "hx": 0.0, "kg": 0.0, "mug": 0.0, "muc": INF, "fb": INF,
+                    "kh": 0.0, "kx": 0.0, "vis": 0.0, "h": 0.0, "yd": False, "sl": False,
+                    "sw": True, "td": 0}
+        for name, v in defaults.items():
+            dtype = bool if isinstance(v, bool) else (np.int64 if isinstance(v, int) else float)
+            self.leg[name] = np.full((2, n), v, dtype)
+        self._defaults = defaults
+
+    # -- set-up ---------------------------------------------------------------------------
+    def reset_robot(self, i: int, track: Track, gait: Gait, rng, noise_scale: float,
+                    start_x: float = 0.3) -> None:
+        """Robot i on ``track`` at a fresh start (``sim.initial_state``), contacts cleared."""
+        check_stiffness(track, self.robot, self.params)
+        self.tracks.set(i, track)
+        body, feet = initial_state(gait, self.clock_table(gait)[0], self.robot, start_x, rng,
+                                   noise_scale)
+        for k, s in enumerate((body, *feet)):
+            self.block.set_state(k * self.n + i, *s)
+        for name, v in self._defaults.items():
+            self.leg[name][:, i] = v
+        self.time[i] = 0.0
+
+    def clock_table(self, gait: Gait) -> tuple[ClockTable, np.ndarray, np.ndarray]:
+        """(table, reference angles (n, 2), reference speeds (n, 2)) of ``gait``."""
+        out = self._tables.get(gait)
+        if out is None:
+            if len(self._tables) > 4096:
+                self._tables.clear()
+            table = build_clock_table(gait, self.params.dt, self.params.substeps_per_sample)
+            out = (table, np.array(table.angle).T.copy(), np.array(table.speed).T.copy())
+            self._tables[gait] = out
+        return out
+
+    # -- read-outs ------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """(3, N, 4): (x, y, vx, vy) [m, m/s] of bodies, first feet, second feet (a copy)."""
+        self.block.read()
+        return self._view.copy()
+
+    def reset_samples(self, gaits: Sequence[Gait]) -> np.ndarray:
+        """(N, 4) Poincare samples now, as ``BipedSim.reset_sample`` (NaN for a leg of zero
+        length)."""
+        s = self.state()
+        rx = s[1:, :, 0] - s[0, :, 0]
+        ry = s[1:, :, 1] - s[0, :, 1]
+        wx = s[1:, :, 2] - s[0, :, 2]
+        wy = s[1:, :, 3] - s[0, :, 3]
+        with np.errstate(all="ignore"):
+            length = np.sqrt(rx * rx + ry * ry)
+            ux = rx / length
+            uy = ry / length
+            phi = np.arctan2(-rx, -ry)
+            speed = (uy * wx - ux * wy) / length
+        start = np.empty((2, self.n))
+        last_speed = np.empty((2, self.n))
+        for i, g in enumerate(gaits):
+            table = self.clock_table(g)[0]
+            start[:, i] = table.sample_angle[:, 0]
+            last_speed[:, i] = (table.speed[0][-1], table.speed[1][-1])
+        out = np.empty((self.n, 4))
+        out[:, 0:2] = ((phi - start + PI) % TWO_PI - PI).T
+        out[:, 2:4] = (speed - last_speed).T
+        out[~np.isfinite(length).all(0) | (length == 0).any(0)] = np.nan
+        return out
+
+    # -- stepping -----------------------------------------------------------------------
+    def run_stride(self, gaits: Sequence[Gait]) -> BatchStride:
+        """One clock period of each robot's gait (robot i plays ``gaits[i]``)."""
+        n = self.n
+        r = self.robot
+        tables = [self.clock_table(g) for g in gaits]
+        n_sub = np.array([t[0].n_substeps for t in tables])
+        n_max = int(n_sub.max())
+        ref_a = np.empty((n_max, 2, n))
+        ref_s = np.empty((n_max, 2, n))
+        for i, (_, ang, spd) in enumerate(tables):
+            k = len(ang)
+            ref_a[:k, :, i] = ang
+            ref_s[:k, :, i] = spd
+            ref_a[k:, :, i] = ang[-1]  # an idle robot's clock stands still
+            ref_s[k:, :, i] = spd[-1]
+        every = self.params.substeps_per_sample
+        samples = np.zeros((n_max // every, 4, n))
+        start_err = self.reset_samples(gaits)[:, 0:2].T.copy()
+        x0 = self.state()[0, :, 0].copy()
+        td0 = self.leg["td"].copy()
+        with np.errstate(all="ignore"):
+            out = self._substeps(n_sub, n_max, ref_a, ref_s, samples, every, r)
+        energy, fell, min_fy, slips, bellies = out
+        end = self.state()
+        diverged = ~np.isfinite(end).all(axis=(0, 2))
+        n_done = self._n_done
+        self.time += n_done * self.params.dt
+        x1 = np.where(np.isfinite(end[0, :, 0]), end[0, :, 0], x0)
+        return BatchStride(n_done, n_sub, energy * self.params.dt, fell, min_fy, slips, bellies,
+                           samples, x0, x1, self.leg["td"] - td0, start_err, diverged)
+
+    def _substeps(self, n_sub, n_max, ref_a, ref_s, samples, every, r):
+        """The substep loop: ``_lean_stride.run_stride`` over arrays (legs (2, N))."""
+        n = self.n
+        dt = self.params.dt
+        m = r.foot_mass
+        mu = r.leg_damping
+        nkp, nk, nmu = -r.hip_kp, -r.leg_stiffness, -mu
+        l0 = r.leg_rest_length
+        kd = r.hip_kd
+        ts = r.stall_torque
+        ts2 = 2.0 * ts
+        ts_wnl = ts / r.no_load_speed
+        wnl = r.no_load_speed
+        rloss = r.winding_loss_coefficient
+        m_dt = m / dt
+        a = mu * dt / m
+        a1 = 1.0 + a
+        dtg = dt * GRAVITY
+        mg = m * GRAVITY
+        belly = r.belly_height
+        kb, cb, mub = r.belly_stiffness, r.belly_damping, r.belly_friction
+        mb_dt = r.body_mass / dt
+        fall_height = self.FALL_HEIGHT
+        clearance = TOUCHDOWN_CLEARANCE
+        leg = self.leg
+        inc, hx, kg, mug_l, muc_l = leg["inc"], leg["hx"], leg["kg"], leg["mug"], leg["muc"]
+        fb, kh, kx, vis, h = leg["fb"], leg["kh"], leg["kx"], leg["vis"], leg["h"]
+        yd, sl, sw, td = leg["yd"], leg["sl"], leg["sw"], leg["td"]
+        tracks = self.tracks
+        block = self.block
+        read, write_force, step, set_vx = block.read, block.write_force, block.step, \
+            block.set_vx
+        view = self._view
+        force = self._force
+        energy = np.zeros(n)
+        min_fy = np.full(n, INF)
+        slips = np.zeros(n, np.int64)
+        bellies = np.zeros(n, np.int64)
+        fell = np.zeros(n, bool)
+        n_done = n_sub.copy()
+        active = np.ones(n, bool)
+        saved_state = np.empty((3, n, 4))
+        saved_legs = {k: v.copy() for k, v in leg.items()}
+        saved_acc = [energy.copy(), min_fy.copy(), slips.copy(), bellies.copy()]
+        idle = None  # robots that finished before the slowest
+        ends_at = {int(k) for k in np.unique(n_sub)}
+        state = np.empty((4, 3, n))  # x, y, vx, vy of (bodies, first feet, second feet)
+        pred = np.empty((2, 3, n))  # predicted positions (what pymunk's position update gives)
+        rel = np.empty((2, 2, n))  # foot minus hip (x, y) per leg
+        wrel = np.empty((2, 2, n))
+        unit = np.empty((2, 2, n))
+        f0 = np.empty((2, 2, n))  # spring and hip-torque force on the foot
+        leg_force = np.empty((2, 2, n))
+        src = view.transpose(2, 0, 1)
+        body_v = state[2:4, 0:1]  # (2, 1, N): broadcast over the two legs
+        foot_v = state[2:4, 1:]
+        kd_ref = kd * ref_s
+        neg_kg = -kg
+        any_vis = bool((vis > 0.0).any())
+        min_leg = np.full((2, n), INF)
+        for i in range(n_max):
+            read()
+            np.copyto(state, src)
+            np.multiply(state[2:4], dt, out=pred)
+            np.add(state[0:2], pred, out=pred)
+            bx, by = pred[0, 0], pred[1, 0]
+            fx, fy = pred[0, 1:], pred[1, 1:]
+            bvx, bvy = state[2, 0], state[3, 0]
+            fvx, fvy = state[2, 1:], state[3, 1:]
+            down = by < fall_height
+            if i in ends_at or down.any():
+                done = active & ((n_sub == i) | down)
+                if done.any():
+                    fell |= done & down & (n_sub != i)
+                    n_done[done] = i
+                    saved_state[:, done] = view[:, done]
+                    for k, v in leg.items():
+                        saved_legs[k][:, done] = v[:, done]
+                    min_fy[:] = min_leg.min(axis=0)
+                    for s_arr, v in zip(saved_acc, (energy, min_fy, slips, bellies),
+                                        strict=True):
+                        s_arr[done] = v[done]
+                    active &= ~done
+                    idle = ~active
+                    if not active.any():
+                        break
+            # ---------------- touchdown, located within the substep ----------------
+            land = fy < h
+            land &= ~inc
+            if land.any():
+                j_idx, r_idx = np.nonzero(land)
+                q = np.where(fvy[land] < 0.0, (fy[land] - h[land]) / (fvy[land] * dt), 0.0)
+                q = np.minimum(q, 1.0)
+                hxn = fx[land] - q * fvx[land] * dt
+                vx_td = fvx[land] - q * fvx[land]
+                inc[land] = True
+                hx[land] = hxn
+                fvx[land] = vx_td
+                fx[land] = hxn
+                law = tracks.laws[r_idx, tracks.segment_index(r_idx, hxn)]
+                kg[land], mug_l[land], muc_l[land] = law[:, 0], law[:, 1], law[:, 2]
+                fb[land], kh[land], kx[land], vis[land] = law[:, 3], law[:, 4], law[:, 5], \
+                    law[:, 6]
+                np.negative(kg, out=neg_kg)
+                any_vis = bool((vis > 0.0).any())
+                swung = land & sw
+                td += swung
+                sw &= ~swung
+                for j, ri, vx in zip(j_idx.tolist(), r_idx.tolist(), vx_td.tolist(),
+                                     strict=True):
+                    set_vx((j + 1) * n + ri, vx)
+            # ---------------- kinematics ----------------
+            np.subtract(pred[:, 1:], pred[:, 0:1], out=rel)
+            np.subtract(foot_v, body_v, out=wrel)
+            sq = rel * rel
+            length = np.sqrt(sq[0] + sq[1])
+            np.divide(rel, length, out=unit)
+            ux, uy = unit[0], unit[1]
+            cr = unit[::-1] * wrel  # (u_y w_x, u_x w_y)
+            speed = (cr[0] - cr[1]) / length
+            neg_rel = -rel
+            e = np.arctan2(neg_rel[0], neg_rel[1])
+            e -= ref_a[i]
+            e -= TWO_PI * (e >= PI)
+            e += TWO_PI * (e < -PI)
+            fs = nk * (length - l0)
+            uv = unit * body_v
+            uvb = uv[0] + uv[1]
+            air = fy >= h
+            stance = ~air
+            # ---------------- swing: implicit PD and back-EMF on the hip speed ----------------
+            inertia_dt = m_dt * length * length
+            base = inertia_dt * speed + mg * ux * length
+            pd0 = nkp * e + kd_ref[i]
+            wn = (base + pd0) / (inertia_dt + kd)
+            tq = pd0 - kd * wn
+            hi = ts - ts * wn / wnl
+            up = tq > hi
+            sat = up | (tq < hi - ts2)  # the elif of the lean loop: tq > hi excludes it
+            if sat.any():
+                t_sat = np.where(up, ts, -ts)
+                w_sat = (base + t_sat) / (inertia_dt + ts_wnl)
+                t_sat = t_sat - ts * w_sat / wnl
+                tq = np.where(sat, t_sat, tq)
+            # ---------------- stance: PD on the measured speed, clipped ----------------
+            hi = ts - ts * speed / wnl
+            tq_st = nkp * e - kd * (speed - ref_s[i])
+            tq_st = np.minimum(np.maximum(tq_st, hi - ts2), hi)
+            tq = np.where(air, tq, tq_st)
+            pw = tq * speed + tq * tq * rloss
+            np.maximum(pw, 0.0, out=pw)
+            energy += pw[0]
+            energy += pw[1]
+            ft = tq / length
+            fsu = fs * unit
+            ftu = ft * unit
+            np.add(fsu[0], ftu[1], out=f0[0])
+            np.subtract(fsu[1], ftu[0], out=f0[1])
+            f0y = f0[1]
+            # swing leg: implicit damping along the leg
+            uvf = unit * foot_v
+            uf0 = unit * f0
+            uvn = (uvf[0] + uvf[1] + (uf0[0] + uf0[1]) / m_dt - dtg * uy + a * uvb) / a1
+            fd_air = nmu * (uvn - uvb)
+            # ---------------- stance: pinned at the foothold, vertical velocity implicit -----
+            np.minimum(min_leg, fy, out=min_leg, where=stance)
+            restick = stance & sl
+            if restick.any():
+                hx[restick] = fx[restick]
+            vxn = (hx - fx) / dt
+            muy = mu * uy
+            cross = muy * ux * vxn
+            den = m_dt + muy * uy
+            rest = m_dt * fvy - mg + f0y + muy * uvb
+            spring = neg_kg * (fy - h)
+            mug = mug_l
+            vyn = (rest - cross + spring) / (den + mug)
+            gy = spring - mug * vyn
+            pull = gy < 0.0
+            if pull.any():
+                mug = np.where(pull, 0.0, mug)
+                spring = np.where(pull, 0.0, spring)
+                gy = np.where(pull, 0.0, gy)
+                vyn = np.where(pull, (rest - cross) / den, vyn)
+            yielding = gy > fb - kh * h
+            yielding &= stance
+            if yielding.any():  # soil
+                hn = (fb + kg * fy) / (kg + kh)
+                deeper = yielding & (hn < h)
+                h[deeper] = hn[deeper]
+                spring = np.where(yielding, fb - kh * h, spring)
+                mug = np.where(yielding, vis, mug)
+                vyn = np.where(yielding, (rest - cross + spring) / (den + mug), vyn)
+                gy = np.where(yielding, spring - mug * vyn, gy)
+            fd = nmu * (ux * vxn + uy * vyn - uvb)
+            fd = np.where(air, fd_air, fd)
+            np.multiply(fd, unit, out=leg_force)
+            leg_force += f0
+            lx, ly = leg_force[0], leg_force[1]
+            gx = m_dt * (vxn - fvx) - lx
+            hold = muc_l * gy - kx * h
+            slide = np.abs(gx) > hold
+            slide &= muc_l < INF
+            slide &= stance
+            if slide.any():  # slip
+                gxs = np.copysign(hold, gx)
+                a00 = m_dt + mu * ux * ux + vis
+                a01 = mu * ux * uy
+                a11 = den + mug
+                b0 = m_dt * fvx + f0[0] + mu * ux * uvb + gxs
+                b1 = rest + spring
+                det = a00 * a11 - a01 * a01
+                vxs = (b0 * a11 - a01 * b1) / det
+                vys = (a00 * b1 - a01 * b0) / det
+                gxs = gxs - vis * vxs
+                gys = spring - mug * vys
+                gys = np.maximum(gys, 0.0)
+                fds = nmu * (ux * vxs + uy * vys - uvb)
+                lx[slide] = (f0[0] + fds * ux)[slide]
+                ly[slide] = (f0y + fds * uy)[slide]
+                gx = np.where(slide, gxs, gx)
+                gy = np.where(slide, gys, gy)
+                hx[slide] = fx[slide]
+            # swing legs: no ground, except suction on a foot rising out of mud
+            gx[air] = 0.0
+            if any_vis:  # soil
+                suck = air & (fy < 0.0) & (fvy > 0.0)
+                gy = np.where(air, np.where(suck, -vis * fvy, 0.0), gy)
+            else:
+                gy[air] = 0.0
+            # ---------------- contact state ----------------
+            np.copyto(inc, stance)
+            np.copyto(yd, yielding)
+            np.copyto(sl, slide)
+            cleared = air & (fy > clearance)
+            if cleared.any():
+                sw |= cleared
+                h[cleared] = 0.0
+            slips += slide[0] | slide[1]
+            # ---------------- write forces, step ----------------
+            neg_l = -leg_force
+            np.add(neg_l[0, 0], neg_l[0, 1], out=force[0, :, 0])
+            np.add(neg_l[1, 0], neg_l[1, 1], out=force[0, :, 1])
+            np.add(lx, gx, out=force[1:, :, 0])
+            np.add(ly, gy, out=force[1:, :, 1])
+            low_body = by < belly
+            if low_body.any():  # soil
+                on = np.flatnonzero(low_body)
+                on = on[tracks.belly_on_soil(on, bx[on])]
+                if on.size:
+                    pen = kb * (belly - by[on]) - cb * bvy[on]
+                    push = pen > 0.0
+                    on, pen = on[push], pen[push]
+                    bellies[on] += 1
+                    stop = mb_dt * np.abs(bvx[on])
+                    drag = mub * pen
+                    drag = np.where(drag > stop, stop, drag)
+                    force[0, on, 0] = force[0, on, 0] + -np.copysign(drag, bvx[on])
+                    force[0, on, 1] = force[0, on, 1] + pen
+            write_force()
+            step(dt)
+            if (i + 1) % every == 0:
+                row = samples[(i + 1) // every - 1]
+                row[0:2] = e
+                row[2:4] = tq
+        min_fy[:] = min_leg.min(axis=0)
+        if idle is not None and idle.any():  # write back the robots that finished early
+            rows = np.flatnonzero(idle)
+            state = saved_state[:, rows].reshape(3 * len(rows), 4)
+            block.set_states((np.arange(3)[:, None] * n + rows).reshape(-1), state)
+            for k, v in leg.items():
+                v[:, idle] = saved_legs[k][:, idle]
+            for s_arr, v in zip(saved_acc, (energy, min_fy, slips, bellies), strict=True):
+                v[idle] = s_arr[idle]
+        self._n_done = n_done
+        return energy, fell, min_fy, slips, bellies
