@@ -1,7 +1,9 @@
 """rhex_gym: the Biped RHex of Komsuoglu (2010) in pymunk, as a Gymnasium environment.
 
 Importing the package registers ``BipedRHex-v1``; ``gym.make("rhex_gym:BipedRHex-v1")`` works
-without a prior import. (v0, whose sand and mud ended an episode at a 5 cm footprint, is gone;
+without a prior import, and ``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N,
+vectorization_mode="vector_entry_point")`` gives the native vector env
+(``vector_env.BipedRHexVectorEnv``). (v0, whose sand and mud ended an episode at a 5 cm footprint, is gone;
 Gymnasium then tells a user who asks for it to use v1.)
 """
 
@@ -13,7 +15,8 @@ from .params import RobotParams, SimParams
 from .track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
 
 __all__ = ["Gait", "GAIT_LIBRARY", "RobotParams", "SimParams", "Segment", "Track",
-           "load_track_toml", "random_track", "table1_track", "uniform_track", "BipedRHexEnv"]
+           "load_track_toml", "random_track", "table1_track", "uniform_track", "BipedRHexEnv",
+           "BipedRHexVectorEnv"]
 
 MAX_EPISODE_STEPS = 1000  # strides
 
@@ -21,6 +24,7 @@ ENV_ID = "BipedRHex-v1"
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="rhex_gym.env:BipedRHexEnv",
+             vector_entry_point="rhex_gym.vector_env:BipedRHexVectorEnv",
              max_episode_steps=MAX_EPISODE_STEPS)
 
 
@@ -29,4 +33,8 @@ def __getattr__(name):
         from .env import BipedRHexEnv
 
         return BipedRHexEnv
+    if name == "BipedRHexVectorEnv":
+        from .vector_env import BipedRHexVectorEnv
+
+        return BipedRHexVectorEnv
     raise AttributeError(name)

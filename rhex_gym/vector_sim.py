@@ -218,12 +218,16 @@ class VectorSim:
         return out
 
     # -- stepping -----------------------------------------------------------------------
-    def run_stride(self, gaits: Sequence[Gait]) -> BatchStride:
-        """One clock period of each robot's gait (robot i plays ``gaits[i]``)."""
+    def run_stride(self, gaits_in: Sequence[Gait | None]) -> BatchStride:
+        """One clock period of each robot's gait (robot i plays ``gaits[i]``; None: robot i
+        does not move, 0 substeps)."""
         n = self.n
         r = self.robot
+        idle_gait = next((g for g in gaits_in if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
+        gaits = [idle_gait if g is None else g for g in gaits_in]
         tables = [self.clock_table(g) for g in gaits]
         n_sub = np.array([t[0].n_substeps for t in tables])
+        n_sub[[i for i, g in enumerate(gaits_in) if g is None]] = 0
         n_max = int(n_sub.max())
         ref_a = np.empty((n_max, 2, n))
         ref_s = np.empty((n_max, 2, n))

@@ -1,0 +1,456 @@
+"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, numpy forces.
+
+``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+returns it. See :class:`BipedRHexVectorEnv`.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .env import BipedRHexEnv
+from .gait import Gait
+from .grounds import random_ground_track
+from .params import GRAVITY
+from .sim import BipedSim, SimState, StrideTrace, stride_trace
+from .track import Track, random_track
+from .vector_sim import BatchStride, VectorSim
+
+INFO_KEYS = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
+             "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
+             "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
+             "diverged", "poincare")
+
+
+class BipedRHexVectorEnv(VectorEnv):
+    """
+    ``num_envs`` BipedRHex-v1 robots stepped together: the same physics, spaces, reward and
+    episode end as :class:`rhex_gym.env.BipedRHexEnv` (see its reference), for the same seeds
+    the same trajectories (to about 1e-13 relative on a stable gait; numpy's ``arctan2`` is
+    not libm's ``atan2`` in the last bit), and one pymunk Space whose forces are computed for
+    all robots at once in numpy (``vector_sim.py``).
+
+    ## Arguments
+
+    ``num_envs`` and every argument of the single env (``track``, ``action_mode``, ``gaits``,
+    ``privileged``, ``privileged_preview``, the reward weights, ``reset_noise_scale``,
+    ``stall_distance``, ``stall_time``, ``robot``, ``sim``), plus:
+
+    | Parameter | Default | Description |
+    |---|---|---|
+    | max_episode_steps | None | truncate after this many strides (``gym.make_vec`` passes the registration's 1000) |
+    | autoreset_mode | "next_step" | Gymnasium's ``NEXT_STEP`` or ``SAME_STEP`` (``AutoresetMode`` or its value) |
+    | traces | False | put each sub-env's ``StrideTrace`` in ``info["stride"]`` (the label wrapper turns it on) |
+    | render_mode | None | "rgb_array": ``render()`` returns one frame per sub-env |
+
+    Each sub-env has its own track and its own random generator: ``reset(seed=s)`` seeds
+    sub-env i with s + i (as Gymnasium's ``SyncVectorEnv``), so sub-env i replays a single env
+    reset with seed s + i; random tracks are drawn from that generator at each of its resets.
+
+    ## Step
+
+    One ``step`` is one stride of every sub-env, whatever its gait's period. A robot whose
+    stride is shorter than the longest waits, its state saved, until the longest ends; its
+    idle substeps are not simulated time. With ``NEXT_STEP`` autoreset (the default), the
+    step after a sub-env's episode ended resets that sub-env (its action is ignored; reward 0,
+    not terminated, not truncated, its reset ``info``). With ``SAME_STEP``, it is reset within
+    the step that ended it, and ``info["final_obs"]``, ``info["final_info"]`` hold the end.
+
+    ## Info
+
+    Arrays over sub-envs, each with a boolean mask ``_key`` (True where the sub-env stepped):
+    the single env's keys ``x``, ``forward_speed``, ``energy``, ``energy_total``,
+    ``cost_of_transport``, ``reward_forward``, ``reward_energy``, ``touchdowns`` (N, 2),
+    ``max_sink``, ``slip_fraction``, ``fell``, ``stalled``, ``max_footprint_depth``,
+    ``belly_fraction``, ``body_height``, ``diverged``, ``poincare`` (N, 4); ``gait`` and
+    ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions; ``terrain``
+    friction and bearing are NaN where the single env says None); ``sim_time`` (N,) [s], the
+    simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
+    ``terrain``. ``stride`` (object array of ``StrideTrace``) only with ``traces=True``.
+    A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
+    on its own; the others are untouched.
+    """
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 traces: bool = False, render_mode: str | None = None, **kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
+                num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not
+                                              isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got "
+                             f"{max_episode_steps!r}")
+        aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        try:
+            self.autoreset_mode = aliases.get(autoreset_mode) or AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of "
+                             f"{[m.value for m in AutoresetMode] + list(aliases)}, got "
+                             f"{autoreset_mode!r}"
+                             ) from None
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            raise ValueError("autoreset_mode 'Disabled' is not supported; use 'NextStep' or "
+                             "'SameStep'")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.template = BipedRHexEnv(**kwargs)  # validates the arguments, holds the spaces
+        t = self.template
+        self.num_envs = n = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.traces = bool(traces)
+        self.render_mode = render_mode
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": ["rgb_array"],
+                         "render_fps": t.metadata["render_fps"]}
+        self.single_observation_space = t.observation_space
+        self.single_action_space = t.action_space
+        self.observation_space = batch_space(t.observation_space, n)
+        self.action_space = batch_space(t.action_space, n)
+        self.robot, self.sim_params = t.robot, t.sim_params
+        self.gait_names = t.gait_names
+        self.obs_slices = t.obs_slices
+        self.vsim = VectorSim(n, t.robot, t.sim_params)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
+        self.tracks: list[Track | None] = [None] * n
+        self._gaits: list[Gait] = [t.gait_library[t.default_action][1]] * n
+        self._progress: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+        self._steps = np.zeros(n, np.int64)
+        self._needs_reset = np.zeros(n, bool)
+        self._started = False
+        self._low = t.observation_space.low.astype(np.float64)
+        self._high = t.observation_space.high.astype(np.float64)
+        self._renderer = None
+        self.last_stride: BatchStride | None = None
+
+    # -- reset ----------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int, None or a list of {n} seeds, got "
+                                 f"{len(seeds)} seeds")
+        mask = np.ones(n, bool)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], bool)
+            if mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must have shape ({n},), got "
+                                 f"{mask.shape}")
+        if not self._started and not mask.all():
+            raise ValueError("the first reset() must reset every sub-env (no reset_mask)")
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or not self._started:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+            self._reset_one(int(i))
+        self._started = True
+        obs, info = self._reset_obs_info(mask)
+        self._obs = obs
+        return obs.copy(), info
+
+    def _reset_one(self, i: int) -> None:
+        t = self.template
+        rng = self._rngs[i]
+        spec = t._track_spec
+        if spec == "random":
+            track = random_ground_track(rng)
+        elif spec == "random-table1":
+            track = random_track(rng)
+        else:
+            track = spec
+        self.tracks[i] = track
+        gait = t.gait_library[t.default_action][1]
+        self._gaits[i] = gait
+        self.vsim.reset_robot(i, track, gait, rng, t.reset_noise_scale)
+        self._progress[i] = [(0.0, self.vsim.state()[0, i, 0])]
+        self._steps[i] = 0
+        self._needs_reset[i] = False
+
+    def _reset_obs_info(self, mask: np.ndarray) -> tuple[np.ndarray, dict]:
+        n = self.num_envs
+        state = self.vsim.state()
+        poincare = self.vsim.reset_samples(self._gaits)
+        obs = getattr(self, "_obs", np.zeros((n, *self.single_observation_space.shape),
+                                             np.float32)).copy()
+        rows = np.flatnonzero(mask)
+        x = state[0, :, 0]
+        for i in rows:
+            obs[i] = self._observation_one(i, None, poincare[i], self._gaits[i], x[i])
+        info = {"x": x.copy(), "_x": mask.copy(), "poincare": poincare, "_poincare": mask.copy(),
+                "track_length": np.array([t.length for t in self.tracks]),
+                "_track_length": mask.copy(), "terrain": self._terrain_info(x),
+                "_terrain": mask.copy()}
+        return obs, info
+
+    # -- observation ----------------------------------------------------------------------
+    def _write_ground(self, obs: np.ndarray, i: int, x: float, suffix: str) -> None:
+        seg = self.tracks[i].segment_at(x)
+        sl = self.obs_slices
+        obs[sl["log10_stiffness" + suffix]] = math.log10(seg.stiffness)
+        obs[sl["bearing" + suffix]] = 0.0 if seg.bearing is None else seg.bearing
+        obs[sl["hardening" + suffix]] = seg.hardening
+        obs[sl["friction" + suffix]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
+
+    def _finish_obs(self, obs: np.ndarray, i: int, x: float) -> np.ndarray:
+        t = self.template
+        if t.privileged:
+            self._write_ground(obs, i, x, "")
+        if t.privileged_preview > 0.0:
+            self._write_ground(obs, i, x + t.privileged_preview, "_ahead")
+        if not np.isfinite(obs).all():
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(obs, self._low, self._high).astype(np.float32)
+
+    def _observation_one(self, i: int, stride, poincare: np.ndarray, gait: Gait,
+                         x: float, energy: float = 0.0) -> np.ndarray:
+        """As ``BipedRHexEnv._observation`` for sub-env i."""
+        obs = np.zeros(self.single_observation_space.shape, np.float64)
+        sl = self.obs_slices
+        if stride is not None:
+            n = len(stride["t"])
+            chan = np.empty((n, 6))
+            np.subtract(stride["hip_angle"], stride["ref_angle"], out=chan[:, 0:2])
+            np.subtract(stride["hip_speed"], stride["ref_speed"], out=chan[:, 2:4])
+            chan[:, 4:6] = stride["torque"]
+            obs[0:6] = np.sqrt(np.einsum("ij,ij->j", chan, chan) / n)
+            obs[sl["motor_energy"]] = energy
+        obs[sl["hip_angle_error_reset"]] = poincare[:2]
+        obs[sl["hip_speed_error_reset"]] = poincare[2:]
+        obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+        return self._finish_obs(obs, i, x)
+
+    def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        n = self.num_envs
+        out = {k: np.full(n, np.nan) for k in ("stiffness", "damping", "friction", "bearing",
+                                               "hardening", "drag_hardening", "viscosity")}
+        for i in range(n):
+            if self.tracks[i] is None:
+                continue
+            xi = x[i] if math.isfinite(x[i]) else 0.0
+            for k, v in self.tracks[i].segment_at(xi).as_dict().items():
+                out[k][i] = np.nan if v is None else v
+        return out
+
+    # -- step -----------------------------------------------------------------------------
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("BipedRHexVectorEnv.step() called before reset()")
+        n = self.num_envs
+        t = self.template
+        resetting = self._needs_reset.copy()
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and resetting.any():
+            for i in np.flatnonzero(resetting):
+                self._reset_one(int(i))
+        stepping = ~resetting
+        actions = np.asarray(actions)
+        if actions.shape[:1] != (n,):
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got "
+                             f"{actions.shape}")
+        gaits: list[Gait | None] = [None] * n
+        for i in np.flatnonzero(stepping):
+            a = actions[i]
+            if t.action_mode == "discrete":
+                a = a.item() if isinstance(a, np.generic) or getattr(a, "shape", None) == () \
+                    else a
+            try:
+                gaits[i] = t.gait_for(a)
+            except ValueError as e:
+                raise ValueError(f"sub-env {i}: {e}") from None
+        rec = self.vsim.run_stride(gaits)
+        self.last_stride = rec
+        for i in np.flatnonzero(stepping):
+            self._gaits[i] = gaits[i]
+        obs, rewards, terminated, truncated, info = self._stride_results(rec, stepping, gaits,
+                                                                         actions)
+        if resetting.any():  # NEXT_STEP: the sub-envs reset in this step
+            r_obs, r_info = self._reset_obs_info(resetting)
+            obs[resetting] = r_obs[resetting]
+            info = self._merge(info, r_info, resetting)
+        ended = terminated | truncated
+        self._steps[stepping] += 1
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = np.full(n, None, object)
+            for i in np.flatnonzero(ended):
+                final_obs[i] = obs[i].copy()
+            final_info = {k: v for k, v in info.items()}
+            for i in np.flatnonzero(ended):
+                self._reset_one(int(i))
+            r_obs, r_info = self._reset_obs_info(ended)
+            obs[ended] = r_obs[ended]
+            info = self._merge({k: v for k, v in info.items()}, r_info, ended)
+            info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
+            info["final_info"], info["_final_info"] = final_info, ended.copy()
+        else:
+            self._needs_reset = ended
+        self._obs = obs
+        return obs.copy(), rewards, terminated, truncated, info
+
+    @staticmethod
+    def _merge(info: dict, extra: dict, rows: np.ndarray) -> dict:
+        """``extra``'s values for ``rows`` into ``info`` (masks or-ed)."""
+        out = dict(info)
+        for k, v in extra.items():
+            if k.startswith("_"):
+                continue
+            mask = extra["_" + k] & rows
+            if isinstance(v, dict):
+                base = {kk: vv.copy() for kk, vv in out.get(k, {}).items()} if k in out else {
+                    kk: np.full_like(vv, np.nan) for kk, vv in v.items()}
+                for kk, vv in v.items():
+                    base.setdefault(kk, np.full_like(vv, np.nan))[mask] = vv[mask]
+                out[k] = base
+            else:
+                arr = out[k].copy() if k in out else np.zeros_like(v)
+                arr[mask] = v[mask]
+                out[k] = arr
+            out["_" + k] = out.get("_" + k, np.zeros(len(rows), bool)) | mask
+        return out
+
+    def _stride_results(self, rec: BatchStride, stepping: np.ndarray, gaits, actions):
+        n = self.num_envs
+        t = self.template
+        dt = self.sim_params.dt
+        period = self.sim_params.trace_period
+        duration = rec.n_done * dt
+        weight = self.robot.total_mass * GRAVITY
+        dx = rec.x_end - rec.x_start
+        bad = rec.diverged | ~np.isfinite(dx)
+        dx = np.where(bad, 0.0, dx)
+        reward_forward = np.where(bad, 0.0, t.forward_reward_weight * dx)
+        reward_energy = np.where(bad, 0.0, -t.energy_cost_weight
+                                 * (rec.energy + t.idle_power * duration) / weight)
+        rewards = np.where(stepping, reward_forward + reward_energy, 0.0)
+        x = rec.x_end
+        terminated = stepping & (rec.fell | rec.diverged)
+        stalled = np.zeros(n, bool)
+        for i in np.flatnonzero(stepping & ~terminated):
+            stalled[i] = self._stalled(i, float(x[i]))
+        length = np.array([tr.length for tr in self.tracks])
+        truncated = stepping & ~terminated & ((x >= length) | stalled)
+        if self.max_episode_steps is not None:
+            truncated |= stepping & (self._steps + 1 >= self.max_episode_steps)
+        obs = self._obs.copy()
+        poincare = np.zeros((n, 4))
+        strides = np.full(n, None, object) if self.traces else None
+        every = self.sim_params.substeps_per_sample
+        for i in np.flatnonzero(stepping):
+            table = self.vsim.clock_table(gaits[i])[0]
+            n_valid = int(rec.n_done[i]) // every
+            samples = rec.samples[:n_valid, :, i]
+            st = stride_trace(table, samples, rec.start_errors[:, i], gaits[i], period)
+            p = BipedSim.poincare_sample(st)
+            poincare[i] = np.nan_to_num(p)
+            if rec.diverged[i]:
+                obs[i] = 0.0
+            else:
+                obs[i] = self._observation_one(i, st, p, gaits[i], float(x[i]),
+                                               float(rec.energy[i]))
+            if strides is not None:
+                strides[i] = st
+        sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
+                        0.0)
+        e_total = rec.energy + t.idle_power * duration
+        with np.errstate(all="ignore"):
+            cot = np.where(dx > 1e-9, e_total / (weight * dx), np.inf)
+            speed = np.where(duration > 0, dx / duration, 0.0)
+        state = self.vsim.state()
+        values = {
+            "x": x, "forward_speed": speed, "energy": rec.energy, "energy_total": e_total,
+            "cost_of_transport": cot, "reward_forward": reward_forward,
+            "reward_energy": reward_energy, "touchdowns": rec.touchdowns.T.copy(),
+            "max_sink": sink, "slip_fraction": rec.slip_substeps / np.maximum(1, rec.n_done),
+            "fell": rec.fell & stepping, "stalled": stalled,
+            "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
+            "belly_fraction": rec.belly_substeps / np.maximum(1, rec.n_done),
+            "body_height": state[0, :, 1].copy(), "diverged": rec.diverged & stepping,
+            "poincare": poincare, "sim_time": duration,
+        }
+        info: dict[str, Any] = {}
+        for k, v in values.items():
+            info[k] = v
+            info["_" + k] = stepping.copy()
+        index = np.full(n, -1, np.int64)
+        if t.action_mode == "discrete":
+            index[stepping] = np.asarray(actions)[stepping].astype(np.int64)
+        g = np.array([[gg.period, gg.duty, gg.sweep, gg.offset] if gg is not None else
+                      [np.nan] * 4 for gg in gaits])
+        info["gait"] = {"index": index, "period": g[:, 0], "duty": g[:, 1], "sweep": g[:, 2],
+                        "offset": g[:, 3]}
+        info["_gait"] = stepping.copy()
+        info["terrain"] = self._terrain_info(x)
+        info["_terrain"] = stepping.copy()
+        if strides is not None:
+            info["stride"], info["_stride"] = strides, stepping.copy()
+        return obs, rewards, terminated, truncated, info
+
+    def _stalled(self, i: int, x: float) -> bool:
+        """As ``BipedRHexEnv._stalled`` for sub-env i."""
+        t = self.template
+        now = float(self.vsim.time[i])
+        progress = self._progress[i]
+        progress.append((now, x))
+        if t.stall_time <= 0.0 or now < t.stall_time:
+            return False
+        while len(progress) > 1 and progress[1][0] <= now - t.stall_time:
+            progress.pop(0)
+        return x - progress[0][1] < t.stall_distance
+
+    # -- rendering ------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer("rgb_array", self.metadata["render_fps"])
+        state = self.vsim.state()
+        frames = []
+        for i in range(self.num_envs):
+            view = SimpleNamespace(sim=_SubSim(self, i, state), track=self.tracks[i])
+            frames.append(self._renderer.draw(view))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class _SubSim:
+    """What ``render.Renderer`` reads of a sim, for sub-env i."""
+
+    def __init__(self, env: BipedRHexVectorEnv, i: int, state: np.ndarray):
+        self._state = SimState(state[0, i].copy(), state[1:, i].copy())
+        leg = env.vsim.leg
+        self.contacts = tuple(SimpleNamespace(in_contact=bool(leg["inc"][j, i]),
+                                              hold_x=float(leg["hx"][j, i])) for j in range(2))
+
+    def state(self) -> SimState:
+        return self._state
+
+    def body_x(self) -> float:
+        return float(self._state.body[0])
+
+
+def stride_traces(info: dict) -> np.ndarray:
+    """The per-sub-env ``StrideTrace`` objects of a step's info (needs ``traces=True``)."""
+    if "stride" not in info:
+        raise KeyError("info has no 'stride': make the vector env with traces=True")
+    return info["stride"]
+
+
+__all__ = ["BipedRHexVectorEnv", "StrideTrace", "stride_traces"]
