@@ -135,6 +135,8 @@ class BipedRHexVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
         n = self.num_envs
+        super().reset(seed=seed if isinstance(seed, (int, np.integer)) and
+                      not isinstance(seed, bool) else None)
         if seed is None:
             seeds = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):

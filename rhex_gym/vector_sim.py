@@ -232,11 +232,13 @@ class VectorSim:
         ref_a = np.empty((n_max, 2, n))
         ref_s = np.empty((n_max, 2, n))
         for i, (_, ang, spd) in enumerate(tables):
-            k = len(ang)
+            k = min(len(ang), n_max)
+            ang, spd = ang[:k], spd[:k]
             ref_a[:k, :, i] = ang
             ref_s[:k, :, i] = spd
-            ref_a[k:, :, i] = ang[-1]  # an idle robot's clock stands still
-            ref_s[k:, :, i] = spd[-1]
+            if 0 < k < n_max:  # an idle robot's clock stands still
+                ref_a[k:, :, i] = ang[-1]
+                ref_s[k:, :, i] = spd[-1]
         every = self.params.substeps_per_sample
         samples = np.zeros((n_max // every, 4, n))
         start_err = self.reset_samples(gaits)[:, 0:2].T.copy()

@@ -1,0 +1,215 @@
+"""The native vector env against the single env (same physics), and Gymnasium's contract."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils import env_checker
+from gymnasium.vector import AutoresetMode
+
+import rhex_gym  # noqa: F401
+from rhex_gym.grounds import GROUNDS, ground_segment
+from rhex_gym.vector_env import BipedRHexVectorEnv
+
+ENV_ID = "rhex_gym:BipedRHex-v1"
+# The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward).
+TOL = 1e-9
+
+
+def make_vec(n, **kw):
+    return gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+
+
+def short_track():
+    """Sand, ice and firm ground, 3.2 m: episodes end within a few strides."""
+    segs = []
+    for name, length in (("sand", 1.2), ("ice", 1.0), ("k30000", 1.0)):
+        s = ground_segment(name, length)
+        segs.append({k: getattr(s, k) for k in ("length", "stiffness", "damping", "friction",
+                                                "bearing", "hardening", "drag_hardening",
+                                                "viscosity") if getattr(s, k) is not None})
+    return segs
+
+
+def state_of(single):
+    s = single.unwrapped.sim.state()
+    return np.concatenate([s.body, s.feet.ravel()])
+
+
+def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000):
+    """Step a vector env and n single envs with the same seeds and actions; return the worst
+    relative difference of state and reward, and how many episodes ended."""
+    venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, **kw)
+    singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
+    vobs, _ = venv.reset(seed=seed)
+    sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_allclose(vobs, sobs, rtol=1e-6, atol=1e-6)
+    worst, ended = 0.0, 0
+    pending = np.zeros(n, bool)
+    for k in range(strides):
+        act = actions(k)
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(act)
+        vstate = venv.unwrapped.vsim.state()
+        for i, e in enumerate(singles):
+            if pending[i]:  # NEXT_STEP: this step resets sub-env i
+                o, _ = e.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(act[i])
+                if autoreset == "same_step" and (te or tr):
+                    np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-6, atol=1e-6)
+                    o, _ = e.reset()
+            assert (te, tr) == (bool(vterm[i]), bool(vtrunc[i])), (k, i)
+            ended += te or tr
+            vs = np.concatenate([vstate[0, i], vstate[1, i], vstate[2, i]])
+            ss = state_of(e)
+            worst = max(worst, float(np.max(np.abs(vs - ss) / np.maximum(np.abs(ss), 1.0))))
+            worst = max(worst, abs(r - float(vrew[i])) / max(1.0, abs(r)))
+            # observations are float32: equal up to one float32 rounding
+            np.testing.assert_allclose(vobs[i], o, rtol=2e-7, atol=1e-6)
+        pending = (vterm | vtrunc) if autoreset == "next_step" else np.zeros(n, bool)
+    venv.close()
+    return worst, ended
+
+
+def same_info(a, b) -> bool:
+    """Equal infos, NaN equal to NaN (terrain fields the single env reports as None)."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same_info(a[k], b[k]) for k in a)
+    return np.array_equal(a, b, equal_nan=np.asarray(a).dtype.kind == "f")
+
+
+def discrete_switching(n, seed=0):
+    rng = np.random.default_rng(seed)
+    plan = rng.integers(0, 9, (200, n))
+    return lambda k: plan[k // 3]  # a new gait every 3 strides
+
+
+def continuous_random(n, seed=0):
+    rng = np.random.default_rng(seed)
+    plan = rng.uniform(-1, 1, (200, n, 4)).astype(np.float32)
+    return lambda k: plan[k // 2]
+
+
+def test_vector_env_follows_the_single_env_on_table1_for_100_strides():
+    worst, _ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3))
+    assert worst < TOL
+
+
+@pytest.mark.parametrize("track", ["mixed", "random"])
+def test_vector_env_follows_the_single_env_with_gait_switches(track):
+    worst, _ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4, 30,
+                       5, discrete_switching(4, 1))
+    assert worst < TOL
+
+
+def test_vector_env_follows_the_single_env_with_continuous_actions():
+    worst, _ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
+                       continuous_random(4))
+    assert worst < TOL
+
+
+@pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
+def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
+    worst, ended = compare({"track": short_track(), "action_mode": "continuous"}, 4, 40, 3,
+                           continuous_random(4, 2), autoreset=autoreset, max_steps=12)
+    assert ended >= 8
+    assert worst < TOL
+
+
+def test_make_vec_gives_the_native_env_with_its_metadata():
+    env = make_vec(2)
+    assert isinstance(env.unwrapped, BipedRHexVectorEnv)
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert env.unwrapped.max_episode_steps == 1000  # from the registration
+    single = gym.make(ENV_ID)
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.observation_space.shape == (2, *single.observation_space.shape)
+    assert env.action_space.shape == (2,)
+
+
+def test_gymnasium_checks_of_the_vector_env():
+    env = make_vec(3, track="random")
+    env_checker.check_reset_seed_determinism(env)
+    env_checker.check_reset_options(env)
+    env_checker.check_reset_return_type(env)
+    env_checker.check_space_limit(env.single_observation_space, "observation")
+    env_checker.check_space_limit(env.single_action_space, "action")
+    # step determinism and no shared data (the single-env checks assume scalar flags)
+    env.action_space.seed(1)
+    act = env.action_space.sample()
+    o0, _ = env.reset(seed=4)
+    s0 = env.step(act)
+    o1, _ = env.reset(seed=4)
+    s1 = env.step(act)
+    assert env_checker.data_equivalence(o0, o1, exact=True)
+    for a, b in zip(s0[:4], s1[:4], strict=True):
+        assert env_checker.data_equivalence(a, b, exact=True)
+    assert same_info(s0[4], s1[4])
+    assert not env_checker.data_shares_objects(s0[0], s1[0])
+    assert not env_checker.data_shares_objects(s0[4], s1[4])
+    o2, _ = env.reset(seed=5)
+    assert not np.array_equal(o0, o2)  # another seed, other tracks and noise
+    assert o0 in env.observation_space
+
+
+def test_info_arrays_have_masks_and_units_of_the_single_env():
+    env = make_vec(3, track="mixed", traces=True)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0, 1, 7]))
+    for key in ("x", "forward_speed", "energy", "cost_of_transport", "touchdowns", "max_sink",
+                "slip_fraction", "fell", "stalled", "belly_fraction", "body_height",
+                "diverged", "poincare", "gait", "terrain", "stride", "sim_time"):
+        assert key in info and info["_" + key].all(), key
+    assert info["touchdowns"].shape == (3, 2) and info["poincare"].shape == (3, 4)
+    assert info["gait"]["index"].tolist() == [0, 1, 7]
+    assert info["x"].dtype == np.float64 and info["terrain"]["friction"].dtype == np.float64
+    assert all(set(s) >= {"hip_angle", "ref_angle", "gait"} for s in info["stride"])
+
+
+def test_a_diverged_sub_env_is_flagged_and_reset_alone():
+    env = make_vec(3, track="table1")
+    env.reset(seed=0)
+    vsim = env.unwrapped.vsim
+    vsim.block.pv[vsim.n + 1, 1] = math.nan  # robot 1's first foot
+    before = vsim.state()
+    _, rew, term, _, info = env.step(np.array([1, 1, 1]))
+    assert term.tolist() == [False, True, False]
+    assert info["diverged"].tolist() == [False, True, False] and rew[1] == 0.0
+    after_others = env.unwrapped.vsim.state()[:, [0, 2]]
+    assert np.isfinite(after_others).all() and not np.array_equal(after_others,
+                                                                  before[:, [0, 2]])
+    obs, rew, term, trunc, info = env.step(np.array([1, 1, 1]))  # NEXT_STEP: robot 1 resets
+    assert np.isfinite(env.unwrapped.vsim.state()).all() and rew[1] == 0.0
+    assert not term[1] and not trunc[1] and info["_track_length"][1]
+
+
+def test_bad_input_names_the_field():
+    with pytest.raises(ValueError, match="num_envs"):
+        BipedRHexVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        BipedRHexVectorEnv(num_envs=2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="idle_power"):
+        BipedRHexVectorEnv(num_envs=2, idle_power=-1.0)
+    env = BipedRHexVectorEnv(num_envs=2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(np.array([0, 0]))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="sub-env 1"):
+        env.step(np.array([0, 99]))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.array([0, 0, 0]))
+
+
+def test_every_ground_is_reachable_by_the_vector_env():
+    # one sub-env per ground, each on its own uniform track: all step without error
+    tracks = [[{"length": 20.0, **{k: v for k, v in vars(ground_segment(g, 20.0)).items()
+                                   if v is not None and k != "length"}}] for g in GROUNDS]
+    for track in tracks:
+        env = make_vec(2, track=track)
+        env.reset(seed=0)
+        for _ in range(3):
+            obs, *_ = env.step(np.array([0, 8]))
+        assert np.isfinite(obs).all()
