@@ -3,8 +3,8 @@
 Importing the package registers ``BipedRHex-v1``; ``gym.make("rhex_gym:BipedRHex-v1")`` works
 without a prior import, and ``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N,
 vectorization_mode="vector_entry_point")`` gives the native vector env
-(``vector_env.BipedRHexVectorEnv``). (v0, whose sand and mud ended an episode at a 5 cm footprint, is gone;
-Gymnasium then tells a user who asks for it to use v1.)
+(``vector_env.BipedRHexVectorEnv``). (v0, whose sand and mud ended an episode at a 5 cm
+footprint, is gone; Gymnasium then tells a user who asks for it to use v1.)
 """
 
 from gymnasium.envs.registration import register, registry

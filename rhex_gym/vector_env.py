@@ -46,10 +46,13 @@ class BipedRHexVectorEnv(VectorEnv):
 
     | Parameter | Default | Description |
     |---|---|---|
-    | max_episode_steps | None | truncate after this many strides (``gym.make_vec`` passes the registration's 1000) |
-    | autoreset_mode | "next_step" | Gymnasium's ``NEXT_STEP`` or ``SAME_STEP`` (``AutoresetMode`` or its value) |
-    | traces | False | put each sub-env's ``StrideTrace`` in ``info["stride"]`` (the label wrapper turns it on) |
-    | render_mode | None | "rgb_array": ``render()`` returns one frame per sub-env |
+    | max_episode_steps | None | truncate after this many strides (make_vec: 1000) |
+    | autoreset_mode | "next_step" | ``NEXT_STEP`` or ``SAME_STEP`` (or "same_step") |
+    | traces | False | each sub-env's ``StrideTrace`` in ``info["stride"]`` |
+    | render_mode | None | "rgb_array": ``render()`` gives one frame per sub-env |
+
+    ``gym.make_vec`` passes the registration's ``max_episode_steps`` (1000 strides); the label
+    wrapper turns ``traces`` on.
 
     Each sub-env has its own track and its own random generator: ``reset(seed=s)`` seeds
     sub-env i with s + i (as Gymnasium's ``SyncVectorEnv``), so sub-env i replays a single env
