@@ -112,7 +112,8 @@ def test_wrapper_labels_table1_grounds():
 
 
 def test_make_vec_and_sb3_make_vec_env():
-    envs = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=2,
+    # with wrappers, Gymnasium's own vectorisation (the default is the native vector env)
+    envs = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=2, vectorization_mode="sync",
                         wrappers=[TerrainLabelObservation])
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (2, envs.single_observation_space.shape[0])

@@ -23,6 +23,61 @@ LOG_D_RANGE = (-16.0, 3.0)
 EXTRA_FIELDS = ("steady", "log10_d", "margin", "log10_stiffness_estimate")
 
 
+def label_space(n_labels: int) -> spaces.Box:
+    """The terrain part appended to the observation: one-hot (n_labels), steady, log10_d,
+    margin, log10_stiffness_estimate (see ``TerrainLabelObservation``)."""
+    low = np.concatenate([np.zeros(n_labels), [0.0, LOG_D_RANGE[0], 0.0, 0.0]])
+    high = np.concatenate([np.ones(n_labels), [1.0, LOG_D_RANGE[1], 1.0, 9.0]])
+    return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+
+def empty_label(space: spaces.Box, n_labels: int) -> np.ndarray:
+    """The terrain part before the first stride: no label, log10_d at its top."""
+    v = np.zeros(space.shape, np.float32)
+    v[n_labels + 1] = LOG_D_RANGE[1]
+    return v
+
+
+def label_vector(lab, terrain_ids: list[int], space: spaces.Box) -> np.ndarray:
+    """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``)."""
+    n = len(terrain_ids)
+    v = np.zeros(space.shape, np.float64)
+    if lab.held_label in terrain_ids:
+        v[terrain_ids.index(lab.held_label)] = 1.0
+    v[n] = float(lab.steady)
+    v[n + 1] = math.log10(lab.d) if 0 < lab.d < math.inf else \
+        (LOG_D_RANGE[0] if lab.d == 0 else LOG_D_RANGE[1])
+    v[n + 2] = lab.margin if math.isfinite(lab.margin) else 0.0
+    v[n + 3] = math.log10(lab.estimate) if math.isfinite(lab.estimate) and \
+        lab.estimate > 0 else 0.0
+    return np.clip(v, space.low, space.high).astype(np.float32)
+
+
+def check_label_args(mode: str, max_terrains) -> None:
+    if mode not in ("static", "dynamic"):
+        raise ValueError(f"TerrainLabelObservation: mode must be 'static' or 'dynamic', "
+                         f"got {mode!r}")
+    if isinstance(max_terrains, bool) or not isinstance(max_terrains, int) or \
+            max_terrains < 1:
+        raise ValueError(f"TerrainLabelObservation: max_terrains must be an int >= 1, "
+                         f"got {max_terrains!r}")
+
+
+def resolve_table(base, table, mode: str) -> MarkerTable:
+    """The marker table: given, loaded from a path (checked against the env's robot and sim
+    parameters, ``base``: the unwrapped env), the shipped default, or empty (dynamic)."""
+    if isinstance(table, MarkerTable):
+        return table
+    if table is None and mode == "dynamic":
+        return MarkerTable(100)
+    path = DEFAULT_TABLE if table is None else Path(table)
+    expect = {}
+    if hasattr(base, "robot") and hasattr(base, "sim_params"):
+        expect = {"robot": dataclasses.asdict(base.robot),
+                  "sim": dataclasses.asdict(base.sim_params)}
+    return MarkerTable.load(path, expect=expect)
+
+
 class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     """Appends the terrain label of the dynamic-coupling classifier to the observation.
 
@@ -83,24 +138,15 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 len(env.observation_space.shape) != 1:
             raise TypeError("TerrainLabelObservation needs a flat Box observation space, got "
                             f"{env.observation_space}")
-        if mode not in ("static", "dynamic"):
-            raise ValueError(f"TerrainLabelObservation: mode must be 'static' or 'dynamic', "
-                             f"got {mode!r}")
-        if isinstance(max_terrains, bool) or not isinstance(max_terrains, int) or \
-                max_terrains < 1:
-            raise ValueError(f"TerrainLabelObservation: max_terrains must be an int >= 1, "
-                             f"got {max_terrains!r}")
-        table = self._resolve_table(env, table, mode)
+        check_label_args(mode, max_terrains)
+        table = resolve_table(env.unwrapped, table, mode)
         self.classifier = TerrainClassifier(
             table, mode=mode, matcher=matcher,
             max_terrains=max_terrains if mode == "dynamic" else None)
         self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
         self.n_labels = len(self.terrain_ids)
         self.flatten = flatten
-        low = np.concatenate([np.zeros(self.n_labels), [0.0, LOG_D_RANGE[0], 0.0, 0.0]])
-        high = np.concatenate([np.ones(self.n_labels), [1.0, LOG_D_RANGE[1], 1.0, 9.0]])
-        self.terrain_space = spaces.Box(low.astype(np.float32), high.astype(np.float32),
-                                        dtype=np.float32)
+        self.terrain_space = label_space(self.n_labels)
         inner = env.observation_space
         if flatten:
             self.observation_space = spaces.Box(
@@ -110,35 +156,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         else:
             self.observation_space = spaces.Dict({"observation": inner,
                                                   "terrain": self.terrain_space})
-        self._terrain = np.zeros(self.terrain_space.shape, np.float32)
-        self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]
-
-    @staticmethod
-    def _resolve_table(env: gym.Env, table, mode: str) -> MarkerTable:
-        if isinstance(table, MarkerTable):
-            return table
-        if table is None and mode == "dynamic":
-            return MarkerTable(100)
-        path = DEFAULT_TABLE if table is None else Path(table)
-        expect = {}
-        base = env.unwrapped
-        if hasattr(base, "robot") and hasattr(base, "sim_params"):
-            expect = {"robot": dataclasses.asdict(base.robot),
-                      "sim": dataclasses.asdict(base.sim_params)}
-        return MarkerTable.load(path, expect=expect)
+        self._terrain = empty_label(self.terrain_space, self.n_labels)
 
     def _terrain_vector(self, lab) -> np.ndarray:
-        v = np.zeros(self.terrain_space.shape, np.float64)
-        if lab.held_label in self.terrain_ids:
-            v[self.terrain_ids.index(lab.held_label)] = 1.0
-        n = self.n_labels
-        v[n] = float(lab.steady)
-        v[n + 1] = math.log10(lab.d) if 0 < lab.d < math.inf else \
-            (LOG_D_RANGE[0] if lab.d == 0 else LOG_D_RANGE[1])
-        v[n + 2] = lab.margin if math.isfinite(lab.margin) else 0.0
-        v[n + 3] = math.log10(lab.estimate) if math.isfinite(lab.estimate) and \
-            lab.estimate > 0 else 0.0
-        return np.clip(v, self.terrain_space.low, self.terrain_space.high).astype(np.float32)
+        return label_vector(lab, self.terrain_ids, self.terrain_space)
 
     def observation(self, observation: np.ndarray):
         if self.flatten:
@@ -153,8 +174,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 self.classifier.table = MarkerTable(self.classifier.k)
                 self.classifier._matchers.clear()
         self.classifier.reset()
-        self._terrain = np.zeros(self.terrain_space.shape, np.float32)
-        self._terrain[self.n_labels + 1] = LOG_D_RANGE[1]
+        self._terrain = empty_label(self.terrain_space, self.n_labels)
         obs, info = self.env.reset(seed=seed, options=options)
         return self.observation(obs), info
 

@@ -1,0 +1,67 @@
+"""The vector env's label wrapper gives each sub-env the label the single-env wrapper gives."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rhex_gym  # noqa: F401
+from wrappers import TerrainLabelObservation
+from wrappers.vector_observation import VectorTerrainLabelObservation, label_wrapper_for
+
+ENV_ID = "rhex_gym:BipedRHex-v1"
+
+
+@pytest.mark.parametrize("mode", ["static", "dynamic"])
+def test_vector_labels_equal_single_env_labels(mode):
+    n, strides = 3, 14
+    kw = {"track": [{"length": 2.5, "stiffness": 30000.0}, {"length": 3.0, "stiffness": 5000.0}]}
+    venv = VectorTerrainLabelObservation(
+        gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                     max_episode_steps=9, **kw), mode=mode)
+    singles = [TerrainLabelObservation(gym.make(ENV_ID, max_episode_steps=9, **kw), mode=mode)
+               for _ in range(n)]
+    vobs, _ = venv.reset(seed=1)
+    sobs = np.array([e.reset(seed=1 + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_allclose(vobs, sobs, rtol=1e-6, atol=1e-6)
+    assert venv.single_observation_space == singles[0].observation_space
+    pending = np.zeros(n, bool)
+    labels = 0
+    for k in range(strides):
+        act = np.array([1, 1, 0]) if k < 6 else np.array([1, 0, 0])
+        vobs, _, vterm, vtrunc, vinfo = venv.step(act)
+        for i, e in enumerate(singles):
+            if pending[i]:
+                o, _ = e.reset()
+            else:
+                o, *_, info = e.step(act[i])
+                assert vinfo["terrain_label"]["label"][i] == info["terrain_label"]["label"]
+                assert vinfo["terrain_label"]["steady"][i] == info["terrain_label"]["steady"]
+                labels += info["terrain_label"]["label"] >= 0
+            np.testing.assert_allclose(vobs[i], o, rtol=1e-5, atol=1e-5)
+        pending = vterm | vtrunc
+    assert pending.any() or k == strides - 1
+    assert labels > 5  # the comparison covered labelled strides
+
+
+def test_same_step_final_obs_carries_the_label():
+    env = VectorTerrainLabelObservation(gym.make_vec(
+        ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+        max_episode_steps=3))
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, _, term, trunc, info = env.step(np.array([1, 1]))
+    assert trunc.all() and info["_final_obs"].all()
+    assert info["final_obs"][0].shape == env.single_observation_space.shape
+    # the new episodes start with an empty label (all zeros one-hot, not steady)
+    assert obs[:, -12:-4].sum() == 0 and (obs[:, -4] == 0).all()
+
+
+def test_wrapper_choice_and_clear_errors():
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    assert isinstance(label_wrapper_for(venv), VectorTerrainLabelObservation)
+    assert isinstance(label_wrapper_for(gym.make(ENV_ID)), TerrainLabelObservation)
+    sync = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync")
+    with pytest.raises(TypeError, match="native BipedRHex vector env"):
+        VectorTerrainLabelObservation(sync)
+    with pytest.raises(ValueError, match="mode"):
+        VectorTerrainLabelObservation(venv, mode="psychic")

@@ -1,0 +1,151 @@
+"""``VectorTerrainLabelObservation``: the terrain label for the native vector env.
+
+The same features as ``TerrainLabelObservation`` (see there), with one classifier per sub-env:
+cleared when that sub-env resets, fed each stride's ``StrideTrace``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+from gymnasium.vector.utils import batch_space
+
+from .classifier import TerrainClassifier
+from .observation import (DEFAULT_MAX_TERRAINS, check_label_args, empty_label, label_space,
+                          label_vector, resolve_table)
+from .table import MarkerTable
+
+LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label")
+
+
+class VectorTerrainLabelObservation(VectorWrapper):
+    """Appends each sub-env's terrain label to its observation (flat ``Box``).
+
+    Args are those of ``TerrainLabelObservation`` (``table``, ``mode``, ``matcher``,
+    ``max_terrains``, ``dynamic_memory``); the observation is always flat. It turns on the
+    vector env's ``traces`` (the classifier reads each stride's trace, nothing else).
+    ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
+    ``estimate``, ``stride_label`` (with the mask ``_terrain_label``: the sub-envs that
+    strode). In static mode the sub-envs share one table and its fitted matchers.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from wrappers.vector_observation import VectorTerrainLabelObservation
+        >>> env = VectorTerrainLabelObservation(gym.make_vec(
+        ...     "rhex_gym:BipedRHex-v1", num_envs=4, vectorization_mode="vector_entry_point"))
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape
+        (4, 35)
+    """
+
+    def __init__(self, env: VectorEnv, table: MarkerTable | str | Path | None = None,
+                 mode: str = "static", matcher: str = "template",
+                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False):
+        super().__init__(env)
+        base = env.unwrapped
+        if not hasattr(base, "traces"):
+            raise TypeError("VectorTerrainLabelObservation needs the native BipedRHex vector "
+                            "env (gym.make_vec(..., vectorization_mode='vector_entry_point')); "
+                            f"got {type(base).__name__}. For Gymnasium's Sync/AsyncVectorEnv "
+                            "wrap each env in TerrainLabelObservation instead.")
+        inner = env.single_observation_space
+        if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
+            raise TypeError("VectorTerrainLabelObservation needs a flat Box observation space, "
+                            f"got {inner}")
+        check_label_args(mode, max_terrains)
+        base.traces = True
+        self.mode = mode
+        self.dynamic_memory = bool(dynamic_memory)
+        table = resolve_table(base, table, mode)
+        n = self.num_envs
+        self.classifiers = []
+        for _ in range(n):
+            c = TerrainClassifier(table if mode == "static" else _copy_table(table),
+                                  mode=mode, matcher=matcher,
+                                  max_terrains=max_terrains if mode == "dynamic" else None)
+            if mode == "static" and self.classifiers:
+                c._matchers = self.classifiers[0]._matchers  # one table: fit once
+            self.classifiers.append(c)
+        self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
+        self.n_labels = len(self.terrain_ids)
+        self.terrain_space = label_space(self.n_labels)
+        self.single_observation_space = spaces.Box(
+            np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
+            np.concatenate([inner.high, self.terrain_space.high]).astype(np.float32),
+            dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self._empty = empty_label(self.terrain_space, self.n_labels)
+        self._terrain = np.tile(self._empty, (n, 1))
+
+    def _clear(self, rows: np.ndarray) -> None:
+        for i in np.flatnonzero(rows):
+            c = self.classifiers[i]
+            if c.mode == "dynamic":
+                if self.dynamic_memory:
+                    c.finish()
+                else:
+                    c.table = MarkerTable(c.k)
+                    c._matchers.clear()
+            c.reset()
+            self._terrain[i] = self._empty
+
+    def _with_label(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(obs, np.float32), self._terrain], axis=1)
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        mask = np.ones(self.num_envs, bool)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], bool)
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._clear(mask)
+        return self._with_label(obs), info
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        n = self.num_envs
+        strode = np.asarray(info.get("_stride", np.zeros(n, bool)), bool)
+        self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
+        out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
+        out.update({k: np.full(n, -1, np.int64) for k in ("label", "stride_label")})
+        out["steady"] = np.zeros(n, bool)
+        traces = info.get("stride")
+        for i in np.flatnonzero(strode):
+            lab = self.classifiers[i].update(traces[i])
+            self._terrain[i] = label_vector(lab, self.terrain_ids, self.terrain_space)
+            out["label"][i], out["stride_label"][i] = lab.held_label, lab.label
+            out["steady"][i], out["d"][i] = lab.steady, lab.d
+            out["margin"][i], out["estimate"][i] = lab.margin, lab.estimate
+        info = dict(info)
+        info["terrain_label"], info["_terrain_label"] = out, strode.copy()
+        if self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP and \
+                "final_obs" in info:
+            ended = np.asarray(info["_final_obs"], bool)
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(ended):
+                final[i] = np.concatenate([np.asarray(final[i], np.float32), self._terrain[i]])
+            info["final_obs"] = final
+            self._clear(ended)
+        return self._with_label(obs), rewards, terminated, truncated, info
+
+
+def _copy_table(table: MarkerTable) -> MarkerTable:
+    """A dynamic classifier grows its table: each sub-env gets its own copy."""
+    import copy
+
+    return copy.deepcopy(table)
+
+
+def label_wrapper_for(env: gym.Env | VectorEnv, **kwargs: Any):
+    """``TerrainLabelObservation`` for a single env, ``VectorTerrainLabelObservation`` for
+    the native vector env."""
+    if isinstance(env, VectorEnv):
+        return VectorTerrainLabelObservation(env, **kwargs)
+    from .observation import TerrainLabelObservation
+
+    return TerrainLabelObservation(env, **kwargs)
