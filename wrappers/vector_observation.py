@@ -16,8 +16,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from .classifier import TerrainClassifier
-from .observation import (DEFAULT_MAX_TERRAINS, check_label_args, empty_label, label_space,
-                          label_vector, resolve_table)
+from .observation import (
+    DEFAULT_MAX_TERRAINS,
+    check_label_args,
+    empty_label,
+    label_space,
+    label_vector,
+    resolve_table,
+)
 from .table import MarkerTable
 
 LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label")
