@@ -65,3 +65,38 @@ def test_wrapper_choice_and_clear_errors():
         VectorTerrainLabelObservation(sync)
     with pytest.raises(ValueError, match="mode"):
         VectorTerrainLabelObservation(venv, mode="psychic")
+
+
+@pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
+def test_vector_history_equals_frame_stack_of_single_envs(autoreset):
+    from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+
+    from wrappers.vector_history import VectorHistoryObservation
+
+    n, kw = 2, {"track": [{"length": 1.2, "stiffness": 30000.0}]}
+    venv = VectorHistoryObservation(gym.make_vec(
+        ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=autoreset,
+        max_episode_steps=4, **kw), 3)
+    singles = [FlattenObservation(FrameStackObservation(gym.make(ENV_ID, max_episode_steps=4,
+                                                                 **kw), 3)) for _ in range(n)]
+    vobs, _ = venv.reset(seed=2)
+    np.testing.assert_allclose(vobs, [e.reset(seed=2 + i)[0] for i, e in enumerate(singles)],
+                               rtol=1e-6, atol=1e-6)
+    pending = np.zeros(n, bool)
+    ends = 0
+    for _ in range(9):
+        vobs, _, term, trunc, info = venv.step(np.array([1, 0]))
+        for i, e in enumerate(singles):
+            if pending[i]:
+                o, _ = e.reset()
+            else:
+                o, _, te, tr, _ = e.step([1, 0][i])
+                if te or tr:
+                    ends += 1
+                    if autoreset == "same_step":
+                        np.testing.assert_allclose(info["final_obs"][i], o, rtol=1e-6,
+                                                   atol=1e-6)
+                        o, _ = e.reset()
+            np.testing.assert_allclose(vobs[i], o, rtol=1e-6, atol=1e-6)
+        pending = (term | trunc) if autoreset == "next_step" else np.zeros(n, bool)
+    assert ends >= 2
