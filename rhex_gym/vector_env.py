@@ -20,8 +20,8 @@ from .env import BipedRHexEnv
 from .gait import Gait
 from .grounds import random_ground_track
 from .params import GRAVITY
-from .sim import BipedSim, SimState, StrideTrace, stride_trace
-from .track import Track, random_track
+from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
+from .track import Track, random_track, resolve_track
 from .vector_sim import BatchStride, VectorSim
 
 INFO_KEYS = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
@@ -50,6 +50,7 @@ class BipedRHexVectorEnv(VectorEnv):
     | autoreset_mode | "next_step" | ``NEXT_STEP`` or ``SAME_STEP`` (or "same_step") |
     | traces | False | each sub-env's ``StrideTrace`` in ``info["stride"]`` |
     | render_mode | None | "rgb_array": ``render()`` gives one frame per sub-env |
+    | tracks | None | one track spec per sub-env (instead of ``track`` for all) |
 
     ``gym.make_vec`` passes the registration's ``max_episode_steps`` (1000 strides); the label
     wrapper turns ``traces`` on.
@@ -84,7 +85,8 @@ class BipedRHexVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 traces: bool = False, render_mode: str | None = None, **kwargs: Any):
+                 traces: bool = False, render_mode: str | None = None,
+                 tracks: list | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
                 num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -109,6 +111,24 @@ class BipedRHexVectorEnv(VectorEnv):
         self.template = BipedRHexEnv(**kwargs)  # validates the arguments, holds the spaces
         t = self.template
         self.num_envs = n = int(num_envs)
+        if tracks is not None:
+            if "track" in kwargs:
+                raise ValueError("give either track (all sub-envs) or tracks (one per sub-env)")
+            if not isinstance(tracks, (list, tuple)) or len(tracks) != n:
+                raise ValueError(f"tracks must be a list of {n} track specs (one per sub-env), "
+                                 f"got {type(tracks).__name__} of length "
+                                 f"{len(tracks) if hasattr(tracks, '__len__') else '?'}")
+            self._specs = []
+            for i, spec in enumerate(tracks):
+                try:
+                    resolved = resolve_track(spec)
+                    if isinstance(resolved, Track):
+                        check_stiffness(resolved, t.robot, t.sim_params)
+                except ValueError as e:
+                    raise ValueError(f"tracks[{i}]: {e}") from None
+                self._specs.append(resolved)
+        else:
+            self._specs = [t._track_spec] * n
         self.max_episode_steps = max_episode_steps
         self.traces = bool(traces)
         self.render_mode = render_mode
@@ -169,7 +189,7 @@ class BipedRHexVectorEnv(VectorEnv):
     def _reset_one(self, i: int) -> None:
         t = self.template
         rng = self._rngs[i]
-        spec = t._track_spec
+        spec = self._specs[i]
         if spec == "random":
             track = random_ground_track(rng)
         elif spec == "random-table1":

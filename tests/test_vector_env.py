@@ -213,3 +213,23 @@ def test_every_ground_is_reachable_by_the_vector_env():
         for _ in range(3):
             obs, *_ = env.step(np.array([0, 8]))
         assert np.isfinite(obs).all()
+
+
+def test_fuzz_random_tracks_over_every_field_stays_finite():
+    from experiments.fuzz_vector_env import fuzz
+
+    out = fuzz(episodes=32, num_envs=16, seed=3, max_steps=6)
+    assert out["exceptions"] == 0, out["errors"]
+    assert out["non_finite"] == 0 and out["episodes"] >= 32
+
+
+def test_tracks_one_per_sub_env():
+    tracks = ["table1", [{"length": 5.0, "stiffness": 8000.0}], "uniform:15000"]
+    env = BipedRHexVectorEnv(num_envs=3, tracks=tracks)
+    _, info = env.reset(seed=0)
+    assert info["track_length"].tolist() == [50.0, 5.0, 100.0]
+    assert info["terrain"]["stiffness"].tolist() == [30000.0, 8000.0, 15000.0]
+    with pytest.raises(ValueError, match="tracks must be a list of 3"):
+        BipedRHexVectorEnv(num_envs=3, tracks=tracks[:2])
+    with pytest.raises(ValueError, match=r"tracks\[1\]: segment 0: field 'stiffness'"):
+        BipedRHexVectorEnv(num_envs=2, tracks=["table1", [{"length": 1.0, "stiffness": -1.0}]])
