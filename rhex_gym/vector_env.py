@@ -22,7 +22,7 @@ from .grounds import random_ground_track
 from .params import GRAVITY
 from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
 from .track import Track, random_track, resolve_track
-from .vector_sim import BatchStride, VectorSim
+from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
 
 INFO_KEYS = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
              "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
@@ -171,10 +171,12 @@ class BipedRHexVectorEnv(VectorEnv):
                                  f"{len(seeds)} seeds")
         mask = np.ones(n, bool)
         if options and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"], bool)
-            if mask.shape != (n,):
-                raise ValueError(f"options['reset_mask'] must have shape ({n},), got "
-                                 f"{mask.shape}")
+            mask = np.asarray(options["reset_mask"])
+            if mask.dtype != np.bool_ or mask.shape != (n,):
+                raise TypeError(f"options['reset_mask'] must be a bool array of shape ({n},), "
+                                f"got {mask.dtype} {mask.shape}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] resets no sub-env (all False)")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env (no reset_mask)")
         for i in np.flatnonzero(mask):
@@ -258,16 +260,20 @@ class BipedRHexVectorEnv(VectorEnv):
         return self._finish_obs(obs, i, x)
 
     def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        n = self.num_envs
-        out = {k: np.full(n, np.nan) for k in ("stiffness", "damping", "friction", "bearing",
-                                               "hardening", "drag_hardening", "viscosity")}
-        for i in range(n):
-            if self.tracks[i] is None:
-                continue
-            xi = x[i] if math.isfinite(x[i]) else 0.0
-            for k, v in self.tracks[i].segment_at(xi).as_dict().items():
-                out[k][i] = np.nan if v is None else v
-        return out
+        """The true segment under each body (``Segment.as_dict``; None as NaN)."""
+        values = self.vsim.tracks.at(self.vsim.tracks.fields, x)
+        return {k: values[:, j].copy() for j, k in enumerate(TERRAIN_FIELDS)}
+
+    def _privileged(self, obs: np.ndarray, x: np.ndarray) -> None:
+        """The privileged fields of every row of ``obs`` (float64), as ``_write_ground``."""
+        t, tracks, sl = self.template, self.vsim.tracks, self.obs_slices
+        for on, suffix, dx in ((t.privileged, "", 0.0),
+                               (t.privileged_preview > 0.0, "_ahead", t.privileged_preview)):
+            if on:
+                g = tracks.at(tracks.ground, x + dx if dx else x)
+                for j, name in enumerate(("log10_stiffness", "bearing", "hardening",
+                                          "friction")):
+                    obs[:, sl[name + suffix]] = g[:, j:j + 1]
 
     # -- step -----------------------------------------------------------------------------
     def step(self, actions):
@@ -310,12 +316,13 @@ class BipedRHexVectorEnv(VectorEnv):
             final_obs = np.full(n, None, object)
             for i in np.flatnonzero(ended):
                 final_obs[i] = obs[i].copy()
-            final_info = {k: v for k, v in info.items()}
+            final_info = _masked(info, ended)  # the ended strides' info, for them only
             for i in np.flatnonzero(ended):
                 self._reset_one(int(i))
             r_obs, r_info = self._reset_obs_info(ended)
             obs[ended] = r_obs[ended]
-            info = self._merge({k: v for k, v in info.items()}, r_info, ended)
+            # as Gymnasium's SyncVectorEnv: an ended sub-env's row holds its reset info only
+            info = self._merge(_masked(info, ~ended), r_info, ended)
             info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
             info["final_info"], info["_final_info"] = final_info, ended.copy()
         else:
@@ -348,7 +355,6 @@ class BipedRHexVectorEnv(VectorEnv):
         n = self.num_envs
         t = self.template
         dt = self.sim_params.dt
-        period = self.sim_params.trace_period
         duration = rec.n_done * dt
         weight = self.robot.total_mass * GRAVITY
         dx = rec.x_end - rec.x_start
@@ -367,24 +373,7 @@ class BipedRHexVectorEnv(VectorEnv):
         truncated = stepping & ~terminated & ((x >= length) | stalled)
         if self.max_episode_steps is not None:
             truncated |= stepping & (self._steps + 1 >= self.max_episode_steps)
-        obs = self._obs.copy()
-        poincare = np.zeros((n, 4))
-        strides = np.full(n, None, object) if self.traces else None
-        every = self.sim_params.substeps_per_sample
-        for i in np.flatnonzero(stepping):
-            table = self.vsim.clock_table(gaits[i])[0]
-            n_valid = int(rec.n_done[i]) // every
-            samples = rec.samples[:n_valid, :, i]
-            st = stride_trace(table, samples, rec.start_errors[:, i], gaits[i], period)
-            p = BipedSim.poincare_sample(st)
-            poincare[i] = np.nan_to_num(p)
-            if rec.diverged[i]:
-                obs[i] = 0.0
-            else:
-                obs[i] = self._observation_one(i, st, p, gaits[i], float(x[i]),
-                                               float(rec.energy[i]))
-            if strides is not None:
-                strides[i] = st
+        obs, poincare, strides = self._stride_observations(rec, stepping, gaits)
         sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
                         0.0)
         e_total = rec.energy + t.idle_power * duration
@@ -421,6 +410,72 @@ class BipedRHexVectorEnv(VectorEnv):
             info["stride"], info["_stride"] = strides, stepping.copy()
         return obs, rewards, terminated, truncated, info
 
+    def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits):
+        """(observations, Poincare samples (N, 4), StrideTraces or None) of the stride,
+        computed for all sub-envs of one gait at once; a stride cut short (a fall) or a
+        diverged one goes through the single env's functions."""
+        n = self.num_envs
+        period = self.sim_params.trace_period
+        every = self.sim_params.substeps_per_sample
+        sl = self.obs_slices
+        obs64 = self._obs.astype(np.float64)
+        poincare = np.zeros((n, 4))
+        strides = np.full(n, None, object) if self.traces else None
+        x = rec.x_end
+        short = []
+        for gait, rows in group_by_gait([g if s else None for g, s in zip(
+                gaits, stepping, strict=True)]).items():
+            if gait is None:
+                continue
+            table = self.vsim.clock_table(gait)[0]
+            m = table.sample_angle.shape[1] - 1  # samples per stride
+            full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
+            short += rows[~full].tolist()
+            rows = rows[full]
+            if not len(rows):
+                continue
+            samples = rec.samples[:m, :, rows]  # (m, 4, G)
+            errors = np.concatenate([rec.start_errors[None, :, rows], samples[:, 0:2]])
+            ref = table.sample_angle.T[:, :, None]  # (m + 1, 2, 1)
+            angle = ref + errors
+            hip_speed = np.diff(angle, axis=0) / period
+            ref_speed = np.diff(ref, axis=0) / period
+            chan = np.concatenate([angle[:-1] - ref[:-1], hip_speed - ref_speed,
+                                   samples[:, 2:4]], axis=1)  # (m, 6, G)
+            o = np.zeros((len(rows), obs64.shape[1]))
+            o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
+            o[:, sl["motor_energy"]] = rec.energy[rows, None]
+            p = np.empty((len(rows), 4))
+            p[:, 0:2] = (angle[-1] - (ref[-2] + ref_speed[-1] * period)).T
+            p[:, 2:4] = (hip_speed[-1] - ref_speed[-1]).T
+            o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
+            o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
+            o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+            obs64[rows] = o
+            poincare[rows] = np.nan_to_num(p)
+            if strides is not None:
+                common = {"t": np.arange(m) * period, "phase": table.phase,
+                          "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
+                          "n_valid": m, "gait": gait.as_array().astype(np.float64)}
+                for g, i in enumerate(rows.tolist()):
+                    strides[i] = StrideTrace({
+                        **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
+                        "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]})
+        self._privileged(obs64, x)
+        obs = np.clip(np.nan_to_num(obs64, nan=0.0, posinf=0.0, neginf=0.0), self._low,
+                      self._high).astype(np.float32)
+        for i in short:
+            n_valid = int(rec.n_done[i]) // every
+            st = stride_trace(self.vsim.clock_table(gaits[i])[0], rec.samples[:n_valid, :, i],
+                              rec.start_errors[:, i], gaits[i], period)
+            p = BipedSim.poincare_sample(st)
+            poincare[i] = np.nan_to_num(p)
+            obs[i] = 0.0 if rec.diverged[i] else self._observation_one(
+                i, st, p, gaits[i], float(x[i]), float(rec.energy[i]))
+            if strides is not None:
+                strides[i] = st
+        return obs, poincare, strides
+
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""
         t = self.template
@@ -453,6 +508,19 @@ class BipedRHexVectorEnv(VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _masked(info: dict, rows: np.ndarray) -> dict:
+    """``info`` with every mask (``_key``, also in nested dicts) and-ed with ``rows``."""
+    out = {}
+    for k, v in info.items():
+        if k.startswith("_") and isinstance(v, np.ndarray) and v.dtype == np.bool_:
+            out[k] = v & rows
+        elif isinstance(v, dict):
+            out[k] = _masked(v, rows)
+        else:
+            out[k] = v
+    return out
 
 
 class _SubSim:

@@ -37,13 +37,16 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 INF = math.inf
 N_LAW = 7  # (k_g, mu_g, mu_c, F_b, k_z, k_x, c), Segment.contact_law()
+TERRAIN_FIELDS = ("stiffness", "damping", "friction", "bearing", "hardening", "drag_hardening",
+                  "viscosity")  # Segment.as_dict(), None as NaN
 
 
 class TrackArrays:
     """The tracks of N robots as padded arrays, for vectorised ground look-ups.
 
     ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
-    ``ground`` (N, S, 4) the privileged observation of each segment, ``belly_lo``/``belly_hi``
+    ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (N, S, 7) its
+    ``TERRAIN_FIELDS`` (``Segment.as_dict``, None as NaN), ``belly_lo``/``belly_hi``
     (N, S) the open intervals of body x over which the belly is over penetrable ground
     (``Track.penetrable_near``; padding never contains x).
     """
@@ -61,6 +64,7 @@ class TrackArrays:
         self.last = np.zeros(n, np.int64)
         self.laws = np.zeros((n, s, N_LAW))
         self.ground = np.zeros((n, s, 4))
+        self.fields = np.full((n, s, len(TERRAIN_FIELDS)), np.nan)
         self.length = np.zeros(n)
         self.belly_lo = np.full((n, s), INF)
         self.belly_hi = np.full((n, s), -INF)
@@ -88,6 +92,7 @@ class TrackArrays:
         for k, (seg, lo, hi) in enumerate(zip(track.segments, track.starts, track.ends,
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
+            self.fields[i, k] = [np.nan if v is None else v for v in seg.as_dict().values()]
             self.ground[i, k] = (math.log10(seg.stiffness),
                                  0.0 if seg.bearing is None else seg.bearing, seg.hardening,
                                  2.0 if seg.friction is None else min(seg.friction, 2.0))
@@ -103,10 +108,25 @@ class TrackArrays:
         idx = np.count_nonzero(self.ends[rows] <= x[:, None], axis=1)
         return np.minimum(idx, self.last[rows])
 
+    def at(self, table: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Rows of ``table`` (one of ``laws``, ``ground``, ``fields``) of the segment under x
+        [m] (N,) of every robot; a non-finite x reads the first segment."""
+        rows = np.arange(self.n)
+        x = np.where(np.isfinite(x), x, 0.0)
+        return table[rows, self.segment_index(rows, x)]
+
     def belly_on_soil(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """``Track.penetrable_near(x, belly_half_length)`` on the tracks of ``rows``."""
         xc = x[:, None]
         return np.any((self.belly_lo[rows] < xc) & (xc < self.belly_hi[rows]), axis=1)
+
+
+def group_by_gait(gaits: Sequence[Gait | None]) -> dict[Gait | None, np.ndarray]:
+    """Robot indices per distinct gait, in order of first appearance."""
+    groups: dict[Gait | None, list[int]] = {}
+    for i, g in enumerate(gaits):
+        groups.setdefault(g, []).append(i)
+    return {g: np.array(r) for g, r in groups.items()}
 
 
 @dataclass
@@ -207,10 +227,10 @@ class VectorSim:
             speed = (uy * wx - ux * wy) / length
         start = np.empty((2, self.n))
         last_speed = np.empty((2, self.n))
-        for i, g in enumerate(gaits):
+        for g, rows in group_by_gait(gaits).items():
             table = self.clock_table(g)[0]
-            start[:, i] = table.sample_angle[:, 0]
-            last_speed[:, i] = (table.speed[0][-1], table.speed[1][-1])
+            start[:, rows] = table.sample_angle[:, 0:1]
+            last_speed[:, rows] = np.array([[table.speed[0][-1]], [table.speed[1][-1]]])
         out = np.empty((self.n, 4))
         out[:, 0:2] = ((phi - start + PI) % TWO_PI - PI).T
         out[:, 2:4] = (speed - last_speed).T
@@ -231,14 +251,14 @@ class VectorSim:
         n_max = int(n_sub.max())
         ref_a = np.empty((n_max, 2, n))
         ref_s = np.empty((n_max, 2, n))
-        for i, (_, ang, spd) in enumerate(tables):
+        for gait, rows in group_by_gait(gaits).items():
+            _, ang, spd = self.clock_table(gait)
             k = min(len(ang), n_max)
-            ang, spd = ang[:k], spd[:k]
-            ref_a[:k, :, i] = ang
-            ref_s[:k, :, i] = spd
+            ref_a[:k, :, rows] = ang[:k, :, None]
+            ref_s[:k, :, rows] = spd[:k, :, None]
             if 0 < k < n_max:  # an idle robot's clock stands still
-                ref_a[k:, :, i] = ang[-1]
-                ref_s[k:, :, i] = spd[-1]
+                ref_a[k:, :, rows] = ang[k - 1][None, :, None]
+                ref_s[k:, :, rows] = spd[k - 1][None, :, None]
         every = self.params.substeps_per_sample
         samples = np.zeros((n_max // every, 4, n))
         start_err = self.reset_samples(gaits)[:, 0:2].T.copy()

@@ -11,13 +11,14 @@ from wrappers.vector_observation import VectorTerrainLabelObservation, label_wra
 ENV_ID = "rhex_gym:BipedRHex-v1"
 
 
-@pytest.mark.parametrize("mode", ["static", "dynamic"])
-def test_vector_labels_equal_single_env_labels(mode):
+@pytest.mark.parametrize(("mode", "autoreset"), [("static", "next_step"), ("dynamic", "next_step"),
+                                                 ("static", "same_step")])
+def test_vector_labels_equal_single_env_labels(mode, autoreset):
     n, strides = 3, 14
     kw = {"track": [{"length": 2.5, "stiffness": 30000.0}, {"length": 3.0, "stiffness": 5000.0}]}
     venv = VectorTerrainLabelObservation(
         gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                     max_episode_steps=9, **kw), mode=mode)
+                     max_episode_steps=9, autoreset_mode=autoreset, **kw), mode=mode)
     singles = [TerrainLabelObservation(gym.make(ENV_ID, max_episode_steps=9, **kw), mode=mode)
                for _ in range(n)]
     vobs, _ = venv.reset(seed=1)
@@ -33,13 +34,15 @@ def test_vector_labels_equal_single_env_labels(mode):
             if pending[i]:
                 o, _ = e.reset()
             else:
-                o, *_, info = e.step(act[i])
+                o, _, te, tr, info = e.step(act[i])
                 assert vinfo["terrain_label"]["label"][i] == info["terrain_label"]["label"]
                 assert vinfo["terrain_label"]["steady"][i] == info["terrain_label"]["steady"]
                 labels += info["terrain_label"]["label"] >= 0
+                if autoreset == "same_step" and (te or tr):
+                    np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-5, atol=1e-5)
+                    o, _ = e.reset()
             np.testing.assert_allclose(vobs[i], o, rtol=1e-5, atol=1e-5)
-        pending = vterm | vtrunc
-    assert pending.any() or k == strides - 1
+        pending = (vterm | vtrunc) if autoreset == "next_step" else np.zeros(n, bool)
     assert labels > 5  # the comparison covered labelled strides
 
 

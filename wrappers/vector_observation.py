@@ -115,8 +115,12 @@ class VectorTerrainLabelObservation(VectorWrapper):
     def step(self, actions):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         n = self.num_envs
-        strode = np.asarray(info.get("_stride", np.zeros(n, bool)), bool)
-        self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
+        same_step = self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP
+        ended = np.asarray(info.get("_final_obs", np.zeros(n, bool)), bool) if same_step \
+            else np.zeros(n, bool)
+        strode = np.asarray(info.get("_stride", np.zeros(n, bool)), bool) | ended
+        if not same_step:
+            self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
         out.update({k: np.full(n, -1, np.int64) for k in ("label", "stride_label")})
         out["steady"] = np.zeros(n, bool)
@@ -129,9 +133,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
             out["margin"][i], out["estimate"][i] = lab.margin, lab.estimate
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
-        if self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP and \
-                "final_obs" in info:
-            ended = np.asarray(info["_final_obs"], bool)
+        if ended.any():  # SAME_STEP: label the final observations, then start afresh
             final = info["final_obs"].copy()
             for i in np.flatnonzero(ended):
                 final[i] = np.concatenate([np.asarray(final[i], np.float32), self._terrain[i]])

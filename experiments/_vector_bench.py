@@ -1,0 +1,161 @@
+"""Measurements of the native vector env for ``benchmark_env.py`` (robot-s per wall-s)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import rhex_gym  # noqa: F401
+
+ENV_ID = "rhex_gym:BipedRHex-v1"
+DEFAULT_ACTION = 1  # "default" gait of the library: every sub-env strides 0.6 s, none idles
+
+
+def track_kwargs(track: str, n: int) -> dict:
+    """Env arguments for a benchmark track. "mixed": sub-env i walks the mixed track rotated
+    by i segments, so that every ground of it is under an eighth of the robots from the first
+    stride (a few strides of the plain mixed track never leave its first, firm segment)."""
+    if track != "mixed":
+        return {"track": track}
+    from rhex_gym.track import resolve_track
+
+    segs = list(resolve_track("mixed").segments)
+    return {"tracks": [segs[i % len(segs):] + segs[:i % len(segs)] for i in range(n)]}
+
+
+def _steps_for(n: int) -> int:
+    """Vector steps per measurement: about the same wall time at every N."""
+    return int(min(20, max(4, 64 // n)))
+
+
+def vector_rate(n: int, track: str, seed: int, steps: int | None = None,
+                start_at: float | None = None) -> float:
+    """Simulated robot-seconds per wall-second of the vector env (one process)."""
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                       **track_kwargs(track, n))
+    env.reset(seed=seed)
+    act = np.full(n, DEFAULT_ACTION)
+    env.step(act)  # warm-up: clock tables, caches
+    if start_at is not None:
+        time.sleep(max(0.0, start_at - time.time()))
+    steps = steps or _steps_for(n)
+    robot_s = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        *_, info = env.step(act)
+        robot_s += float(info["sim_time"][info["_sim_time"]].sum())
+    wall = time.perf_counter() - t0
+    env.close()
+    return robot_s / wall
+
+
+def _single_tracks(track: str, n: int) -> list:
+    kw = track_kwargs(track, n)
+    return kw["tracks"] if "tracks" in kw else [track] * n
+
+
+def single_rate(track: str, seed: int, steps: int = 24) -> float:
+    """The single env, on the same tracks as the vector env's first 8 sub-envs in turn."""
+    sim = wall = 0.0
+    tracks = _single_tracks(track, 8)
+    for k, tr in enumerate(tracks):
+        env = gym.make(ENV_ID, track=tr)
+        env.reset(seed=seed + k)
+        env.step(DEFAULT_ACTION)
+        t0 = time.perf_counter()
+        for _ in range(steps // len(tracks)):
+            *_, term, trunc, info = env.step(DEFAULT_ACTION)
+            sim += info["gait"]["period"]
+            if term or trunc:
+                env.reset()
+        wall += time.perf_counter() - t0
+    return sim / wall
+
+
+def gym_vector_rate(mode: str, n: int, track: str, seed: int, steps: int = 10) -> float:
+    """Gymnasium's SyncVectorEnv or AsyncVectorEnv of the single env, sub-env i on the same
+    track as the native vector env's sub-env i."""
+    fns = [lambda tr=tr: gym.make(ENV_ID, track=tr) for tr in _single_tracks(track, n)]
+    env = (gym.vector.SyncVectorEnv if mode == "sync" else gym.vector.AsyncVectorEnv)(fns)
+    env.reset(seed=seed)
+    act = np.full(n, DEFAULT_ACTION)
+    env.step(act)
+    t0 = time.perf_counter()
+    sim = 0.0
+    for _ in range(steps):
+        *_, info = env.step(act)
+        sim += float(np.sum(info["gait"]["period"]))
+    wall = time.perf_counter() - t0
+    env.close()
+    return sim / wall
+
+
+def _rate_job(args) -> float:
+    return vector_rate(*args)
+
+
+def two_process_rate(n: int, track: str, seed: int, steps: int) -> tuple[float, list[float]]:
+    """Two processes each stepping its own vector env over the same wall interval."""
+    ctx = multiprocessing.get_context("spawn")
+    start_at = time.time() + 8.0  # after both have imported and warmed up
+    with ctx.Pool(2) as pool:
+        rates = pool.map(_rate_job, [(n, track, seed + k, steps, start_at) for k in range(2)])
+    return float(sum(rates)), rates
+
+
+def label_share(n: int, track: str, seed: int, steps: int = 4) -> float:
+    """Fraction of the labelled vector step spent in the label wrapper (classifiers)."""
+    from wrappers.vector_observation import VectorTerrainLabelObservation
+
+    env = VectorTerrainLabelObservation(gym.make_vec(
+        ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **track_kwargs(track, n)))
+    env.reset(seed=seed)
+    act = np.full(n, DEFAULT_ACTION)
+    inner_step = env.env.step
+    inner = [0.0]
+
+    def timed(a):
+        t = time.perf_counter()
+        out = inner_step(a)
+        inner[0] += time.perf_counter() - t
+        return out
+
+    env.env.step = timed
+    for _ in range(3):  # past the first strides, when no stride is steady yet
+        env.step(act)
+    inner[0] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(act)
+    total = time.perf_counter() - t0
+    return (total - inner[0]) / total
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def memory_over(n: int, robot_substeps: float, track: str, seed: int) -> dict:
+    """Resident memory [MB] over ``robot_substeps`` robot-substeps of the vector env."""
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                       **track_kwargs(track, n))
+    env.reset(seed=seed)
+    act = np.full(n, DEFAULT_ACTION)
+    env.step(act)
+    per_step = n * 1200  # the default gait: 0.6 s of 0.5 ms substeps
+    steps = int(np.ceil(robot_substeps / per_step))
+    marks = [rss_mb()]
+    for k in range(steps):
+        env.step(act)
+        if k in (steps // 2, steps - 1):
+            marks.append(rss_mb())
+    env.close()
+    return {"num_envs": n, "robot_substeps": steps * per_step, "rss_mb_start": marks[0],
+            "rss_mb_half": marks[1], "rss_mb_end": marks[-1]}
