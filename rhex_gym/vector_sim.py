@@ -68,6 +68,7 @@ class TrackArrays:
         self.length = np.zeros(n)
         self.belly_lo = np.full((n, s), INF)
         self.belly_hi = np.full((n, s), -INF)
+        self._cache = (np.full(n, INF), np.full(n, -INF), np.zeros(n, bool))  # (lo, hi, on)
         if old is not None:
             for i, t in enumerate(self.tracks):
                 if t is not None:
@@ -89,6 +90,7 @@ class TrackArrays:
         self.last[i] = s - 1
         self.length[i] = track.length
         self.belly_lo[i], self.belly_hi[i] = INF, -INF
+        self._cache[0][i], self._cache[1][i] = INF, -INF
         for k, (seg, lo, hi) in enumerate(zip(track.segments, track.starts, track.ends,
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
@@ -116,9 +118,22 @@ class TrackArrays:
         return table[rows, self.segment_index(rows, x)]
 
     def belly_on_soil(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """``Track.penetrable_near(x, belly_half_length)`` on the tracks of ``rows``."""
-        xc = x[:, None]
-        return np.any((self.belly_lo[rows] < xc) & (xc < self.belly_hi[rows]), axis=1)
+        """``Track.penetrable_near(x, belly_half_length)`` on the tracks of ``rows``.
+
+        The answer is constant between two neighbouring interval ends; each robot keeps the
+        open stretch around its last query and recomputes only when it has left it."""
+        lo, hi, on = self._cache
+        inside = (lo[rows] < x) & (x < hi[rows])
+        if not inside.all():
+            miss, xm = rows[~inside], x[~inside]
+            xc = xm[:, None]
+            blo, bhi = self.belly_lo[miss], self.belly_hi[miss]
+            on[miss] = np.any((blo < xc) & (xc < bhi), axis=1)
+            ends = np.concatenate([blo, bhi], axis=1)
+            finite = np.isfinite(xm)  # a non-finite x is never cached
+            lo[miss] = np.where(finite, np.where(ends < xc, ends, -INF).max(axis=1), INF)
+            hi[miss] = np.where(finite, np.where(ends > xc, ends, INF).min(axis=1), -INF)
+        return on[rows]
 
 
 def group_by_gait(gaits: Sequence[Gait | None]) -> dict[Gait | None, np.ndarray]:
@@ -453,22 +468,33 @@ class VectorSim:
             mug = mug_l
             vyn = (rest - cross + spring) / (den + mug)
             gy = spring - mug * vyn
+            # the few legs that pull, yield or slide: computed on their own (flat indices k)
             pull = gy < 0.0
-            if pull.any():
-                mug = np.where(pull, 0.0, mug)
-                spring = np.where(pull, 0.0, spring)
-                gy = np.where(pull, 0.0, gy)
-                vyn = np.where(pull, (rest - cross) / den, vyn)
+            pull &= stance
+            if pull.any():  # the ground never pulls
+                k = np.flatnonzero(pull)
+                mug = mug.copy()
+                for arr in (mug, spring, gy):
+                    arr.put(k, 0.0)
+                vyn.put(k, (rest.take(k) - cross.take(k)) / den.take(k))
             yielding = gy > fb - kh * h
             yielding &= stance
             if yielding.any():  # soil
-                hn = (fb + kg * fy) / (kg + kh)
-                deeper = yielding & (hn < h)
-                h[deeper] = hn[deeper]
-                spring = np.where(yielding, fb - kh * h, spring)
-                mug = np.where(yielding, vis, mug)
-                vyn = np.where(yielding, (rest - cross + spring) / (den + mug), vyn)
-                gy = np.where(yielding, spring - mug * vyn, gy)
+                k = np.flatnonzero(yielding)
+                y_fb, y_kh, y_kg = fb.take(k), kh.take(k), kg.take(k)
+                hn = (y_fb + y_kg * fy.take(k)) / (y_kg + y_kh)
+                y_h = h.take(k)
+                y_h = np.where(hn < y_h, hn, y_h)
+                h.put(k, y_h)
+                y_spring = y_fb - y_kh * y_h
+                y_mug = vis.take(k)
+                y_vyn = (rest.take(k) - cross.take(k) + y_spring) / (den.take(k) + y_mug)
+                if mug is mug_l:
+                    mug = mug.copy()
+                spring.put(k, y_spring)
+                mug.put(k, y_mug)
+                vyn.put(k, y_vyn)
+                gy.put(k, y_spring - y_mug * y_vyn)
             fd = nmu * (ux * vxn + uy * vyn - uvb)
             fd = np.where(air, fd_air, fd)
             np.multiply(fd, unit, out=leg_force)
@@ -479,25 +505,25 @@ class VectorSim:
             slide = np.abs(gx) > hold
             slide &= muc_l < INF
             slide &= stance
-            if slide.any():  # slip
-                gxs = np.copysign(hold, gx)
-                a00 = m_dt + mu * ux * ux + vis
-                a01 = mu * ux * uy
-                a11 = den + mug
-                b0 = m_dt * fvx + f0[0] + mu * ux * uvb + gxs
-                b1 = rest + spring
+            if slide.any():  # slip: slide at the hold limit, viscous drag implicit
+                k = np.flatnonzero(slide)
+                s_ux, s_uy, s_vis, s_uvb = ux.take(k), uy.take(k), vis.take(k), uvb.take(k)
+                s_mug, s_spring, s_f0x = mug.take(k), spring.take(k), f0[0].take(k)
+                gxs = np.copysign(hold.take(k), gx.take(k))
+                a00 = m_dt + mu * s_ux * s_ux + s_vis
+                a01 = mu * s_ux * s_uy
+                a11 = den.take(k) + s_mug
+                b0 = m_dt * fvx.take(k) + s_f0x + mu * s_ux * s_uvb + gxs
+                b1 = rest.take(k) + s_spring
                 det = a00 * a11 - a01 * a01
                 vxs = (b0 * a11 - a01 * b1) / det
                 vys = (a00 * b1 - a01 * b0) / det
-                gxs = gxs - vis * vxs
-                gys = spring - mug * vys
-                gys = np.maximum(gys, 0.0)
-                fds = nmu * (ux * vxs + uy * vys - uvb)
-                lx[slide] = (f0[0] + fds * ux)[slide]
-                ly[slide] = (f0y + fds * uy)[slide]
-                gx = np.where(slide, gxs, gx)
-                gy = np.where(slide, gys, gy)
-                hx[slide] = fx[slide]
+                fds = nmu * (s_ux * vxs + s_uy * vys - s_uvb)
+                lx.put(k, s_f0x + fds * s_ux)
+                ly.put(k, f0y.take(k) + fds * s_uy)
+                gx.put(k, gxs - s_vis * vxs)
+                gy.put(k, np.maximum(s_spring - s_mug * vys, 0.0))
+                hx.put(k, fx.take(k))
             # swing legs: no ground, except suction on a foot rising out of mud
             gx[air] = 0.0
             if any_vis:  # soil
