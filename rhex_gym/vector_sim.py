@@ -350,6 +350,7 @@ class VectorSim:
         neg_kg = -kg
         any_vis = bool((vis > 0.0).any())
         min_leg = np.full((2, n), INF)
+        all_rows = np.arange(n)
         for i in range(n_max):
             read()
             np.copyto(state, src)
@@ -548,18 +549,16 @@ class VectorSim:
             np.add(ly, gy, out=force[1:, :, 1])
             low_body = by < belly
             if low_body.any():  # soil
-                on = np.flatnonzero(low_body)
-                on = on[tracks.belly_on_soil(on, bx[on])]
-                if on.size:
-                    pen = kb * (belly - by[on]) - cb * bvy[on]
-                    push = pen > 0.0
-                    on, pen = on[push], pen[push]
-                    bellies[on] += 1
-                    stop = mb_dt * np.abs(bvx[on])
-                    drag = mub * pen
-                    drag = np.where(drag > stop, stop, drag)
-                    force[0, on, 0] = force[0, on, 0] + -np.copysign(drag, bvx[on])
-                    force[0, on, 1] = force[0, on, 1] + pen
+                pen = kb * (belly - by) - cb * bvy
+                on = low_body & (pen > 0.0)
+                if on.any():
+                    on &= tracks.belly_on_soil(all_rows, bx)
+                    if on.any():
+                        bellies += on
+                        drag = np.minimum(mub * pen, mb_dt * np.abs(bvx))
+                        body_fx, body_fy = force[0, :, 0], force[0, :, 1]
+                        np.copyto(body_fx, body_fx + -np.copysign(drag, bvx), where=on)
+                        np.copyto(body_fy, body_fy + pen, where=on)
             write_force()
             step(dt)
             if (i + 1) % every == 0:
