@@ -29,10 +29,33 @@ def arm_preview(arm: str) -> float:
     return PREVIEW if arm == "oracle-preview" else 0.0
 
 
-def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
-    """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v1)."""
+def check_arm(arm: str) -> None:
     if arm not in ARMS:
         raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
+
+
+def make_vec_arm(arm: str, num_envs: int, track: str = "random", **env_kwargs):
+    """The arm's observation over the native vector env (``num_envs`` sub-envs): the same
+    observation as ``make_env``'s, sub-env by sub-env."""
+    from wrappers.vector_history import VectorHistoryObservation
+    from wrappers.vector_observation import VectorTerrainLabelObservation
+
+    check_arm(arm)
+    env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       track=track, privileged=arm.startswith("oracle"),
+                       privileged_preview=arm_preview(arm), **env_kwargs)
+    if arm == "history":
+        env = VectorHistoryObservation(env, HISTORY)
+    elif arm == "label":
+        env = VectorTerrainLabelObservation(env, mode="static")
+    elif arm == "label-dynamic":
+        env = VectorTerrainLabelObservation(env, mode="dynamic")
+    return env
+
+
+def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
+    """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v1)."""
+    check_arm(arm)
     env = gym.make(ENV_ID, track=track, privileged=arm.startswith("oracle"),
                    privileged_preview=arm_preview(arm), **env_kwargs)
     if arm == "history":

@@ -1,9 +1,14 @@
 """Train a PPO gait-choice policy (SB3, MlpPolicy) on random tracks over all grounds.
 
     python experiments/train_sb3.py --arm proprio|history|label|label-dynamic|oracle
-        --timesteps N --seed S --out DIR [--n-envs 4] [--checkpoint-every N] [--resume]
+        --timesteps N --seed S --out DIR [--n-envs 64] [--n-steps 256]
+        [--checkpoint-every N] [--resume] [--sb3-make-vec-env]
 
-A new random track every episode (``track="random"``), through SB3's ``make_vec_env``.
+A new random track every episode (``track="random"``). The envs are the native vector env
+(``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the arm's wrappers from
+``arms.make_vec_arm``, seen by SB3 through ``wrappers.sb3_vec_env.SB3VecEnv``); with
+``--sb3-make-vec-env`` SB3's ``make_vec_env`` of single envs instead (``arms.make_env``), the
+slower path of earlier runs.
 Writes into DIR: ``config.json`` (the resolved configuration), ``tb/`` (TensorBoard),
 ``checkpoints/ckpt_<steps>_steps.zip`` (after each update that crosses a multiple of
 ``--checkpoint-every``; written atomically), and ``model.zip`` at the end. Observations are
@@ -27,7 +32,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.arms import ARMS, arm_preview, make_env  # noqa: E402
+from experiments.arms import ARMS, arm_preview, make_env, make_vec_arm  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
@@ -127,14 +132,31 @@ def load_policy(run_dir: Path):
     return act
 
 
-def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
-          checkpoint_every: int = 4096, resume: bool = False, progress: bool = True,
-          ppo_kwargs: dict | None = None, stop_after: int | None = None) -> dict:
-    """Train (or resume) one run; returns the run summary. ``stop_after``: stop early once
-    that many timesteps are done, as if killed (for the resume test)."""
+def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str):
+    """The SB3 VecEnv of an arm: ``vec_env`` "native" (one process, the native vector env)
+    or "sb3" (SB3's ``make_vec_env`` of single envs, DummyVecEnv)."""
+    if vec_env == "native":
+        from wrappers.sb3_vec_env import SB3VecEnv
+
+        venv = SB3VecEnv(make_vec_arm(arm, n_envs))
+        venv.seed(seed)  # sub-env i: seed + i, as make_vec_env seeds env i
+        return venv
+    if vec_env == "sb3":
+        from stable_baselines3.common.env_util import make_vec_env
+
+        return make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
+    raise ValueError(f"vec_env must be 'native' or 'sb3', got {vec_env!r}")
+
+
+def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
+          checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
+          ppo_kwargs: dict | None = None, stop_after: int | None = None,
+          vec_env: str = "native") -> dict:
+    """Train (or resume) one run; returns the run summary. ``checkpoint_every`` [timesteps]:
+    None for every 4 rollouts. ``stop_after``: stop early once that many timesteps are done,
+    as if killed (for the resume test)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     out.mkdir(parents=True, exist_ok=True)
@@ -142,11 +164,14 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
 
     if "OMP_NUM_THREADS" in os.environ:  # one thread per run when runs share the cores
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+    ppo = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
+    if checkpoint_every is None:
+        checkpoint_every = 4 * ppo["n_steps"] * n_envs
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
-              "track": "random", "checkpoint_every": checkpoint_every,
+              "vec_env": vec_env, "track": "random", "checkpoint_every": checkpoint_every,
               "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
               "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
-              "ppo": {**PPO_DEFAULTS, **(ppo_kwargs or {})}, "machine": machine()}
+              "ppo": ppo, "machine": machine()}
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be a multiple of the "
@@ -155,16 +180,16 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 4,
     cfg_path = out / "config.json"
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
-        for key in ("arm", "seed", "n_envs", "ppo", "checkpoint_every",
+        for key in ("arm", "seed", "n_envs", "vec_env", "ppo", "checkpoint_every",
                     "normalize_observations"):
-            if old.get(key) != config[key]:
+            if old.get(key, "sb3" if key == "vec_env" else None) != config[key]:
                 raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
         check_run(out, old)
         if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
             del config["gait_params"]
     write_json_atomic(cfg_path, config)
-    raw = make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
+    raw = make_train_env(arm, n_envs, seed, vec_env)
     model = None
     for ckpt in (checkpoints(out) if resume else []):
         try:
@@ -221,15 +246,23 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--n-envs", type=int, default=4)
-    p.add_argument("--checkpoint-every", type=int, default=4096, help="timesteps")
+    p.add_argument("--n-envs", type=int, default=64,
+                   help="sub-envs stepped together (default 64)")
+    p.add_argument("--n-steps", type=int, default=PPO_DEFAULTS["n_steps"],
+                   help=f"PPO rollout length per sub-env (default {PPO_DEFAULTS['n_steps']})")
+    p.add_argument("--checkpoint-every", type=int, default=None,
+                   help="timesteps between checkpoints (default: every 4 rollouts)")
+    p.add_argument("--sb3-make-vec-env", action="store_true",
+                   help="SB3's make_vec_env of single envs instead of the native vector env")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
-    if a.timesteps < 1 or a.n_envs < 1 or a.checkpoint_every < 1:
-        p.error("--timesteps, --n-envs and --checkpoint-every must be >= 1")
+    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or (
+            a.checkpoint_every is not None and a.checkpoint_every < 1):
+        p.error("--timesteps, --n-envs, --n-steps and --checkpoint-every must be >= 1")
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
-              not a.no_progress)
+              not a.no_progress, ppo_kwargs={"n_steps": a.n_steps},
+              vec_env="sb3" if a.sb3_make_vec_env else "native")
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s

@@ -11,6 +11,7 @@ from experiments.evaluate_policies import interval, run_episode  # noqa: E402
 from experiments.train_sb3 import latest_checkpoint, load_policy, stats_path, train  # noqa: E402
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
+TINY_VEC = {"n_steps": 16, "batch_size": 32, "n_epochs": 2}  # 2 sub-envs: rollouts of 32
 
 
 def test_every_arm_builds_an_env_sb3_accepts():
@@ -23,16 +24,17 @@ def test_every_arm_builds_an_env_sb3_accepts():
 
 
 def test_smoke_train_and_evaluate(tmp_path):
-    s = train("label", 128, 0, tmp_path / "run", n_envs=1, checkpoint_every=64,
-              progress=False, ppo_kwargs=TINY)
-    assert s["timesteps"] == 128
+    s = train("label", 64, 0, tmp_path / "run", n_envs=2, checkpoint_every=32,
+              progress=False, ppo_kwargs=TINY_VEC)
+    assert s["timesteps"] == 64
     assert stats_path(tmp_path / "run" / "model.zip").exists()  # observation statistics
     policy = load_policy(tmp_path / "run")
     ep = run_episode("label", [{"length": 2.0, "stiffness": 20000.0}], 0,
                      lambda o, x, t: policy(o))
     assert ep["strides"] > 0 and ep["distance"] > 0
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 64
+    assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 16
+    assert cfg["vec_env"] == "native"
     assert interval([1.0, 2.0, 3.0])[0] == 2.0
     cfg["gaits"] = cfg["gaits"][:-1]  # a run of another gait library is refused, not misread
     (tmp_path / "run" / "config.json").write_text(json.dumps(cfg))
@@ -42,20 +44,42 @@ def test_smoke_train_and_evaluate(tmp_path):
 
 def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
     out = tmp_path / "killed"
-    first = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
-                  ppo_kwargs=TINY, stop_after=128)
-    assert first["timesteps"] == 128 and not (out / "model.zip").exists()
+    kw = {"n_envs": 2, "checkpoint_every": 32, "progress": False, "ppo_kwargs": TINY_VEC}
+    first = train("proprio", 128, 1, out, stop_after=64, **kw)
+    assert first["timesteps"] == 64 and not (out / "model.zip").exists()
     assert latest_checkpoint(out) is not None
-    resumed = train("proprio", 256, 1, out, n_envs=1, checkpoint_every=64, progress=False,
-                    ppo_kwargs=TINY, resume=True)
+    resumed = train("proprio", 128, 1, out, resume=True, **kw)
     # the kill came mid-rollout: the resume starts from the last update's checkpoint
-    assert "resuming from ckpt_64_steps.zip at 64 timesteps" in capsys.readouterr().out
-    whole = train("proprio", 256, 1, tmp_path / "whole", n_envs=1, checkpoint_every=64,
-                  progress=False, ppo_kwargs=TINY)
-    assert resumed["timesteps"] == whole["timesteps"] == 256
+    assert "resuming from ckpt_32_steps.zip at 32 timesteps" in capsys.readouterr().out
+    whole = train("proprio", 128, 1, tmp_path / "whole", **kw)
+    assert resumed["timesteps"] == whole["timesteps"] == 128
     assert (out / "model.zip").exists()
     with pytest.raises(ValueError, match="--resume: seed"):
-        train("proprio", 256, 2, out, n_envs=1, progress=False, ppo_kwargs=TINY, resume=True)
+        train("proprio", 128, 2, out, resume=True, **kw)
+    with pytest.raises(ValueError, match="--resume: vec_env"):
+        train("proprio", 128, 1, out, resume=True, vec_env="sb3", **kw)
+
+
+def test_the_sb3_make_vec_env_path_still_trains(tmp_path):
+    s = train("history", 64, 0, tmp_path / "old", n_envs=1, checkpoint_every=64,
+              progress=False, ppo_kwargs=TINY, vec_env="sb3")
+    assert s["timesteps"] == 64
+    assert json.loads((tmp_path / "old" / "config.json").read_text())["vec_env"] == "sb3"
+
+
+def test_vector_arms_give_the_single_env_observations():
+    import numpy as np
+
+    from experiments.arms import make_vec_arm
+
+    for arm in ARMS:
+        venv = make_vec_arm(arm, 2, track="uniform:15000")
+        single = make_env(arm, track="uniform:15000")
+        assert venv.single_observation_space == single.observation_space, arm
+        vobs, _ = venv.reset(seed=3)
+        np.testing.assert_allclose(vobs[1], single.reset(seed=4)[0], rtol=1e-6, atol=1e-6)
+        vobs, *_ = venv.step(np.array([2, 2]))
+        np.testing.assert_allclose(vobs[1], single.step(2)[0], rtol=1e-5, atol=1e-5)
 
 
 def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
