@@ -315,45 +315,63 @@ class VectorSim:
         fall_height = self.FALL_HEIGHT
         clearance = TOUCHDOWN_CLEARANCE
         leg = self.leg
-        inc, hx, kg, mug_l, muc_l = leg["inc"], leg["hx"], leg["kg"], leg["mug"], leg["muc"]
-        fb, kh, kx, vis, h = leg["fb"], leg["kh"], leg["kx"], leg["vis"], leg["h"]
-        yd, sl, sw, td = leg["yd"], leg["sl"], leg["sw"], leg["td"]
         tracks = self.tracks
         block = self.block
         read, write_force, step, set_vx = block.read, block.write_force, block.step, \
             block.set_vx
         view = self._view
         force = self._force
+        src = view.transpose(2, 0, 1)  # (4, 3, N): x, y, vx, vy of bodies / feet 1 / feet 2
+        kd_ref = kd * ref_s
+        # Per robot (N,): what the stride returns; written when the robot leaves ``act``.
         energy = np.zeros(n)
         min_fy = np.full(n, INF)
         slips = np.zeros(n, np.int64)
         bellies = np.zeros(n, np.int64)
         fell = np.zeros(n, bool)
         n_done = n_sub.copy()
-        active = np.ones(n, bool)
         saved_state = np.empty((3, n, 4))
-        saved_legs = {k: v.copy() for k, v in leg.items()}
-        saved_acc = [energy.copy(), min_fy.copy(), slips.copy(), bellies.copy()]
-        idle = None  # robots that finished before the slowest
+        idle = np.zeros(n, bool)  # robots that finished before the slowest
         ends_at = {int(k) for k in np.unique(n_sub)}
-        state = np.empty((4, 3, n))  # x, y, vx, vy of (bodies, first feet, second feet)
-        pred = np.empty((2, 3, n))  # predicted positions (what pymunk's position update gives)
-        rel = np.empty((2, 2, n))  # foot minus hip (x, y) per leg
-        wrel = np.empty((2, 2, n))
-        unit = np.empty((2, 2, n))
-        f0 = np.empty((2, 2, n))  # spring and hip-torque force on the foot
-        leg_force = np.empty((2, 2, n))
-        src = view.transpose(2, 0, 1)
-        body_v = state[2:4, 0:1]  # (2, 1, N): broadcast over the two legs
-        foot_v = state[2:4, 1:]
-        kd_ref = kd * ref_s
+        # The robots still in their stride, ``act`` (M,), and their working arrays: legs (2, M),
+        # robots (M,). A robot that finishes leaves them (``compact``), so a finished robot
+        # costs no numpy work while it waits for the others.
+        act = np.arange(n)
+        work = {k: v.copy() for k, v in leg.items()}
+        acc = {"energy": energy.copy(), "min_leg": np.full((2, n), INF),
+               "slips": slips.copy(), "bellies": bellies.copy()}
+
+        def write_back(rows_local: np.ndarray) -> None:
+            """The working state of these local robots into the per-robot arrays."""
+            g = act[rows_local]
+            for k, v in work.items():
+                leg[k][:, g] = v[:, rows_local]
+            energy[g] = acc["energy"][rows_local]
+            min_fy[g] = acc["min_leg"][:, rows_local].min(axis=0)
+            slips[g] = acc["slips"][rows_local]
+            bellies[g] = acc["bellies"][rows_local]
+
+        def buffers(m_act: int):
+            state = np.empty((4, 3, m_act))
+            return (state, np.empty((2, 3, m_act)), np.empty((2, 2, m_act)),
+                    np.empty((2, 2, m_act)), np.empty((2, 2, m_act)), np.empty((2, 2, m_act)),
+                    np.empty((2, 2, m_act)), np.empty((3, m_act, 2)), state[2:4, 0:1],
+                    state[2:4, 1:], np.arange(m_act))
+
+        (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
+         local_rows) = buffers(n)
+        full = True  # act is every robot
+        inc, hx, kg, mug_l, muc_l, fb, kh, kx, vis, h, yd, sl, sw, td = work.values()
+        energy_w, min_leg, slips_w, bellies_w = acc.values()
+        n_sub_w = n_sub
         neg_kg = -kg
         any_vis = bool((vis > 0.0).any())
-        min_leg = np.full((2, n), INF)
-        all_rows = np.arange(n)
         for i in range(n_max):
             read()
-            np.copyto(state, src)
+            if full:
+                np.copyto(state, src)
+            else:
+                np.take(src, act, axis=2, out=state)
             np.multiply(state[2:4], dt, out=pred)
             np.add(state[0:2], pred, out=pred)
             bx, by = pred[0, 0], pred[1, 0]
@@ -362,21 +380,43 @@ class VectorSim:
             fvx, fvy = state[2, 1:], state[3, 1:]
             down = by < fall_height
             if i in ends_at or down.any():
-                done = active & ((n_sub == i) | down)
-                if done.any():
-                    fell |= done & down & (n_sub != i)
-                    n_done[done] = i
-                    saved_state[:, done] = view[:, done]
-                    for k, v in leg.items():
-                        saved_legs[k][:, done] = v[:, done]
-                    min_fy[:] = min_leg.min(axis=0)
-                    for s_arr, v in zip(saved_acc, (energy, min_fy, slips, bellies),
-                                        strict=True):
-                        s_arr[done] = v[done]
-                    active &= ~done
-                    idle = ~active
-                    if not active.any():
+                done = (n_sub_w == i) | down
+                if done.any():  # these robots' strides end (or they fell): they leave act
+                    g = act[done]
+                    fell[g] = down[done] & (n_sub_w[done] != i)
+                    n_done[g] = i
+                    saved_state[:, g] = view[:, g]
+                    write_back(np.flatnonzero(done))
+                    force[:, g] = 0.0  # left to fall freely; their state is restored at the end
+                    idle[g] = True
+                    keep = ~done
+                    act = act[keep]
+                    if not len(act):
                         break
+                    full = False
+                    for k in work:
+                        work[k] = work[k][:, keep]
+                    for k in acc:
+                        acc[k] = acc[k][..., keep]
+                    inc, hx, kg, mug_l, muc_l, fb, kh, kx, vis, h, yd, sl, sw, td = \
+                        work.values()
+                    energy_w, min_leg, slips_w, bellies_w = acc.values()
+                    n_sub_w = n_sub_w[keep]
+                    neg_kg = -kg
+                    any_vis = bool((vis > 0.0).any())
+                    (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
+                     local_rows) = buffers(len(act))
+                    np.take(src, act, axis=2, out=state)
+                    np.multiply(state[2:4], dt, out=pred)
+                    np.add(state[0:2], pred, out=pred)
+                    bx, by = pred[0, 0], pred[1, 0]
+                    fx, fy = pred[0, 1:], pred[1, 1:]
+                    bvx, bvy = state[2, 0], state[3, 0]
+                    fvx, fvy = state[2, 1:], state[3, 1:]
+            if full:
+                r_a, r_s, r_kd = ref_a[i], ref_s[i], kd_ref[i]
+            else:
+                r_a, r_s, r_kd = ref_a[i][:, act], ref_s[i][:, act], kd_ref[i][:, act]
             # ---------------- touchdown, located within the substep ----------------
             land = fy < h
             land &= ~inc
@@ -390,6 +430,7 @@ class VectorSim:
                 hx[land] = hxn
                 fvx[land] = vx_td
                 fx[land] = hxn
+                r_idx = act[r_idx]
                 law = tracks.laws[r_idx, tracks.segment_index(r_idx, hxn)]
                 kg[land], mug_l[land], muc_l[land] = law[:, 0], law[:, 1], law[:, 2]
                 fb[land], kh[land], kx[land], vis[land] = law[:, 3], law[:, 4], law[:, 5], \
@@ -413,7 +454,7 @@ class VectorSim:
             speed = (cr[0] - cr[1]) / length
             neg_rel = -rel
             e = np.arctan2(neg_rel[0], neg_rel[1])
-            e -= ref_a[i]
+            e -= r_a
             e -= TWO_PI * (e >= PI)
             e += TWO_PI * (e < -PI)
             fs = nk * (length - l0)
@@ -424,7 +465,7 @@ class VectorSim:
             # ---------------- swing: implicit PD and back-EMF on the hip speed ----------------
             inertia_dt = m_dt * length * length
             base = inertia_dt * speed + mg * ux * length
-            pd0 = nkp * e + kd_ref[i]
+            pd0 = nkp * e + r_kd
             wn = (base + pd0) / (inertia_dt + kd)
             tq = pd0 - kd * wn
             hi = ts - ts * wn / wnl
@@ -437,13 +478,13 @@ class VectorSim:
                 tq = np.where(sat, t_sat, tq)
             # ---------------- stance: PD on the measured speed, clipped ----------------
             hi = ts - ts * speed / wnl
-            tq_st = nkp * e - kd * (speed - ref_s[i])
+            tq_st = nkp * e - kd * (speed - r_s)
             tq_st = np.minimum(np.maximum(tq_st, hi - ts2), hi)
             tq = np.where(air, tq, tq_st)
             pw = tq * speed + tq * tq * rloss
             np.maximum(pw, 0.0, out=pw)
-            energy += pw[0]
-            energy += pw[1]
+            energy_w += pw[0]
+            energy_w += pw[1]
             ft = tq / length
             fsu = fs * unit
             ftu = ft * unit
@@ -540,39 +581,44 @@ class VectorSim:
             if cleared.any():
                 sw |= cleared
                 h[cleared] = 0.0
-            slips += slide[0] | slide[1]
+            slips_w += slide[0] | slide[1]
             # ---------------- write forces, step ----------------
             neg_l = -leg_force
-            np.add(neg_l[0, 0], neg_l[0, 1], out=force[0, :, 0])
-            np.add(neg_l[1, 0], neg_l[1, 1], out=force[0, :, 1])
-            np.add(lx, gx, out=force[1:, :, 0])
-            np.add(ly, gy, out=force[1:, :, 1])
+            np.add(neg_l[0, 0], neg_l[0, 1], out=fw[0, :, 0])
+            np.add(neg_l[1, 0], neg_l[1, 1], out=fw[0, :, 1])
+            np.add(lx, gx, out=fw[1:, :, 0])
+            np.add(ly, gy, out=fw[1:, :, 1])
             low_body = by < belly
             if low_body.any():  # soil
                 pen = kb * (belly - by) - cb * bvy
                 on = low_body & (pen > 0.0)
                 if on.any():
-                    on &= tracks.belly_on_soil(all_rows, bx)
+                    on &= tracks.belly_on_soil(act, bx)
                     if on.any():
-                        bellies += on
+                        bellies_w += on
                         drag = np.minimum(mub * pen, mb_dt * np.abs(bvx))
-                        body_fx, body_fy = force[0, :, 0], force[0, :, 1]
+                        body_fx, body_fy = fw[0, :, 0], fw[0, :, 1]
                         np.copyto(body_fx, body_fx + -np.copysign(drag, bvx), where=on)
                         np.copyto(body_fy, body_fy + pen, where=on)
+            if full:
+                np.copyto(force, fw)
+            else:
+                force[:, act] = fw
             write_force()
             step(dt)
             if (i + 1) % every == 0:
                 row = samples[(i + 1) // every - 1]
-                row[0:2] = e
-                row[2:4] = tq
-        min_fy[:] = min_leg.min(axis=0)
-        if idle is not None and idle.any():  # write back the robots that finished early
+                if full:
+                    row[0:2] = e
+                    row[2:4] = tq
+                else:
+                    row[0:2, act] = e
+                    row[2:4, act] = tq
+        if len(act):
+            write_back(local_rows)
+        if idle.any():  # the robots that finished early: back to their state at their end
             rows = np.flatnonzero(idle)
             state = saved_state[:, rows].reshape(3 * len(rows), 4)
             block.set_states((np.arange(3)[:, None] * n + rows).reshape(-1), state)
-            for k, v in leg.items():
-                v[:, idle] = saved_legs[k][:, idle]
-            for s_arr, v in zip(saved_acc, (energy, min_fy, slips, bellies), strict=True):
-                v[idle] = s_arr[idle]
         self._n_done = n_done
         return energy, fell, min_fy, slips, bellies
