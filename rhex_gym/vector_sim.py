@@ -264,23 +264,27 @@ class VectorSim:
         n_sub = np.array([t[0].n_substeps for t in tables])
         n_sub[[i for i, g in enumerate(gaits_in) if g is None]] = 0
         n_max = int(n_sub.max())
-        ref_a = np.empty((n_max, 2, n))
-        ref_s = np.empty((n_max, 2, n))
-        for gait, rows in group_by_gait(gaits).items():
+        # the clock of each distinct gait, (n_max, 2, G); robot i plays gait column gidx[i]
+        groups = group_by_gait(gaits)
+        gidx = np.empty(n, np.int64)
+        ref_a = np.empty((n_max, 2, len(groups)))
+        ref_s = np.empty((n_max, 2, len(groups)))
+        for col, (gait, rows) in enumerate(groups.items()):
+            gidx[rows] = col
             _, ang, spd = self.clock_table(gait)
             k = min(len(ang), n_max)
-            ref_a[:k, :, rows] = ang[:k, :, None]
-            ref_s[:k, :, rows] = spd[:k, :, None]
-            if 0 < k < n_max:  # an idle robot's clock stands still
-                ref_a[k:, :, rows] = ang[k - 1][None, :, None]
-                ref_s[k:, :, rows] = spd[k - 1][None, :, None]
+            ref_a[:k, :, col] = ang[:k]
+            ref_s[:k, :, col] = spd[:k]
+            if 0 < k < n_max:  # past its stride a robot waits: any finite clock will do
+                ref_a[k:, :, col] = ang[k - 1]
+                ref_s[k:, :, col] = spd[k - 1]
         every = self.params.substeps_per_sample
-        samples = np.zeros((n_max // every, 4, n))
+        samples = np.empty((n_max // every, 4, n))  # rows past a robot's n_done unused
         start_err = self.reset_samples(gaits)[:, 0:2].T.copy()
         x0 = self.state()[0, :, 0].copy()
         td0 = self.leg["td"].copy()
         with np.errstate(all="ignore"):
-            out = self._substeps(n_sub, n_max, ref_a, ref_s, samples, every, r)
+            out = self._substeps(n_sub, n_max, ref_a, ref_s, gidx, samples, every, r)
         energy, fell, min_fy, slips, bellies = out
         end = self.state()
         diverged = ~np.isfinite(end).all(axis=(0, 2))
@@ -290,7 +294,7 @@ class VectorSim:
         return BatchStride(n_done, n_sub, energy * self.params.dt, fell, min_fy, slips, bellies,
                            samples, x0, x1, self.leg["td"] - td0, start_err, diverged)
 
-    def _substeps(self, n_sub, n_max, ref_a, ref_s, samples, every, r):
+    def _substeps(self, n_sub, n_max, ref_a, ref_s, gidx, samples, every, r):
         """The substep loop: ``_lean_stride.run_stride`` over arrays (legs (2, N))."""
         n = self.n
         dt = self.params.dt
@@ -363,7 +367,8 @@ class VectorSim:
         full = True  # act is every robot
         inc, hx, kg, mug_l, muc_l, fb, kh, kx, vis, h, yd, sl, sw, td = work.values()
         energy_w, min_leg, slips_w, bellies_w = acc.values()
-        n_sub_w = n_sub
+        n_sub_w, gidx_w = n_sub, gidx
+        one_gait = ref_a.shape[2] == 1  # (2, 1) clock rows broadcast over the robots
         neg_kg = -kg
         any_vis = bool((vis > 0.0).any())
         for i in range(n_max):
@@ -401,7 +406,7 @@ class VectorSim:
                     inc, hx, kg, mug_l, muc_l, fb, kh, kx, vis, h, yd, sl, sw, td = \
                         work.values()
                     energy_w, min_leg, slips_w, bellies_w = acc.values()
-                    n_sub_w = n_sub_w[keep]
+                    n_sub_w, gidx_w = n_sub_w[keep], gidx_w[keep]
                     neg_kg = -kg
                     any_vis = bool((vis > 0.0).any())
                     (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
@@ -413,10 +418,10 @@ class VectorSim:
                     fx, fy = pred[0, 1:], pred[1, 1:]
                     bvx, bvy = state[2, 0], state[3, 0]
                     fvx, fvy = state[2, 1:], state[3, 1:]
-            if full:
+            if one_gait:
                 r_a, r_s, r_kd = ref_a[i], ref_s[i], kd_ref[i]
             else:
-                r_a, r_s, r_kd = ref_a[i][:, act], ref_s[i][:, act], kd_ref[i][:, act]
+                r_a, r_s, r_kd = ref_a[i][:, gidx_w], ref_s[i][:, gidx_w], kd_ref[i][:, gidx_w]
             # ---------------- touchdown, located within the substep ----------------
             land = fy < h
             land &= ~inc
