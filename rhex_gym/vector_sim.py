@@ -360,10 +360,12 @@ class VectorSim:
             return (state, np.empty((2, 3, m_act)), np.empty((2, 2, m_act)),
                     np.empty((2, 2, m_act)), np.empty((2, 2, m_act)), np.empty((2, 2, m_act)),
                     np.empty((2, 2, m_act)), np.empty((3, m_act, 2)), state[2:4, 0:1],
-                    state[2:4, 1:], np.arange(m_act))
+                    state[2:4, 1:], np.arange(m_act), np.empty((2, 2, m_act)),
+                    np.empty((2, 2, m_act)), tuple(np.empty((2, m_act)) for _ in range(28)),
+                    tuple(np.empty((2, m_act), bool) for _ in range(6)))
 
         (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
-         local_rows) = buffers(n)
+         local_rows, pair, pair2, scratch, flags) = buffers(n)
         full = True  # act is every robot
         inc, hx, kg, mug_l, muc_l, fb, kh, kx, vis, h, yd, sl, sw, td = work.values()
         energy_w, min_leg, slips_w, bellies_w = acc.values()
@@ -371,6 +373,8 @@ class VectorSim:
         one_gait = ref_a.shape[2] == 1  # (2, 1) clock rows broadcast over the robots
         neg_kg = -kg
         any_vis = bool((vis > 0.0).any())
+        slippery = muc_l < INF  # legs whose foothold can slip (changes at touchdown only)
+        count = np.count_nonzero
         for i in range(n_max):
             read()
             if full:
@@ -384,9 +388,9 @@ class VectorSim:
             bvx, bvy = state[2, 0], state[3, 0]
             fvx, fvy = state[2, 1:], state[3, 1:]
             down = by < fall_height
-            if i in ends_at or down.any():
+            if i in ends_at or count(down):
                 done = (n_sub_w == i) | down
-                if done.any():  # these robots' strides end (or they fell): they leave act
+                if count(done):  # these robots' strides end (or they fell): they leave act
                     g = act[done]
                     fell[g] = down[done] & (n_sub_w[done] != i)
                     n_done[g] = i
@@ -410,7 +414,8 @@ class VectorSim:
                     neg_kg = -kg
                     any_vis = bool((vis > 0.0).any())
                     (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
-                     local_rows) = buffers(len(act))
+                     local_rows, pair, pair2, scratch, flags) = buffers(len(act))
+                    slippery = muc_l < INF
                     np.take(src, act, axis=2, out=state)
                     np.multiply(state[2:4], dt, out=pred)
                     np.add(state[0:2], pred, out=pred)
@@ -425,7 +430,7 @@ class VectorSim:
             # ---------------- touchdown, located within the substep ----------------
             land = fy < h
             land &= ~inc
-            if land.any():
+            if count(land):
                 j_idx, r_idx = np.nonzero(land)
                 q = np.where(fvy[land] < 0.0, (fy[land] - h[land]) / (fvy[land] * dt), 0.0)
                 q = np.minimum(q, 1.0)
@@ -442,91 +447,147 @@ class VectorSim:
                     law[:, 6]
                 np.negative(kg, out=neg_kg)
                 any_vis = bool((vis > 0.0).any())
+                np.less(muc_l, INF, out=slippery)
                 swung = land & sw
                 td += swung
                 sw &= ~swung
                 for j, ri, vx in zip(j_idx.tolist(), r_idx.tolist(), vx_td.tolist(),
                                      strict=True):
                     set_vx((j + 1) * n + ri, vx)
+            # Below, every array op writes into a buffer of ``scratch`` (out=): the same
+            # arithmetic as the lean loop, operation for operation (the formula of each line
+            # group is in its comment), with a working set that stays in the cache.
             # ---------------- kinematics ----------------
-            np.subtract(pred[:, 1:], pred[:, 0:1], out=rel)
-            np.subtract(foot_v, body_v, out=wrel)
-            sq = rel * rel
-            length = np.sqrt(sq[0] + sq[1])
-            np.divide(rel, length, out=unit)
+            (length, speed, e, fs, uvb, inertia_dt, base, pd0, wn, tq, hi, tq_st, pw, ft, uvn,
+             fd_air, vxn, muy, cross, den, rest, spring, vyn, gy, fd, gx, hold, t1) = scratch
+            air, stance, up, sat, slide, bt = flags
+            np.subtract(pred[:, 1:], pred[:, 0:1], out=rel)  # r = foot - hip
+            np.subtract(foot_v, body_v, out=wrel)  # w = dr/dt
+            np.multiply(rel, rel, out=pair)
+            np.add(pair[0], pair[1], out=length)
+            np.sqrt(length, out=length)  # l = sqrt(r_x r_x + r_y r_y)
+            np.divide(rel, length, out=unit)  # u = r / l
             ux, uy = unit[0], unit[1]
-            cr = unit[::-1] * wrel  # (u_y w_x, u_x w_y)
-            speed = (cr[0] - cr[1]) / length
-            neg_rel = -rel
-            e = np.arctan2(neg_rel[0], neg_rel[1])
-            e -= r_a
-            e -= TWO_PI * (e >= PI)
-            e += TWO_PI * (e < -PI)
-            fs = nk * (length - l0)
-            uv = unit * body_v
-            uvb = uv[0] + uv[1]
-            air = fy >= h
-            stance = ~air
+            np.multiply(unit[::-1], wrel, out=pair)
+            np.subtract(pair[0], pair[1], out=speed)
+            speed /= length  # dphi = (u_y w_x - u_x w_y) / l
+            np.negative(rel, out=pair)
+            np.arctan2(pair[0], pair[1], out=e)
+            e -= r_a  # e = atan2(-r_x, -r_y) - phi_ref, wrapped to [-pi, pi)
+            np.greater_equal(e, PI, out=bt)
+            np.multiply(bt, TWO_PI, out=t1)
+            e -= t1
+            np.less(e, -PI, out=bt)
+            np.multiply(bt, TWO_PI, out=t1)
+            e += t1
+            np.subtract(length, l0, out=fs)
+            fs *= nk  # f_s = -k (l - l0)
+            np.multiply(unit, body_v, out=pair)
+            np.add(pair[0], pair[1], out=uvb)  # u . v_body
+            np.greater_equal(fy, h, out=air)
+            np.logical_not(air, out=stance)
             # ---------------- swing: implicit PD and back-EMF on the hip speed ----------------
-            inertia_dt = m_dt * length * length
-            base = inertia_dt * speed + mg * ux * length
-            pd0 = nkp * e + r_kd
-            wn = (base + pd0) / (inertia_dt + kd)
-            tq = pd0 - kd * wn
-            hi = ts - ts * wn / wnl
-            up = tq > hi
-            sat = up | (tq < hi - ts2)  # the elif of the lean loop: tq > hi excludes it
-            if sat.any():
+            np.multiply(length, m_dt, out=inertia_dt)
+            inertia_dt *= length  # m l^2 / dt
+            np.multiply(inertia_dt, speed, out=base)
+            np.multiply(ux, mg, out=t1)
+            t1 *= length
+            base += t1  # m l^2 w / dt + m g u_x l
+            np.multiply(e, nkp, out=pd0)
+            pd0 += r_kd  # -Kp e + Kd dphi_ref
+            np.add(base, pd0, out=wn)
+            np.add(inertia_dt, kd, out=t1)
+            wn /= t1  # new hip speed, PD unclipped
+            np.multiply(wn, kd, out=t1)
+            np.subtract(pd0, t1, out=tq)
+            np.multiply(wn, ts, out=hi)
+            hi /= wnl
+            np.subtract(ts, hi, out=hi)  # tau_stall (1 - wn / w_nl)
+            np.greater(tq, hi, out=up)
+            np.subtract(hi, ts2, out=t1)
+            np.less(tq, t1, out=sat)
+            sat |= up  # the elif of the lean loop: tq > hi excludes tq < hi - 2 tau_stall
+            if count(sat):
                 t_sat = np.where(up, ts, -ts)
                 w_sat = (base + t_sat) / (inertia_dt + ts_wnl)
-                t_sat = t_sat - ts * w_sat / wnl
-                tq = np.where(sat, t_sat, tq)
+                np.copyto(tq, t_sat - ts * w_sat / wnl, where=sat)
             # ---------------- stance: PD on the measured speed, clipped ----------------
-            hi = ts - ts * speed / wnl
-            tq_st = nkp * e - kd * (speed - r_s)
-            tq_st = np.minimum(np.maximum(tq_st, hi - ts2), hi)
-            tq = np.where(air, tq, tq_st)
-            pw = tq * speed + tq * tq * rloss
-            np.maximum(pw, 0.0, out=pw)
+            np.multiply(speed, ts, out=hi)
+            hi /= wnl
+            np.subtract(ts, hi, out=hi)
+            np.subtract(speed, r_s, out=tq_st)
+            tq_st *= kd
+            np.multiply(e, nkp, out=t1)
+            np.subtract(t1, tq_st, out=tq_st)  # -Kp e - Kd (dphi - dphi_ref)
+            np.subtract(hi, ts2, out=t1)
+            np.maximum(tq_st, t1, out=tq_st)
+            np.minimum(tq_st, hi, out=tq_st)  # within the motor's envelope
+            np.copyto(tq, tq_st, where=stance)
+            np.multiply(tq, speed, out=pw)
+            np.multiply(tq, tq, out=t1)
+            t1 *= rloss
+            pw += t1
+            np.maximum(pw, 0.0, out=pw)  # electrical power, only drawn
             energy_w += pw[0]
             energy_w += pw[1]
-            ft = tq / length
-            fsu = fs * unit
-            ftu = ft * unit
-            np.add(fsu[0], ftu[1], out=f0[0])
-            np.subtract(fsu[1], ftu[0], out=f0[1])
+            np.divide(tq, length, out=ft)
+            np.multiply(unit, fs, out=pair)
+            np.multiply(unit, ft, out=pair2)
+            np.add(pair[0], pair2[1], out=f0[0])  # f_s u + (tau / l) u_perp
+            np.subtract(pair[1], pair2[0], out=f0[1])
             f0y = f0[1]
             # swing leg: implicit damping along the leg
-            uvf = unit * foot_v
-            uf0 = unit * f0
-            uvn = (uvf[0] + uvf[1] + (uf0[0] + uf0[1]) / m_dt - dtg * uy + a * uvb) / a1
-            fd_air = nmu * (uvn - uvb)
+            np.multiply(unit, foot_v, out=pair)
+            np.multiply(unit, f0, out=pair2)
+            np.add(pair[0], pair[1], out=uvn)
+            np.add(pair2[0], pair2[1], out=t1)
+            t1 /= m_dt
+            uvn += t1
+            np.multiply(uy, dtg, out=t1)
+            uvn -= t1
+            np.multiply(uvb, a, out=t1)
+            uvn += t1
+            uvn /= a1  # (u.v_f + u.f0 dt / m - g dt u_y + a u.v_b) / (1 + a)
+            np.subtract(uvn, uvb, out=fd_air)
+            fd_air *= nmu
             # ---------------- stance: pinned at the foothold, vertical velocity implicit -----
             np.minimum(min_leg, fy, out=min_leg, where=stance)
-            restick = stance & sl
-            if restick.any():
-                hx[restick] = fx[restick]
-            vxn = (hx - fx) / dt
-            muy = mu * uy
-            cross = muy * ux * vxn
-            den = m_dt + muy * uy
-            rest = m_dt * fvy - mg + f0y + muy * uvb
-            spring = neg_kg * (fy - h)
+            np.logical_and(stance, sl, out=bt)
+            if count(bt):  # re-stick where the foot is
+                hx[bt] = fx[bt]
+            np.subtract(hx, fx, out=vxn)
+            vxn /= dt
+            np.multiply(uy, mu, out=muy)
+            np.multiply(muy, ux, out=cross)
+            cross *= vxn
+            np.multiply(muy, uy, out=den)
+            den += m_dt
+            np.multiply(fvy, m_dt, out=rest)
+            rest -= mg
+            rest += f0y
+            np.multiply(muy, uvb, out=t1)
+            rest += t1  # m v_y / dt - m g + f0_y + mu u_y u.v_b
+            np.subtract(fy, h, out=spring)
+            spring *= neg_kg  # -k_g (f_y - h_y)
             mug = mug_l
-            vyn = (rest - cross + spring) / (den + mug)
-            gy = spring - mug * vyn
+            np.subtract(rest, cross, out=vyn)
+            vyn += spring
+            np.add(den, mug, out=t1)
+            vyn /= t1
+            np.multiply(mug, vyn, out=gy)
+            np.subtract(spring, gy, out=gy)  # F_y = spring - mu_g v_y
             # the few legs that pull, yield or slide: computed on their own (flat indices k)
-            pull = gy < 0.0
-            pull &= stance
-            if pull.any():  # the ground never pulls
-                k = np.flatnonzero(pull)
+            np.less(gy, 0.0, out=bt)
+            bt &= stance
+            if count(bt):  # the ground never pulls
+                k = np.flatnonzero(bt)
                 mug = mug.copy()
                 for arr in (mug, spring, gy):
                     arr.put(k, 0.0)
                 vyn.put(k, (rest.take(k) - cross.take(k)) / den.take(k))
             yielding = gy > fb - kh * h
             yielding &= stance
-            if yielding.any():  # soil
+            if count(yielding):  # soil
                 k = np.flatnonzero(yielding)
                 y_fb, y_kh, y_kg = fb.take(k), kh.take(k), kg.take(k)
                 hn = (y_fb + y_kg * fy.take(k)) / (y_kg + y_kh)
@@ -542,17 +603,26 @@ class VectorSim:
                 mug.put(k, y_mug)
                 vyn.put(k, y_vyn)
                 gy.put(k, y_spring - y_mug * y_vyn)
-            fd = nmu * (ux * vxn + uy * vyn - uvb)
-            fd = np.where(air, fd_air, fd)
-            np.multiply(fd, unit, out=leg_force)
+            np.multiply(ux, vxn, out=fd)
+            np.multiply(uy, vyn, out=t1)
+            fd += t1
+            fd -= uvb
+            fd *= nmu  # -mu (u.v_f_new - u.v_b)
+            np.copyto(fd, fd_air, where=air)
+            np.multiply(unit, fd, out=leg_force)
             leg_force += f0
             lx, ly = leg_force[0], leg_force[1]
-            gx = m_dt * (vxn - fvx) - lx
-            hold = muc_l * gy - kx * h
-            slide = np.abs(gx) > hold
-            slide &= muc_l < INF
+            np.subtract(vxn, fvx, out=gx)
+            gx *= m_dt
+            gx -= lx  # what holds the foot at its foothold
+            np.multiply(muc_l, gy, out=hold)
+            np.multiply(kx, h, out=t1)
+            hold -= t1  # mu_c F_y + k_x d
+            np.abs(gx, out=t1)
+            np.greater(t1, hold, out=slide)
+            slide &= slippery
             slide &= stance
-            if slide.any():  # slip: slide at the hold limit, viscous drag implicit
+            if count(slide):  # slip: slide at the hold limit, viscous drag implicit
                 k = np.flatnonzero(slide)
                 s_ux, s_uy, s_vis, s_uvb = ux.take(k), uy.take(k), vis.take(k), uvb.take(k)
                 s_mug, s_spring, s_f0x = mug.take(k), spring.take(k), f0[0].take(k)
@@ -572,21 +642,23 @@ class VectorSim:
                 gy.put(k, np.maximum(s_spring - s_mug * vys, 0.0))
                 hx.put(k, fx.take(k))
             # swing legs: no ground, except suction on a foot rising out of mud
-            gx[air] = 0.0
+            np.copyto(gx, 0.0, where=air)
             if any_vis:  # soil
                 suck = air & (fy < 0.0) & (fvy > 0.0)
-                gy = np.where(air, np.where(suck, -vis * fvy, 0.0), gy)
+                np.copyto(gy, np.where(suck, -vis * fvy, 0.0), where=air)
             else:
-                gy[air] = 0.0
+                np.copyto(gy, 0.0, where=air)
             # ---------------- contact state ----------------
             np.copyto(inc, stance)
             np.copyto(yd, yielding)
             np.copyto(sl, slide)
-            cleared = air & (fy > clearance)
-            if cleared.any():
-                sw |= cleared
-                h[cleared] = 0.0
-            slips_w += slide[0] | slide[1]
+            np.greater(fy, clearance, out=bt)
+            bt &= air
+            if count(bt):
+                sw |= bt
+                h[bt] = 0.0
+            np.logical_or(slide[0], slide[1], out=bt[0])
+            slips_w += bt[0]
             # ---------------- write forces, step ----------------
             neg_l = -leg_force
             np.add(neg_l[0, 0], neg_l[0, 1], out=fw[0, :, 0])
@@ -594,12 +666,12 @@ class VectorSim:
             np.add(lx, gx, out=fw[1:, :, 0])
             np.add(ly, gy, out=fw[1:, :, 1])
             low_body = by < belly
-            if low_body.any():  # soil
+            if count(low_body):  # soil
                 pen = kb * (belly - by) - cb * bvy
                 on = low_body & (pen > 0.0)
-                if on.any():
+                if count(on):
                     on &= tracks.belly_on_soil(act, bx)
-                    if on.any():
+                    if count(on):
                         bellies_w += on
                         drag = np.minimum(mub * pen, mb_dt * np.abs(bvx))
                         body_fx, body_fy = fw[0, :, 0], fw[0, :, 1]
