@@ -326,7 +326,7 @@ class VectorSim:
         view = self._view
         force = self._force
         src = view.transpose(2, 0, 1)  # (4, 3, N): x, y, vx, vy of bodies / feet 1 / feet 2
-        kd_ref = kd * ref_s
+        clock = np.stack([ref_a, ref_s, kd * ref_s], axis=1)  # (n_max, 3, 2, G)
         # Per robot (N,): what the stride returns; written when the robot leaves ``act``.
         energy = np.zeros(n)
         min_fy = np.full(n, INF)
@@ -371,10 +371,15 @@ class VectorSim:
         energy_w, min_leg, slips_w, bellies_w = acc.values()
         n_sub_w, gidx_w = n_sub, gidx
         one_gait = ref_a.shape[2] == 1  # (2, 1) clock rows broadcast over the robots
+        clock_w = np.empty((3, 2, n))  # this substep's clock of each working robot
         neg_kg = -kg
         any_vis = bool((vis > 0.0).any())
         slippery = muc_l < INF  # legs whose foothold can slip (changes at touchdown only)
         count = np.count_nonzero
+
+        def nonzero(mask: np.ndarray) -> np.ndarray:
+            return mask.ravel().nonzero()[0]
+
         for i in range(n_max):
             read()
             if full:
@@ -416,6 +421,7 @@ class VectorSim:
                     (state, pred, rel, wrel, unit, f0, leg_force, fw, body_v, foot_v,
                      local_rows, pair, pair2, scratch, flags) = buffers(len(act))
                     slippery = muc_l < INF
+                    clock_w = np.empty((3, 2, len(act)))
                     np.take(src, act, axis=2, out=state)
                     np.multiply(state[2:4], dt, out=pred)
                     np.add(state[0:2], pred, out=pred)
@@ -424,9 +430,10 @@ class VectorSim:
                     bvx, bvy = state[2, 0], state[3, 0]
                     fvx, fvy = state[2, 1:], state[3, 1:]
             if one_gait:
-                r_a, r_s, r_kd = ref_a[i], ref_s[i], kd_ref[i]
+                r_a, r_s, r_kd = clock[i]  # (2, 1) each, broadcast
             else:
-                r_a, r_s, r_kd = ref_a[i][:, gidx_w], ref_s[i][:, gidx_w], kd_ref[i][:, gidx_w]
+                np.take(clock[i], gidx_w, axis=2, out=clock_w)
+                r_a, r_s, r_kd = clock_w
             # ---------------- touchdown, located within the substep ----------------
             land = fy < h
             land &= ~inc
@@ -554,7 +561,7 @@ class VectorSim:
             np.minimum(min_leg, fy, out=min_leg, where=stance)
             np.logical_and(stance, sl, out=bt)
             if count(bt):  # re-stick where the foot is
-                hx[bt] = fx[bt]
+                np.copyto(hx, fx, where=bt)
             np.subtract(hx, fx, out=vxn)
             vxn /= dt
             np.multiply(uy, mu, out=muy)
@@ -580,7 +587,7 @@ class VectorSim:
             np.less(gy, 0.0, out=bt)
             bt &= stance
             if count(bt):  # the ground never pulls
-                k = np.flatnonzero(bt)
+                k = nonzero(bt)
                 mug = mug.copy()
                 for arr in (mug, spring, gy):
                     arr.put(k, 0.0)
@@ -588,7 +595,7 @@ class VectorSim:
             yielding = gy > fb - kh * h
             yielding &= stance
             if count(yielding):  # soil
-                k = np.flatnonzero(yielding)
+                k = nonzero(yielding)
                 y_fb, y_kh, y_kg = fb.take(k), kh.take(k), kg.take(k)
                 hn = (y_fb + y_kg * fy.take(k)) / (y_kg + y_kh)
                 y_h = h.take(k)
@@ -623,7 +630,7 @@ class VectorSim:
             slide &= slippery
             slide &= stance
             if count(slide):  # slip: slide at the hold limit, viscous drag implicit
-                k = np.flatnonzero(slide)
+                k = nonzero(slide)
                 s_ux, s_uy, s_vis, s_uvb = ux.take(k), uy.take(k), vis.take(k), uvb.take(k)
                 s_mug, s_spring, s_f0x = mug.take(k), spring.take(k), f0[0].take(k)
                 gxs = np.copysign(hold.take(k), gx.take(k))
@@ -643,11 +650,12 @@ class VectorSim:
                 hx.put(k, fx.take(k))
             # swing legs: no ground, except suction on a foot rising out of mud
             np.copyto(gx, 0.0, where=air)
+            np.copyto(gy, 0.0, where=air)
             if any_vis:  # soil
                 suck = air & (fy < 0.0) & (fvy > 0.0)
-                np.copyto(gy, np.where(suck, -vis * fvy, 0.0), where=air)
-            else:
-                np.copyto(gy, 0.0, where=air)
+                if count(suck):
+                    k = nonzero(suck)
+                    gy.put(k, -vis.take(k) * fvy.take(k))
             # ---------------- contact state ----------------
             np.copyto(inc, stance)
             np.copyto(yd, yielding)
@@ -656,7 +664,7 @@ class VectorSim:
             bt &= air
             if count(bt):
                 sw |= bt
-                h[bt] = 0.0
+                np.copyto(h, 0.0, where=bt)
             np.logical_or(slide[0], slide[1], out=bt[0])
             slips_w += bt[0]
             # ---------------- write forces, step ----------------
