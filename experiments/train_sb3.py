@@ -2,7 +2,7 @@
 
     python experiments/train_sb3.py --arm proprio|history|label|label-dynamic|oracle
         --timesteps N --seed S --out DIR [--n-envs 64] [--n-steps 256]
-        [--checkpoint-every N] [--resume] [--sb3-make-vec-env]
+        [--procs 1] [--checkpoint-every N] [--resume] [--sb3-make-vec-env]
 
 A new random track every episode (``track="random"``). The envs are the native vector env
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the arm's wrappers from
@@ -132,13 +132,25 @@ def load_policy(run_dir: Path):
     return act
 
 
-def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str):
-    """The SB3 VecEnv of an arm: ``vec_env`` "native" (one process, the native vector env)
-    or "sb3" (SB3's ``make_vec_env`` of single envs, DummyVecEnv)."""
+def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 1):
+    """The SB3 VecEnv of an arm: ``vec_env`` "native" (the native vector env; with ``procs``
+    > 1, that many worker processes of n_envs / procs sub-envs each, stepped at once) or "sb3"
+    (SB3's ``make_vec_env`` of single envs, DummyVecEnv). The sub-envs, their seeds and so the
+    trajectories are the same for any ``procs``."""
     if vec_env == "native":
         from wrappers.sb3_vec_env import SB3VecEnv
 
-        venv = SB3VecEnv(make_vec_arm(arm, n_envs))
+        if procs > 1:
+            from functools import partial
+
+            from rhex_gym.process_vector_env import ProcessVectorEnv
+
+            if n_envs % procs:
+                raise ValueError(f"n_envs = {n_envs} must be a multiple of procs = {procs}")
+            inner = ProcessVectorEnv([partial(make_vec_arm, arm, n_envs // procs)] * procs)
+        else:
+            inner = make_vec_arm(arm, n_envs)
+        venv = SB3VecEnv(inner)
         venv.seed(seed)  # sub-env i: seed + i, as make_vec_env seeds env i
         return venv
     if vec_env == "sb3":
@@ -151,7 +163,7 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str):
 def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
           checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
           ppo_kwargs: dict | None = None, stop_after: int | None = None,
-          vec_env: str = "native") -> dict:
+          vec_env: str = "native", procs: int = 1) -> dict:
     """Train (or resume) one run; returns the run summary. ``checkpoint_every`` [timesteps]:
     None for every 4 rollouts. ``stop_after``: stop early once that many timesteps are done,
     as if killed (for the resume test)."""
@@ -168,7 +180,8 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     if checkpoint_every is None:
         checkpoint_every = 4 * ppo["n_steps"] * n_envs
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
-              "vec_env": vec_env, "track": "random", "checkpoint_every": checkpoint_every,
+              "vec_env": vec_env, "procs": procs, "track": "random",
+              "checkpoint_every": checkpoint_every,
               "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
               "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
               "ppo": ppo, "machine": machine()}
@@ -189,7 +202,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
         if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
             del config["gait_params"]
     write_json_atomic(cfg_path, config)
-    raw = make_train_env(arm, n_envs, seed, vec_env)
+    raw = make_train_env(arm, n_envs, seed, vec_env, procs)
     model = None
     for ckpt in (checkpoints(out) if resume else []):
         try:
@@ -252,17 +265,20 @@ def main(argv: list[str] | None = None) -> dict:
                    help=f"PPO rollout length per sub-env (default {PPO_DEFAULTS['n_steps']})")
     p.add_argument("--checkpoint-every", type=int, default=None,
                    help="timesteps between checkpoints (default: every 4 rollouts)")
+    p.add_argument("--procs", type=int, default=1,
+                   help="worker processes of the native vector env (default 1; 2 uses both "
+                        "cores of a 2-core machine); results do not depend on it")
     p.add_argument("--sb3-make-vec-env", action="store_true",
                    help="SB3's make_vec_env of single envs instead of the native vector env")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
-    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or (
+    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or (
             a.checkpoint_every is not None and a.checkpoint_every < 1):
-        p.error("--timesteps, --n-envs, --n-steps and --checkpoint-every must be >= 1")
+        p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1")
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
               not a.no_progress, ppo_kwargs={"n_steps": a.n_steps},
-              vec_env="sb3" if a.sb3_make_vec_env else "native")
+              vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs)
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s
