@@ -159,3 +159,53 @@ def memory_over(n: int, robot_substeps: float, track: str, seed: int) -> dict:
     env.close()
     return {"num_envs": n, "robot_substeps": steps * per_step, "rss_mb_start": marks[0],
             "rss_mb_half": marks[1], "rss_mb_end": marks[-1]}
+
+
+def ppo_rate(arm: str, n_envs: int, n_steps: int, procs: int, rollouts: int, seed: int) -> float:
+    """Env strides per second of ``train_sb3.train`` over ``rollouts`` PPO rollouts (its own
+    figure: timesteps over the wall time of ``learn``, updates included)."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.train_sb3 import train
+
+    with tempfile.TemporaryDirectory() as d:
+        s = train(arm, n_envs * n_steps * rollouts, seed, Path(d) / "run", n_envs=n_envs,
+                  progress=False, ppo_kwargs={"n_steps": n_steps, "batch_size": 256},
+                  procs=procs)
+    return float(s["strides_per_s"])
+
+
+def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool = True) -> dict:
+    """Every figure of the vector env's benchmark, each the median of ``runs`` runs (PPO:
+    one run per arm), measured in this one process run."""
+    import statistics
+
+    med = statistics.median
+    out: dict = {"rates": {}}
+    for track in ("table1", "mixed"):
+        rates = {n: [] for n in sizes}
+        single, sync, asyn = [], [], []
+        for r in range(runs):  # interleaved: machine noise hits every N alike
+            for n in sizes:
+                rates[n].append(vector_rate(n, track, seed + r))
+            single.append(single_rate(track, seed + r))
+            sync.append(gym_vector_rate("sync", 8, track, seed + r))
+            asyn.append(gym_vector_rate("async", 8, track, seed + r))
+        out["rates"][track] = {
+            "vector_env": {str(n): med(v) for n, v in rates.items()},
+            "single_env": med(single), "sync_vector_env_8": med(sync),
+            "async_vector_env_8": med(asyn)}
+    best = max(sizes, key=lambda n: out["rates"]["mixed"]["vector_env"][str(n)])
+    two = [two_process_rate(best, "mixed", seed + r, _steps_for(best)) for r in range(runs)]
+    out["two_processes_mixed"] = {"num_envs_each": best, "robot_s_per_s": med(t for t, _ in two),
+                                  "per_process": two[len(two) // 2][1]}
+    out["label_share"] = {str(n): med(label_share(n, "mixed", seed + r) for r in range(runs))
+                          for n in (128, 512)}
+    out["memory"] = memory_over(128, 1e6, "mixed", seed)
+    if ppo:
+        setting = {"n_envs": 1024, "n_steps": 4, "procs": 2, "rollouts": 3}
+        out["ppo"] = {"setting": setting, **{
+            arm: ppo_rate(arm, setting["n_envs"], setting["n_steps"], setting["procs"],
+                          setting["rollouts"], seed) for arm in ("proprio", "label")}}
+    return out

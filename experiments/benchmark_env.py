@@ -1,11 +1,21 @@
 """Simulator speed: simulated seconds per wall second of BipedRHex-v1 at step().
 
     python experiments/benchmark_env.py [--runs 7] [--strides 100] [--seed 0] [--json OUT]
+        [--vector-runs 3] [--no-vector] [--no-ppo]
 
 Measures the whole stride at ``env.step()`` (substeps, observation and ``info``), the median
 of several runs; the lean substep against the plain-API reference substep (same physics,
 bit-identical results) in the same run; and Gymnasium's BipedalWalker-v3 when Box2D is
 installed (``pip install box2d``), also in the same run.
+
+The native vector env (``experiments/_vector_bench.py``), in the same run: simulated
+robot-seconds per wall-second for N = 1, 8, 32, 128 and 512 on Table I and on the mixed track
+(sub-env i on the mixed track rotated by i segments, so that all its grounds are underfoot from
+the first stride), beside the single env and Gymnasium's Sync/AsyncVectorEnv of 8 single envs
+on the same tracks; two processes of the vector env at once; the label wrapper's share of a
+labelled step; resident memory over 10^6 robot-substeps; PPO training strides/s of
+``train_sb3.py`` for the proprio and label arms (1024 sub-envs in 2 processes, rollouts of 4
+strides per sub-env, 3 rollouts).
 """
 
 from __future__ import annotations
@@ -113,8 +123,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--strides", type=int, default=100, help="strides per run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    p.add_argument("--vector-runs", type=int, default=3,
+                   help="repetitions of each vector-env figure (median reported; default 3)")
+    p.add_argument("--no-vector", action="store_true", help="skip the vector env")
+    p.add_argument("--no-ppo", action="store_true", help="skip the PPO training figures")
     args = p.parse_args(argv)
-    if args.runs < 1 or args.strides < 1:
+    if args.runs < 1 or args.strides < 1 or args.vector_runs < 1:
         p.error(f"--runs and --strides must be >= 1, got {args.runs}, {args.strides}")
 
     lean, plain, walker, ratio = [], [], [], []
@@ -161,9 +175,36 @@ def main(argv: list[str] | None = None) -> dict:
               f"{out['rhex_over_bipedal_walker']:.2f} (median)")
     else:
         print("BipedalWalker-v3: Box2D not installed (pip install box2d), skipped")
+    if not args.no_vector:
+        from experiments._vector_bench import vector_figures
+
+        vec = vector_figures(args.vector_runs, args.seed, ppo=not args.no_ppo)
+        out["vector"] = vec
+        print_vector(vec, args.vector_runs)
     if args.json:
         write_json_atomic(args.json, out)
     return out
+
+
+def print_vector(vec: dict, runs: int) -> None:
+    print(f"native vector env, robot-s simulated per wall-s (median of {runs}):")
+    for track, r in vec["rates"].items():
+        cells = ", ".join(f"N={n}: {v:.0f}" for n, v in r["vector_env"].items())
+        print(f"  {track}: {cells}; single env {r['single_env']:.0f}, SyncVectorEnv(8) "
+              f"{r['sync_vector_env_8']:.0f}, AsyncVectorEnv(8) {r['async_vector_env_8']:.0f}")
+    two = vec["two_processes_mixed"]
+    print(f"  two processes of N={two['num_envs_each']} on the mixed track: "
+          f"{two['robot_s_per_s']:.0f} ({' + '.join(f'{x:.0f}' for x in two['per_process'])})")
+    print("  label wrapper's share of a labelled step (mixed): " + ", ".join(
+        f"N={n}: {100 * v:.1f}%" for n, v in vec["label_share"].items()))
+    m = vec["memory"]
+    print(f"  resident memory over {m['robot_substeps']:.3g} robot-substeps (N={m['num_envs']}): "
+          f"{m['rss_mb_start']:.0f} -> {m['rss_mb_half']:.0f} -> {m['rss_mb_end']:.0f} MB")
+    if "ppo" in vec:
+        st = vec["ppo"]["setting"]
+        print(f"  PPO in train_sb3.py ({st['n_envs']} sub-envs, {st['procs']} processes, "
+              f"n_steps {st['n_steps']}): proprio {vec['ppo']['proprio']:.0f}, label "
+              f"{vec['ppo']['label']:.0f} env strides/s")
 
 
 if __name__ == "__main__":
