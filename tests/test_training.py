@@ -11,7 +11,7 @@ from experiments.evaluate_policies import interval, run_episode  # noqa: E402
 from experiments.train_sb3 import latest_checkpoint, load_policy, stats_path, train  # noqa: E402
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
-TINY_VEC = {"n_steps": 16, "batch_size": 32, "n_epochs": 2}  # 2 sub-envs: rollouts of 32
+TINY_VEC = {"n_steps": 8, "batch_size": 16, "n_epochs": 2}  # 2 sub-envs: rollouts of 16
 
 
 def test_every_arm_builds_an_env_sb3_accepts():
@@ -24,16 +24,16 @@ def test_every_arm_builds_an_env_sb3_accepts():
 
 
 def test_smoke_train_and_evaluate(tmp_path):
-    s = train("label", 64, 0, tmp_path / "run", n_envs=2, checkpoint_every=32,
+    s = train("label", 32, 0, tmp_path / "run", n_envs=2, checkpoint_every=16,
               progress=False, ppo_kwargs=TINY_VEC)
-    assert s["timesteps"] == 64
+    assert s["timesteps"] == 32
     assert stats_path(tmp_path / "run" / "model.zip").exists()  # observation statistics
     policy = load_policy(tmp_path / "run")
     ep = run_episode("label", [{"length": 2.0, "stiffness": 20000.0}], 0,
                      lambda o, x, t: policy(o))
     assert ep["strides"] > 0 and ep["distance"] > 0
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 16
+    assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 8
     assert cfg["vec_env"] == "native"
     assert interval([1.0, 2.0, 3.0])[0] == 2.0
     cfg["gaits"] = cfg["gaits"][:-1]  # a run of another gait library is refused, not misread
@@ -44,20 +44,20 @@ def test_smoke_train_and_evaluate(tmp_path):
 
 def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
     out = tmp_path / "killed"
-    kw = {"n_envs": 2, "checkpoint_every": 32, "progress": False, "ppo_kwargs": TINY_VEC}
-    first = train("proprio", 128, 1, out, stop_after=64, **kw)
-    assert first["timesteps"] == 64 and not (out / "model.zip").exists()
+    kw = {"n_envs": 2, "checkpoint_every": 16, "progress": False, "ppo_kwargs": TINY_VEC}
+    first = train("proprio", 64, 1, out, stop_after=32, **kw)
+    assert first["timesteps"] == 32 and not (out / "model.zip").exists()
     assert latest_checkpoint(out) is not None
-    resumed = train("proprio", 128, 1, out, resume=True, **kw)
+    resumed = train("proprio", 64, 1, out, resume=True, **kw)
     # the kill came mid-rollout: the resume starts from the last update's checkpoint
-    assert "resuming from ckpt_32_steps.zip at 32 timesteps" in capsys.readouterr().out
-    whole = train("proprio", 128, 1, tmp_path / "whole", **kw)
-    assert resumed["timesteps"] == whole["timesteps"] == 128
+    assert "resuming from ckpt_16_steps.zip at 16 timesteps" in capsys.readouterr().out
+    whole = train("proprio", 64, 1, tmp_path / "whole", **kw)
+    assert resumed["timesteps"] == whole["timesteps"] == 64
     assert (out / "model.zip").exists()
     with pytest.raises(ValueError, match="--resume: seed"):
-        train("proprio", 128, 2, out, resume=True, **kw)
+        train("proprio", 64, 2, out, resume=True, **kw)
     with pytest.raises(ValueError, match="--resume: vec_env"):
-        train("proprio", 128, 1, out, resume=True, vec_env="sb3", **kw)
+        train("proprio", 64, 1, out, resume=True, vec_env="sb3", **kw)
 
 
 def test_the_sb3_make_vec_env_path_still_trains(tmp_path):

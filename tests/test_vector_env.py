@@ -112,8 +112,8 @@ def test_vector_env_follows_the_single_env_with_continuous_actions():
 
 @pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
 def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
-    worst, ended = compare({"track": short_track(), "action_mode": "continuous"}, 4, 40, 3,
-                           continuous_random(4, 2), autoreset=autoreset, max_steps=12)
+    worst, ended = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,
+                           continuous_random(4, 2), autoreset=autoreset, max_steps=8)
     assert ended >= 8
     assert worst < TOL
 

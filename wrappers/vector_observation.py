@@ -46,7 +46,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         ...     "rhex_gym:BipedRHex-v1", num_envs=4, vectorization_mode="vector_entry_point"))
         >>> obs, info = env.reset(seed=0)
         >>> obs.shape
-        (4, 35)
+        (4, 27)
     """
 
     def __init__(self, env: VectorEnv, table: MarkerTable | str | Path | None = None,
