@@ -25,6 +25,26 @@ POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
                        "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
 
 
+def proprio_observation(shape: tuple[int, ...], sl: dict[str, slice], stride,
+                        energy: float, poincare: np.ndarray, gait: Gait) -> np.ndarray:
+    """The proprioceptive fields of the observation (float64, unclipped): RMS of the stride's
+    hip angle and speed errors and torques (none at a reset: ``stride`` None), the motor
+    energy [J], the Poincare sample and the gait."""
+    obs = np.zeros(shape, np.float64)
+    if stride is not None:
+        n = len(stride["t"])
+        chan = np.empty((n, 6))
+        np.subtract(stride["hip_angle"], stride["ref_angle"], out=chan[:, 0:2])
+        np.subtract(stride["hip_speed"], stride["ref_speed"], out=chan[:, 2:4])
+        chan[:, 4:6] = stride["torque"]
+        obs[0:6] = np.sqrt(np.einsum("ij,ij->j", chan, chan) / n)
+        obs[sl["motor_energy"]] = energy
+    obs[sl["hip_angle_error_reset"]] = poincare[:2]
+    obs[sl["hip_speed_error_reset"]] = poincare[2:]
+    obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+    return obs
+
+
 class BipedRHexEnv(gym.Env):
     """
     ## Description
@@ -239,19 +259,9 @@ class BipedRHexEnv(gym.Env):
     def _observation(self, rec: StrideRecord | None, stride, poincare: np.ndarray,
                      gait: Gait) -> np.ndarray:
         """The observation vector (see the table in the class docstring), clipped to bounds."""
-        obs = np.zeros(self.observation_space.shape, np.float64)
-        sl = self.obs_slices
-        if rec is not None:
-            n = len(stride["t"])
-            chan = np.empty((n, 6))
-            np.subtract(stride["hip_angle"], stride["ref_angle"], out=chan[:, 0:2])
-            np.subtract(stride["hip_speed"], stride["ref_speed"], out=chan[:, 2:4])
-            chan[:, 4:6] = stride["torque"]
-            obs[0:6] = np.sqrt(np.einsum("ij,ij->j", chan, chan) / n)
-            obs[sl["motor_energy"]] = rec.log.energy
-        obs[sl["hip_angle_error_reset"]] = poincare[:2]
-        obs[sl["hip_speed_error_reset"]] = poincare[2:]
-        obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+        obs = proprio_observation(self.observation_space.shape, self.obs_slices,
+                                  None if rec is None else stride,
+                                  0.0 if rec is None else rec.log.energy, poincare, gait)
         if self.privileged:
             self._write_ground(obs, self.sim.body_x(), "")
         if self.privileged_preview > 0.0:

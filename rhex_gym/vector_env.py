@@ -16,7 +16,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import BipedRHexEnv
+from .env import BipedRHexEnv, proprio_observation
 from .gait import Gait
 from .grounds import random_ground_track
 from .params import GRAVITY
@@ -244,19 +244,8 @@ class BipedRHexVectorEnv(VectorEnv):
     def _observation_one(self, i: int, stride, poincare: np.ndarray, gait: Gait,
                          x: float, energy: float = 0.0) -> np.ndarray:
         """As ``BipedRHexEnv._observation`` for sub-env i."""
-        obs = np.zeros(self.single_observation_space.shape, np.float64)
-        sl = self.obs_slices
-        if stride is not None:
-            n = len(stride["t"])
-            chan = np.empty((n, 6))
-            np.subtract(stride["hip_angle"], stride["ref_angle"], out=chan[:, 0:2])
-            np.subtract(stride["hip_speed"], stride["ref_speed"], out=chan[:, 2:4])
-            chan[:, 4:6] = stride["torque"]
-            obs[0:6] = np.sqrt(np.einsum("ij,ij->j", chan, chan) / n)
-            obs[sl["motor_energy"]] = energy
-        obs[sl["hip_angle_error_reset"]] = poincare[:2]
-        obs[sl["hip_speed_error_reset"]] = poincare[2:]
-        obs[sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+        obs = proprio_observation(self.single_observation_space.shape, self.obs_slices, stride,
+                                  energy, poincare, gait)
         return self._finish_obs(obs, i, x)
 
     def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:

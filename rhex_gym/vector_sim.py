@@ -380,18 +380,21 @@ class VectorSim:
         def nonzero(mask: np.ndarray) -> np.ndarray:
             return mask.ravel().nonzero()[0]
 
-        for i in range(n_max):
-            read()
+        def load(full: bool, state: np.ndarray, pred: np.ndarray):
+            """The working robots' state, and their positions predicted as pymunk's position
+            update will give them: (bx, by, fx, fy, bvx, bvy, fvx, fvy) (views)."""
             if full:
                 np.copyto(state, src)
             else:
                 np.take(src, act, axis=2, out=state)
             np.multiply(state[2:4], dt, out=pred)
             np.add(state[0:2], pred, out=pred)
-            bx, by = pred[0, 0], pred[1, 0]
-            fx, fy = pred[0, 1:], pred[1, 1:]
-            bvx, bvy = state[2, 0], state[3, 0]
-            fvx, fvy = state[2, 1:], state[3, 1:]
+            return (pred[0, 0], pred[1, 0], pred[0, 1:], pred[1, 1:], state[2, 0], state[3, 0],
+                    state[2, 1:], state[3, 1:])
+
+        for i in range(n_max):
+            read()
+            bx, by, fx, fy, bvx, bvy, fvx, fvy = load(full, state, pred)
             down = by < fall_height
             if i in ends_at or count(down):
                 done = (n_sub_w == i) | down
@@ -422,13 +425,7 @@ class VectorSim:
                      local_rows, pair, pair2, scratch, flags) = buffers(len(act))
                     slippery = muc_l < INF
                     clock_w = np.empty((3, 2, len(act)))
-                    np.take(src, act, axis=2, out=state)
-                    np.multiply(state[2:4], dt, out=pred)
-                    np.add(state[0:2], pred, out=pred)
-                    bx, by = pred[0, 0], pred[1, 0]
-                    fx, fy = pred[0, 1:], pred[1, 1:]
-                    bvx, bvy = state[2, 0], state[3, 0]
-                    fvx, fvy = state[2, 1:], state[3, 1:]
+                    bx, by, fx, fy, bvx, bvy, fvx, fvy = load(False, state, pred)
             if one_gait:
                 r_a, r_s, r_kd = clock[i]  # (2, 1) each, broadcast
             else:
