@@ -176,6 +176,21 @@ def ppo_rate(arm: str, n_envs: int, n_steps: int, procs: int, rollouts: int, see
     return float(s["strides_per_s"])
 
 
+def ppo_rate_sb3(seed: int, n_envs: int = 4, rollouts: int = 2) -> float:
+    """The earlier path for comparison: SB3's make_vec_env of 4 single envs, train_sb3's
+    default PPO settings (n_steps 256)."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.train_sb3 import PPO_DEFAULTS, train
+
+    steps = PPO_DEFAULTS["n_steps"]
+    with tempfile.TemporaryDirectory() as d:
+        s = train("proprio", n_envs * steps * rollouts, seed, Path(d) / "run", n_envs=n_envs,
+                  progress=False, vec_env="sb3")
+    return float(s["strides_per_s"])
+
+
 def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool = True) -> dict:
     """Every figure of the vector env's benchmark, each the median of ``runs`` runs (PPO:
     one run per arm), measured in this one process run."""
@@ -197,9 +212,11 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
             "single_env": med(single), "sync_vector_env_8": med(sync),
             "async_vector_env_8": med(asyn)}
     best = max(sizes, key=lambda n: out["rates"]["mixed"]["vector_env"][str(n)])
-    two = [two_process_rate(best, "mixed", seed + r, _steps_for(best)) for r in range(runs)]
-    out["two_processes_mixed"] = {"num_envs_each": best, "robot_s_per_s": med(t for t, _ in two),
-                                  "per_process": two[len(two) // 2][1]}
+    two = sorted(two_process_rate(best, "mixed", seed + r, _steps_for(best))
+                 for r in range(runs))
+    total, split = two[(len(two) - 1) // 2]  # the median run (the lower of two middle ones)
+    out["two_processes_mixed"] = {"num_envs_each": best, "robot_s_per_s": total,
+                                  "per_process": split, "runs": [t for t, _ in two]}
     out["label_share"] = {str(n): med(label_share(n, "mixed", seed + r) for r in range(runs))
                           for n in (128, 512)}
     out["memory"] = memory_over(128, 1e6, "mixed", seed)
@@ -208,4 +225,5 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
         out["ppo"] = {"setting": setting, **{
             arm: ppo_rate(arm, setting["n_envs"], setting["n_steps"], setting["procs"],
                           setting["rollouts"], seed) for arm in ("proprio", "label")}}
+        out["ppo"]["sb3_make_vec_env_4_proprio"] = ppo_rate_sb3(seed)
     return out

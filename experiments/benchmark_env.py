@@ -129,7 +129,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--no-ppo", action="store_true", help="skip the PPO training figures")
     args = p.parse_args(argv)
     if args.runs < 1 or args.strides < 1 or args.vector_runs < 1:
-        p.error(f"--runs and --strides must be >= 1, got {args.runs}, {args.strides}")
+        p.error(f"--runs, --strides and --vector-runs must be >= 1, got {args.runs}, "
+                f"{args.strides}, {args.vector_runs}")
 
     lean, plain, walker, ratio = [], [], [], []
     for r in range(args.runs):  # interleaved, so that machine noise hits all alike
@@ -204,7 +205,8 @@ def print_vector(vec: dict, runs: int) -> None:
         st = vec["ppo"]["setting"]
         print(f"  PPO in train_sb3.py ({st['n_envs']} sub-envs, {st['procs']} processes, "
               f"n_steps {st['n_steps']}): proprio {vec['ppo']['proprio']:.0f}, label "
-              f"{vec['ppo']['label']:.0f} env strides/s")
+              f"{vec['ppo']['label']:.0f} env strides/s; SB3's make_vec_env of 4 single envs "
+              f"(proprio, n_steps 256): {vec['ppo']['sb3_make_vec_env_4_proprio']:.0f}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ Each batch is one vector env whose sub-envs have their own random track (firm, s
 granular and viscoplastic segments, every field drawn over its valid range, viscosity up to
 the substep's limit) and play random discrete or continuous actions; episodes are cut at
 ``--max-steps`` strides. Counts episodes, exceptions (there must be none), non-finite
-observations or rewards (none), divergences (flagged in ``info``) and terminations.
+observations or rewards (none), non-finite states not flagged in ``info["diverged"]``
+(none), divergences and terminations.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ def random_track_spec(rng: np.random.Generator) -> list[dict]:
 
 def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
     rng = np.random.default_rng(seed)
-    counts = {"episodes": 0, "steps": 0, "exceptions": 0, "non_finite": 0, "diverged": 0,
+    counts = {"episodes": 0, "steps": 0, "exceptions": 0, "non_finite": 0,
+              "unflagged_non_finite_state": 0, "diverged": 0,
               "terminated": 0, "truncated": 0, "batches": 0}
     errors: list[str] = []
     while counts["episodes"] < episodes:
@@ -71,6 +73,10 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
                 if not (np.isfinite(obs).all() and np.isfinite(rew).all()):
                     counts["non_finite"] += 1
                 counts["diverged"] += int(np.count_nonzero(info["diverged"]))
+                # a sub-env whose state is not finite must say so (it is reset next step)
+                bad = ~np.isfinite(env.vsim.state()).all(axis=(0, 2))
+                counts["unflagged_non_finite_state"] += int(np.count_nonzero(
+                    bad & ~info["diverged"]))
                 counts["terminated"] += int(np.count_nonzero(term))
                 counts["truncated"] += int(np.count_nonzero(trunc))
                 counts["episodes"] += int(np.count_nonzero(term | trunc))
@@ -98,7 +104,8 @@ def main(argv: list[str] | None = None) -> dict:
                 "wall_s": time.perf_counter() - t0, "machine": machine()})
     print(f"{out['episodes']} episodes in {out['batches']} batches of {a.num_envs} sub-envs, "
           f"{out['steps']} vector steps: {out['exceptions']} exceptions, {out['non_finite']} "
-          f"non-finite observations or rewards, {out['diverged']} divergences, "
+          f"non-finite observations or rewards, {out['unflagged_non_finite_state']} unflagged "
+          f"non-finite states, {out['diverged']} divergences, "
           f"{out['terminated']} terminations, {out['truncated']} truncations "
           f"({out['wall_s']:.0f} s)")
     for e in out["errors"]:

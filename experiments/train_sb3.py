@@ -150,7 +150,9 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
             inner = ProcessVectorEnv([partial(make_vec_arm, arm, n_envs // procs)] * procs)
         else:
             inner = make_vec_arm(arm, n_envs)
-        venv = SB3VecEnv(inner)
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        venv = VecMonitor(SB3VecEnv(inner))  # episode returns and lengths for the logs
         venv.seed(seed)  # sub-env i: seed + i, as make_vec_env seeds env i
         return venv
     if vec_env == "sb3":

@@ -124,8 +124,20 @@ def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
     return ang, np.where((kk - 1) % n < n_stance, slow, fast)
 
 
-def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockTable:
-    """Tabulate the Buehler clock for both tripods over one stride.
+@dataclass(frozen=True)
+class ClockArrays:
+    """The arrays of a ``ClockTable`` (what the vector env needs): ``angle``, ``speed``
+    (n_substeps, 2), ``sample_angle`` (2, n_samples + 1), ``phase`` (n_samples,)."""
+
+    n_substeps: int
+    angle: np.ndarray
+    speed: np.ndarray
+    sample_angle: np.ndarray
+    phase: np.ndarray
+
+
+def clock_arrays(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockArrays:
+    """Tabulate the Buehler clock for both tripods over one stride, as arrays.
 
     The stride is rounded to a whole number of trace samples (and so of substeps), the stance
     to whole substeps; each rounding is below one sample period.
@@ -141,11 +153,19 @@ def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> Cl
         angles.append((ang + math.pi) % TWO_PI - math.pi)
         speeds.append(spd)
         samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
-    angle = (tuple(angles[0].tolist()), tuple(angles[1].tolist()))
-    speed = (tuple(speeds[0].tolist()), tuple(speeds[1].tolist()))
+    return ClockArrays(n, np.stack(angles, axis=1), np.stack(speeds, axis=1),
+                       np.stack(samples), ks[:-1] / n)
+
+
+def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockTable:
+    """``clock_arrays`` as the tuples the single env's hot loop iterates over."""
+    c = clock_arrays(gait, dt, substeps_per_sample)
+    every, n = substeps_per_sample, c.n_substeps
+    angle = (tuple(c.angle[:, 0].tolist()), tuple(c.angle[:, 1].tolist()))
+    speed = (tuple(c.speed[:, 0].tolist()), tuple(c.speed[:, 1].tolist()))
     record = tuple(bool((i + 1) % every == 0) for i in range(n))
     return ClockTable(
         n_substeps=n, angle=angle, speed=speed, record=record,
-        sample_angle=np.stack(samples), phase=ks[:-1] / n,
+        sample_angle=c.sample_angle, phase=c.phase,
         rows=tuple(zip(range(n), angle[0], angle[1], speed[0], speed[1], record, strict=True)),
     )

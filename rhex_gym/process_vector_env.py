@@ -4,7 +4,8 @@ Each worker builds its own vector env (``env_fns[k]()``, e.g. a ``BipedRHexVecto
 wrappers) and steps it when told; the workers step at the same time, one core each. The
 sub-envs are numbered across workers in order (worker 0's first), so that ``reset(seed=s)``
 seeds sub-env i with s + i, as one vector env of all of them would. ``info`` arrays are
-concatenated along the sub-env axis (nested dicts too). Autoreset is the workers' own.
+concatenated along the sub-env axis (nested dicts too). Autoreset is the workers' own. An
+error in one worker's step leaves the others a stride ahead: reset after an error.
 
 Example:
     >>> from functools import partial
@@ -146,6 +147,8 @@ class ProcessVectorEnv(VectorEnv):
             if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
                 raise TypeError(f"options['reset_mask'] must be a bool array of shape "
                                 f"({self.num_envs},), got {mask.dtype} {mask.shape}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] resets no sub-env (all False)")
         asked = []
         for k, sl in enumerate(self._slices()):
             if mask is not None and not mask[sl].any():
@@ -175,6 +178,9 @@ class ProcessVectorEnv(VectorEnv):
 
     def step(self, actions):
         actions = np.asarray(actions)
+        if actions.shape[:1] != (self.num_envs,):
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got "
+                             f"{actions.shape}")
         for pipe, sl in zip(self._pipes, self._slices(), strict=True):
             pipe.send(("step", actions[sl]))
         parts = self._gather()

@@ -98,7 +98,7 @@ class BipedRHexVectorEnv(VectorEnv):
         aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         try:
             self.autoreset_mode = aliases.get(autoreset_mode) or AutoresetMode(autoreset_mode)
-        except ValueError:
+        except (ValueError, TypeError):
             raise ValueError(f"autoreset_mode must be one of "
                              f"{[m.value for m in AutoresetMode] + list(aliases)}, got "
                              f"{autoreset_mode!r}"
@@ -202,7 +202,7 @@ class BipedRHexVectorEnv(VectorEnv):
         gait = t.gait_library[t.default_action][1]
         self._gaits[i] = gait
         self.vsim.reset_robot(i, track, gait, rng, t.reset_noise_scale)
-        self._progress[i] = [(0.0, self.vsim.state()[0, i, 0])]
+        self._progress[i] = [(0.0, self.vsim.body_x(i))]
         self._steps[i] = 0
         self._needs_reset[i] = False
 
@@ -271,16 +271,13 @@ class BipedRHexVectorEnv(VectorEnv):
         n = self.num_envs
         t = self.template
         resetting = self._needs_reset.copy()
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and resetting.any():
-            for i in np.flatnonzero(resetting):
-                self._reset_one(int(i))
         stepping = ~resetting
         actions = np.asarray(actions)
         if actions.shape[:1] != (n,):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got "
                              f"{actions.shape}")
         gaits: list[Gait | None] = [None] * n
-        for i in np.flatnonzero(stepping):
+        for i in np.flatnonzero(stepping):  # every action is checked before anything moves
             a = actions[i]
             if t.action_mode == "discrete":
                 a = a.item() if isinstance(a, np.generic) or getattr(a, "shape", None) == () \
@@ -289,6 +286,9 @@ class BipedRHexVectorEnv(VectorEnv):
                 gaits[i] = t.gait_for(a)
             except ValueError as e:
                 raise ValueError(f"sub-env {i}: {e}") from None
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and resetting.any():
+            for i in np.flatnonzero(resetting):
+                self._reset_one(int(i))
         rec = self.vsim.run_stride(gaits)
         self.last_stride = rec
         for i in np.flatnonzero(stepping):
@@ -416,7 +416,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 gaits, stepping, strict=True)]).items():
             if gait is None:
                 continue
-            table = self.vsim.clock_table(gait)[0]
+            table = self.vsim.clock_table(gait)
             m = table.sample_angle.shape[1] - 1  # samples per stride
             full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
             short += rows[~full].tolist()
@@ -455,7 +455,7 @@ class BipedRHexVectorEnv(VectorEnv):
                       self._high).astype(np.float32)
         for i in short:
             n_valid = int(rec.n_done[i]) // every
-            st = stride_trace(self.vsim.clock_table(gaits[i])[0], rec.samples[:n_valid, :, i],
+            st = stride_trace(self.vsim.clock_table(gaits[i]), rec.samples[:n_valid, :, i],
                               rec.start_errors[:, i], gaits[i], period)
             p = BipedSim.poincare_sample(st)
             poincare[i] = np.nan_to_num(p)

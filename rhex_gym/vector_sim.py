@@ -28,7 +28,7 @@ import numpy as np
 
 from ._body_block import BodyBlock
 from .dynamics import TOUCHDOWN_CLEARANCE
-from .gait import ClockTable, Gait, build_clock_table
+from .gait import ClockArrays, Gait, clock_arrays
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import check_stiffness, initial_state
 from .track import Track
@@ -51,8 +51,8 @@ class TrackArrays:
     (``Track.penetrable_near``; padding never contains x).
     """
 
-    def __init__(self, n: int):
-        self.n = n
+    def __init__(self, n: int, reach: float):
+        self.n, self.reach = n, reach  # reach: the belly's half-length [m]
         self.tracks: list[Track | None] = [None] * n
         self._alloc(1)
 
@@ -84,7 +84,7 @@ class TrackArrays:
             self._fill(i, track)
 
     def _fill(self, i: int, track: Track) -> None:
-        s, reach = len(track.segments), None
+        s = len(track.segments)
         self.ends[i] = INF
         self.ends[i, :s] = track.ends
         self.last[i] = s - 1
@@ -99,11 +99,9 @@ class TrackArrays:
                                  0.0 if seg.bearing is None else seg.bearing, seg.hardening,
                                  2.0 if seg.friction is None else min(seg.friction, 2.0))
             if seg.penetrable:
-                reach = self._reach
+                reach = self.reach
                 self.belly_lo[i, k] = -INF if k == 0 else lo - reach
                 self.belly_hi[i, k] = INF if k == s - 1 else hi + reach
-
-    _reach = 0.0  # set by VectorSim: the belly's half-length [m]
 
     def segment_index(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """``Track.segment_index`` of x [m] on the tracks of ``rows``."""
@@ -130,7 +128,8 @@ class TrackArrays:
             blo, bhi = self.belly_lo[miss], self.belly_hi[miss]
             on[miss] = np.any((blo < xc) & (xc < bhi), axis=1)
             ends = np.concatenate([blo, bhi], axis=1)
-            finite = np.isfinite(xm)  # a non-finite x is never cached
+            # a non-finite x, or one exactly on an interval end, is not cached
+            finite = np.isfinite(xm) & ~(ends == xc).any(axis=1)
             lo[miss] = np.where(finite, np.where(ends < xc, ends, -INF).max(axis=1), INF)
             hi[miss] = np.where(finite, np.where(ends > xc, ends, INF).min(axis=1), -INF)
         return on[rows]
@@ -175,9 +174,8 @@ class VectorSim:
     def __init__(self, n: int, robot: RobotParams, sim: SimParams):
         self.n, self.robot, self.params = n, robot, sim
         self.block = BodyBlock([robot.body_mass] * n + [robot.foot_mass] * (2 * n))
-        self.tracks = TrackArrays(n)
-        TrackArrays._reach = robot.belly_half_length
-        self._tables: dict[Gait, tuple[ClockTable, np.ndarray, np.ndarray]] = {}
+        self.tracks = TrackArrays(n, robot.belly_half_length)
+        self._tables: dict[Gait, ClockArrays] = {}
         self.time = np.zeros(n)  # [s] simulated since each robot's reset
         # contact state per leg, (2, N); FootContact's defaults
         self.leg = {name: None for name in _LEG_FIELDS}
@@ -201,7 +199,7 @@ class VectorSim:
         """Robot i on ``track`` at a fresh start (``sim.initial_state``), contacts cleared."""
         check_stiffness(track, self.robot, self.params)
         self.tracks.set(i, track)
-        body, feet = initial_state(gait, self.clock_table(gait)[0], self.robot, start_x, rng,
+        body, feet = initial_state(gait, self.clock_table(gait), self.robot, start_x, rng,
                                    noise_scale)
         for k, s in enumerate((body, *feet)):
             self.block.set_state(k * self.n + i, *s)
@@ -209,18 +207,23 @@ class VectorSim:
             self.leg[name][:, i] = v
         self.time[i] = 0.0
 
-    def clock_table(self, gait: Gait) -> tuple[ClockTable, np.ndarray, np.ndarray]:
-        """(table, reference angles (n, 2), reference speeds (n, 2)) of ``gait``."""
-        out = self._tables.get(gait)
-        if out is None:
-            if len(self._tables) > 4096:
+    def clock_table(self, gait: Gait) -> ClockArrays:
+        """The clock of ``gait`` (``gait.clock_arrays``), cached (at most 1024 gaits, about
+        70 MB; continuous actions bring a new gait per sub-env and stride)."""
+        table = self._tables.get(gait)
+        if table is None:
+            if len(self._tables) >= 1024:
                 self._tables.clear()
-            table = build_clock_table(gait, self.params.dt, self.params.substeps_per_sample)
-            out = (table, np.array(table.angle).T.copy(), np.array(table.speed).T.copy())
-            self._tables[gait] = out
-        return out
+            table = clock_arrays(gait, self.params.dt, self.params.substeps_per_sample)
+            self._tables[gait] = table
+        return table
 
     # -- read-outs ------------------------------------------------------------------------
+    def body_x(self, i: int) -> float:
+        """Body x of robot i [m]."""
+        self.block.read()
+        return float(self._view[0, i, 0])
+
     def state(self) -> np.ndarray:
         """(3, N, 4): (x, y, vx, vy) [m, m/s] of bodies, first feet, second feet (a copy)."""
         self.block.read()
@@ -243,9 +246,9 @@ class VectorSim:
         start = np.empty((2, self.n))
         last_speed = np.empty((2, self.n))
         for g, rows in group_by_gait(gaits).items():
-            table = self.clock_table(g)[0]
+            table = self.clock_table(g)
             start[:, rows] = table.sample_angle[:, 0:1]
-            last_speed[:, rows] = np.array([[table.speed[0][-1]], [table.speed[1][-1]]])
+            last_speed[:, rows] = table.speed[-1][:, None]
         out = np.empty((self.n, 4))
         out[:, 0:2] = ((phi - start + PI) % TWO_PI - PI).T
         out[:, 2:4] = (speed - last_speed).T
@@ -260,8 +263,7 @@ class VectorSim:
         r = self.robot
         idle_gait = next((g for g in gaits_in if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
         gaits = [idle_gait if g is None else g for g in gaits_in]
-        tables = [self.clock_table(g) for g in gaits]
-        n_sub = np.array([t[0].n_substeps for t in tables])
+        n_sub = np.array([self.clock_table(g).n_substeps for g in gaits])
         n_sub[[i for i, g in enumerate(gaits_in) if g is None]] = 0
         n_max = int(n_sub.max())
         # the clock of each distinct gait, (n_max, 2, G); robot i plays gait column gidx[i]
@@ -271,7 +273,8 @@ class VectorSim:
         ref_s = np.empty((n_max, 2, len(groups)))
         for col, (gait, rows) in enumerate(groups.items()):
             gidx[rows] = col
-            _, ang, spd = self.clock_table(gait)
+            c = self.clock_table(gait)
+            ang, spd = c.angle, c.speed
             k = min(len(ang), n_max)
             ref_a[:k, :, col] = ang[:k]
             ref_s[:k, :, col] = spd[:k]

@@ -15,6 +15,10 @@ from rhex_gym.vector_env import BipedRHexVectorEnv
 ENV_ID = "rhex_gym:BipedRHex-v1"
 # The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward).
 TOL = 1e-9
+INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
+                 "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
+                 "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
+                 "diverged", "poincare")
 
 
 def make_vec(n, **kw):
@@ -39,13 +43,14 @@ def state_of(single):
 
 def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000):
     """Step a vector env and n single envs with the same seeds and actions; return the worst
-    relative difference of state and reward, and how many episodes ended."""
+    relative difference of state, reward and info values, how many episodes ended and how
+    many of those by termination."""
     venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
     sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
     np.testing.assert_allclose(vobs, sobs, rtol=1e-6, atol=1e-6)
-    worst, ended = 0.0, 0
+    worst, ended, terminated = 0.0, 0, 0
     pending = np.zeros(n, bool)
     for k in range(strides):
         act = actions(k)
@@ -56,12 +61,24 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
                 o, _ = e.reset()
                 r, te, tr = 0.0, False, False
             else:
-                o, r, te, tr, _ = e.step(act[i])
+                o, r, te, tr, info = e.step(act[i])
+                vi = vinfo
+                if autoreset == "same_step" and (te or tr):
+                    vi = vinfo["final_info"]
+                for key in INFO_COMPARED:
+                    assert vi["_" + key][i], key
+                    a, b = np.asarray(info[key], float), np.asarray(vi[key][i], float)
+                    assert np.array_equal(np.isinf(a), np.isinf(b)), key
+                    fin = np.isfinite(a)
+                    worst = max(worst, float(np.max(np.abs(a[fin] - b[fin])
+                                                    / np.maximum(np.abs(a[fin]), 1.0),
+                                                    initial=0.0)))
                 if autoreset == "same_step" and (te or tr):
                     np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-6, atol=1e-6)
                     o, _ = e.reset()
             assert (te, tr) == (bool(vterm[i]), bool(vtrunc[i])), (k, i)
             ended += te or tr
+            terminated += te
             vs = np.concatenate([vstate[0, i], vstate[1, i], vstate[2, i]])
             ss = state_of(e)
             worst = max(worst, float(np.max(np.abs(vs - ss) / np.maximum(np.abs(ss), 1.0))))
@@ -70,7 +87,7 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
             np.testing.assert_allclose(vobs[i], o, rtol=2e-7, atol=1e-6)
         pending = (vterm | vtrunc) if autoreset == "next_step" else np.zeros(n, bool)
     venv.close()
-    return worst, ended
+    return worst, ended, terminated
 
 
 def same_info(a, b) -> bool:
@@ -93,29 +110,38 @@ def continuous_random(n, seed=0):
 
 
 def test_vector_env_follows_the_single_env_on_table1_for_100_strides():
-    worst, _ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3))
+    worst, *_ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3))
     assert worst < TOL
 
 
 @pytest.mark.parametrize("track", ["mixed", "random"])
 def test_vector_env_follows_the_single_env_with_gait_switches(track):
-    worst, _ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4, 30,
+    worst, *_ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4, 30,
                        5, discrete_switching(4, 1))
     assert worst < TOL
 
 
 def test_vector_env_follows_the_single_env_with_continuous_actions():
-    worst, _ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
+    worst, *_ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
                        continuous_random(4))
     assert worst < TOL
 
 
 @pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
 def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
-    worst, ended = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,
-                           continuous_random(4, 2), autoreset=autoreset, max_steps=8)
+    worst, ended, _ = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,
+                              continuous_random(4, 2), autoreset=autoreset, max_steps=8)
     assert ended >= 8
     assert worst < TOL
+
+
+def test_falls_terminate_as_in_the_single_env():
+    from rhex_gym.params import RobotParams
+
+    weak = RobotParams(stall_torque=0.4)  # hips too weak to hold the body up: it falls
+    worst, ended, terminated = compare({"track": "table1", "robot": weak}, 3, 8, 0,
+                                       discrete_switching(3))
+    assert terminated >= 3 and worst < TOL
 
 
 def test_make_vec_gives_the_native_env_with_its_metadata():
@@ -220,7 +246,8 @@ def test_fuzz_random_tracks_over_every_field_stays_finite():
 
     out = fuzz(episodes=32, num_envs=16, seed=3, max_steps=6)
     assert out["exceptions"] == 0, out["errors"]
-    assert out["non_finite"] == 0 and out["episodes"] >= 32
+    assert out["non_finite"] == 0 and out["unflagged_non_finite_state"] == 0
+    assert out["episodes"] >= 32
 
 
 def test_tracks_one_per_sub_env():
@@ -233,3 +260,15 @@ def test_tracks_one_per_sub_env():
         BipedRHexVectorEnv(num_envs=3, tracks=tracks[:2])
     with pytest.raises(ValueError, match=r"tracks\[1\]: segment 0: field 'stiffness'"):
         BipedRHexVectorEnv(num_envs=2, tracks=["table1", [{"length": 1.0, "stiffness": -1.0}]])
+
+
+def test_a_bad_action_leaves_pending_resets_pending():
+    env = BipedRHexVectorEnv(num_envs=2, max_episode_steps=1)
+    env.reset(seed=0)
+    env.step(np.array([1, 1]))  # both truncated: reset on the next step
+    tracks = list(env.tracks)
+    with pytest.raises(ValueError, match="sub-env 1"):
+        env.step(np.array([0, 99]))
+    assert env._needs_reset.all() and env.tracks == tracks
+    _, rew, term, trunc, info = env.step(np.array([1, 1]))
+    assert info["_track_length"].all() and not (term | trunc).any() and (rew == 0).all()

@@ -138,6 +138,10 @@ class VectorTerrainLabelObservation(VectorWrapper):
             for i in np.flatnonzero(ended):
                 final[i] = np.concatenate([np.asarray(final[i], np.float32), self._terrain[i]])
             info["final_obs"] = final
+            # the ended strides' label goes with their final info; their rows start afresh
+            info["final_info"] = {**info.get("final_info", {}), "terrain_label": out,
+                                  "_terrain_label": ended.copy()}
+            info["_terrain_label"] = strode & ~ended
             self._clear(ended)
         return self._with_label(obs), rewards, terminated, truncated, info
 
