@@ -263,12 +263,15 @@ def test_tracks_one_per_sub_env():
 
 
 def test_a_bad_action_leaves_pending_resets_pending():
-    env = BipedRHexVectorEnv(num_envs=2, max_episode_steps=1)
+    # sub-env 0 walks past its 0.4 m track in the first stride; sub-env 1 walks on
+    env = BipedRHexVectorEnv(num_envs=2, tracks=[[{"length": 0.4, "stiffness": 20000.0}],
+                                                 "table1"])
     env.reset(seed=0)
-    env.step(np.array([1, 1]))  # both truncated: reset on the next step
+    _, _, term, trunc, _ = env.step(np.array([1, 1]))
+    assert trunc.tolist() == [True, False]
     tracks = list(env.tracks)
     with pytest.raises(ValueError, match="sub-env 1"):
         env.step(np.array([0, 99]))
-    assert env._needs_reset.all() and env.tracks == tracks
+    assert env._needs_reset.tolist() == [True, False] and env.tracks == tracks
     _, rew, term, trunc, info = env.step(np.array([1, 1]))
-    assert info["_track_length"].all() and not (term | trunc).any() and (rew == 0).all()
+    assert info["_track_length"].tolist() == [True, False] and rew[0] == 0.0
