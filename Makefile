@@ -20,9 +20,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[train,render,plot,dev]"
 	touch $(STAMP)
 
+# writes into out/ (ignored by git); results/table1_static.* are the reference copies
 demo: $(STAMP)
 	$(BIN)/python experiments/benchmark_classifier.py --track table1 --mode static \
-		--json results/table1_static.json --plot results/table1_static.png
+		--json out/table1_static.json --plot out/table1_static.png
 
 test: $(STAMP)
 	$(BIN)/python -m ruff check .

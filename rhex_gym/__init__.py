@@ -7,6 +7,8 @@ vectorization_mode="vector_entry_point")`` gives the native vector env
 footprint, is gone; Gymnasium then tells a user who asks for it to use v1.)
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from gymnasium.envs.registration import register, registry
 
 from .gait import Gait
@@ -14,9 +16,14 @@ from .gaits import GAIT_LIBRARY
 from .params import RobotParams, SimParams
 from .track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
 
-__all__ = ["Gait", "GAIT_LIBRARY", "RobotParams", "SimParams", "Segment", "Track",
+__all__ = ["__version__", "Gait", "GAIT_LIBRARY", "RobotParams", "SimParams", "Segment", "Track",
            "load_track_toml", "random_track", "table1_track", "uniform_track", "BipedRHexEnv",
            "BipedRHexVectorEnv"]
+
+try:
+    __version__ = version("rhex_gym")
+except PackageNotFoundError:  # pragma: no cover - run from a source tree, not installed
+    __version__ = "0+unknown"
 
 MAX_EPISODE_STEPS = 1000  # strides
 

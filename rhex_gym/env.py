@@ -20,6 +20,51 @@ from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .track import Track, random_track, resolve_track
 
+# info at step and at reset: (key, type or shape, unit, meaning); the docstring's tables and
+# tests/test_env.py's check of the real keys both come from these.
+STEP_INFO = (
+    ("stride", "StrideTrace", "-", "the stride's trace at 1 kHz: t [s], phase, and per leg "
+     "(n, 2) hip_angle [rad], hip_speed [rad/s], ref_angle, ref_speed, torque [N m]; "
+     "end_angle, n_valid, gait (``sim.stride_trace``)"),
+    ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the reset ending the stride "
+     "(``POINCARE_COMPONENTS``)"),
+    ("terrain", "dict", "N/m, N s/m, -, N, N/m, N/m, N s/m", "true segment under the body "
+     "(evaluation only): stiffness, damping, friction (None: never slips), bearing (None: "
+     "firm), hardening, drag_hardening, viscosity"),
+    ("x", "float", "m", "body x at the stride's end"),
+    ("gait", "dict", "-, s, -, rad, rad", "index (-1: continuous action), period, duty, "
+     "sweep, offset"),
+    ("forward_speed", "float", "m/s", "progress over the stride's duration"),
+    ("energy", "float", "J", "electrical energy of both motors"),
+    ("energy_total", "float", "J", "energy plus the idle power over the stride"),
+    ("cost_of_transport", "float", "-", "energy_total / (M g dx); inf without progress"),
+    ("reward_forward", "float", "-", "forward_reward_weight * dx"),
+    ("reward_energy", "float", "-", "-energy_cost_weight * energy_total / (M g)"),
+    ("touchdowns", "(2,) int", "-", "landings per leg in the stride"),
+    ("max_sink", "float", "m", "deepest foot position in contact"),
+    ("slip_fraction", "float", "-", "substeps with a foot sliding"),
+    ("fell", "bool", "-", "the body fell (terminated)"),
+    ("stalled", "bool", "-", "no progress over stall_time (truncated)"),
+    ("max_footprint_depth", "float", "m", "deepest footprint in the ground at the stride's end"),
+    ("belly_fraction", "float", "-", "substeps with the belly on penetrable ground"),
+    ("body_height", "float", "m", "body height at the stride's end"),
+    ("diverged", "bool", "-", "the state became non-finite (terminated; observation zeros)"),
+)
+RESET_INFO = (
+    ("x", "float", "m", "body x at the start"),
+    ("terrain", "dict", "as at step", "true segment under the body"),
+    ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the starting reset"),
+    ("track_length", "float", "m", "where the track ends (truncation)"),
+)
+
+
+def info_table(rows) -> str:
+    """A markdown table of info keys (the docstring's)."""
+    lines = ["| Key | Type | Unit | Meaning |", "|---|---|---|---|"]
+    lines += [f"| {k} | {t} | {u} | {m} |" for k, t, u, m in rows]
+    return "\n    ".join(lines)
+
+
 # Components of info["poincare"] (the proprioceptive Poincare sample at the clock reset).
 POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
                        "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
@@ -143,16 +188,13 @@ class BipedRHexEnv(gym.Env):
 
     ## Info
 
-    ``stride`` (trace at 1 kHz: t, phase, hip_angle, hip_speed, ref_angle, ref_speed, torque;
-    (n, 2) per leg), ``poincare`` (4,) (components in ``POINCARE_COMPONENTS``), ``terrain``
-    (true segment under the body; evaluation only), ``x``, ``gait``, ``forward_speed``,
-    ``energy`` (motors) and ``energy_total`` (with idle power), ``cost_of_transport``,
-    ``reward_forward``, ``reward_energy``, ``touchdowns``, ``max_sink`` (deepest foot in
-    contact [m]), ``slip_fraction`` (substeps with a foot sliding: on ice, and on sand and mud
-    past the depth-limited hold), ``max_footprint_depth`` (deepest footprint in the ground at
-    the stride's end [m]), ``belly_fraction`` (substeps of the stride with the belly on
-    penetrable ground), ``body_height`` (at the stride's end [m]), ``fell``, ``stalled``,
-    ``diverged``.
+    At ``step``:
+
+    STEP_INFO_TABLE
+
+    At ``reset``:
+
+    RESET_INFO_TABLE
 
     ## Version History
 
@@ -162,6 +204,7 @@ class BipedRHexEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
+    provides_stride_trace = True  # info["stride"]: what the terrain-label wrapper reads
 
     def __init__(self, track: Any = "table1", action_mode: str = "discrete",
                  gaits: list[str] | tuple[str, ...] | None = None, privileged: bool = False,
@@ -384,4 +427,7 @@ class BipedRHexEnv(gym.Env):
 
 
 BipedRHexEnv.__doc__ = BipedRHexEnv.__doc__.replace(
-    "OBS_TABLE", obs_spec.markdown_table(obs_spec.proprio_fields(RobotParams())))
+    "OBS_TABLE", obs_spec.markdown_table(obs_spec.proprio_fields(RobotParams())).replace(
+        "\n", "\n    ")).replace(
+    "STEP_INFO_TABLE", info_table(STEP_INFO)).replace(
+    "RESET_INFO_TABLE", info_table(RESET_INFO))

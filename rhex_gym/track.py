@@ -248,6 +248,12 @@ def load_track_toml(path: str | Path) -> Track:
 
 
 PRESETS = ("table1", "uniform:K", "rigid", "mixed", "random", "random-table1")
+SHIPPED_TRACKS = Path(__file__).resolve().parent / "tracks"  # name.toml: track="name"
+
+
+def shipped_tracks() -> list[str]:
+    """Names of the track files shipped with the package (``track="off_table"``)."""
+    return sorted(p.stem for p in SHIPPED_TRACKS.glob("*.toml"))
 
 
 def resolve_track(spec: Any) -> Track | str:
@@ -279,8 +285,10 @@ def resolve_track(spec: Any) -> Track | str:
             return uniform_track(k)
         if s.endswith(".toml"):
             return load_track_toml(s)
+        if s in shipped_tracks():
+            return load_track_toml(SHIPPED_TRACKS / f"{s}.toml")
         raise ValueError(f"track: unknown preset or file {s!r}; presets: {list(PRESETS)}, "
-                         "or a path ending in .toml")
+                         f"shipped tracks: {shipped_tracks()}, or a path ending in .toml")
     if isinstance(spec, Sequence):
         return Track(spec)
     raise ValueError(f"track: expected a preset name, a .toml path, a Track or a list of "

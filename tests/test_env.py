@@ -283,3 +283,21 @@ def test_continuous_action_of_a_library_gait_walks_like_it():
         speeds[mode] = (info["x"] - x0) / (base.sim.time - t0)
     assert speeds["discrete"] > 0.8  # m/s: the runner, not a walker (<= 0.62 m/s)
     assert speeds["continuous"] == pytest.approx(speeds["discrete"], rel=0.01)
+
+
+def test_every_info_key_is_documented_with_a_unit():
+    import inspect
+
+    from rhex_gym.env import RESET_INFO, STEP_INFO, BipedRHexEnv
+
+    env = BipedRHexEnv(track="mixed")
+    _, info = env.reset(seed=0)
+    assert set(info) == {k for k, *_ in RESET_INFO}
+    _, _, _, _, info = env.step(1)
+    assert set(info) == {k for k, *_ in STEP_INFO}
+    doc = inspect.getdoc(BipedRHexEnv)
+    for key, _, unit, _ in STEP_INFO + RESET_INFO:
+        assert f"| {key} |" in doc and unit
+    # the observation table keeps its rows together in help()
+    rows = [line for line in doc.splitlines() if line.startswith("| ")]
+    assert any(line.startswith("| 0-1 | hip_angle_error_rms") for line in rows)

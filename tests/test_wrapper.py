@@ -17,6 +17,7 @@ class StubEnv(gym.Env):
 
     observation_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
     action_space = spaces.Discrete(2)
+    provides_stride_trace = True  # an env of one's own opts in
 
     def __init__(self, levels=(0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 2.0, 2.0, 2.0)):
         self.levels = levels
@@ -138,3 +139,28 @@ def test_table_for_other_robot_is_refused():
     env = gym.make("rhex_gym:BipedRHex-v1", robot=RobotParams(body_mass=3.0))
     with pytest.raises(TableError, match="made for robot"):
         TerrainLabelObservation(env)
+
+
+def test_shipped_assets_by_name_and_terrain_names():
+    from rhex_gym.track import shipped_tracks
+    from wrappers.observation import shipped_tables
+
+    assert "off_table" in shipped_tracks() and {"grounds", "table1"} <= set(shipped_tables())
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="off_table"),
+                                  table="table1")
+    assert env.terrain_names == ["k30000", "k15000", "k10000", "k8000", "k5000"]
+    env.reset(seed=0)
+    for _ in range(6):
+        *_, info = env.step(1)
+    lab = info["terrain_label"]
+    assert lab["name"] == (env.terrain_names[env.terrain_ids.index(lab["label"])]
+                           if lab["label"] >= 0 else "")
+    with pytest.raises(FileNotFoundError, match="shipped tables"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), table="nosuch")
+    with pytest.raises(ValueError, match="shipped tracks"):
+        gym.make("rhex_gym:BipedRHex-v1", track="nosuch")
+
+
+def test_an_env_without_stride_traces_is_refused_at_construction():
+    with pytest.raises(TypeError, match="info\\['stride'\\]"):
+        TerrainLabelObservation(gym.make("CartPole-v1"))

@@ -16,7 +16,13 @@ from .classifier import TerrainClassifier
 from .table import MarkerTable
 
 # The shipped table: every library gait on every ground of rhex_gym/grounds.py (8 terrains).
-DEFAULT_TABLE = Path(__file__).resolve().parent / "tables" / "grounds.npz"
+SHIPPED_TABLES = Path(__file__).resolve().parent / "tables"  # name.npz: table="name"
+DEFAULT_TABLE = SHIPPED_TABLES / "grounds.npz"
+
+
+def shipped_tables() -> list[str]:
+    """Names of the marker tables shipped with the package (``table="table1"``)."""
+    return sorted(p.stem for p in SHIPPED_TABLES.glob("*.npz"))
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
 
@@ -53,6 +59,23 @@ def label_vector(lab, terrain_ids: list[int], space: spaces.Box) -> np.ndarray:
     return np.clip(v, space.low, space.high).astype(np.float32)
 
 
+def check_stride_trace(base) -> None:
+    """The classifier reads ``info["stride"]``: refuse an env that does not give it."""
+    if not getattr(base, "provides_stride_trace", False):
+        raise TypeError(f"TerrainLabelObservation needs an env whose info['stride'] holds the "
+                        f"stride's proprioceptive trace (BipedRHex-v1); "
+                        f"{type(base).__name__} does not say it provides one (an env that "
+                        "does sets the class attribute provides_stride_trace = True)")
+
+
+def terrain_names(table: MarkerTable, terrain_ids: list[int], mode: str) -> list[str]:
+    """The name of each one-hot slot: the table's ground names (static), or "ground k"
+    (dynamic: the k-th ground met in the walk)."""
+    if mode == "dynamic":
+        return [f"ground {k}" for k in terrain_ids]
+    return [table.terrain_name(i) for i in terrain_ids]
+
+
 def check_label_args(mode: str, max_terrains) -> None:
     if mode not in ("static", "dynamic"):
         raise ValueError(f"TerrainLabelObservation: mode must be 'static' or 'dynamic', "
@@ -70,7 +93,16 @@ def resolve_table(base, table, mode: str) -> MarkerTable:
         return table
     if table is None and mode == "dynamic":
         return MarkerTable(100)
-    path = DEFAULT_TABLE if table is None else Path(table)
+    if table is None:
+        path = DEFAULT_TABLE
+    elif isinstance(table, str) and table in shipped_tables():
+        path = SHIPPED_TABLES / f"{table}.npz"
+    else:
+        path = Path(table)
+        if not path.exists():
+            raise FileNotFoundError(f"table: no marker table {str(table)!r}; shipped tables: "
+                                    f"{shipped_tables()}, or the path of an .npz file made by "
+                                    "build_marker_table.py (experiments/ of the source tree)")
     expect = {}
     if hasattr(base, "robot") and hasattr(base, "sim_params"):
         expect = {"robot": dataclasses.asdict(base.robot),
@@ -93,7 +125,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     - ``log10_stiffness_estimate``: log10 of the stiffness estimate [N/m], 0 if unknown.
 
     It reads nothing else: not the true terrain, not the simulator. ``info["terrain_label"]``
-    carries the classifier's full answer for the stride. State is cleared on reset. In dynamic
+    carries the classifier's full answer for the stride, with ``name``, the held label's
+    ground name ("" before the first steady stride); ``terrain_names`` names the one-hot
+    slots. State is cleared on reset. In dynamic
     mode each episode starts with an empty table (paper Section V: slot k is the k-th ground
     met in this walk), unless ``dynamic_memory=True`` keeps what was learned across episodes
     (then slot meanings differ between the envs of a vector env).
@@ -101,8 +135,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     Args:
         env: an env whose ``info["stride"]`` has the channels of BipedRHex-v1 and whose
             observation space is a ``Box``.
-        table: a ``MarkerTable``, a path, or None for the shipped table of all grounds
-            (static mode) or an empty table (dynamic mode).
+        table: a ``MarkerTable``, a path, the name of a shipped table ("grounds", "table1";
+            ``shipped_tables()``), or None for the shipped table of all grounds (static mode)
+            or an empty table (dynamic mode).
         mode: ``"static"`` (paper Section IV) or ``"dynamic"`` (Section V).
         matcher: ``"template"`` (Eq. 9) or ``"learned"`` (LDA on the same markers).
         flatten: True: a flat ``Box`` (observation, then the terrain part); False: a
@@ -139,12 +174,14 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             raise TypeError("TerrainLabelObservation needs a flat Box observation space, got "
                             f"{env.observation_space}")
         check_label_args(mode, max_terrains)
+        check_stride_trace(env.unwrapped)
         table = resolve_table(env.unwrapped, table, mode)
         self.classifier = TerrainClassifier(
             table, mode=mode, matcher=matcher,
             max_terrains=max_terrains if mode == "dynamic" else None)
         self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
         self.n_labels = len(self.terrain_ids)
+        self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.flatten = flatten
         self.terrain_space = label_space(self.n_labels)
         inner = env.observation_space
@@ -183,7 +220,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         lab = self.classifier.update(info["stride"])
         self._terrain = self._terrain_vector(lab)
         info = dict(info)
+        held = self.terrain_ids.index(lab.held_label) if lab.held_label in self.terrain_ids \
+            else None
         info["terrain_label"] = {"label": lab.held_label, "steady": lab.steady, "d": lab.d,
                                  "margin": lab.margin, "estimate": lab.estimate,
-                                 "stride_label": lab.label}
+                                 "stride_label": lab.label,
+                                 "name": "" if held is None else self.terrain_names[held]}
         return self.observation(obs), reward, terminated, truncated, info

@@ -23,6 +23,7 @@ from .observation import (
     label_space,
     label_vector,
     resolve_table,
+    terrain_names,
 )
 from .table import MarkerTable
 
@@ -37,7 +38,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
     vector env's ``traces`` (the classifier reads each stride's trace, nothing else).
     ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
     ``estimate``, ``stride_label`` (with the mask ``_terrain_label``: the sub-envs that
-    strode). In static mode the sub-envs share one table and its fitted matchers.
+    strode). ``terrain_names`` names the one-hot slots. In static mode the sub-envs share one
+    table and its fitted matchers.
 
     Example:
         >>> import gymnasium as gym
@@ -79,6 +81,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
             self.classifiers.append(c)
         self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
         self.n_labels = len(self.terrain_ids)
+        self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.terrain_space = label_space(self.n_labels)
         self.single_observation_space = spaces.Box(
             np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
