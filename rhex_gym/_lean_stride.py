@@ -87,14 +87,17 @@ class StrideLog:
     min_foot_height: float  # deepest foot position in contact (sink) [m]; inf: no contact
     slip_substeps: int
     belly_substeps: int = 0  # substeps with the belly on penetrable ground
+    energy_sum: float = 0.0  # sum of max(P, 0) over the substeps [W] (energy = energy_sum dt)
 
 
 def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, FootContact],
                table, robot, dt: float, track_lookup, fall_height: float,
-               belly_lookup) -> StrideLog:
+               belly_lookup, energy_sum: float = 0.0) -> StrideLog:
     """Integrate one clock period (``table``: a ``gait.ClockTable``) on the lean path.
 
-    ``belly_lookup(x) -> bool``: penetrable ground under the belly of a body at x [m]."""
+    ``belly_lookup(x) -> bool``: penetrable ground under the belly of a body at x [m].
+    ``table`` may be a part of a stride (``rows`` a slice of the table's, ``n_substeps`` the
+    index after its last row), continued with the ``energy_sum`` of the parts before it."""
     if not views.ok:
         warnings.warn("rhex_gym: pymunk body layout not recognised; using the slower plain-API "
                       "substep", RuntimeWarning, stacklevel=2)
@@ -140,7 +143,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
     inf = math.inf
     samples = []
     append = samples.append
-    energy = 0.0
+    energy = energy_sum
     min_fy = math.inf
     slips = 0
     fell = diverged = False
@@ -452,7 +455,7 @@ def run_stride(bodies, space, views: BodyViews, contacts: tuple[FootContact, Foo
      c1.yielding) = fb1, kh1, kx1, vis1, h1, yd1
     (c2.bearing, c2.hardening, c2.drag_hardening, c2.viscosity, c2.footprint,
      c2.yielding) = fb2, kh2, kx2, vis2, h2, yd2
-    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bellies)
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bellies, energy)
 
 
 GROUND_TAGS = ("soil", "slip")  # statements of run_stride tagged "# soil" or "# slip"
@@ -552,4 +555,4 @@ def run_stride_plain(bodies, space, contacts, table, robot, dt: float, track_loo
             i = n
     except (ZeroDivisionError, OverflowError, ValueError):
         diverged = True
-    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bellies)
+    return StrideLog(samples, energy * dt, i, fell, diverged, min_fy, slips, bellies, energy)

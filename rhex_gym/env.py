@@ -184,7 +184,7 @@ class BipedRHexEnv(gym.Env):
     | stall_time | float | 10.0 | ... over this much simulated time [s] (0: never) |
     | robot | RobotParams | default | robot parameters |
     | sim | SimParams | default | substep dt and trace rate |
-    | render_mode | str or None | None | "human" or "rgb_array" |
+    | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
 
     ## Info
 
@@ -203,7 +203,8 @@ class BipedRHexEnv(gym.Env):
     * v0: initial version (removed: its sand and mud ended an episode at a 5 cm footprint).
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
+    # frames at 25 per simulated second, drawn inside each stride (one every 40 ms of sim time)
+    metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 25}
     provides_stride_trace = True  # info["stride"]: what the terrain-label wrapper reads
 
     def __init__(self, track: Any = "table1", action_mode: str = "discrete",
@@ -264,6 +265,10 @@ class BipedRHexEnv(gym.Env):
         self.track: Track | None = None
         self.sim: BipedSim | None = None
         self._renderer = None
+        self._frames: list[np.ndarray] = []
+        self._frame_gait: Gait | None = None
+        self._video = None  # a RecordVideo wrapper taking every frame (set_record_video_wrapper)
+        self._video_frames = 0
         self._last: StrideRecord | None = None
 
     # -- helpers --------------------------------------------------------------------------
@@ -333,15 +338,27 @@ class BipedRHexEnv(gym.Env):
         obs = self._observation(None, {}, poincare, gait)
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
                 "poincare": poincare, "track_length": self.track.length}
+        self._frame_gait = gait
         if self.render_mode == "human":
             self.render()
+        elif self.render_mode is not None:
+            self._frames = [self._draw()]
         return obs, info
 
     def step(self, action: Any):
         if self.sim is None:
             raise RuntimeError("BipedRHexEnv.step() called before reset()")
         gait = self.gait_for(action)
-        rec = self.sim.run_stride(gait)
+        if self.render_mode is None:
+            rec = self.sim.run_stride(gait)
+        else:  # frames from inside the stride, render_fps per simulated second
+            every = max(1, round(1.0 / (self.metadata["render_fps"] * self.sim_params.dt)))
+            self._frame_gait = gait
+            self._video_frames = 0
+            rec = self.sim.run_stride(gait, frame_every=every, on_frame=self._frame,
+                                      first_frame=getattr(self.sim, "next_frame", every))
+            if self._video_frames:  # RecordVideo captures the stride's last frame itself
+                self._video.recorded_frames.pop()
         self._last = rec
         log = rec.log
         diverged = log.diverged
@@ -389,8 +406,6 @@ class BipedRHexEnv(gym.Env):
             "body_height": float(self.sim.body.position.y),
             "diverged": bool(diverged),
         }
-        if self.render_mode == "human":
-            self.render()
         return obs, float(reward), terminated, truncated, info
 
     def _stalled(self, x: float) -> bool:
@@ -404,16 +419,53 @@ class BipedRHexEnv(gym.Env):
             self._progress.pop(0)
         return x - self._progress[0][1] < self.stall_distance
 
+    def _draw(self):
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer("human" if self.render_mode == "human" else "rgb_array",
+                                      self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def _frame(self) -> None:
+        """A frame from inside a stride: shown (human), kept (rgb_array: the latest) or
+        collected (rgb_array_list: all since the last render()); and handed to a registered
+        ``RecordVideo`` that is recording."""
+        frame = self._draw()
+        if self.render_mode == "rgb_array":
+            self._frames = [frame]
+        elif self.render_mode == "rgb_array_list":
+            self._frames.append(frame)
+        video = self._video
+        if video is not None and frame is not None and getattr(video, "recording", False):
+            video.recorded_frames.append(frame)
+            self._video_frames += 1
+
+    def set_record_video_wrapper(self, wrapper) -> None:
+        """Let a ``gymnasium.wrappers.RecordVideo`` around this env record every frame from
+        inside each stride (as highway-env does), so its video plays at true speed:
+        ``env = RecordVideo(gym.make(..., render_mode="rgb_array"), folder);
+        env.unwrapped.set_record_video_wrapper(env)``. Without it, RecordVideo takes one
+        frame per step (one per stride)."""
+        self._video = wrapper
+
     def render(self):
+        """human: draws now; rgb_array: the latest frame (H, W, 3); rgb_array_list: every
+        frame since the last call (25 per simulated second, so a video of them at
+        ``metadata["render_fps"]`` plays at true speed)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to "
                             "gym.make")
             return None
-        if self._renderer is None:
-            from .render import Renderer
-
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self)
+        if self.render_mode == "human":
+            self._draw()
+            return None
+        if not self._frames:
+            self._frames = [self._draw()]
+        if self.render_mode == "rgb_array":
+            return self._frames[-1]
+        frames, self._frames = self._frames, []
+        return frames
 
     def close(self):
         if self._renderer is not None:
@@ -423,6 +475,7 @@ class BipedRHexEnv(gym.Env):
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_renderer"] = None
+        state["_video"] = None
         return state
 
 

@@ -59,6 +59,15 @@ class StrideTrace(Mapping):
         self._data = state
 
 
+@dataclass(frozen=True)
+class _Part:
+    """A part of a stride's clock table, for the lean loop: its rows, and the substep index
+    after the last (the loop's n_done when it runs through)."""
+
+    rows: tuple
+    n_substeps: int
+
+
 @dataclass
 class SimState:
     """Plain copy of the mechanical state: positions [m] and velocities [m/s] of body and feet."""
@@ -219,7 +228,12 @@ class BipedSim:
         return self.body.position.x
 
     # -- stepping -------------------------------------------------------------------------------
-    def run_stride(self, gait: Gait, plain_api: bool = False) -> StrideRecord:
+    def run_stride(self, gait: Gait, plain_api: bool = False, frame_every: int = 0,
+                   on_frame=None, first_frame: int = 0) -> StrideRecord:
+        """One clock period of ``gait``. ``frame_every`` > 0: call ``on_frame()`` after
+        substep ``first_frame`` (default ``frame_every``) and every ``frame_every`` substeps
+        after it (rendering at a fixed rate across strides), with a bit-identical result;
+        ``self.next_frame`` is then the substep of the next stride that gets the next frame."""
         table = self.clock_table(gait)
         td0 = (self.contacts[0].touchdowns, self.contacts[1].touchdowns)
         x0 = self.body_x()
@@ -229,6 +243,9 @@ class BipedSim:
                 self.FALL_HEIGHT, self._belly_on_soil)
         if plain_api:
             log = run_stride_plain(bodies, self.space, *args)
+        elif frame_every > 0 and self.views.ok:
+            log = self._run_in_parts(bodies, table, args, frame_every, on_frame,
+                                     first_frame or frame_every)
         else:
             lean = run_stride_compliant if self._compliant_now() else run_stride
             log = lean(bodies, self.space, self.views, *args)
@@ -241,6 +258,35 @@ class BipedSim:
         x1 = end[0].x if math.isfinite(end[0].x) else x0
         td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
         return StrideRecord(log, gait, table, x0, x1, td, e0)
+
+    def _run_in_parts(self, bodies, table: ClockTable, args, every: int, on_frame,
+                      first: int) -> StrideLog:
+        """The lean stride in parts ending at substeps first, first + every, ... (then the
+        rest), ``on_frame()`` after each but the rest: the same arithmetic in the same order,
+        so the same result as in one part."""
+        n = table.n_substeps
+        ends = list(range(first, n + 1, every))
+        self.next_frame = (ends[-1] + every - n) if ends else first - n
+        if not ends or ends[-1] < n:
+            ends.append(n)
+        samples, energy_sum, min_fy, slips, bellies = [], 0.0, math.inf, 0, 0
+        log, a = None, 0
+        for b in ends:
+            part = _Part(table.rows[a:b], b)
+            lean = run_stride_compliant if self._compliant_now() else run_stride
+            log = lean(bodies, self.space, self.views, args[0], part, *args[2:], energy_sum)
+            samples += log.samples
+            energy_sum = log.energy_sum
+            min_fy = min(min_fy, log.min_foot_height)
+            slips += log.slip_substeps
+            bellies += log.belly_substeps
+            if log.fell or log.diverged:
+                break
+            if on_frame is not None and (b - first) % every == 0 and b >= first:
+                on_frame()
+            a = b
+        return StrideLog(samples, log.energy, log.n_done, log.fell, log.diverged, min_fy, slips,
+                         bellies, energy_sum)
 
     def _compliant_now(self) -> bool:
         """Eq. 7 ground only, under the feet too (a foot keeps its footprint's ground until it

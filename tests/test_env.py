@@ -255,12 +255,42 @@ def test_rgb_array_render_and_video(tmp_path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
-    env = RecordVideo(make(render_mode="rgb_array"), str(tmp_path / "video"), disable_logger=True)
+    env = RecordVideo(make(render_mode="rgb_array"), str(tmp_path / "video"),
+                      disable_logger=True)
+    env.unwrapped.set_record_video_wrapper(env)  # every frame from inside the strides
     env.reset(seed=0)
+    sim_time = 0.0
     for _ in range(6):
-        env.step(0)
+        *_, info = env.step(0)
+        sim_time += info["gait"]["period"]
+    frames = len(env.recorded_frames)
     env.close()
     assert any(p.suffix == ".mp4" for p in (tmp_path / "video").iterdir())
+    # frames at render_fps of simulated time: the video plays at true speed
+    assert abs(frames / env.metadata["render_fps"] - sim_time) <= 0.1
+
+
+def test_frames_inside_a_stride_show_the_legs_moving_and_the_ground():
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    env = make(render_mode="rgb_array_list", track="uniform:30000")
+    env.reset(seed=0)
+    env.render()
+    env.step(1)
+    frames = env.render()
+    assert len(frames) == 15  # 0.6 s at 25 frames per simulated second
+    robot = [f[40:GROUND_ROW].astype(int) for f in frames]
+    assert all(np.abs(a - b).sum() > 0 for a, b in zip(robot, robot[1:], strict=False))
+    ground = {}
+    for track in ("uniform:30000", [{"length": 10.0, "stiffness": 30000.0, "bearing": 0.41,
+                                     "hardening": 406.4, "drag_hardening": 49.6}]):
+        e = make(render_mode="rgb_array", track=track)
+        e.reset(seed=0)
+        ground[str(track)[:8]] = e.render()[GROUND_ROW + 2:].astype(int)
+    a, b = ground.values()
+    assert np.abs(a - b).mean() > 20  # sand and k30000 look different where the ground is
+
+
+GROUND_ROW = 260  # render.GROUND_Y
 
 
 def test_continuous_action_of_a_library_gait_walks_like_it():

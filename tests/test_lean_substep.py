@@ -165,3 +165,21 @@ def test_bit_identical_from_violent_starts(seed):
             assert (a.log.fell, a.log.diverged, a.log.belly_substeps) == \
                 (b.log.fell, b.log.diverged, b.log.belly_substeps)
             break
+
+
+def test_a_stride_in_parts_is_bit_identical_to_one_part():
+    """Rendering runs each stride in parts (a frame after each): the same trajectory."""
+    whole = BipedSim(RobotParams(), SimParams(), TRACK, GAIT_LIBRARY["default"])
+    parts = BipedSim(RobotParams(), SimParams(), TRACK, GAIT_LIBRARY["default"])
+    frames = []
+    for k in range(14):  # across the track's grounds (sand, ice, mud included)
+        gait = GAIT_LIBRARY[("default", "fast", "long")[k % 3]]
+        a = whole.run_stride(gait)
+        b = parts.run_stride(gait, frame_every=37, on_frame=lambda: frames.append(1),
+                             first_frame=getattr(parts, "next_frame", 37))
+        assert a.log.samples == b.log.samples and a.log.energy == b.log.energy
+        assert (a.log.n_done, a.log.slip_substeps, a.log.belly_substeps) == \
+            (b.log.n_done, b.log.slip_substeps, b.log.belly_substeps)
+        assert whole.state().body.tolist() == parts.state().body.tolist()
+        assert whole.state().feet.tolist() == parts.state().feet.tolist()
+    assert len(frames) == int(whole.time / SimParams().dt) // 37

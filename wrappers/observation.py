@@ -212,6 +212,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 self.classifier._matchers.clear()
         self.classifier.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
+        self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
         obs, info = self.env.reset(seed=seed, options=options)
         return self.observation(obs), info
 
@@ -222,6 +223,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         info = dict(info)
         held = self.terrain_ids.index(lab.held_label) if lab.held_label in self.terrain_ids \
             else None
+        self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
         info["terrain_label"] = {"label": lab.held_label, "steady": lab.steady, "d": lab.d,
                                  "margin": lab.margin, "estimate": lab.estimate,
                                  "stride_label": lab.label,
