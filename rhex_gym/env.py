@@ -29,8 +29,8 @@ STEP_INFO = (
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the reset ending the stride "
      "(``POINCARE_COMPONENTS``)"),
     ("terrain", "dict", "N/m, N s/m, -, N, N/m, N/m, N s/m", "true segment under the body "
-     "(evaluation only): stiffness, damping, friction (None: never slips), bearing (None: "
-     "firm), hardening, drag_hardening, viscosity"),
+     "(evaluation only), as the contact law uses it: stiffness, damping, friction (inf: never "
+     "slips), bearing (inf: firm), hardening, drag_hardening, viscosity"),
     ("x", "float", "m", "body x at the stride's end"),
     ("gait", "dict", "-, s, -, rad, rad", "index (-1: continuous action), period, duty, "
      "sweep, offset"),
@@ -293,8 +293,8 @@ class BipedRHexEnv(gym.Env):
                              f"in [-1, 1], got {action!r}")
         return gait_from_continuous(np.clip(a, -1.0, 1.0))
 
-    def _terrain(self, x: float) -> dict[str, float | None]:
-        return self.track.segment_at(x).as_dict()
+    def _terrain(self, x: float) -> dict[str, float]:
+        return self.track.segment_at(x).ground_info()
 
     def _write_ground(self, obs: np.ndarray, x: float, suffix: str) -> None:
         """The privileged fields (``suffix`` "" or "_ahead") for the true ground at x [m]."""

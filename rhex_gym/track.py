@@ -74,6 +74,13 @@ class Segment:
                 "bearing": self.bearing, "hardening": self.hardening,
                 "drag_hardening": self.drag_hardening, "viscosity": self.viscosity}
 
+    def ground_info(self) -> dict[str, float]:
+        """The ground as ``info["terrain"]`` gives it: numbers only, the values the contact law
+        uses (``contact_law``): friction inf where a foothold never slips (firm ground without
+        ``friction``), 0 on penetrable ground without it; bearing inf on firm ground."""
+        return dict(zip(("stiffness", "damping", "friction", "bearing", "hardening",
+                         "drag_hardening", "viscosity"), self.contact_law(), strict=True))
+
     def contact_law(self) -> tuple[float, float, float, float, float, float, float]:
         """(k_g, mu_g, mu_c, F_b, k_z, k_x, c) for the substep: inf for 'never' (no slip, no
         yield)."""

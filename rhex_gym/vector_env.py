@@ -75,8 +75,8 @@ class BipedRHexVectorEnv(VectorEnv):
     ``cost_of_transport``, ``reward_forward``, ``reward_energy``, ``touchdowns`` (N, 2),
     ``max_sink``, ``slip_fraction``, ``fell``, ``stalled``, ``max_footprint_depth``,
     ``belly_fraction``, ``body_height``, ``diverged``, ``poincare`` (N, 4); ``gait`` and
-    ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions; ``terrain``
-    friction and bearing are NaN where the single env says None); ``sim_time`` (N,) [s], the
+    ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions);
+    ``sim_time`` (N,) [s], the
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
     ``terrain``. ``stride`` (object array of ``StrideTrace``) only with ``traces=True``.
     A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
@@ -249,7 +249,7 @@ class BipedRHexVectorEnv(VectorEnv):
         return self._finish_obs(obs, i, x)
 
     def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """The true segment under each body (``Segment.as_dict``; None as NaN)."""
+        """The true segment under each body (``Segment.ground_info``)."""
         values = self.vsim.tracks.at(self.vsim.tracks.fields, x)
         return {k: values[:, j].copy() for j, k in enumerate(TERRAIN_FIELDS)}
 

@@ -38,7 +38,7 @@ TWO_PI = 2.0 * math.pi
 INF = math.inf
 N_LAW = 7  # (k_g, mu_g, mu_c, F_b, k_z, k_x, c), Segment.contact_law()
 TERRAIN_FIELDS = ("stiffness", "damping", "friction", "bearing", "hardening", "drag_hardening",
-                  "viscosity")  # Segment.as_dict(), None as NaN
+                  "viscosity")  # Segment.ground_info()
 
 
 class TrackArrays:
@@ -46,7 +46,7 @@ class TrackArrays:
 
     ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
     ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (N, S, 7) its
-    ``TERRAIN_FIELDS`` (``Segment.as_dict``, None as NaN), ``belly_lo``/``belly_hi``
+    ``TERRAIN_FIELDS`` (``Segment.ground_info``), ``belly_lo``/``belly_hi``
     (N, S) the open intervals of body x over which the belly is over penetrable ground
     (``Track.penetrable_near``; padding never contains x).
     """
@@ -94,7 +94,7 @@ class TrackArrays:
         for k, (seg, lo, hi) in enumerate(zip(track.segments, track.starts, track.ends,
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
-            self.fields[i, k] = [np.nan if v is None else v for v in seg.as_dict().values()]
+            self.fields[i, k] = list(seg.ground_info().values())
             self.ground[i, k] = (math.log10(seg.stiffness),
                                  0.0 if seg.bearing is None else seg.bearing, seg.hardening,
                                  2.0 if seg.friction is None else min(seg.friction, 2.0))

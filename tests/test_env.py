@@ -125,6 +125,7 @@ def test_rollout_stays_in_observation_space_and_reward_terms_sum(kwargs):
         assert info["poincare"].shape == (4,)
         assert set(info["terrain"]) == {"stiffness", "damping", "friction", "bearing",
                                         "hardening", "drag_hardening", "viscosity"}
+        assert all(isinstance(v, float) for v in info["terrain"].values())  # no None
         assert info["gait"]["period"] > 0
         if term or trunc:
             obs, info = env.reset()

@@ -91,7 +91,7 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
 
 
 def same_info(a, b) -> bool:
-    """Equal infos, NaN equal to NaN (terrain fields the single env reports as None)."""
+    """Equal infos (NaN equal to NaN)."""
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(same_info(a[k], b[k]) for k in a)
     return np.array_equal(a, b, equal_nan=np.asarray(a).dtype.kind == "f")
