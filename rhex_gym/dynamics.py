@@ -3,7 +3,7 @@
 Everything here is plain Python on floats; no pymunk. ``_lean_stride.py`` inlines exactly the
 same arithmetic for speed, and ``tests/test_lean_substep.py`` pins the two bit for bit.
 
-Integration (DESIGN.md pitfalls): pymunk moves positions with the old velocity first
+Integration (docs/design_notes.md, pitfalls): pymunk moves positions with the old velocity first
 (p' = p + v dt) and then velocities with the forces we set (v' = v + (g + F / m) dt). Forces are
 evaluated at the predicted positions p', which makes the scheme symplectic Euler. The stiff
 dampers acting on the light foot (leg damping mu along the leg, ground damping mu_g) are

@@ -82,7 +82,7 @@ def wrap_angle(a: float) -> float:
 @dataclass(frozen=True)
 class ClockTable:
     """The reference of both tripods over one stride (no clock drift: the clock is an integer
-    substep counter, DESIGN.md pitfall).
+    substep counter, docs/design_notes.md, pitfalls).
 
     Substep i integrates [i dt, (i + 1) dt] with forces evaluated at the end of it, so
     ``angle[j][i]`` (wrapped to [-pi, pi)) is leg j's reference angle at t = (i + 1) dt and

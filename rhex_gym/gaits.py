@@ -40,7 +40,7 @@ GAIT_LIBRARY: dict[str, Gait] = {
     # name: Gait(t_c [s], duty [-], phi_s [rad], phi_0 [rad]); what each is for, and where it
     # swims (under a third of its own speed on k30000; see above):
     "fast": Gait(0.50, 0.55, 0.90, 0.00),  # quick, low duty: best on sand; swims: nowhere
-    "default": Gait(0.60, 0.60, 0.90, 0.00),  # DESIGN.md's checked gait; swims: nowhere
+    "default": Gait(0.60, 0.60, 0.90, 0.00),  # the design notes' checked gait; swims: nowhere
     "long": Gait(0.70, 0.60, 1.15, 0.00),  # long sweep, long stride; swims: mud
     "short": Gait(0.50, 0.60, 0.60, 0.00),  # short sweep, legs near vertical; swims: nowhere
     "slow": Gait(0.75, 0.60, 0.90, 0.00),  # default stride, slower clock; swims: nowhere

@@ -1,4 +1,4 @@
-"""Robot and simulation parameters (paper Section III-A; values from DESIGN.md).
+"""Robot and simulation parameters (paper Section III-A; values from docs/design_notes.md).
 
 All quantities in SI units. Frozen dataclasses: derived values are properties, so they can
 never disagree with the fields they come from.
@@ -71,7 +71,7 @@ class RobotParams:
 class SimParams:
     """Integration settings. dt must divide the trace sample period exactly."""
 
-    dt: float = 0.0005  # fixed substep [s]; dt <= 2 ms is needed at 30000 N/m (DESIGN.md)
+    dt: float = 0.0005  # fixed substep [s]; dt <= 2 ms is needed at 30000 N/m (design notes)
     trace_period: float = 0.001  # sampling period of info["stride"] [s] (1 kHz)
 
     def __post_init__(self) -> None:

@@ -3,7 +3,7 @@
 A segment carries the ground of paper Eq. 7 (stiffness k_g, damping mu_g) and, optionally, a
 Coulomb friction coefficient (absent: the foothold never slips, as in the paper).
 
-Tracks load from TOML (DESIGN.md format), from Python lists of dicts or Segments, or from a
+Tracks load from TOML (docs/design_notes.md), from Python lists of dicts or Segments, or from a
 preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m), ``"rigid"`` (100 m
 of near-rigid ground), ``"mixed"`` (every ground of ``grounds.py``), ``"random"`` (all grounds)
 and ``"random-table1"``
@@ -238,7 +238,7 @@ def random_track(rng: np.random.Generator,
 
 
 def load_track_toml(path: str | Path) -> Track:
-    """Load a track file (``[[segment]]`` tables; see DESIGN.md)."""
+    """Load a track file (``[[segment]]`` tables; see docs/design_notes.md)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())

@@ -38,7 +38,7 @@ def test_default_gait_walks_table1():
     assert sim.body_x() >= 50.0
     assert not any(r.log.fell or r.log.diverged for r, _, _ in strides)
     n = next(i for i, (r, _, _) in enumerate(strides) if r.x_end >= 50.0) + 1
-    assert 180 <= n <= 230  # about 202 strides in DESIGN.md's prototype
+    assert 180 <= n <= 230  # about 202 strides in docs/design_notes.md's prototype
 
 
 def _air_sim(robot: RobotParams, dt: float = 0.0005) -> BipedSim:
