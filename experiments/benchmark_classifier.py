@@ -219,22 +219,30 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--track", default="table1",
                    help="table1, mixed, random (Table I grounds), uniform:K or FILE.toml")
-    p.add_argument("--mode", choices=["static", "dynamic"], default="static")
-    p.add_argument("--matcher", choices=["template", "learned"], default="template")
+    p.add_argument("--mode", choices=["static", "dynamic"], default="static",
+                   help="static: match against the marker table (Section IV); dynamic: "
+                        "grow the table while walking (Section V)")
+    p.add_argument("--matcher", choices=["template", "learned"], default="template",
+                   help="template: the paper's Eq. 9; learned: LDA on the entries' markers")
     p.add_argument("--table", type=Path, default=None,
-                   help="marker table (default: Table I table for table1/random-table1/files, "
-                        "the all-grounds table otherwise)")
+                   help="marker table (.npz; None: the Table I table for --track table1, random or "
+                        "FILE.toml, the all-grounds table otherwise)")
     p.add_argument("--gait", default="default", help="library gait to walk with")
     p.add_argument("--noise", type=float, default=0.0, help="hip-angle noise SIGMA [rad]")
     p.add_argument("--max-period", type=int, default=1,
                    help="steady on limit cycles of period <= N (1: the paper's Eq. 3)")
     p.add_argument("--tracks", type=int, default=1, help="random tracks to walk (--track random)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--plot", type=Path, default=None)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the reset, the random track and the sensor noise (track n: "
+                        "seed + n)")
+    p.add_argument("--json", type=Path, default=None,
+                   help="write the summary and the per-stride results here (JSON)")
+    p.add_argument("--plot", type=Path, default=None,
+                   help="write the Fig. 6 style figure of the first track here (.png)")
     a = p.parse_args(argv)
     if not (math.isfinite(a.noise) and a.noise >= 0):
         p.error(f"--noise must be a finite number >= 0, got {a.noise}")

@@ -118,13 +118,14 @@ def walker_rate(steps: int, seed: int) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--runs", type=int, default=7, help="repetitions (median reported)")
     p.add_argument("--strides", type=int, default=100, help="strides per run")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    p.add_argument("--seed", type=int, default=0, help="seed of the resets (run r: seed + r)")
+    p.add_argument("--json", type=Path, default=None, help="write the figures here (JSON)")
     p.add_argument("--vector-runs", type=int, default=3,
-                   help="repetitions of each vector-env figure (median reported; default 3)")
+                   help="repetitions of each vector-env figure (median reported)")
     p.add_argument("--no-vector", action="store_true", help="skip the vector env")
     p.add_argument("--no-ppo", action="store_true", help="skip the PPO training figures")
     args = p.parse_args(argv)

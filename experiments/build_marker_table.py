@@ -172,16 +172,20 @@ def plot_table(table: MarkerTable, path: Path, gait: str = "default") -> None:
 
 
 def main(argv: list[str] | None = None) -> MarkerTable:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--stiffness", type=float, nargs="*", default=[], help="k_g values [N/m]")
     p.add_argument("--grounds", nargs="*", default=[], choices=list(GROUNDS),
                    help="named grounds of rhex_gym/grounds.py")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--gaits", nargs="+", default=list(GAIT_LIBRARY), choices=list(GAIT_LIBRARY))
+    p.add_argument("--out", type=Path, required=True, help="write the table here (.npz)")
+    p.add_argument("--gaits", nargs="+", default=list(GAIT_LIBRARY), choices=list(GAIT_LIBRARY),
+                   help="gaits to build entries for (names from rhex_gym/gaits.py)")
     p.add_argument("--k", type=int, default=DEFAULT_K, help="marker samples per stride")
     p.add_argument("--strides", type=int, default=16, help="steady markers averaged per entry")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
-    p.add_argument("--plot", type=Path, default=None)
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (None: one per core)")
+    p.add_argument("--plot", type=Path, default=None,
+                   help="write a Fig. 5 style figure of the markers of gait default (else the "
+                        "first of --gaits) here (.png)")
     p.add_argument("--seed", type=int, default=0, help="unused: the build is deterministic")
     a = p.parse_args(argv)
     bad = [s for s in a.stiffness if not (math.isfinite(s) and s > 0)]

@@ -164,12 +164,18 @@ def plot(out: dict, path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("run_dirs", type=Path, nargs="+")
-    p.add_argument("--tracks", type=int, default=20)
-    p.add_argument("--seed", type=int, default=100000)
-    p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--plot", type=Path, default=None)
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("run_dirs", type=Path, nargs="+",
+                   help="run directories of train_sb3.py (with model.zip and config.json)")
+    p.add_argument("--tracks", type=int, default=20,
+                   help="held-out random tracks over all grounds")
+    p.add_argument("--seed", type=int, default=100000,
+                   help="seed of the first held-out track (track i: seed + i) and of the "
+                        "mixed-track episode")
+    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
+    p.add_argument("--plot", type=Path, default=None,
+                   help="write the bar chart of held-out returns here (.png)")
     a = p.parse_args(argv)
     missing = [str(d) for d in a.run_dirs if not (d / "model.zip").exists()]
     if missing:

@@ -89,12 +89,13 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=1000, help="episodes to play (default 1000)")
-    p.add_argument("--num-envs", type=int, default=16, help="sub-envs per batch (default 16)")
-    p.add_argument("--max-steps", type=int, default=8, help="strides per episode (default 8)")
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--episodes", type=int, default=1000, help="episodes to play")
+    p.add_argument("--num-envs", type=int, default=16, help="sub-envs per batch")
+    p.add_argument("--max-steps", type=int, default=8, help="strides per episode")
     p.add_argument("--seed", type=int, default=0, help="seed of the tracks and actions")
-    p.add_argument("--json", type=Path, default=None, help="write the counts here")
+    p.add_argument("--json", type=Path, default=None, help="write the counts here (JSON)")
     a = p.parse_args(argv)
     if a.episodes < 1 or a.num_envs < 1 or a.max_steps < 1:
         p.error("--episodes, --num-envs and --max-steps must be >= 1")

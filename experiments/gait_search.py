@@ -127,24 +127,33 @@ def fmt(c: dict | None) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--periods", type=float, nargs="+", default=[0.40, 0.45, 0.50, 0.55, 0.60])
-    p.add_argument("--duties", type=float, nargs="+", default=[0.50, 0.55, 0.60, 0.65])
-    p.add_argument("--sweeps", type=float, nargs="+", default=[0.6, 0.75, 0.9, 1.05])
-    p.add_argument("--offsets", type=float, nargs="+", default=[-0.2, -0.1, 0.0, 0.1, 0.2])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--periods", type=float, nargs="+", default=[0.40, 0.45, 0.50, 0.55, 0.60],
+                   help="clock periods t_c of the grid [s]")
+    p.add_argument("--duties", type=float, nargs="+", default=[0.50, 0.55, 0.60, 0.65],
+                   help="duty factors t_s / t_c of the grid [-]")
+    p.add_argument("--sweeps", type=float, nargs="+", default=[0.6, 0.75, 0.9, 1.05],
+                   help="stance sweeps phi_s of the grid [rad]")
+    p.add_argument("--offsets", type=float, nargs="+", default=[-0.2, -0.1, 0.0, 0.1, 0.2],
+                   help="stance offsets phi_0 of the grid [rad]")
     p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
     p.add_argument("--strides", type=int, default=24, help="strides per (gait, ground)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="reset noise seed of every cell")
     p.add_argument("--max-rate", type=float, default=None,
-                   help="skip clocks whose hip rates reach this [rad/s] (default: the motor's "
+                   help="skip clocks whose hip rates reach this [rad/s] (None: the motor's "
                         "no-load speed, as for the library)")
     p.add_argument("--gate", type=float, default=0.62,
                    help="stage-2 gate: reward per metre on both k30000 and k5000 above this")
     p.add_argument("--soft-all", action=argparse.BooleanOptionalAction, default=True,
                    help="run every candidate on sand and mud too")
     p.add_argument("--dt-check", type=int, default=3, help="rerun the top N at dt / 2")
-    p.add_argument("--top", type=int, default=15)
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--top", type=int, default=15,
+                   help="candidates to tabulate (best mean reward per metre over the five "
+                        "stiffnesses)")
+    p.add_argument("--json", type=Path, default=None,
+                   help="write the cells and results here (JSON); its finished cells are "
+                        "reused if it exists")
     a = p.parse_args(argv)
     if not (math.isfinite(a.dt) and 0 < a.dt <= 0.002) or a.strides < 6:
         p.error(f"--dt must be in (0, 0.002] s and --strides >= 6, got {a.dt}, {a.strides}")

@@ -196,12 +196,14 @@ def episode_end(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
     p.add_argument("--strides", type=int, default=30, help="strides per (gait, ground)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="reset noise seed of every cell and episode")
     p.add_argument("--gaits", nargs="+", default=GAITS, choices=GAITS, metavar="GAIT",
-                   help="the library gaits to offer (default: all)")
+                   help="the library gaits to offer (names from rhex_gym/gaits.py)")
     p.add_argument("--extra", nargs=5, action="append", default=[],
                    metavar=("NAME", "T_C", "DUTY", "PHI_S", "PHI_0"),
                    help="also sweep this clock (added to the library for this run only)")
@@ -212,9 +214,11 @@ def main(argv: list[str] | None = None) -> dict:
                         "this far behind the body [m] (a terrain label's delay)")
     p.add_argument("--min-segment", type=float, default=RANDOM_SEGMENT_LENGTH[0],
                    help="the label policies' prior: no segment is shorter than this [m] "
-                        "(default: the random preset's shortest)")
-    p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--plot", type=Path, default=None)
+                        "(the random preset's shortest by default)")
+    p.add_argument("--json", type=Path, default=None,
+                   help="write the cells and the mixed-track episodes here (JSON)")
+    p.add_argument("--plot", type=Path, default=None,
+                   help="write the reward-per-metre heat map here (.png)")
     a = p.parse_args(argv)
     if not all(math.isfinite(v) and 0.0 <= v <= 5.0 for v in a.lags):
         p.error(f"--lags must be in [0, 5] m, got {a.lags}")

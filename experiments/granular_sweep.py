@@ -45,20 +45,21 @@ def sweep(periods, clocks, grounds, strides: int, dt: float, seed: int, progress
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     box = {name: (lo, hi) for name, lo, hi, _ in CONTINUOUS_RANGES}
     p.add_argument("--periods", type=float, nargs="+", default=list(PERIODS),
-                   help=f"clock periods t_c [s], in {box['period']} (default: 0.40-1.00 by 0.05)")
+                   help=f"clock periods t_c [s], in {box['period']}")
     p.add_argument("--clocks", type=float, nargs="+", default=[v for c in CLOCKS for v in c],
-                   metavar="DUTY PHI_S", help="(duty, stance sweep [rad]) pairs (default: "
-                   + ", ".join(f"{d} {s}" for d, s in CLOCKS) + ")")
+                   metavar="DUTY PHI_S",
+                   help="(duty, stance sweep [rad]) pairs, one after another")
     p.add_argument("--grounds", nargs="+", default=["k30000", "sand", "mud"],
-                   choices=list(GROUNDS), help="grounds (default: k30000 sand mud)")
+                   choices=list(GROUNDS), help="grounds (names from rhex_gym/grounds.py)")
     p.add_argument("--strides", type=int, default=24, help="strides per cell, the first third "
-                   "settling (default: 24)")
-    p.add_argument("--dt", type=float, default=0.0005, help="substep [s] (default: 0.0005)")
-    p.add_argument("--seed", type=int, default=0, help="reset noise seed (default: 0)")
-    p.add_argument("--json", type=Path, default=None, help="write the cells here")
+                   "settling")
+    p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
+    p.add_argument("--seed", type=int, default=0, help="reset noise seed")
+    p.add_argument("--json", type=Path, default=None, help="write the cells here (JSON)")
     p.add_argument("--plot", type=Path, default=None, help="write the figure here (.png)")
     a = p.parse_args(argv)
     if len(a.clocks) % 2:

@@ -141,13 +141,16 @@ def sweep_command(result: dict, dt: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--search", type=Path, nargs="+", default=[Path("results/gait_search.json")],
                    help="gait_search.py JSON files (their cells are pooled)")
     p.add_argument("--dt", type=float, default=0.0005, help="substep of the cells used [s]")
-    p.add_argument("--strides", type=int, default=24)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--strides", type=int, default=24,
+                   help="strides per cell of the cells used (gait_search.py --strides)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="reset noise seed of the cells used (gait_search.py --seed)")
+    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
     a = p.parse_args(argv)
     try:
         cells = load_cells(a.search, a.dt, a.strides, a.seed)

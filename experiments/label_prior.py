@@ -170,14 +170,16 @@ def evaluate(min_segment: float, max_delay: float, n_tracks: int, seed: int) -> 
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--min-segment", type=float, default=6.0,
                    help="shortest segment [m]: the prior, and the random tracks' shortest")
     p.add_argument("--max-delay", type=float, default=1.5,
                    help="the classifier policy's bound on the label's delay [m]")
     p.add_argument("--tracks", type=int, default=12, help="random tracks (0: mixed only)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the random tracks and of every episode's reset")
+    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
     a = p.parse_args(argv)
     if not (math.isfinite(a.min_segment) and 0.0 < a.min_segment <= RANDOM_SEGMENT_LENGTH[1]):
         p.error(f"--min-segment must be in (0, {RANDOM_SEGMENT_LENGTH[1]}] m, "

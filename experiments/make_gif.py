@@ -44,12 +44,13 @@ def frames(gait: str, seconds: float, seed: int = 0) -> list:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("results/walk.gif"),
-                   help="GIF to write (default results/walk.gif)")
-    p.add_argument("--gait", default="fast", help="library gait to walk with (default fast)")
+                   help="GIF to write")
+    p.add_argument("--gait", default="fast", help="library gait to walk with")
     p.add_argument("--seconds", type=float, default=14.0,
-                   help="simulated time to show [s] (default 14)")
+                   help="simulated time to show [s]")
     a = p.parse_args(argv)
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     from PIL import Image

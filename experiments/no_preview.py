@@ -159,15 +159,16 @@ def evaluate(n_tracks: int, seed: int, dt: float, lag: int, progress=None,
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--tracks", type=int, default=12, help="held-out random tracks (default 12)")
-    p.add_argument("--seed", type=int, default=0, help="draws the tracks; reset noise (default 0)")
-    p.add_argument("--dt", type=float, default=0.0005, help="substep [s] (default 0.0005)")
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--tracks", type=int, default=12, help="held-out random tracks")
+    p.add_argument("--seed", type=int, default=0, help="draws the tracks; reset noise")
+    p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")
     p.add_argument("--lag", type=int, default=3, help="strides of delay of the late truth "
-                   "policy (default 3)")
+                   "policy")
     p.add_argument("--no-label", action="store_true", help="only the true-ground policies "
                    "(needed at another --dt: the shipped marker table is for 0.5 ms)")
-    p.add_argument("--json", type=Path, default=None, help="write the results here")
+    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
     a = p.parse_args(argv)
     if not a.no_label and a.dt != 0.0005:
         p.error(f"--dt {a.dt}: the shipped marker table is built at dt = 0.0005 s; pass "

@@ -26,13 +26,19 @@ KEYS = ("steady_accuracy", "accuracy_with_gap_fill", "causal_accuracy", "stiffne
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--track", default="table1")
-    p.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.002, 0.005])
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--table", type=Path, default=DEFAULT_TABLE)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None)
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--track", default="table1",
+                   help="track to walk once: a preset (table1, mixed, ...), uniform:K or "
+                        "FILE.toml")
+    p.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.002, 0.005],
+                   help="hip-angle noise levels SIGMA to compare [rad]")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="noise draws per (matcher, SIGMA > 0), averaged")
+    p.add_argument("--table", type=Path, default=DEFAULT_TABLE, help="marker table (.npz)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the walk's reset; noise draw r uses seed + r")
+    p.add_argument("--json", type=Path, default=None, help="write the rows here (JSON)")
     a = p.parse_args(argv)
     if any(not np.isfinite(s) or s < 0 for s in a.noise) or a.repeats < 1:
         p.error("--noise values must be >= 0 and --repeats >= 1")

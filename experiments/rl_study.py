@@ -61,16 +61,23 @@ def train_one(arm: str, seed: int, timesteps: int, runs: Path) -> tuple[str, int
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--timesteps", type=int, default=131072, help="env steps per run")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                   help="training seeds (one run per arm and seed)")
+    p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS,
+                   help="arms to train (from experiments/arms.py)")
     p.add_argument("--jobs", type=int, default=2, help="runs at a time")
-    p.add_argument("--runs", type=Path, default=ROOT / "runs")
+    p.add_argument("--runs", type=Path, default=ROOT / "runs",
+                   help="directory of the runs (RUNS/<arm>-s<seed>)")
     p.add_argument("--tracks", type=int, default=12, help="held-out random tracks")
-    p.add_argument("--eval-seed", type=int, default=100000)
-    p.add_argument("--json", type=Path, default=ROOT / "results" / "rl_eval.json")
-    p.add_argument("--plot", type=Path, default=ROOT / "results" / "rl_eval.png")
+    p.add_argument("--eval-seed", type=int, default=100000,
+                   help="seed of the first held-out track (evaluate_policies.py --seed)")
+    p.add_argument("--json", type=Path, default=ROOT / "results" / "rl_eval.json",
+                   help="write the evaluation here (JSON)")
+    p.add_argument("--plot", type=Path, default=ROOT / "results" / "rl_eval.png",
+                   help="write the evaluation's bar chart here (.png)")
     a = p.parse_args(argv)
     if a.timesteps < 1 or a.jobs < 1 or a.tracks < 1:
         p.error(f"--timesteps, --jobs and --tracks must be >= 1, got {a.timesteps}, {a.jobs}, "

@@ -256,24 +256,28 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--arm", choices=ARMS, required=True)
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--arm", choices=ARMS, required=True,
+                   help="the observation arm (from experiments/arms.py)")
     p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=int, required=True,
+                   help="seed of PPO and of the sub-envs (sub-env i: seed + i)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="run directory (config.json, checkpoints, model.zip)")
     p.add_argument("--n-envs", type=int, default=64,
-                   help="sub-envs stepped together (default 64)")
+                   help="sub-envs stepped together")
     p.add_argument("--n-steps", type=int, default=PPO_DEFAULTS["n_steps"],
-                   help=f"PPO rollout length per sub-env (default {PPO_DEFAULTS['n_steps']})")
+                   help="PPO rollout length per sub-env [strides]")
     p.add_argument("--checkpoint-every", type=int, default=None,
-                   help="timesteps between checkpoints (default: every 4 rollouts)")
+                   help="timesteps between checkpoints (None: every 4 rollouts)")
     p.add_argument("--procs", type=int, default=1,
-                   help="worker processes of the native vector env (default 1; 2 uses both "
-                        "cores of a 2-core machine); results do not depend on it")
+                   help="worker processes of the native vector env (2 uses both cores of a "
+                        "2-core machine); results do not depend on it")
     p.add_argument("--sb3-make-vec-env", action="store_true",
                    help="SB3's make_vec_env of single envs instead of the native vector env")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or (
             a.checkpoint_every is not None and a.checkpoint_every < 1):

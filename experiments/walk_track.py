@@ -56,11 +56,16 @@ def walk(track: str, gait: str, seed: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--track", default="table1")
-    p.add_argument("--gait", default="default", choices=sorted(GAIT_LIBRARY))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=None)
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--track", default="table1",
+                   help="track to walk: a preset (table1, mixed, ...), uniform:K or FILE.toml")
+    p.add_argument("--gait", default="default", choices=sorted(GAIT_LIBRARY),
+                   help="library gait to walk with")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the reset (and of the track, if random)")
+    p.add_argument("--json", type=Path, default=None,
+                   help="write the per-segment results here (JSON)")
     a = p.parse_args(argv)
     out = walk(a.track, a.gait, a.seed)
     print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides to x = {out['x']:.2f} m"
