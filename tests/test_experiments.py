@@ -1,5 +1,7 @@
 """The experiment scripts' own logic, on tiny budgets."""
 
+import json
+
 import gymnasium as gym
 import pytest
 
@@ -162,3 +164,27 @@ def test_classifier_prior_policy_bounds_the_segment_by_the_label_change():
                    ground_segment("k30000", 5.0)])
     assert [(d["ground"], round(d["delay"], 6)) for d in label_delays(track, policy.changes)
             ] == [("k30000", 1.0), ("sand", 0.5), ("k30000", 0.5)]
+
+
+def test_console_script_walk_classify_and_build_table(tmp_path, capsys):
+    from rhex_gym.cli import main
+
+    assert main(["walk", "--track", "uniform:15000", "--json", str(tmp_path / "w.json")]) == 0
+    walk = json.loads((tmp_path / "w.json").read_text())
+    assert walk["segments"][0]["stiffness"] == 15000.0 and walk["strides"] > 100
+    track = [{"length": 4.0, "stiffness": 30000.0}]
+    from rhex_gym.track import Track
+
+    (tmp_path / "t.toml").write_text(Track(track).to_toml())
+    assert main(["classify", "--track", str(tmp_path / "t.toml"), "--gait", "default",
+                 "--json", str(tmp_path / "c.json")]) == 0
+    out = json.loads((tmp_path / "c.json").read_text())
+    assert out["steady"] > 0 and out["correct"] == out["steady"]
+    assert main(["build-table", "--stiffness", "20000", "--gaits", "default", "--strides", "2",
+                 "--jobs", "1", "--out", str(tmp_path / "t.npz")]) == 0
+    from wrappers.table import MarkerTable
+
+    assert len(MarkerTable.load(tmp_path / "t.npz")) == 1
+    with pytest.raises(SystemExit):
+        main(["build-table", "--out", str(tmp_path / "x.npz")])  # no ground given
+    assert "give --stiffness" in capsys.readouterr().err

@@ -159,7 +159,7 @@ class TerrainClassifier:
             self._warned.add(key)
             warnings.warn(f"TerrainClassifier: the table has no entry for gait {key}; strides "
                           "of such gaits get no label (build a table for them with "
-                          "experiments/build_marker_table.py); warned once",
+                          "`rhex-gym build-table`); warned once",
                           RuntimeWarning, stacklevel=2)
         if matcher is not None:
             scores = matcher.scores(marker)

@@ -102,7 +102,7 @@ def resolve_table(base, table, mode: str) -> MarkerTable:
         if not path.exists():
             raise FileNotFoundError(f"table: no marker table {str(table)!r}; shipped tables: "
                                     f"{shipped_tables()}, or the path of an .npz file made by "
-                                    "build_marker_table.py (experiments/ of the source tree)")
+                                    "`rhex-gym build-table`")
     expect = {}
     if hasattr(base, "robot") and hasattr(base, "sim_params"):
         expect = {"robot": dataclasses.asdict(base.robot),

@@ -160,7 +160,7 @@ class MarkerTable:
             if have != want:
                 raise TableError(f"marker table {path} was made for {key} = {have!r}, "
                                  f"but is used with {want!r}; rebuild it with "
-                                 "experiments/build_marker_table.py")
+                                 "`rhex-gym build-table`")
         table = cls(k, {kk: v for kk, v in meta.items() if kk not in ("format_version", "k")})
         for i in range(n):
             s = data["samples"][i]

@@ -1,0 +1,155 @@
+"""``rhex-gym``: the package's command line (installed with it).
+
+    rhex-gym walk [--track table1] [--gait default] [--seed 0] [--json OUT]
+    rhex-gym classify [--track mixed] [--gait slow] [--table grounds] [--seed 0] [--json OUT]
+    rhex-gym build-table --out FILE.npz [--stiffness K ...] [--grounds sand mud ...] ...
+
+``walk``: one episode with a fixed gait, per segment. ``classify``: the same walk under the
+terrain-label wrapper, each stride's label against the true ground. ``build-table``: a
+marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` argument.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from .gaits import GAIT_LIBRARY
+from .grounds import GROUNDS
+
+
+def write_json(path: Path, data) -> None:
+    """Write JSON atomically (a temporary file renamed into place)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=1, default=float)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
+                  gait: str = "default") -> None:
+    p.add_argument("--track", default=track,
+                   help="track: a preset (table1, mixed, random, ...), a shipped track "
+                        "(off_table), uniform:K or FILE.toml")
+    p.add_argument("--gait", default=gait, choices=sorted(GAIT_LIBRARY),
+                   help="library gait to walk with")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the reset (and of the track, if random)")
+    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
+
+
+def add_build_table_args(p: argparse.ArgumentParser) -> None:
+    from wrappers.markers import DEFAULT_K
+
+    p.add_argument("--stiffness", type=float, nargs="*", default=[], help="k_g values [N/m]")
+    p.add_argument("--grounds", nargs="*", default=[], choices=list(GROUNDS),
+                   help="named grounds of rhex_gym/grounds.py")
+    p.add_argument("--out", type=Path, required=True, help="write the table here (.npz)")
+    p.add_argument("--gaits", nargs="+", default=list(GAIT_LIBRARY), choices=list(GAIT_LIBRARY),
+                   help="gaits to build entries for (names from rhex_gym/gaits.py)")
+    p.add_argument("--k", type=int, default=DEFAULT_K, help="marker samples per stride")
+    p.add_argument("--strides", type=int, default=16, help="steady markers averaged per entry")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (None: one per core)")
+
+
+def run_build_table(p: argparse.ArgumentParser, a: argparse.Namespace):
+    """Check the arguments (``p.error``), build, save and report the table."""
+    from .marker_tables import build_table
+
+    bad = [s for s in a.stiffness if not (math.isfinite(s) and s > 0)]
+    if bad:
+        p.error(f"--stiffness values must be positive numbers, got {bad}")
+    if a.k < 1 or a.strides < 1:
+        p.error(f"--k and --strides must be >= 1, got {a.k}, {a.strides}")
+    if not a.stiffness and not a.grounds:
+        p.error("give --stiffness values and/or --grounds names")
+    grounds = {f"k{s:g}": {"stiffness": s} for s in a.stiffness}
+    grounds.update({name: GROUNDS[name] for name in a.grounds})
+    table = build_table(a.gaits, grounds, a.k, a.strides, a.jobs)
+    table.save(a.out)
+    print(f"wrote {a.out}: {table}")
+    if table.metadata["no_entry"]:
+        print("no entry (falls or diverges): " + ", ".join(table.metadata["no_entry"]))
+    if table.metadata["aperiodic"]:
+        print("no period-1 steady state (entry = mean of the last strides): "
+              + ", ".join(table.metadata["aperiodic"]))
+    return table
+
+
+def classify_walk(track: str, gait: str, seed: int, table: str | None = None) -> dict:
+    """One walk with ``gait`` under ``TerrainLabelObservation``: per stride the true ground
+    (``grounds.ground_name`` of the segment under the body at the stride's start) and the
+    label; the share of steady strides labelled with the true ground's name."""
+    import gymnasium as gym
+
+    from wrappers import TerrainLabelObservation
+
+    from .grounds import ground_name
+
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track=track,
+                                           gaits=[gait]), table=table)
+    env.reset(seed=seed)
+    strides = []
+    while True:
+        x0 = env.unwrapped.sim.body_x()
+        truth = ground_name(env.unwrapped.track.segment_at(x0))
+        *_, term, trunc, info = env.step(0)
+        lab = info["terrain_label"]
+        stride_name = (env.terrain_names[env.terrain_ids.index(lab["stride_label"])]
+                       if lab["stride_label"] in env.terrain_ids else "")
+        strides.append({"x": x0, "truth": truth, "steady": bool(lab["steady"]),
+                        "label": stride_name, "held": lab["name"]})
+        if term or trunc:
+            break
+    steady = [s for s in strides if s["steady"]]
+    right = sum(s["label"] == s["truth"] for s in steady)
+    return {"track": track, "gait": gait, "seed": seed, "strides": len(strides),
+            "steady": len(steady), "correct": right,
+            "correct_fraction": right / len(steady) if steady else None,
+            "per_stride": strides}
+
+
+def main(argv: list[str] | None = None) -> int:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = argparse.ArgumentParser(prog="rhex-gym", description=__doc__.split("\n")[0],
+                                formatter_class=fmt)
+    sub = p.add_subparsers(dest="command", required=True)
+    w = sub.add_parser("walk", help="walk a track with a fixed gait", formatter_class=fmt)
+    add_walk_args(w)
+    c = sub.add_parser("classify", help="label every stride of a walk", formatter_class=fmt)
+    add_walk_args(c, track="mixed", gait="slow")
+    c.add_argument("--table", default=None,
+                   help="marker table: a shipped name (grounds, table1) or a path (None: all "
+                        "grounds)")
+    b = sub.add_parser("build-table", help="build a marker table by simulation",
+                       formatter_class=fmt)
+    add_build_table_args(b)
+    a = p.parse_args(argv)
+    if a.command == "walk":
+        from .walks import print_walk, walk
+
+        out = walk(a.track, a.gait, a.seed)
+        print_walk(out)
+    elif a.command == "classify":
+        out = classify_walk(a.track, a.gait, a.seed, a.table)
+        share = out["correct_fraction"]
+        print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides, {out['steady']} "
+              f"steady, {out['correct']} labelled with the true ground"
+              + (f" ({100 * share:.1f}%)" if share is not None else ""))
+    else:
+        run_build_table(b, a)
+        return 0
+    if a.json:
+        write_json(a.json, out)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,138 @@
+"""Marker lookup tables built by simulation (paper Section IV-A).
+
+For every (gait, ground): walk steady on near-rigid ground, switch to the target ground (a
+stiffness, or a named ground of ``grounds.py``), wait for steady state (d below the threshold
+on three strides running), then average ``n_steady`` steady markers. One entry per (gait,
+ground), terrain ids shared across gaits; a gait that falls on a ground has no entry there
+(listed in the metadata). ``build_table`` runs over processes with a progress bar. The command
+line: ``rhex-gym build-table`` (``cli.py``) or ``experiments/build_marker_table.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from wrappers.markers import DEFAULT_K, stride_marker
+from wrappers.poincare import DEFAULT_BASE_THRESHOLD, SteadyDetector
+from wrappers.table import MarkerTable, TableEntry
+
+from .gaits import GAIT_LIBRARY
+from .params import RobotParams, SimParams
+from .sim import BipedSim
+from .track import RIGID_DAMPING, RIGID_STIFFNESS, Track
+
+RIGID_RUN = 3.0  # [m] of near-rigid ground before the switch
+MAX_STRIDES = 200
+
+
+def table_metadata(robot: RobotParams, sim: SimParams, k: int,
+                   threshold: float = DEFAULT_BASE_THRESHOLD) -> dict:
+    """What a table depends on; ``MarkerTable.load(expect=...)`` compares it."""
+    return {"robot": dataclasses.asdict(robot), "sim": dataclasses.asdict(sim), "k": k,
+            "threshold": threshold}
+
+
+def build_entry(gait_name: str, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
+                robot: RobotParams | None = None, sim: SimParams | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(mean marker (k, 4), steady markers (n_steady, k, 4)) of one gait on one ground
+    (``ground``: segment properties without the length)."""
+    robot, sim_params = robot or RobotParams(), sim or SimParams()
+    gait = GAIT_LIBRARY[gait_name]
+    track = Track([{"length": RIGID_RUN, "stiffness": RIGID_STIFFNESS,
+                   "damping": RIGID_DAMPING}, {"length": 1000.0, **ground}])
+    s = BipedSim(robot, sim_params, track, gait)
+    detector = SteadyDetector()
+    steady_run, markers, recent = 0, [], []
+    for _ in range(MAX_STRIDES):
+        rec = s.run_stride(gait)
+        if rec.log.fell or rec.log.diverged:
+            raise GaitFailed(f"gait {gait_name!r} fell or diverged on {ground} while "
+                             "building its marker")
+        trace = s.stride_trace(rec)
+        st = detector.update(trace)
+        on_target = rec.x_start > RIGID_RUN + robot.leg_rest_length
+        if on_target:
+            recent = (recent + [stride_marker(trace, k)])[-n_steady:]
+        steady_run = steady_run + 1 if (st.steady and on_target) else 0
+        if steady_run > 3:
+            markers.append(stride_marker(trace, k))
+            if len(markers) == n_steady:
+                stack = np.array(markers)
+                return stack.mean(axis=0), stack
+    # No period-1 steady state (slip and yield make some gaits period-n or irregular): the
+    # entry is the mean over the last strides, flagged by the caller.
+    stack = np.array(recent)
+    raise Aperiodic(stack.mean(axis=0), stack)
+
+
+class GaitFailed(RuntimeError):
+    """The gait falls or diverges on this ground: it has no steady marker there."""
+
+
+class Aperiodic(Exception):  # noqa: N818 - an outcome, not an error
+    """No period-1 steady state; carries the mean marker of the last strides."""
+
+    def __init__(self, mean: np.ndarray, samples: np.ndarray):
+        super().__init__("no period-1 steady state")
+        self.mean, self.samples = mean, samples
+
+
+def _job(args):
+    gait, name, ground, k, n_steady = args
+    try:
+        return args, build_entry(gait, ground, k, n_steady)
+    except GaitFailed:
+        return args, None
+    except Aperiodic as a:
+        return args, (a.mean, a.samples, "aperiodic")
+
+
+def build_table(gaits: list[str], grounds: dict[str, dict], k: int = DEFAULT_K,
+                n_steady: int = 16, jobs: int | None = None, progress: bool = True
+                ) -> MarkerTable:
+    """``grounds``: name -> segment properties (``rhex_gym.grounds.GROUNDS`` style)."""
+    jobs = jobs or os.cpu_count() or 1
+    tasks = [(g, name, props, k, n_steady) for g in gaits for name, props in grounds.items()]
+    results = {}
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(tasks), desc="marker table", unit="entry")
+        except ImportError:
+            bar = None
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for args, res in pool.map(_job, tasks):
+                results[args[0], args[1]] = res
+                if bar:
+                    bar.update()
+    else:
+        for t in tasks:
+            results[t[0], t[1]] = _job(t)[1]
+            if bar:
+                bar.update()
+    if bar:
+        bar.close()
+    meta = table_metadata(RobotParams(), SimParams(), k)
+    names = list(grounds)
+    failed = [f"{t[0]} on {t[1]}" for t in tasks if results[t[0], t[1]] is None]
+    aperiodic = [f"{t[0]} on {t[1]}" for t in tasks
+                 if results[t[0], t[1]] is not None and len(results[t[0], t[1]]) == 3]
+    meta.update({"gaits": gaits, "grounds": grounds, "no_entry": failed,
+                 "aperiodic": aperiodic})
+    table = MarkerTable(k, meta)
+    for t in tasks:
+        if results[t[0], t[1]] is None:
+            continue
+        g, name, props = t[0], t[1], t[2]
+        mean, samples = results[g, name][:2]
+        table.add(TableEntry(mean, tuple(GAIT_LIBRARY[g].as_array().astype(float)),
+                             names.index(name), name, float(props["stiffness"]), samples))
+    return table

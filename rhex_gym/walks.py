@@ -1,0 +1,54 @@
+"""Walks over a track with a fixed gait, summarised per segment (``rhex-gym walk``)."""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+
+from .params import GRAVITY
+
+
+def walk(track: str, gait: str, seed: int) -> dict:
+    """One episode over ``track`` with the library gait ``gait``; per segment: strides,
+    distance [m], time [s], energy [J], reward, speed [m/s] and cost of transport."""
+    env = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait])
+    env.reset(seed=seed)
+    robot = env.unwrapped.robot
+    rows: dict[int, dict] = {}
+    t0 = time.perf_counter()
+    n, info, term = 0, {}, False
+    while True:
+        x0 = env.unwrapped.sim.body_x()
+        _, rew, term, trunc, info = env.step(0)
+        n += 1
+        seg = env.unwrapped.track.segment_index(x0)
+        r = rows.setdefault(seg, {"segment": seg, "stiffness": info["terrain"]["stiffness"],
+                                  "strides": 0, "distance": 0.0, "time": 0.0, "energy": 0.0,
+                                  "reward": 0.0})
+        r["strides"] += 1
+        r["distance"] += info["x"] - x0
+        r["time"] += info["gait"]["period"]
+        r["energy"] += info["energy"]
+        r["reward"] += rew
+        if term or trunc:
+            break
+    wall = time.perf_counter() - t0
+    weight = robot.total_mass * GRAVITY
+    for r in rows.values():
+        r["speed"] = r["distance"] / r["time"]
+        r["cost_of_transport"] = r["energy"] / (weight * r["distance"])
+    return {"track": track, "gait": gait, "seed": seed, "strides": n, "x": info["x"],
+            "fell": bool(info.get("fell")), "terminated": bool(term), "wall_s": wall,
+            "segments": [rows[k] for k in sorted(rows)]}
+
+
+def print_walk(out: dict) -> None:
+    print(f"track {out['track']}, gait {out['gait']!r}: {out['strides']} strides to "
+          f"x = {out['x']:.2f} m{' (FELL)' if out['fell'] else ''}, {out['wall_s']:.2f} s wall")
+    print(" seg  k_g [N/m]  strides  speed [m/s]  CoT [-]  reward")
+    for r in out["segments"]:
+        print(f"{r['segment']:>4}  {r['stiffness']:>9.0f}  {r['strides']:>7}  {r['speed']:>11.3f}"
+              f"  {r['cost_of_transport']:>7.2f}  {r['reward']:>6.2f}")
+    speeds = [r["speed"] for r in out["segments"]]
+    print(f"mean speed {sum(speeds) / len(speeds):.3f} m/s")
