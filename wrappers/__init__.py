@@ -1,13 +1,18 @@
 """The dynamic-coupling terrain classifier (Komsuoglu 2010, Sections II, IV, V), pure numpy,
 and its Gymnasium observation wrapper. Nothing here imports pymunk or reads the true terrain."""
 
-from rhex_gym import __version__
+from importlib.metadata import PackageNotFoundError, version
 
 from .classifier import StrideLabel, TerrainClassifier, gap_fill
 from .markers import add_sensor_noise, marker_distances, poincare_distance, stride_marker
 from .observation import TerrainLabelObservation
 from .poincare import SteadyDetector
 from .table import MarkerTable, TableEntry, TableError
+
+try:  # one distribution ships both packages
+    __version__ = version("rhex_gym")
+except PackageNotFoundError:  # pragma: no cover - a source tree, not installed
+    __version__ = "0+unknown"
 
 __all__ = ["__version__", "MarkerTable", "SteadyDetector", "StrideLabel", "TableEntry",
            "TableError", "TerrainClassifier", "TerrainLabelObservation", "add_sensor_noise",
