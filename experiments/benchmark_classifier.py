@@ -181,11 +181,17 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
 
     st = result["strides"]
     x = np.array([r["x"] for r in st])
-    lab = np.array([r["label_stiffness"] for r in st])
     steady = np.array([r["steady"] for r in st])
     d = np.array([r["d"] for r in st])
     thr = np.array([r["threshold"] for r in st])
-    truth = np.array([r["true_stiffness"] for r in st])
+    # the label as a ground name, one row per ground (stiffest first): sand, mud and ice get
+    # their own rows, not the stiffness their entries share with k30000
+    known = sorted({r["true_ground"] for r in st} | {r["label_ground"] for r in st} - {""},
+                   key=lambda n: (not n.startswith("k"), -float(n[1:]) if n.startswith("k")
+                                  and n[1:].replace(".", "").isdigit() else 0.0, n))
+    row = {n: k for k, n in enumerate(known)}
+    truth = np.array([row[r["true_ground"]] for r in st], float)
+    lab = np.array([row.get(r["label_ground"], np.nan) for r in st], float)
     fig, (ax0, ax1, ax2) = plt.subplots(3, 1, figsize=(9, 6.5), sharex=True,
                                         gridspec_kw={"height_ratios": [3, 0.5, 2]})
     for i, (a, b, seg) in enumerate(zip(track.starts, track.ends, track.segments, strict=True)):
@@ -193,7 +199,7 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
             ax.axvspan(a, b, color="0.85" if i % 2 else "0.93", zorder=0)
         ax0.text((a + b) / 2, 1.02, ground_name(seg), ha="center", fontsize=8,
                  transform=ax0.get_xaxis_transform())
-    ax0.step(x, truth, where="post", color="k", lw=1, label="true k_g")
+    ax0.step(x, truth, where="post", color="k", lw=1, label="true ground")
     ax0.plot(x[~steady], lab[~steady], "o", ms=3, mfc="none", color="0.5", label="transient")
     right = np.array([r["label_ground"] == r["true_ground"] for r in st])
     ax0.plot(x[steady & right], lab[steady & right], "o", ms=3, color="tab:red",
@@ -201,9 +207,10 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
     if np.any(steady & ~right):
         ax0.plot(x[steady & ~right], lab[steady & ~right], "x", ms=5, color="k",
                  label="steady, wrong ground")
-    ax0.set_yscale("log")
-    ax0.set_ylabel("label stiffness [N/m]")
-    ax0.legend(fontsize=8, loc="lower left")
+    ax0.set_yticks(range(len(known)), known, fontsize=8)
+    ax0.set_ylim(len(known) - 0.5, -0.5)
+    ax0.set_ylabel("label (ground)")
+    ax0.legend(fontsize=8, loc="lower right")
     fig.suptitle(title, fontsize=10)
     ok = np.array([r["filled_ground"] == r["true_ground"] for r in st])
     ax1.scatter(x, np.zeros_like(x), c=np.where(steady, "tab:red", "tab:blue"),
