@@ -84,7 +84,7 @@ def libpython_shared() -> bool | None:
 def repo_relative(path: str | Path) -> str:
     """``path`` relative to the repository when inside it: no absolute path of this machine
     in a results file."""
-    p, root = Path(path).resolve(), Path(__file__).resolve().parents[1]
+    p, root = Path(os.path.abspath(path)), Path(__file__).resolve().parents[1]  # no symlinks
     return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
 
 
