@@ -155,9 +155,6 @@ class BipedRHexEnv(gym.Env):
 
     ## Episode End
 
-    Track presets: table1, mixed, random (all grounds of ``grounds.py``), random-table1,
-    rigid, uniform:K.
-
     Termination: a fall (body height below 0.05 m) or a non-finite state
     (``info["diverged"] = True``; the observation is then zeros, the reward 0). Soft ground
     itself never terminates: on sand and mud a wrong gait swims slowly, its body resting on
@@ -171,7 +168,7 @@ class BipedRHexEnv(gym.Env):
 
     | Parameter | Type | Default | Description |
     |---|---|---|---|
-    | track | str, Track, list | "table1" | preset, .toml path, Track or list of segments |
+    | track | str, Track, list | "table1" | preset, shipped track, .toml path, Track or segments |
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
     | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
     | privileged | bool | False | append the true ground (stiffness, bearing, hardening, friction) |
@@ -185,6 +182,10 @@ class BipedRHexEnv(gym.Env):
     | robot | RobotParams | default | robot parameters |
     | sim | SimParams | default | substep dt and trace rate |
     | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
+
+    Track presets: table1, mixed, random (all grounds of ``grounds.py``, a new track at each
+    reset), random-table1, rigid, uniform:K; shipped tracks: off_table
+    (``track.shipped_tracks()``).
 
     ## Info
 
