@@ -56,7 +56,7 @@ def test_same_step_final_obs_carries_the_label():
     assert trunc.all() and info["_final_obs"].all()
     assert info["final_obs"][0].shape == env.single_observation_space.shape
     # the new episodes start with an empty label (all zeros one-hot, not steady)
-    assert obs[:, -12:-4].sum() == 0 and (obs[:, -4] == 0).all()
+    assert obs[:, -14:-6].sum() == 0 and (obs[:, -6] == 0).all()
 
 
 def test_wrapper_choice_and_clear_errors():

@@ -39,7 +39,7 @@ class StubEnv(gym.Env):
 def test_stub_env_without_terrain_static():
     env = TerrainLabelObservation(StubEnv(), table=synthetic_table(), mode="static")
     n = len(synthetic_table().terrain_ids)
-    assert env.observation_space.shape == (3 + n + 4,)
+    assert env.observation_space.shape == (3 + n + 6,)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs) and not obs[3:3 + n].any()
     labels = []
@@ -56,7 +56,7 @@ def test_stub_env_dynamic_mode_and_reset_clears_state():
 
     env = TerrainLabelObservation(StubEnv(), table=MarkerTable(50), mode="dynamic",
                                   max_terrains=4, dynamic_memory=True)
-    assert env.observation_space.shape == (3 + 4 + 4,)
+    assert env.observation_space.shape == (3 + 4 + 6,)
     env.reset(seed=0)
     for _ in range(10):
         obs, *_ = env.step(0)
@@ -164,3 +164,21 @@ def test_shipped_assets_by_name_and_terrain_names():
 def test_an_env_without_stride_traces_is_refused_at_construction():
     with pytest.raises(TypeError, match="info\\['stride'\\]"):
         TerrainLabelObservation(gym.make("CartPole-v1"))
+
+
+def test_label_age_counts_strides_since_the_label_changed():
+    from wrappers.observation import MAX_AGE
+
+    env = TerrainLabelObservation(StubEnv(), table=synthetic_table(), mode="static")
+    obs, _ = env.reset(seed=0)
+    assert obs[-2:].tolist() == [0.0, MAX_AGE]  # no label, no steady stride yet
+    held, ages = [], []
+    for _ in range(10):
+        obs, *_, info = env.step(0)
+        held.append(info["terrain_label"]["label"])
+        ages.append(obs[-2])
+    for k in range(1, 10):  # the age restarts where the held label changes, else grows
+        assert ages[k] == (0.0 if held[k] != held[k - 1] else min(ages[k - 1] + 1, MAX_AGE))
+    assert 0.0 in ages[1:] and max(ages) >= 2
+    plain = TerrainLabelObservation(StubEnv(), table=synthetic_table(), label_age=False)
+    assert plain.observation_space.shape[0] == env.observation_space.shape[0] - 2

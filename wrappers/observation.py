@@ -27,25 +27,54 @@ DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
 
 EXTRA_FIELDS = ("steady", "log10_d", "margin", "log10_stiffness_estimate")
+AGE_FIELDS = ("label_age", "since_steady")  # [strides], with label_age=True
+MAX_AGE = 64  # [strides]: the age fields stop counting here
 
 
-def label_space(n_labels: int) -> spaces.Box:
+class LabelClock:
+    """How old the label is, per env: strides since the held label took its value (0 on the
+    stride it changed; before any label, since the reset) and since the last steady stride
+    (0: this one; ``MAX_AGE`` until the first), both counted up to ``MAX_AGE``."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.held, self.age, self.since_steady = -1, 0, MAX_AGE
+
+    def update(self, lab) -> None:
+        if lab.held_label != self.held:
+            self.held, self.age = lab.held_label, 0
+        else:
+            self.age = min(self.age + 1, MAX_AGE)
+        self.since_steady = 0 if lab.steady else min(self.since_steady + 1, MAX_AGE)
+
+
+def label_space(n_labels: int, age: bool = True) -> spaces.Box:
     """The terrain part appended to the observation: one-hot (n_labels), steady, log10_d,
-    margin, log10_stiffness_estimate (see ``TerrainLabelObservation``)."""
-    low = np.concatenate([np.zeros(n_labels), [0.0, LOG_D_RANGE[0], 0.0, 0.0]])
-    high = np.concatenate([np.ones(n_labels), [1.0, LOG_D_RANGE[1], 1.0, 9.0]])
+    margin, log10_stiffness_estimate, and with ``age`` label_age and since_steady (see
+    ``TerrainLabelObservation``)."""
+    low = [0.0, LOG_D_RANGE[0], 0.0, 0.0] + ([0.0, 0.0] if age else [])
+    high = [1.0, LOG_D_RANGE[1], 1.0, 9.0] + ([MAX_AGE, MAX_AGE] if age else [])
+    low = np.concatenate([np.zeros(n_labels), low])
+    high = np.concatenate([np.ones(n_labels), high])
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
 
 def empty_label(space: spaces.Box, n_labels: int) -> np.ndarray:
-    """The terrain part before the first stride: no label, log10_d at its top."""
+    """The terrain part before the first stride: no label, log10_d at its top, no steady
+    stride yet."""
     v = np.zeros(space.shape, np.float32)
     v[n_labels + 1] = LOG_D_RANGE[1]
+    if space.shape[0] == n_labels + len(EXTRA_FIELDS) + len(AGE_FIELDS):
+        v[n_labels + 5] = MAX_AGE
     return v
 
 
-def label_vector(lab, terrain_ids: list[int], space: spaces.Box) -> np.ndarray:
-    """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``)."""
+def label_vector(lab, terrain_ids: list[int], space: spaces.Box,
+                 clock: LabelClock | None = None) -> np.ndarray:
+    """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``), with the
+    ages of ``clock`` (already updated with ``lab``) when the space has them."""
     n = len(terrain_ids)
     v = np.zeros(space.shape, np.float64)
     if lab.held_label in terrain_ids:
@@ -56,6 +85,8 @@ def label_vector(lab, terrain_ids: list[int], space: spaces.Box) -> np.ndarray:
     v[n + 2] = lab.margin if math.isfinite(lab.margin) else 0.0
     v[n + 3] = math.log10(lab.estimate) if math.isfinite(lab.estimate) and \
         lab.estimate > 0 else 0.0
+    if clock is not None and space.shape[0] > n + len(EXTRA_FIELDS):
+        v[n + 4], v[n + 5] = clock.age, clock.since_steady
     return np.clip(v, space.low, space.high).astype(np.float32)
 
 
@@ -122,7 +153,12 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     - ``steady``: 1 if this stride was steady (Poincare distance inside the ball), else 0;
     - ``log10_d``: log10 of the Poincare distance (Eq. 3), clipped to [-16, 3];
     - ``margin``: how clearly the best entry beat the second, in [0, 1];
-    - ``log10_stiffness_estimate``: log10 of the stiffness estimate [N/m], 0 if unknown.
+    - ``log10_stiffness_estimate``: log10 of the stiffness estimate [N/m], 0 if unknown;
+    - with ``label_age=True`` (default), how old the label is (``LabelClock``): ``label_age``,
+      the strides since the held label took its value (0 on the stride it changed), and
+      ``since_steady``, the strides since the last steady stride (0: this one), both [strides]
+      up to 64. A label changes a stride or more after the ground does (the classifier waits
+      for steady state), so a policy reading it needs to know how fresh it is.
 
     It reads nothing else: not the true terrain, not the simulator. ``info["terrain_label"]``
     carries the classifier's full answer for the stride, with ``name``, the held label's
@@ -144,6 +180,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             ``Dict`` with keys ``"observation"`` and ``"terrain"``.
         max_terrains: one-hot size in dynamic mode.
         dynamic_memory: keep the dynamic table across episodes.
+        label_age: append ``label_age`` and ``since_steady`` (False: the four fields only).
 
     Example:
         >>> import gymnasium as gym
@@ -151,22 +188,26 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         >>> from wrappers import TerrainLabelObservation
         >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"))
         >>> obs, info = env.reset(seed=0)
-        >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]  # 8 + 4
-        12
+        >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]  # 8 + 4 + 2
+        14
         >>> for _ in range(6):
         ...     obs, *_ , info = env.step(1)  # gait 1: "default"
         >>> info["terrain_label"]["steady"], round(info["terrain_label"]["estimate"])
         (True, 30000)
-        >>> obs[-12:-4]  # one-hot over k30000 ... k5000, sand, mud, ice
+        >>> obs[-14:-6]  # one-hot over k30000 ... k5000, sand, mud, ice
         array([1., 0., 0., 0., 0., 0., 0., 0.], dtype=float32)
+        >>> obs[-2:]  # label_age, since_steady [strides]
+        array([2., 0.], dtype=float32)
     """
 
     def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
-                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False):
+                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
+                 label_age: bool = True):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
                                        flatten=flatten, max_terrains=max_terrains,
-                                       dynamic_memory=dynamic_memory)
+                                       dynamic_memory=dynamic_memory, label_age=label_age)
+        self.clock = LabelClock()
         self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
         if not isinstance(env.observation_space, spaces.Box) or \
@@ -183,7 +224,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.flatten = flatten
-        self.terrain_space = label_space(self.n_labels)
+        self.terrain_space = label_space(self.n_labels, bool(label_age))
         inner = env.observation_space
         if flatten:
             self.observation_space = spaces.Box(
@@ -196,7 +237,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self._terrain = empty_label(self.terrain_space, self.n_labels)
 
     def _terrain_vector(self, lab) -> np.ndarray:
-        return label_vector(lab, self.terrain_ids, self.terrain_space)
+        self.clock.update(lab)
+        return label_vector(lab, self.terrain_ids, self.terrain_space, self.clock)
 
     def observation(self, observation: np.ndarray):
         if self.flatten:
@@ -211,6 +253,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 self.classifier.table = MarkerTable(self.classifier.k)
                 self.classifier._matchers.clear()
         self.classifier.reset()
+        self.clock.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
         self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
         obs, info = self.env.reset(seed=seed, options=options)

@@ -18,6 +18,7 @@ from gymnasium.vector.utils import batch_space
 from .classifier import TerrainClassifier
 from .observation import (
     DEFAULT_MAX_TERRAINS,
+    LabelClock,
     check_label_args,
     empty_label,
     label_space,
@@ -34,8 +35,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
     """Appends each sub-env's terrain label to its observation (flat ``Box``).
 
     Args are those of ``TerrainLabelObservation`` (``table``, ``mode``, ``matcher``,
-    ``max_terrains``, ``dynamic_memory``); the observation is always flat. It turns on the
-    vector env's ``traces`` (the classifier reads each stride's trace, nothing else).
+    ``max_terrains``, ``dynamic_memory``, ``label_age``); the observation is always flat.
+    It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
+    nothing else).
     ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
     ``estimate``, ``stride_label`` (with the mask ``_terrain_label``: the sub-envs that
     strode). ``terrain_names`` names the one-hot slots. In static mode the sub-envs share one
@@ -48,12 +50,13 @@ class VectorTerrainLabelObservation(VectorWrapper):
         ...     "rhex_gym:BipedRHex-v1", num_envs=4, vectorization_mode="vector_entry_point"))
         >>> obs, info = env.reset(seed=0)
         >>> obs.shape
-        (4, 27)
+        (4, 29)
     """
 
     def __init__(self, env: VectorEnv, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template",
-                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False):
+                 max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
+                 label_age: bool = True):
         super().__init__(env)
         base = env.unwrapped
         if not hasattr(base, "traces"):
@@ -82,7 +85,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
-        self.terrain_space = label_space(self.n_labels)
+        self.terrain_space = label_space(self.n_labels, bool(label_age))
+        self.clocks = [LabelClock() for _ in range(n)]
         self.single_observation_space = spaces.Box(
             np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
             np.concatenate([inner.high, self.terrain_space.high]).astype(np.float32),
@@ -101,6 +105,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
                     c.table = MarkerTable(c.k)
                     c._matchers.clear()
             c.reset()
+            self.clocks[i].reset()
             self._terrain[i] = self._empty
 
     def _with_label(self, obs: np.ndarray) -> np.ndarray:
@@ -130,7 +135,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
         traces = info.get("stride")
         for i in np.flatnonzero(strode):
             lab = self.classifiers[i].update(traces[i])
-            self._terrain[i] = label_vector(lab, self.terrain_ids, self.terrain_space)
+            self.clocks[i].update(lab)
+            self._terrain[i] = label_vector(lab, self.terrain_ids, self.terrain_space,
+                                            self.clocks[i])
             out["label"][i], out["stride_label"][i] = lab.held_label, lab.label
             out["steady"][i], out["d"][i] = lab.steady, lab.d
             out["margin"][i], out["estimate"][i] = lab.margin, lab.estimate
