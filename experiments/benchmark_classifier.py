@@ -186,7 +186,9 @@ def plot_fig6(result: dict, track, path: Path, title: str) -> None:
     thr = np.array([r["threshold"] for r in st])
     # the label as a ground name, one row per ground (stiffest first): sand, mud and ice get
     # their own rows, not the stiffness their entries share with k30000
-    known = sorted({r["true_ground"] for r in st} | {r["label_ground"] for r in st} - {""},
+    unlabelled = {"", "none"}  # the name of a stride with no label
+    known = sorted(({r["true_ground"] for r in st} | {r["label_ground"] for r in st})
+                   - unlabelled,
                    key=lambda n: (not n.startswith("k"), -float(n[1:]) if n.startswith("k")
                                   and n[1:].replace(".", "").isdigit() else 0.0, n))
     row = {n: k for k, n in enumerate(known)}

@@ -115,6 +115,12 @@ def load_policy(run_dir: Path):
     config = json.loads((run_dir / "config.json").read_text())
     check_run(run_dir, config)
     model = PPO.load(run_dir / "model.zip", device="cpu")
+    now = make_env(config["arm"], track="uniform:15000").observation_space.shape
+    if model.observation_space.shape != now:
+        raise ValueError(f"{run_dir}: trained on observations of shape "
+                         f"{model.observation_space.shape}, but the {config['arm']!r} arm now "
+                         f"gives {now} (the label wrappers gained label_age and since_steady "
+                         "in 0.3.0); retrain it in a new directory")
     stats = stats_path(run_dir / "model.zip")
     norm = None
     if config.get("normalize_observations"):
@@ -193,8 +199,10 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
                          f"rollout n_steps x n_envs = {rollout}, so that a resumed run ends "
                          "where an uninterrupted one does")
     cfg_path = out / "config.json"
+    before = None  # the run's observation shape, where it was recorded
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
+        before = old.get("obs_shape")
         for key in ("arm", "seed", "n_envs", "vec_env", "ppo", "checkpoint_every",
                     "normalize_observations"):
             if old.get(key, "sb3" if key == "vec_env" else None) != config[key]:
@@ -203,8 +211,13 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
         check_run(out, old)
         if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
             del config["gait_params"]
-    write_json_atomic(cfg_path, config)
     raw = make_train_env(arm, n_envs, seed, vec_env, procs)
+    config["obs_shape"] = list(raw.observation_space.shape)
+    if before is not None and before != config["obs_shape"]:
+        raw.close()
+        raise ValueError(f"--resume: the {arm!r} arm's observation has shape "
+                         f"{config['obs_shape']}, the run's {before}; start a new run")
+    write_json_atomic(cfg_path, config)
     model = None
     for ckpt in (checkpoints(out) if resume else []):
         try:

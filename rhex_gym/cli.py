@@ -12,24 +12,12 @@ marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from .gaits import GAIT_LIBRARY
 from .grounds import GROUNDS
-
-
-def write_json(path: Path, data) -> None:
-    """Write JSON atomically (a temporary file renamed into place)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=1, default=float)
-        f.write("\n")
-    os.replace(tmp, path)
+from .results_io import write_json_atomic
 
 
 def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
@@ -147,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         run_build_table(b, a)
         return 0
     if a.json:
-        write_json(a.json, out)
+        write_json_atomic(a.json, out)
     return 0
 
 

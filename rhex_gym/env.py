@@ -30,7 +30,8 @@ STEP_INFO = (
      "(``POINCARE_COMPONENTS``)"),
     ("terrain", "dict", "N/m, N s/m, -, N, N/m, N/m, N s/m", "true segment under the body "
      "(evaluation only), as the contact law uses it: stiffness, damping, friction (inf: never "
-     "slips), bearing (inf: firm), hardening, drag_hardening, viscosity"),
+     "slips; 0 on penetrable ground without one), bearing (inf: firm), hardening, "
+     "drag_hardening, viscosity"),
     ("x", "float", "m", "body x at the stride's end"),
     ("gait", "dict", "-, s, -, rad, rad", "index (-1: continuous action), period, duty, "
      "sweep, offset"),
@@ -350,11 +351,13 @@ class BipedRHexEnv(gym.Env):
         if self.sim is None:
             raise RuntimeError("BipedRHexEnv.step() called before reset()")
         gait = self.gait_for(action)
-        if self.render_mode is None:
-            rec = self.sim.run_stride(gait)
+        self._frame_gait = gait
+        recording = self._video is not None and getattr(self._video, "recording", False)
+        if self.render_mode is None or (self.render_mode == "rgb_array" and not recording):
+            rec = self.sim.run_stride(gait)  # rgb_array: render() draws the state when asked
+            self._frames = []
         else:  # frames from inside the stride, render_fps per simulated second
             every = max(1, round(1.0 / (self.metadata["render_fps"] * self.sim_params.dt)))
-            self._frame_gait = gait
             self._video_frames = 0
             rec = self.sim.run_stride(gait, frame_every=every, on_frame=self._frame,
                                       first_frame=getattr(self.sim, "next_frame", every))
@@ -451,9 +454,12 @@ class BipedRHexEnv(gym.Env):
         self._video = wrapper
 
     def render(self):
-        """human: draws now; rgb_array: the latest frame (H, W, 3); rgb_array_list: every
-        frame since the last call (25 per simulated second, so a video of them at
-        ``metadata["render_fps"]`` plays at true speed)."""
+        """human: draws now (and ``step`` shows the frames of the stride as it runs);
+        rgb_array: the current state (H, W, 3); rgb_array_list: every frame since the last
+        call, 25 per simulated second, so a video of them at ``metadata["render_fps"]`` plays
+        at true speed (about 0.7 MB a frame: call it every step). Frames come from inside a
+        stride only where the lean substep runs (not on a pymunk build whose body layout it
+        does not recognise: then one frame per stride)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to "
                             "gym.make")
@@ -461,10 +467,10 @@ class BipedRHexEnv(gym.Env):
         if self.render_mode == "human":
             self._draw()
             return None
+        if self.render_mode == "rgb_array":
+            return self._draw()  # during a recording, the stride's own frames went to it
         if not self._frames:
             self._frames = [self._draw()]
-        if self.render_mode == "rgb_array":
-            return self._frames[-1]
         frames, self._frames = self._frames, []
         return frames
 

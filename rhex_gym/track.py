@@ -259,8 +259,9 @@ SHIPPED_TRACKS = Path(__file__).resolve().parent / "tracks"  # name.toml: track=
 
 
 def shipped_tracks() -> list[str]:
-    """Names of the track files shipped with the package (``track="off_table"``)."""
-    return sorted(p.stem for p in SHIPPED_TRACKS.glob("*.toml"))
+    """Names of the track files shipped with the package (``track="off_table"``), but those
+    a preset of the same name stands for (table1.toml is the ``table1`` preset as a file)."""
+    return sorted(p.stem for p in SHIPPED_TRACKS.glob("*.toml") if p.stem not in PRESETS)
 
 
 def resolve_track(spec: Any) -> Track | str:

@@ -132,8 +132,9 @@ class BipedRHexVectorEnv(VectorEnv):
         self.max_episode_steps = max_episode_steps
         self.traces = bool(traces)
         self.render_mode = render_mode
+        # one frame per stride (about 0.5 s of simulated time)
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": ["rgb_array"],
-                         "render_fps": t.metadata["render_fps"]}
+                         "render_fps": 2}
         self.single_observation_space = t.observation_space
         self.single_action_space = t.action_space
         self.observation_space = batch_space(t.observation_space, n)

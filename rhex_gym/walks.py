@@ -6,6 +6,7 @@ import time
 
 import gymnasium as gym
 
+from .grounds import ground_name
 from .params import GRAVITY
 
 
@@ -17,18 +18,21 @@ def walk(track: str, gait: str, seed: int) -> dict:
     robot = env.unwrapped.robot
     rows: dict[int, dict] = {}
     t0 = time.perf_counter()
-    n, info, term = 0, {}, False
+    n, info, term, t_sim = 0, {}, False, 0.0
     while True:
         x0 = env.unwrapped.sim.body_x()
         _, rew, term, trunc, info = env.step(0)
         n += 1
-        seg = env.unwrapped.track.segment_index(x0)
-        r = rows.setdefault(seg, {"segment": seg, "stiffness": info["terrain"]["stiffness"],
-                                  "strides": 0, "distance": 0.0, "time": 0.0, "energy": 0.0,
-                                  "reward": 0.0})
+        track_now = env.unwrapped.track
+        seg = track_now.segment_index(x0)  # the segment the stride started on
+        segment = track_now.segments[seg]
+        r = rows.setdefault(seg, {"segment": seg, "ground": ground_name(segment),
+                                  "stiffness": segment.stiffness, "strides": 0,
+                                  "distance": 0.0, "time": 0.0, "energy": 0.0, "reward": 0.0})
         r["strides"] += 1
         r["distance"] += info["x"] - x0
-        r["time"] += info["gait"]["period"]
+        r["time"] += env.unwrapped.sim.time - t_sim  # a stride cut short by a fall counts less
+        t_sim = env.unwrapped.sim.time
         r["energy"] += info["energy"]
         r["reward"] += rew
         if term or trunc:
@@ -36,8 +40,10 @@ def walk(track: str, gait: str, seed: int) -> dict:
     wall = time.perf_counter() - t0
     weight = robot.total_mass * GRAVITY
     for r in rows.values():
-        r["speed"] = r["distance"] / r["time"]
-        r["cost_of_transport"] = r["energy"] / (weight * r["distance"])
+        r["speed"] = r["distance"] / r["time"] if r["time"] > 0 else 0.0
+        # no progress, no cost of transport (None in the JSON)
+        r["cost_of_transport"] = r["energy"] / (weight * r["distance"]) \
+            if r["distance"] > 0 else None
     return {"track": track, "gait": gait, "seed": seed, "strides": n, "x": info["x"],
             "fell": bool(info.get("fell")), "terminated": bool(term), "wall_s": wall,
             "segments": [rows[k] for k in sorted(rows)]}
@@ -46,9 +52,10 @@ def walk(track: str, gait: str, seed: int) -> dict:
 def print_walk(out: dict) -> None:
     print(f"track {out['track']}, gait {out['gait']!r}: {out['strides']} strides to "
           f"x = {out['x']:.2f} m{' (FELL)' if out['fell'] else ''}, {out['wall_s']:.2f} s wall")
-    print(" seg  k_g [N/m]  strides  speed [m/s]  CoT [-]  reward")
+    print(" seg  ground    strides  speed [m/s]  CoT [-]  reward")
     for r in out["segments"]:
-        print(f"{r['segment']:>4}  {r['stiffness']:>9.0f}  {r['strides']:>7}  {r['speed']:>11.3f}"
-              f"  {r['cost_of_transport']:>7.2f}  {r['reward']:>6.2f}")
+        cot = r["cost_of_transport"]
+        print(f"{r['segment']:>4}  {r['ground']:<8}  {r['strides']:>7}  {r['speed']:>11.3f}"
+              f"  {'-' if cot is None else f'{cot:.2f}':>7}  {r['reward']:>6.2f}")
     speeds = [r["speed"] for r in out["segments"]]
     print(f"mean speed {sum(speeds) / len(speeds):.3f} m/s")

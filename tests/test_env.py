@@ -329,6 +329,16 @@ def test_every_info_key_is_documented_with_a_unit():
     doc = inspect.getdoc(BipedRHexEnv)
     for key, _, unit, _ in STEP_INFO + RESET_INFO:
         assert f"| {key} |" in doc and unit
+    from rhex_gym.sim import StrideTrace
+
+    kinds = {"float": float, "bool": bool, "dict": dict, "StrideTrace": StrideTrace}
+    for key, kind, _, _ in STEP_INFO:  # the documented type or shape is the real one
+        value = info[key]
+        if kind in kinds:
+            assert isinstance(value, kinds[kind]), (key, kind, type(value))
+        else:
+            shape = tuple(int(d) for d in kind.split(")")[0].strip("(").split(",") if d)
+            assert np.shape(value) == shape, (key, kind, np.shape(value))
     # the observation table keeps its rows together in help()
     rows = [line for line in doc.splitlines() if line.startswith("| ")]
     assert any(line.startswith("| 0-1 | hip_angle_error_rms") for line in rows)

@@ -167,10 +167,12 @@ def test_bit_identical_from_violent_starts(seed):
             break
 
 
-def test_a_stride_in_parts_is_bit_identical_to_one_part():
-    """Rendering runs each stride in parts (a frame after each): the same trajectory."""
-    whole = BipedSim(RobotParams(), SimParams(), TRACK, GAIT_LIBRARY["default"])
-    parts = BipedSim(RobotParams(), SimParams(), TRACK, GAIT_LIBRARY["default"])
+@pytest.mark.parametrize("track", [TRACK, Track([{"length": 20.0, "stiffness": 30000.0}])])
+def test_a_stride_in_parts_is_bit_identical_to_one_part(track):
+    """Rendering runs each stride in parts (a frame after each): the same trajectory, on the
+    full loop (soil, slip) and on the compliant-only one."""
+    whole = BipedSim(RobotParams(), SimParams(), track, GAIT_LIBRARY["default"])
+    parts = BipedSim(RobotParams(), SimParams(), track, GAIT_LIBRARY["default"])
     frames = []
     for k in range(14):  # across the track's grounds (sand, ice, mud included)
         gait = GAIT_LIBRARY[("default", "fast", "long")[k % 3]]
@@ -182,4 +184,4 @@ def test_a_stride_in_parts_is_bit_identical_to_one_part():
             (b.log.n_done, b.log.slip_substeps, b.log.belly_substeps)
         assert whole.state().body.tolist() == parts.state().body.tolist()
         assert whole.state().feet.tolist() == parts.state().feet.tolist()
-    assert len(frames) == int(whole.time / SimParams().dt) // 37
+    assert len(frames) == round(whole.time / SimParams().dt) // 37

@@ -58,6 +58,11 @@ def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
         train("proprio", 64, 2, out, resume=True, **kw)
     with pytest.raises(ValueError, match="--resume: vec_env"):
         train("proprio", 64, 1, out, resume=True, vec_env="sb3", **kw)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["obs_shape"] == [15]
+    (out / "config.json").write_text(json.dumps({**cfg, "obs_shape": [11]}))
+    with pytest.raises(ValueError, match="observation has shape"):
+        train("proprio", 64, 1, out, resume=True, **kw)
 
 
 def test_the_sb3_make_vec_env_path_still_trains(tmp_path):

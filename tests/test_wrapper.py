@@ -149,12 +149,14 @@ def test_shipped_assets_by_name_and_terrain_names():
     env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="off_table"),
                                   table="table1")
     assert env.terrain_names == ["k30000", "k15000", "k10000", "k8000", "k5000"]
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="uniform:10000"),
+                                  table="table1")
     env.reset(seed=0)
-    for _ in range(6):
+    names = []
+    for _ in range(8):
         *_, info = env.step(1)
-    lab = info["terrain_label"]
-    assert lab["name"] == (env.terrain_names[env.terrain_ids.index(lab["label"])]
-                           if lab["label"] >= 0 else "")
+        names.append(info["terrain_label"]["name"])
+    assert names[0] == "" and names[-1] == "k10000"
     with pytest.raises(FileNotFoundError, match="shipped tables"):
         TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), table="nosuch")
     with pytest.raises(ValueError, match="shipped tracks"):
