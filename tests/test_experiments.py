@@ -66,13 +66,13 @@ def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path, m
     import os
     import stat
 
-    from experiments import _common
     from experiments._common import write_json_atomic
+    from rhex_gym import results_io
 
     out = tmp_path / "r.json"
     old_mask = os.umask(0o022)
     try:
-        monkeypatch.setattr(_common, "_UMASK", 0o022)
+        monkeypatch.setattr(results_io, "_UMASK", 0o022)
         write_json_atomic(out, {"a": float("nan"), "b": [1.0, float("inf")]})
     finally:
         os.umask(old_mask)
