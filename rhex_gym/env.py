@@ -15,10 +15,10 @@ from gymnasium import spaces
 from . import observation as obs_spec
 from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
-from .grounds import random_ground_track
+from .grounds import TRAIN_TRACK_SEEDS, track_from_seed
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
-from .track import Track, random_track, resolve_track
+from .track import Track, resolve_track
 
 # info at step and at reset: (key, type or shape, unit, meaning); the docstring's tables and
 # tests/test_env.py's check of the real keys both come from these.
@@ -56,6 +56,8 @@ RESET_INFO = (
     ("terrain", "dict", "as at step", "true segment under the body"),
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the starting reset"),
     ("track_length", "float", "m", "where the track ends (truncation)"),
+    ("track_seed", "int", "-", "the random preset's track seed (``grounds.track_from_seed``; "
+     "-1: a fixed track)"),
 )
 
 
@@ -69,6 +71,20 @@ def info_table(rows) -> str:
 # Components of info["poincare"] (the proprioceptive Poincare sample at the clock reset).
 POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
                        "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
+
+
+def draw_track(spec, rng: np.random.Generator, options: dict | None) -> tuple[Track, int]:
+    """(track, track seed) of an episode: a fixed track as given (seed -1); for a random
+    preset a track seed from the training range (``grounds.TRAIN_TRACK_SEEDS``), drawn from
+    ``rng``, or ``options["track_seed"]`` (e.g. a held-out one, ``heldout_track_seed``)."""
+    chosen = (options or {}).get("track_seed")
+    if not isinstance(spec, str):
+        if chosen is not None:
+            raise ValueError("options['track_seed'] needs a random track preset ('random', "
+                             "'random-table1')")
+        return spec, -1
+    seed = int(rng.integers(TRAIN_TRACK_SEEDS)) if chosen is None else chosen
+    return track_from_seed(spec, seed), int(seed)
 
 
 def proprio_observation(shape: tuple[int, ...], sl: dict[str, slice], stride,
@@ -186,7 +202,10 @@ class BipedRHexEnv(gym.Env):
 
     Track presets: table1, mixed, random (all grounds of ``grounds.py``, a new track at each
     reset), random-table1, rigid, uniform:K; shipped tracks: off_table
-    (``track.shipped_tracks()``).
+    (``track.shipped_tracks()``). A random preset's track comes from a track seed
+    (``info["track_seed"]`` at reset), drawn from the training range
+    ``grounds.TRAIN_TRACK_SEEDS``; ``reset(options={"track_seed": s})`` picks one, e.g. the
+    held-out track ``grounds.heldout_track_seed(k)``, outside that range.
 
     ## Info
 
@@ -324,12 +343,7 @@ class BipedRHexEnv(gym.Env):
     # -- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self._track_spec == "random":
-            self.track = random_ground_track(self.np_random)
-        elif self._track_spec == "random-table1":
-            self.track = random_track(self.np_random)
-        else:
-            self.track = self._track_spec
+        self.track, self.track_seed = draw_track(self._track_spec, self.np_random, options)
         gait = self.gait_library[self.default_action][1]
         self.sim = BipedSim(self.robot, self.sim_params, self.track, gait, rng=self.np_random,
                             noise_scale=self.reset_noise_scale)
@@ -339,7 +353,8 @@ class BipedRHexEnv(gym.Env):
         poincare = self.sim.reset_sample(gait)
         obs = self._observation(None, {}, poincare, gait)
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
-                "poincare": poincare, "track_length": self.track.length}
+                "poincare": poincare, "track_length": self.track.length,
+                "track_seed": self.track_seed}
         self._frame_gait = gait
         if self.render_mode == "human":
             self.render()

@@ -97,6 +97,36 @@ def ground_name(segment: Segment) -> str:
     return "custom"
 
 
+# Track seeds of the random presets: the env draws each episode's track seed from the training
+# range; held-out tracks (evaluation) take seeds from the range above it, so the two sets of
+# tracks cannot meet.
+TRAIN_TRACK_SEEDS = 2**30  # training: track seeds 0 .. 2^30 - 1
+HELDOUT_TRACK_SEED0 = 2**30  # held-out track k: seed 2^30 + k
+
+
+def track_from_seed(preset: str, seed: int) -> Track:
+    """The track of a random preset ("random": all grounds; "random-table1": Table I
+    stiffnesses) for one track seed."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"track_seed must be an int >= 0, got {seed!r}")
+    rng = np.random.default_rng(int(seed))
+    if preset == "random":
+        return random_ground_track(rng)
+    if preset == "random-table1":
+        from .track import random_track
+
+        return random_track(rng)
+    raise ValueError(f"track_seed needs a random track preset ('random', 'random-table1'), "
+                     f"got {preset!r}")
+
+
+def heldout_track_seed(k: int) -> int:
+    """The track seed of held-out track k (k >= 0): outside the training range."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
+        raise ValueError(f"held-out track index must be an int in [0, 2^30), got {k!r}")
+    return HELDOUT_TRACK_SEED0 + int(k)
+
+
 def mixed_track() -> Track:
     return Track(ground_segment(n, length) for n, length in MIXED_SEQUENCE)
 

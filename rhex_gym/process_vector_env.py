@@ -162,6 +162,8 @@ class ProcessVectorEnv(VectorEnv):
             opts = dict(options or {})
             if mask is not None:
                 opts["reset_mask"] = mask[sl].copy()
+            if opts.get("track_seeds") is not None:  # one per sub-env: this worker's share
+                opts["track_seeds"] = list(opts["track_seeds"])[sl]
             self._pipes[k].send(("reset", {"seed": s, "options": opts or None}))
             asked.append(k)
         results = dict(zip(asked, self._gather([self._pipes[k] for k in asked]), strict=True))

@@ -16,12 +16,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import BipedRHexEnv, proprio_observation
+from .env import BipedRHexEnv, draw_track, proprio_observation
 from .gait import Gait
-from .grounds import random_ground_track
 from .params import GRAVITY
 from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
-from .track import Track, random_track, resolve_track
+from .track import Track, resolve_track
 from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
 
 INFO_KEYS = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
@@ -78,7 +77,9 @@ class BipedRHexVectorEnv(VectorEnv):
     ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions);
     ``sim_time`` (N,) [s], the
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
-    ``terrain``. ``stride`` (object array of ``StrideTrace``) only with ``traces=True``.
+    ``track_seed``, ``terrain``; ``reset(options={"track_seeds": [...]})`` gives sub-env i
+    the track seed ``track_seeds[i]`` (None: drawn from the training range). ``stride``
+    (object array of ``StrideTrace``) only with ``traces=True``.
     A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
     on its own; the others are untouched.
     """
@@ -145,6 +146,7 @@ class BipedRHexVectorEnv(VectorEnv):
         self.vsim = VectorSim(n, t.robot, t.sim_params)
         self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.tracks: list[Track | None] = [None] * n
+        self.track_seeds = np.full(n, -1, np.int64)
         self._gaits: list[Gait] = [t.gait_library[t.default_action][1]] * n
         self._progress: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self._steps = np.zeros(n, np.int64)
@@ -180,25 +182,24 @@ class BipedRHexVectorEnv(VectorEnv):
                 raise ValueError("options['reset_mask'] resets no sub-env (all False)")
         if not self._started and not mask.all():
             raise ValueError("the first reset() must reset every sub-env (no reset_mask)")
+        track_seeds = (options or {}).get("track_seeds")
+        if track_seeds is not None and len(track_seeds) != n:
+            raise ValueError(f"options['track_seeds'] must give one track seed (or None) per "
+                             f"sub-env, {n}, got {len(track_seeds)}")
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            self._reset_one(int(i))
+            self._reset_one(int(i), None if track_seeds is None else track_seeds[i])
         self._started = True
         obs, info = self._reset_obs_info(mask)
         self._obs = obs
         return obs.copy(), info
 
-    def _reset_one(self, i: int) -> None:
+    def _reset_one(self, i: int, track_seed: int | None = None) -> None:
         t = self.template
         rng = self._rngs[i]
-        spec = self._specs[i]
-        if spec == "random":
-            track = random_ground_track(rng)
-        elif spec == "random-table1":
-            track = random_track(rng)
-        else:
-            track = spec
+        track, self.track_seeds[i] = draw_track(self._specs[i], rng, {"track_seed": track_seed}
+                                                if track_seed is not None else None)
         self.tracks[i] = track
         gait = t.gait_library[t.default_action][1]
         self._gaits[i] = gait
@@ -219,7 +220,8 @@ class BipedRHexVectorEnv(VectorEnv):
             obs[i] = self._observation_one(i, None, poincare[i], self._gaits[i], x[i])
         info = {"x": x.copy(), "_x": mask.copy(), "poincare": poincare, "_poincare": mask.copy(),
                 "track_length": np.array([t.length for t in self.tracks]),
-                "_track_length": mask.copy(), "terrain": self._terrain_info(x),
+                "_track_length": mask.copy(), "track_seed": self.track_seeds.copy(),
+                "_track_seed": mask.copy(), "terrain": self._terrain_info(x),
                 "_terrain": mask.copy()}
         return obs, info
 

@@ -342,3 +342,31 @@ def test_every_info_key_is_documented_with_a_unit():
     # the observation table keeps its rows together in help()
     rows = [line for line in doc.splitlines() if line.startswith("| ")]
     assert any(line.startswith("| 0-1 | hip_angle_error_rms") for line in rows)
+
+
+def test_random_tracks_come_from_training_seeds_and_held_out_seeds_cannot_meet_them():
+    from rhex_gym.env import BipedRHexEnv
+    from rhex_gym.grounds import (
+        HELDOUT_TRACK_SEED0,
+        TRAIN_TRACK_SEEDS,
+        heldout_track_seed,
+        track_from_seed,
+    )
+
+    env = BipedRHexEnv(track="random")
+    seeds = []
+    for k in range(20):
+        _, info = env.reset(seed=k)
+        seeds.append(info["track_seed"])
+        assert env.track == track_from_seed("random", info["track_seed"])
+    assert all(0 <= s < TRAIN_TRACK_SEEDS for s in seeds) and len(set(seeds)) == 20
+    assert HELDOUT_TRACK_SEED0 >= TRAIN_TRACK_SEEDS  # the ranges cannot meet
+    held = heldout_track_seed(3)
+    _, info = env.reset(seed=0, options={"track_seed": held})
+    assert info["track_seed"] == held and env.track == track_from_seed("random", held)
+    _, info = BipedRHexEnv(track="table1").reset(seed=0)
+    assert info["track_seed"] == -1
+    with pytest.raises(ValueError, match="random track preset"):
+        BipedRHexEnv(track="table1").reset(seed=0, options={"track_seed": 5})
+    with pytest.raises(ValueError, match="held-out track index"):
+        heldout_track_seed(-1)

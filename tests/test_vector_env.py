@@ -275,3 +275,17 @@ def test_a_bad_action_leaves_pending_resets_pending():
     assert env._needs_reset.tolist() == [True, False] and env.tracks == tracks
     _, rew, term, trunc, info = env.step(np.array([1, 1]))
     assert info["_track_length"].tolist() == [True, False] and rew[0] == 0.0
+
+
+def test_vector_track_seeds_match_the_single_env_and_can_be_chosen():
+    from rhex_gym.grounds import heldout_track_seed, track_from_seed
+
+    env = BipedRHexVectorEnv(num_envs=3, track="random")
+    _, info = env.reset(seed=4)
+    singles = [gym.make(ENV_ID, track="random").reset(seed=4 + i)[1]["track_seed"]
+               for i in range(3)]
+    assert info["track_seed"].tolist() == singles
+    held = [heldout_track_seed(k) for k in range(3)]
+    _, info = env.reset(seed=4, options={"track_seeds": [held[0], None, held[2]]})
+    assert info["track_seed"][0] == held[0] and info["track_seed"][2] == held[2]
+    assert env.tracks[2] == track_from_seed("random", held[2])
