@@ -127,6 +127,41 @@ def heldout_track_seed(k: int) -> int:
     return HELDOUT_TRACK_SEED0 + int(k)
 
 
+OOD_TRACK_SEED0 = 2**31  # out-of-distribution track k: seed 2^31 + k (neither range above)
+OOD_SEGMENT_LENGTH = (1.0, 3.0)  # [m]: shorter than the random preset's 3-15 m
+OOD_SEGMENT_COUNT = (10, 20)  # inclusive
+
+
+def ood_segment(rng: np.random.Generator, length: float) -> Segment:
+    """A ground the library does not have: a compliant stiffness between Table I's (log-uniform
+    in 5000-30000 N/m), a soil between sand and mud (each field uniform between theirs), or a
+    slippery ground of friction 0.1-0.3 (ice: 0.15)."""
+    kind = int(rng.integers(3))
+    if kind == 0:
+        lo, hi = np.log(min(TABLE1_STIFFNESS)), np.log(max(TABLE1_STIFFNESS))
+        k = float(np.exp(rng.uniform(lo, hi)))
+        return Segment(length=length, stiffness=k)
+    if kind == 1:
+        sand, mud = GROUNDS["sand"], GROUNDS["mud"]
+        w = float(rng.uniform())
+        soil = {f: (1 - w) * sand.get(f, 0.0) + w * mud.get(f, 0.0)
+                for f in ("bearing", "hardening", "drag_hardening", "viscosity")}
+        return Segment(length=length, stiffness=sand["stiffness"], **soil)
+    return Segment(length=length, stiffness=GROUNDS["ice"]["stiffness"],
+                   friction=float(rng.uniform(0.1, 0.3)))
+
+
+def ood_track(k: int) -> Track:
+    """Out-of-distribution track k (k >= 0), from seed 2^31 + k: 10-20 segments of 1-3 m of
+    ``ood_segment`` grounds (the evaluation's unseen grounds and lengths)."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
+        raise ValueError(f"out-of-distribution track index must be an int in [0, 2^30), got "
+                         f"{k!r}")
+    rng = np.random.default_rng(OOD_TRACK_SEED0 + int(k))
+    n = int(rng.integers(OOD_SEGMENT_COUNT[0], OOD_SEGMENT_COUNT[1] + 1))
+    return Track(ood_segment(rng, float(rng.uniform(*OOD_SEGMENT_LENGTH))) for _ in range(n))
+
+
 def mixed_track() -> Track:
     return Track(ground_segment(n, length) for n, length in MIXED_SEQUENCE)
 

@@ -299,3 +299,31 @@ def test_switching_out_of_the_slow_regime_walks_within_3_strides(ground, best):
     steady, _ = _steady(infos[-3:])
     assert swimming * 3 < steady
     assert infos[12]["forward_speed"] > 0.9 * steady  # the third stride after the switch
+
+
+def test_out_of_distribution_tracks_are_short_unseen_grounds_that_walk():
+    import math
+
+    from rhex_gym.env import BipedRHexEnv
+    from rhex_gym.grounds import GROUNDS, ground_name, ood_track
+
+    names = set()
+    for k in range(5):
+        track = ood_track(k)
+        assert ood_track(k) == track  # reproducible by index
+        assert 10 <= len(track.segments) <= 20
+        for seg in track.segments:
+            assert 1.0 <= seg.length <= 3.0
+            names.add(ground_name(seg))
+            if seg.bearing is None and seg.friction is None:
+                assert 5000.0 <= seg.stiffness <= 30000.0
+            elif seg.bearing is not None:
+                assert GROUNDS["sand"]["bearing"] <= seg.bearing <= GROUNDS["mud"]["bearing"]
+            else:
+                assert 0.1 <= seg.friction <= 0.3
+    assert names == {"custom"}  # none of them is a library ground
+    env = BipedRHexEnv(track=ood_track(0))
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        obs, rew, term, trunc, _ = env.step(0)
+        assert math.isfinite(rew) and not term
