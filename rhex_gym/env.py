@@ -319,11 +319,9 @@ class BipedRHexEnv(gym.Env):
 
     def _write_ground(self, obs: np.ndarray, x: float, suffix: str) -> None:
         """The privileged fields (``suffix`` "" or "_ahead") for the true ground at x [m]."""
-        sl, seg = self.obs_slices, self.track.segment_at(x)
-        obs[sl["log10_stiffness" + suffix]] = math.log10(seg.stiffness)
-        obs[sl["bearing" + suffix]] = 0.0 if seg.bearing is None else seg.bearing
-        obs[sl["hardening" + suffix]] = seg.hardening
-        obs[sl["friction" + suffix]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
+        values = obs_spec.privileged_values(self.track.segment_at(x))
+        for f, v in zip(obs_spec.PRIVILEGED_FIELDS, values, strict=True):
+            obs[self.obs_slices[f.name + suffix]] = v
 
     def _observation(self, rec: StrideRecord | None, stride, poincare: np.ndarray,
                      gait: Gait) -> np.ndarray:

@@ -51,6 +51,13 @@ PRIVILEGED_FIELDS = (
 )
 
 
+def privileged_values(seg) -> tuple[float, float, float, float]:
+    """The ``PRIVILEGED_FIELDS`` of a segment: log10 stiffness, bearing (0: firm), hardening,
+    friction (2: never slips; at most 2)."""
+    return (math.log10(seg.stiffness), 0.0 if seg.bearing is None else seg.bearing,
+            seg.hardening, 2.0 if seg.friction is None else min(seg.friction, 2.0))
+
+
 PREVIEW_FIELDS = tuple(  # the same ground properties, privileged_preview metres ahead
     ObsField(f.name + "_ahead", f.size, f.low, f.high, f.unit,
              f.description.replace("under the body (privileged=True only)", "ahead")

@@ -6,7 +6,6 @@ returns it. See :class:`BipedRHexVectorEnv`.
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 from typing import Any
 
@@ -22,11 +21,6 @@ from .params import GRAVITY
 from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
 from .track import Track, resolve_track
 from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
-
-INFO_KEYS = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
-             "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
-             "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
-             "diverged", "poincare")
 
 
 class BipedRHexVectorEnv(VectorEnv):
@@ -226,20 +220,8 @@ class BipedRHexVectorEnv(VectorEnv):
         return obs, info
 
     # -- observation ----------------------------------------------------------------------
-    def _write_ground(self, obs: np.ndarray, i: int, x: float, suffix: str) -> None:
-        seg = self.tracks[i].segment_at(x)
-        sl = self.obs_slices
-        obs[sl["log10_stiffness" + suffix]] = math.log10(seg.stiffness)
-        obs[sl["bearing" + suffix]] = 0.0 if seg.bearing is None else seg.bearing
-        obs[sl["hardening" + suffix]] = seg.hardening
-        obs[sl["friction" + suffix]] = 2.0 if seg.friction is None else min(seg.friction, 2.0)
-
     def _finish_obs(self, obs: np.ndarray, i: int, x: float) -> np.ndarray:
-        t = self.template
-        if t.privileged:
-            self._write_ground(obs, i, x, "")
-        if t.privileged_preview > 0.0:
-            self._write_ground(obs, i, x + t.privileged_preview, "_ahead")
+        self._privileged(obs[None], np.array([x]), np.array([i]))
         if not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return np.clip(obs, self._low, self._high).astype(np.float32)
@@ -256,13 +238,14 @@ class BipedRHexVectorEnv(VectorEnv):
         values = self.vsim.tracks.at(self.vsim.tracks.fields, x)
         return {k: values[:, j].copy() for j, k in enumerate(TERRAIN_FIELDS)}
 
-    def _privileged(self, obs: np.ndarray, x: np.ndarray) -> None:
-        """The privileged fields of every row of ``obs`` (float64), as ``_write_ground``."""
+    def _privileged(self, obs: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """The privileged fields (float64) of the rows of ``obs``, the sub-envs ``rows``
+        (None: all) with bodies at x [m]; as ``BipedRHexEnv._write_ground``."""
         t, tracks, sl = self.template, self.vsim.tracks, self.obs_slices
         for on, suffix, dx in ((t.privileged, "", 0.0),
                                (t.privileged_preview > 0.0, "_ahead", t.privileged_preview)):
             if on:
-                g = tracks.at(tracks.ground, x + dx if dx else x)
+                g = tracks.at(tracks.ground, x + dx if dx else x, rows)
                 for j, name in enumerate(("log10_stiffness", "bearing", "hardening",
                                           "friction")):
                     obs[:, sl[name + suffix]] = g[:, j:j + 1]
@@ -531,11 +514,4 @@ class _SubSim:
         return float(self._state.body[0])
 
 
-def stride_traces(info: dict) -> np.ndarray:
-    """The per-sub-env ``StrideTrace`` objects of a step's info (needs ``traces=True``)."""
-    if "stride" not in info:
-        raise KeyError("info has no 'stride': make the vector env with traces=True")
-    return info["stride"]
-
-
-__all__ = ["BipedRHexVectorEnv", "StrideTrace", "stride_traces"]
+__all__ = ["BipedRHexVectorEnv", "StrideTrace"]

@@ -29,6 +29,7 @@ import numpy as np
 from ._body_block import BodyBlock
 from .dynamics import TOUCHDOWN_CLEARANCE
 from .gait import ClockArrays, Gait, clock_arrays
+from .observation import privileged_values
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import check_stiffness, initial_state
 from .track import Track
@@ -95,9 +96,7 @@ class TrackArrays:
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
             self.fields[i, k] = list(seg.ground_info().values())
-            self.ground[i, k] = (math.log10(seg.stiffness),
-                                 0.0 if seg.bearing is None else seg.bearing, seg.hardening,
-                                 2.0 if seg.friction is None else min(seg.friction, 2.0))
+            self.ground[i, k] = privileged_values(seg)
             if seg.penetrable:
                 reach = self.reach
                 self.belly_lo[i, k] = -INF if k == 0 else lo - reach
@@ -108,10 +107,11 @@ class TrackArrays:
         idx = np.count_nonzero(self.ends[rows] <= x[:, None], axis=1)
         return np.minimum(idx, self.last[rows])
 
-    def at(self, table: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def at(self, table: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """Rows of ``table`` (one of ``laws``, ``ground``, ``fields``) of the segment under x
-        [m] (N,) of every robot; a non-finite x reads the first segment."""
-        rows = np.arange(self.n)
+        [m] of each robot of ``rows`` (None: every robot); a non-finite x reads the first
+        segment."""
+        rows = np.arange(self.n) if rows is None else rows
         x = np.where(np.isfinite(x), x, 0.0)
         return table[rows, self.segment_index(rows, x)]
 
