@@ -233,12 +233,15 @@ def test_every_ground_is_reachable_by_the_vector_env():
     # one sub-env per ground, each on its own uniform track: all step without error
     tracks = [[{"length": 20.0, **{k: v for k, v in vars(ground_segment(g, 20.0)).items()
                                    if v is not None and k != "length"}}] for g in GROUNDS]
-    for track in tracks:
+    for track, name in zip(tracks, GROUNDS, strict=True):
         env = make_vec(2, track=track)
-        env.reset(seed=0)
+        _, info = env.reset(seed=0)
+        x0 = info["x"].copy()
         for _ in range(3):
-            obs, *_ = env.step(np.array([0, 8]))
-        assert np.isfinite(obs).all()
+            obs, _, term, _, info = env.step(np.array([0, 8]))  # fast and allround walk
+        assert np.isfinite(obs).all() and not term.any(), name  # every ground gets under way
+        assert (info["x"] - x0 > 0.3).all(), (name, info["x"] - x0)
+        assert info["terrain"]["stiffness"].tolist() == [track[0]["stiffness"]] * 2
 
 
 def test_fuzz_random_tracks_over_every_field_stays_finite():
