@@ -34,15 +34,18 @@ def check_arm(arm: str) -> None:
         raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
 
 
-def make_vec_arm(arm: str, num_envs: int, track: str = "random", **env_kwargs):
+def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", **env_kwargs):
     """The arm's observation over the native vector env (``num_envs`` sub-envs): the same
-    observation as ``make_env``'s, sub-env by sub-env."""
+    observation as ``make_env``'s, sub-env by sub-env. ``track=None`` with ``tracks=[...]``
+    (one per sub-env) in ``env_kwargs``."""
     from wrappers.vector_history import VectorHistoryObservation
     from wrappers.vector_observation import VectorTerrainLabelObservation
 
     check_arm(arm)
+    if track is not None:
+        env_kwargs["track"] = track
     env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                       track=track, privileged=arm.startswith("oracle"),
+                       privileged=arm.startswith("oracle"),
                        privileged_preview=arm_preview(arm), **env_kwargs)
     if arm == "history":
         env = VectorHistoryObservation(env, HISTORY)

@@ -1,14 +1,25 @@
-"""Evaluate trained gait-choice policies against the baselines and the label ablation.
+"""Evaluate trained gait-choice policies, the baselines and the label ablations.
 
-    python experiments/evaluate_policies.py RUN_DIRS... --tracks N --seed S
-        [--json OUT] [--plot OUT.png]
+    python experiments/evaluate_policies.py RUN_DIRS... [--held-out 50] [--ood 20]
+        [--seed 0] [--out results/rl_eval] [--json results/rl_eval.json]
+        [--plot results/rl_eval.png]
 
-On N held-out random tracks over all grounds (seeds S, S+1, ...) and on the "mixed" track:
-every run (grouped by arm), the best single fixed gait, the per-ground best gait given the true
-ground (the upper bound of pure gait choice, see gait_sweep.py), and the ablation: each
-``label`` policy with its label replaced by a constant at test time. Metrics per episode:
-return, distance, cost of transport, falls and stalls; per arm the mean over seeds with a
-95% interval (Student t over the per-seed means).
+Every policy plays the evaluation tracks of ``policy_eval.eval_tracks``: ``--held-out``
+held-out random tracks, the mixed track, ``--ood`` out-of-distribution tracks.
+
+- **Runs** (grouped by arm), deterministic; a ``label`` run also with its label ablated at
+  test time: ``label held constant`` (the whole terrain part at its reset value: no label),
+  ``label shuffled`` (each stride's terrain part drawn at random from the strides of the
+  same run's unablated episode on that track: the same labels, at the wrong places) and
+  ``label age removed`` (``label_age`` and ``since_steady`` held at their reset values).
+- **Baselines**: every fixed gait (the best on the held-out tracks is reported); the
+  hand-written per-ground policy on the true ground under the body (no preview), and the same
+  3 strides late; the hand-written label-driven policy (best gait for the held label).
+
+Per arm: the mean over seeds of each seed's mean over tracks, with a 95% interval (Student t
+over seeds), and the per-seed values; the gap closed between ``proprio`` and ``oracle``
+with a 95% bootstrap interval over seeds. Each run's and the baselines' evaluation is written
+to ``--out`` (atomically) and reused when its configuration matches.
 """
 
 from __future__ import annotations
@@ -17,7 +28,6 @@ import argparse
 import json
 import math
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -25,56 +35,34 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
-from experiments.arms import make_env  # noqa: E402
-from experiments.gait_sweep import GAITS, per_ground_policy  # noqa: E402
-from experiments.train_sb3 import load_policy  # noqa: E402
-from rhex_gym.params import GRAVITY  # noqa: E402
+from experiments.gait_sweep import GAITS, best_on  # noqa: E402
+from experiments.policy_eval import (  # noqa: E402
+    HELD_OUT_TRACKS,
+    OOD_TRACKS,
+    FixedGait,
+    LabelPolicy,
+    LearnedPolicy,
+    TruthPolicy,
+    eval_tracks,
+    play,
+)
+from rhex_gym.grounds import GROUNDS  # noqa: E402
+from wrappers.observation import AGE_FIELDS, EXTRA_FIELDS, MAX_AGE  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+SWEEP = ROOT / "results" / "gait_sweep.json"
+SETS = ("held_out", "mixed", "ood")
+METRICS = ("return", "distance", "cost_of_transport")
+LAG = 3  # strides: the late per-ground baseline
 # Student t quantiles t_0.975(df), df = seeds - 1
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
        9: 2.262, 10: 2.228}
-SWEEP = Path(__file__).resolve().parents[1] / "results" / "gait_sweep.json"
-
-
-def run_episode(arm: str, track, seed: int, act, blind_label: bool = False) -> dict:
-    """``act(obs, x, track) -> gait index``. ``blind_label``: the label part of the observation
-    is replaced by its reset value (no label) at every step."""
-    env = make_env(arm, track=track)
-    obs, info = env.reset(seed=seed)
-    base = env.unwrapped
-    n_inner = base.observation_space.shape[0]
-    constant = obs[n_inner:].copy() if blind_label else None
-    x0 = x = info["x"]
-    ret, energy, n, term, trunc = 0.0, 0.0, 0, False, False
-    while not (term or trunc):
-        if blind_label:
-            obs = obs.copy()
-            obs[n_inner:] = constant
-        _, r, term, trunc, info = env.step(act(obs, x, base.track))
-        obs = _
-        ret += r
-        energy += info["energy_total"]
-        x = info["x"]
-        n += 1
-    dist = x - x0
-    weight = base.robot.total_mass * GRAVITY
-    return {"return": ret, "distance": dist, "strides": n,
-            "cost_of_transport": energy / (weight * dist) if dist > 0 else math.inf,
-            "fell": bool(info["fell"]), "stalled": bool(info["stalled"])}
-
-
-def summarise(episodes: list[dict]) -> dict:
-    keys = ("return", "distance", "cost_of_transport")
-    out = {k: float(np.mean([e[k] for e in episodes if math.isfinite(e[k])] or [math.nan]))
-           for k in keys}
-    out["falls"] = int(sum(e["fell"] for e in episodes))
-    out["stalls"] = int(sum(e["stalled"] for e in episodes))
-    out["episodes"] = len(episodes)
-    return out
+ABLATIONS = ("label held constant", "label shuffled", "label age removed")
+BOOTSTRAP = 10000
 
 
 def interval(values: list[float]) -> tuple[float, float]:
-    """(mean, 95% half-width) over seeds."""
+    """(mean, 95% half-width) over seeds (Student t; nan for one value)."""
     v = np.asarray(values, float)
     if len(v) < 2:
         return float(v.mean()), math.nan
@@ -82,85 +70,253 @@ def interval(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
 
 
-def evaluate(run_dirs: list[Path], n_tracks: int, seed: int) -> dict:
-    tracks = [("random", seed + i) for i in range(n_tracks)] + [("mixed", seed)]
+def summarise(episodes: list[dict]) -> dict:
+    """Per evaluation set: mean return, distance, cost of transport (finite ones), falls,
+    stalls, episodes."""
+    out = {}
+    for where in SETS:
+        eps = [e for e in episodes if e["set"] == where]
+        if not eps:
+            continue
+        row = {k: float(np.mean([e[k] for e in eps if math.isfinite(e[k])] or [math.nan]))
+               for k in METRICS}
+        row.update(falls=sum(e["fell"] for e in eps), stalls=sum(e["stalled"] for e in eps),
+                   episodes=len(eps))
+        out[where] = row
+    return out
+
+
+def best_gaits() -> dict[str, int]:
+    """Ground name -> index of the best gait there (``gait_sweep`` steady cells)."""
     cells = {(c["gait"], c["ground"]): c for c in json.loads(SWEEP.read_text())["cells"]}
+    return {g: GAITS.index(best_on(cells, GAITS, g)) for g in GROUNDS}
 
-    def evaluate_policy(arm, act, blind=False):
-        eps = [run_episode(arm, t, s, act, blind) for t, s in tracks]
-        return {"held_out": summarise(eps[:-1]), "mixed": summarise(eps[-1:]),
-                "episodes": eps}
 
-    results: dict[str, list] = defaultdict(list)
-    for d in run_dirs:
-        cfg = json.loads((d / "config.json").read_text())
-        policy = load_policy(d)
+class ConstantTerrain:
+    """Ablation: columns ``cols`` of the observation held at ``value``."""
 
-        def act(obs, _x, _t, policy=policy):
-            return policy(obs)
+    def __init__(self, cols: slice, value: np.ndarray):
+        self.cols, self.value = cols, value
 
-        res = evaluate_policy(cfg["arm"], act)
-        res["run"] = str(d)
-        results[cfg["arm"]].append(res)
-        if cfg["arm"] == "label":
-            blind = evaluate_policy("label", act, blind=True)
-            blind["run"] = str(d)
-            results["label (label held constant)"].append(blind)
-        print(f"  {d}: {cfg['arm']}, held-out return {res['held_out']['return']:.2f}")
-    fixed = {g: evaluate_policy("proprio", lambda o, x, t, i=i: i) for i, g in enumerate(GAITS)}
-    best_fixed = max(fixed, key=lambda g: fixed[g]["held_out"]["return"])
-    results[f"baseline: best fixed gait ({best_fixed})"] = [fixed[best_fixed]]
+    def __call__(self, obs):
+        obs = np.array(obs)
+        obs[:, self.cols] = self.value
+        return obs
 
-    def per_ground(obs, x, track):
-        return per_ground_policy(cells, track)(x)
 
-    results["baseline: per-ground best gait (true ground)"] = [evaluate_policy("proprio",
-                                                                               per_ground)]
+class ShuffledTerrain:
+    """Ablation: the terrain part (``cols``) of sub-env i drawn each stride from ``pools[i]``
+    (the terrain parts of the unablated episode on track i)."""
+
+    def __init__(self, cols: slice, pools: list[np.ndarray], seed: int):
+        self.cols, self.pools, self.rng = cols, pools, np.random.default_rng(seed)
+
+    def __call__(self, obs):
+        obs = np.array(obs)
+        for i, pool in enumerate(self.pools):
+            obs[i, self.cols] = pool[self.rng.integers(len(pool))]
+        return obs
+
+
+class Recorder:
+    """Records the terrain part of every observation a policy acts on."""
+
+    def __init__(self, cols: slice):
+        self.cols, self.rows = cols, []
+
+    def __call__(self, obs):
+        self.rows.append(np.array(obs[:, self.cols]))
+        return obs
+
+    def pools(self, episodes: list[dict]) -> list[np.ndarray]:
+        stack = np.stack(self.rows)  # (steps, tracks, terrain fields)
+        return [stack[:e["strides"], i] for i, e in enumerate(episodes)]
+
+
+def terrain_layout(arm: str) -> tuple[int, int, np.ndarray, list[str]]:
+    """(inner observation size, label slots, terrain part at reset, slot names) of an arm with
+    a label wrapper."""
+    from experiments.arms import make_vec_arm
+
+    env = make_vec_arm(arm, 1, track="uniform:15000")
+    n_inner = env.env.single_observation_space.shape[0]
+    out = n_inner, env.n_labels, env._empty.copy(), list(env.terrain_names)
+    env.close()
+    return out
+
+
+def evaluate_run(run_dir: Path, tracks: list[tuple], seed: int,
+                 max_strides: int | None = None) -> dict:
+    """One run's policy (and, for a ``label`` run, its ablations) on ``tracks``."""
+    from experiments.train_sb3 import load_batch_policy
+
+    arm = json.loads((run_dir / "config.json").read_text())["arm"]
+    act = load_batch_policy(run_dir)
+    if arm != "label":
+        return {"arm": arm, "run": run_dir.name,
+                "policies": {arm: play(arm, [LearnedPolicy(act)], tracks, seed, max_strides)[0]}}
+    n_inner, n_labels, empty, _ = terrain_layout(arm)
+    terrain = slice(n_inner, None)
+    age = slice(n_inner + n_labels + len(EXTRA_FIELDS),
+                n_inner + n_labels + len(EXTRA_FIELDS) + len(AGE_FIELDS))
+    recorder = Recorder(terrain)
+    normal, constant, no_age = play(arm, [
+        LearnedPolicy(act, recorder), LearnedPolicy(act, ConstantTerrain(terrain, empty)),
+        LearnedPolicy(act, ConstantTerrain(age, np.array([0.0, MAX_AGE], np.float32)))],
+        tracks, seed, max_strides)
+    pools = recorder.pools(normal)
+    shuffled = play(arm, [LearnedPolicy(act, ShuffledTerrain(terrain, pools, seed))],
+                    tracks, seed, max_strides)[0]
+    return {"arm": arm, "run": run_dir.name,
+            "policies": {"label": normal, "label held constant": constant,
+                         "label shuffled": shuffled, "label age removed": no_age}}
+
+
+def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None = None) -> dict:
+    """The fixed gaits, the per-ground policy on the true ground (now and ``LAG`` strides
+    late) and the label-driven policy."""
+    best = best_gaits()
+    fixed = play("proprio", [FixedGait(i) for i in range(len(GAITS))] +
+                 [TruthPolicy(best), TruthPolicy(best, LAG)], tracks, seed, max_strides)
+    means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
+             for eps in fixed[:len(GAITS)]]
+    best_fixed = int(np.argmax(means))
+    n_inner, n_labels, _, names = terrain_layout("label")
+    label = play("label", [LabelPolicy(best, names, slice(n_inner, n_inner + n_labels),
+                                       best_fixed)], tracks, seed, max_strides)[0]
+    policies = {f"fixed {g}": eps for g, eps in zip(GAITS, fixed, strict=False)}
+    policies.update({
+        f"baseline: best fixed gait ({GAITS[best_fixed]})": fixed[best_fixed],
+        "baseline: per-ground best gait, true ground": fixed[len(GAITS)],
+        f"baseline: per-ground best gait, true ground {LAG} strides late": fixed[len(GAITS) + 1],
+        "baseline: per-ground best gait for the label": label})
+    return {"policies": policies, "best_gait_per_ground": {g: GAITS[i] for g, i in best.items()}}
+
+
+def cached(path: Path, config: dict, compute) -> dict:
+    """``compute()``'s result, stored at ``path`` with ``config``; reused when it matches."""
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("config") == config:
+            return old
+    out = {**compute(), "config": config}
+    write_json_atomic(path, out)
+    return out
+
+
+def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = None) -> dict:
+    """What an evaluation depends on (a stored one is reused only when this matches)."""
+    return {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
+
+
+def run_evaluation(run_dir: Path, out: Path, config: dict) -> dict:
+    """Evaluate one run (or reuse its stored evaluation in ``out``)."""
+    tracks = eval_tracks(config["held_out"], config["ood"])
+    return cached(out / f"{run_dir.name}.json", {**config, "run": str(run_dir)},
+                  lambda: evaluate_run(run_dir, tracks, config["seed"], config["max_strides"]))
+
+
+def baselines_evaluation(out: Path, config: dict) -> dict:
+    tracks = eval_tracks(config["held_out"], config["ood"])
+    return cached(out / "baselines.json", config,
+                  lambda: evaluate_baselines(tracks, config["seed"], config["max_strides"]))
+
+
+def gap_closed(arm: list[float], low: list[float], high: list[float], seed: int = 0) -> dict:
+    """(arm - low) / (high - low) of the seed means, with a 95% bootstrap interval (seeds
+    of each arm resampled independently)."""
+    rng = np.random.default_rng(seed)
+    a, lo, hi = (np.asarray(v, float) for v in (arm, low, high))
+
+    def ratio(x, y, z):
+        return (x.mean(axis=-1) - y.mean(axis=-1)) / (z.mean(axis=-1) - y.mean(axis=-1))
+
+    boot = ratio(*(v[rng.integers(len(v), size=(BOOTSTRAP, len(v)))] for v in (a, lo, hi)))
+    boot = boot[np.isfinite(boot)]
+    return {"gap_closed": float(ratio(a, lo, hi)),
+            "interval": [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))]}
+
+
+def aggregate(runs: list[dict], baselines: dict) -> dict:
+    """The table: per arm (runs grouped, ablations as their own rows) and per baseline."""
+    per_arm: dict[str, list] = {}
+    for r in runs:
+        for name, eps in r["policies"].items():
+            per_arm.setdefault(name, []).append((r["run"], summarise(eps)))
+    for name, eps in baselines["policies"].items():
+        if name.startswith("baseline"):
+            per_arm[name] = [("baseline", summarise(eps))]
     table = {}
-    for arm, runs in results.items():
-        row = {}
-        for where in ("held_out", "mixed"):
-            for metric in ("return", "distance", "cost_of_transport"):
-                row[f"{where}_{metric}"] = interval([r[where][metric] for r in runs])
-            row[f"{where}_falls"] = sum(r[where]["falls"] for r in runs)
-            row[f"{where}_stalls"] = sum(r[where]["stalls"] for r in runs)
-        row["seeds"] = len(runs)
-        table[arm] = row
-    return {"table": table, "runs": {k: [{kk: vv for kk, vv in r.items() if kk != "episodes"}
-                                         for r in v] for k, v in results.items()},
-            "fixed_gaits": {g: {w: fixed[g][w] for w in ("held_out", "mixed")} for g in fixed},
-            "tracks": n_tracks, "seed": seed}
+    for name, rows in per_arm.items():
+        entry = {"seeds": len(rows), "runs": [run for run, _ in rows]}
+        for where in SETS:
+            for metric in METRICS:
+                vals = [s[where][metric] for _, s in rows]
+                entry[f"{where}_{metric}"] = {"mean_interval": interval(vals), "per_seed": vals}
+            entry[f"{where}_falls"] = sum(s[where]["falls"] for _, s in rows)
+            entry[f"{where}_stalls"] = sum(s[where]["stalls"] for _, s in rows)
+            entry[f"{where}_episodes"] = sum(s[where]["episodes"] for _, s in rows)
+        table[name] = entry
+    gaps = {}
+    if "proprio" in table and "oracle" in table:
+        for where in SETS:
+            low = table["proprio"][f"{where}_return"]["per_seed"]
+            high = table["oracle"][f"{where}_return"]["per_seed"]
+            gaps[where] = {name: gap_closed(e[f"{where}_return"]["per_seed"], low, high)
+                           for name, e in table.items()}
+    return {"table": table, "gap_closed": gaps,
+            "fixed_gaits": {n: summarise(e) for n, e in baselines["policies"].items()
+                            if n.startswith("fixed ")},
+            "best_gait_per_ground": baselines["best_gait_per_ground"]}
 
 
 def print_table(out: dict) -> None:
-    print(f"\n{out['tracks']} held-out random tracks (seeds {out['seed']}..) and the mixed "
-          "track; mean +- 95% interval over seeds")
-    print(f"  {'arm':<46} {'seeds':>5}  {'held-out return':>17}  {'distance [m]':>13}  "
-          f"{'CoT':>5}  {'stall/fall':>10}  {'mixed return':>14}")
-    for arm, r in out["table"].items():
-        m, h = r["held_out_return"]
-        dm, _ = r["held_out_distance"]
-        c, _ = r["held_out_cost_of_transport"]
-        mm, mh = r["mixed_return"]
-        hs = "" if math.isnan(h) else f"+-{h:.2f}"
-        mhs = "" if math.isnan(mh) else f"+-{mh:.2f}"
-        print(f"  {arm:<46} {r['seeds']:>5}  {m:>8.2f}{hs:<9}  {dm:>13.1f}  {c:>5.2f}  "
-              f"{r['held_out_stalls']:>6}/{r['held_out_falls']:<3}  {mm:>7.2f}{mhs:<7}")
+    cfg = out["config"]
+    print(f"\n{cfg['held_out']} held-out random tracks, the mixed track, {cfg['ood']} "
+          "out-of-distribution tracks; mean +- 95% interval over seeds")
+    print(f"  {'policy':<58} {'seeds':>5}  {'held-out':>14}  {'gap closed':>10}  "
+          f"{'mixed':>14}  {'ood':>14}  {'stall/fall':>10}")
+    gaps = out["gap_closed"].get("held_out", {})
+
+    def cell(e, where):
+        m, h = e[f"{where}_return"]["mean_interval"]
+        return f"{m:7.2f}" + ("" if math.isnan(h) else f"+-{h:<5.2f}")
+
+    for name, e in out["table"].items():
+        g = gaps.get(name, {}).get("gap_closed", math.nan)
+        print(f"  {name:<58} {e['seeds']:>5}  {cell(e, 'held_out'):>14}  {g:>10.2f}  "
+              f"{cell(e, 'mixed'):>14}  {cell(e, 'ood'):>14}  "
+              f"{e['held_out_stalls']:>6}/{e['held_out_falls']:<3}")
 
 
 def plot(out: dict, path: Path) -> None:
     plt = pyplot()
-
-    arms = list(out["table"])
-    means = [out["table"][a]["held_out_return"][0] for a in arms]
-    errs = [0 if math.isnan(out["table"][a]["held_out_return"][1]) else
-            out["table"][a]["held_out_return"][1] for a in arms]
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.barh(range(len(arms)), means, xerr=errs, color="tab:blue", alpha=0.8)
-    ax.set_yticks(range(len(arms)), arms, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("mean return on held-out random tracks (95% interval over seeds)")
+    names = list(out["table"])
+    fig, axes = plt.subplots(1, len(SETS), figsize=(13, 0.35 * len(names) + 1.5), sharey=True)
+    for ax, where in zip(axes, SETS, strict=True):
+        m = [out["table"][n][f"{where}_return"]["mean_interval"][0] for n in names]
+        h = [out["table"][n][f"{where}_return"]["mean_interval"][1] for n in names]
+        ax.barh(range(len(names)), m, xerr=[0 if math.isnan(v) else v for v in h],
+                color=["tab:gray" if n.startswith("baseline") else "tab:blue" for n in names])
+        for y, n in enumerate(names):
+            ax.plot(out["table"][n][f"{where}_return"]["per_seed"], [y] * out["table"][n]["seeds"],
+                    "k.", ms=3)
+        ax.set_title(where.replace("_", "-"))
+        ax.set_xlabel("mean return per track")
+    axes[0].set_yticks(range(len(names)), names, fontsize=7)
+    axes[0].invert_yaxis()
     save_figure(fig, path)
+
+
+def evaluate(run_dirs: list[Path], out: Path, config: dict) -> dict:
+    runs = [run_evaluation(d, out, config) for d in run_dirs]
+    return finish(runs, baselines_evaluation(out, config), config)
+
+
+def finish(runs: list[dict], baselines: dict, config: dict) -> dict:
+    result = {**aggregate(runs, baselines), "config": config, "machine": machine()}
+    print_table(result)
+    return result
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -168,29 +324,29 @@ def main(argv: list[str] | None = None) -> dict:
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("run_dirs", type=Path, nargs="+",
                    help="run directories of train_sb3.py (with model.zip and config.json)")
-    p.add_argument("--tracks", type=int, default=20,
-                   help="held-out random tracks over all grounds")
-    p.add_argument("--seed", type=int, default=100000,
-                   help="seed of the first held-out track (track i: seed + i) and of the "
-                        "mixed-track episode")
-    p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
-    p.add_argument("--plot", type=Path, default=None,
-                   help="write the bar chart of held-out returns here (.png)")
+    p.add_argument("--held-out", type=int, default=HELD_OUT_TRACKS,
+                   help="held-out random tracks (seeds 2^30 + k)")
+    p.add_argument("--ood", type=int, default=OOD_TRACKS,
+                   help="out-of-distribution tracks (seeds 2^31 + k)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.add_argument("--out", type=Path, default=ROOT / "results" / "rl_eval",
+                   help="directory of the per-run evaluations (reused when they match)")
+    p.add_argument("--json", type=Path, default=None, help="write the table here (JSON)")
+    p.add_argument("--plot", type=Path, default=None, help="write the bar chart here (.png)")
     a = p.parse_args(argv)
     missing = [str(d) for d in a.run_dirs if not (d / "model.zip").exists()]
     if missing:
         p.error(f"no model.zip in {missing} (train with experiments/train_sb3.py)")
-    if a.tracks < 1:
-        p.error(f"--tracks must be >= 1, got {a.tracks}")
-    out = evaluate(a.run_dirs, a.tracks, a.seed)
-    out["machine"] = machine()
-    print_table(out)
+    if a.held_out < 1 or a.ood < 0 or a.seed < 0:
+        p.error(f"--held-out must be >= 1, --ood and --seed >= 0, got {a.held_out}, {a.ood}, "
+                f"{a.seed}")
+    result = evaluate(a.run_dirs, a.out, eval_config(a.held_out, a.ood, a.seed))
     if a.json:
-        write_json_atomic(a.json, out)
+        write_json_atomic(a.json, result)
     if a.plot:
-        plot(out, a.plot)
+        plot(result, a.plot)
         print(f"wrote {a.plot}")
-    return out
+    return result
 
 
 if __name__ == "__main__":

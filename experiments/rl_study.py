@@ -1,118 +1,220 @@
-"""The whole gait-adaptation study: every arm x seed trained, then evaluated; resumable.
+"""The gait-adaptation study on Ray: every arm x seed trained and evaluated, then the table.
 
-    python experiments/rl_study.py [--timesteps 131072] [--seeds 0 1 2] [--arms ...]
-        [--jobs 2] [--runs runs] [--tracks 12] [--eval-seed 100000]
-        [--json results/rl_eval.json] [--plot results/rl_eval.png]
+    python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 204800]
+        [--local | --address ADDR] [--runs runs] [--results results]
 
-Runs ``train_sb3.py --resume`` for each (arm, seed) into ``RUNS/<arm>-s<seed>`` with ``--jobs``
-runs at a time (one torch thread each, so two runs share two cores), seed-major so that an
-interrupted study has every arm at the same number of seeds. A run whose ``model.zip`` already
-has the requested timesteps is skipped; an interrupted one resumes from its checkpoint, so
-running the same command again continues the study. Each run's output goes to
-``RUNS/<arm>-s<seed>/train.log``; its summary (timesteps, wall time, env strides per second)
-is copied to ``results/rl_runs/``. Then ``evaluate_policies.py`` evaluates all runs.
+Every (arm, seed) training is a Ray task (``ray.init()`` on this machine, ``--address`` for
+a cluster), and so is every run's evaluation and the baselines' (``evaluate_policies.py``).
+``--local`` runs the same functions one after the other in this process, without Ray; for the
+same seeds both give the same results (the learner runs on one torch thread in both).
+Resumable: a training resumes from its newest checkpoint (``train_sb3.py --resume``), a
+finished one is skipped, and a stored evaluation whose configuration matches is reused, so
+the same command continues an interrupted study. Progress is printed as tasks start and end.
+
+Writes (atomically): ``RESULTS/rl_runs/<arm>-s<seed>.json`` (run summary) and
+``.curve.csv`` (learning curve), ``RESULTS/rl_eval/`` (per-run evaluations),
+``RESULTS/rl_eval.json`` (the table), ``RESULTS/rl_eval.png``, ``RESULTS/rl_curves.png``.
+Ray is an optional extra: ``pip install -e ".[cluster]"``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
-import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from experiments._common import write_json_atomic  # noqa: E402
 from experiments.arms import ARMS  # noqa: E402
-from experiments.train_sb3 import check_run  # noqa: E402
+from experiments.evaluate_policies import (  # noqa: E402
+    baselines_evaluation,
+    eval_config,
+    finish,
+    plot,
+    run_evaluation,
+)
+from experiments.policy_eval import HELD_OUT_TRACKS, OOD_TRACKS  # noqa: E402
+from experiments.rl_curves import budget_check, plot_curves  # noqa: E402
 
-RUN_SUMMARIES = ROOT / "results" / "rl_runs"
-
-
-def finished(out: Path, timesteps: int) -> bool:
-    summary = out / "train_summary.json"
-    if not ((out / "model.zip").exists() and summary.exists()):
-        return False
-    done = json.loads(summary.read_text())
-    # PPO ends on a whole rollout, so a run may end a little past the budget
-    return done.get("timesteps", 0) >= timesteps
-
-
-def train_one(arm: str, seed: int, timesteps: int, runs: Path) -> tuple[str, int]:
-    """Train (or resume, or skip) one run in a subprocess; returns (run name, exit code)."""
-    out = runs / f"{arm}-s{seed}"
-    if finished(out, timesteps):
-        return out.name, 0
-    out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, str(ROOT / "experiments" / "train_sb3.py"), "--arm", arm,
-           "--timesteps", str(timesteps), "--seed", str(seed), "--out", str(out),
-           "--resume", "--no-progress"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    with (out / "train.log").open("a") as log:
-        code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
-    if code == 0:
-        RUN_SUMMARIES.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(out / "train_summary.json", RUN_SUMMARIES / f"{out.name}.json")
-    return out.name, code
+# The study's PPO: 512 sub-envs x 8 strides per rollout, minibatches of 256, gamma 0.95
+# (a 20-stride horizon: a gait's effect on the gait after it lasts a few strides, and the
+# shortest segment of the random preset, 3 m, is about 12 strides); docs/rl_study.md.
+STUDY_PPO = {"n_envs": 512, "n_steps": 8, "batch_size": 256, "gamma": 0.95}
+EVAL_CPUS = 0.5  # Ray CPUs of an evaluation task (run_ray)
+TORCH_THREADS = 1  # the learner's threads, in Ray and local runs alike: the same numbers
 
 
-def main(argv: list[str] | None = None) -> int:
+def log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def run_name(arm: str, seed: int) -> str:
+    return f"{arm}-s{seed}"
+
+
+def train_task(arm: str, seed: int, cfg: dict) -> dict:
+    """Train (resume, or skip when finished) one run; copy its summary and curve to
+    RESULTS/rl_runs."""
+    import torch
+
+    from experiments.train_sb3 import CURVE, train
+
+    torch.set_num_threads(TORCH_THREADS)
+    out = Path(cfg["runs"]) / run_name(arm, seed)
+    log(f"train {out.name}: start")
+    ppo = {k: cfg[k] for k in ("n_steps", "batch_size", "gamma")}
+    summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
+                    progress=False, ppo_kwargs=ppo, procs=cfg["procs"])
+    dest = Path(cfg["results"]) / "rl_runs"
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(out / "train_summary.json", dest / f".{out.name}.json.partial")
+    shutil.move(dest / f".{out.name}.json.partial", dest / f"{out.name}.json")
+    shutil.copyfile(out / CURVE, dest / f".{out.name}.curve.csv.partial")
+    shutil.move(dest / f".{out.name}.curve.csv.partial", dest / f"{out.name}.curve.csv")
+    return {"run": out.name, "timesteps": summary["timesteps"], "wall_s": summary["wall_s"]}
+
+
+def eval_task(run_dir: str, cfg: dict) -> dict:
+    import torch
+
+    torch.set_num_threads(TORCH_THREADS)
+    log(f"evaluate {Path(run_dir).name}: start")
+    return run_evaluation(Path(run_dir), Path(cfg["results"]) / "rl_eval", cfg["eval"])
+
+
+def baselines_task(cfg: dict) -> dict:
+    return baselines_evaluation(Path(cfg["results"]) / "rl_eval", cfg["eval"])
+
+
+def run_local(jobs: list[tuple[str, int]], cfg: dict) -> tuple[list[dict], dict]:
+    log("baselines: start")
+    baselines = baselines_task(cfg)
+    log("baselines: done")
+    evals = []
+    for arm, seed in jobs:
+        log(f"train {run_name(arm, seed)}: start")
+        s = train_task(arm, seed, cfg)
+        log(f"train {s['run']}: done, {s['timesteps']} timesteps")
+        evals.append(eval_task(str(Path(cfg["runs"]) / s["run"]), cfg))
+        log(f"evaluate {s['run']}: done")
+    return evals, baselines
+
+
+def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tuple[list, dict]:
+    """The same tasks as ``run_local``, as Ray tasks. A training asks for ``procs`` - 0.5 CPUs
+    (its worker processes; its learner waits while they step) and an evaluation for 0.5, so
+    that one evaluation runs beside a training instead of holding a core idle."""
+    import ray
+
+    if address:  # a cluster: ship the code (not the runs or the virtual env)
+        runtime = {"working_dir": str(ROOT),
+                   "excludes": [".venv/", "runs/", "out/", ".git/", "results/*.gif"]}
+        ray.init(address=address, runtime_env=runtime)
+    else:
+        ray.init(runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}},
+                 include_dashboard=False, log_to_driver=True)
+    try:
+        train_r = ray.remote(num_cpus=max(cfg["procs"] - EVAL_CPUS, EVAL_CPUS))(train_task)
+        eval_r = ray.remote(num_cpus=EVAL_CPUS)(eval_task)
+        base_r = ray.remote(num_cpus=EVAL_CPUS)(baselines_task)
+        pending = {base_r.remote(cfg): ("baselines", None)}
+        log("baselines: submitted")
+        for arm, seed in jobs:
+            pending[train_r.remote(arm, seed, cfg)] = ("train", run_name(arm, seed))
+            log(f"train {run_name(arm, seed)}: submitted")
+        evals, baselines = {}, None
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            kind, name = pending.pop(ref)
+            result = ray.get(ref)  # a task's exception is raised here, with its traceback
+            if kind == "train":
+                log(f"train {name}: done, {result['timesteps']} timesteps in "
+                    f"{result['wall_s']:.0f} s")
+                pending[eval_r.remote(str(Path(cfg["runs"]) / name), cfg)] = ("eval", name)
+            elif kind == "eval":
+                log(f"evaluate {name}: done")
+                evals[name] = result
+            else:
+                log("baselines: done")
+                baselines = result
+        return [evals[run_name(a, s)] for a, s in jobs], baselines
+    finally:
+        ray.shutdown()
+
+
+def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--timesteps", type=int, default=131072, help="env steps per run")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
-                   help="training seeds (one run per arm and seed)")
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS,
-                   help="arms to train (from experiments/arms.py)")
-    p.add_argument("--jobs", type=int, default=2, help="runs at a time")
+                   help="arms to train (experiments/arms.py)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
+                   help="training seeds (one run per arm and seed)")
+    p.add_argument("--timesteps", type=int, default=204800, help="env strides per run")
+    for k, v in STUDY_PPO.items():
+        p.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v,
+                       help=f"PPO {k} of every run")
+    p.add_argument("--procs", type=int, default=2,
+                   help="worker processes per training (CPUs a training task takes)")
+    p.add_argument("--held-out", type=int, default=HELD_OUT_TRACKS,
+                   help="held-out random tracks of the evaluation")
+    p.add_argument("--ood", type=int, default=OOD_TRACKS,
+                   help="out-of-distribution tracks of the evaluation")
+    p.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.add_argument("--eval-max-strides", type=int, default=None,
+                   help="truncate evaluation episodes here (None: the env's 1000)")
     p.add_argument("--runs", type=Path, default=ROOT / "runs",
                    help="directory of the runs (RUNS/<arm>-s<seed>)")
-    p.add_argument("--tracks", type=int, default=12, help="held-out random tracks")
-    p.add_argument("--eval-seed", type=int, default=100000,
-                   help="seed of the first held-out track (evaluate_policies.py --seed)")
-    p.add_argument("--json", type=Path, default=ROOT / "results" / "rl_eval.json",
-                   help="write the evaluation here (JSON)")
-    p.add_argument("--plot", type=Path, default=ROOT / "results" / "rl_eval.png",
-                   help="write the evaluation's bar chart here (.png)")
+    p.add_argument("--results", type=Path, default=ROOT / "results",
+                   help="directory of the results")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--local", action="store_true",
+                       help="run in this process, one task after the other, without Ray")
+    group.add_argument("--address", default=None,
+                       help="the Ray cluster's address (default: a local Ray instance)")
     a = p.parse_args(argv)
-    if a.timesteps < 1 or a.jobs < 1 or a.tracks < 1:
-        p.error(f"--timesteps, --jobs and --tracks must be >= 1, got {a.timesteps}, {a.jobs}, "
-                f"{a.tracks}")
-    if min(a.seeds) < 0:
-        p.error(f"--seeds must be >= 0, got {a.seeds}")
-    # each (arm, seed) once: two trainings must never share a run directory
-    jobs = list(dict.fromkeys((arm, seed) for seed in a.seeds for arm in a.arms))
-    for arm, seed in jobs:  # a run of another library or preview: neither resumed nor reused
-        config = a.runs / f"{arm}-s{seed}" / "config.json"
+    for name in ("timesteps", "n_envs", "n_steps", "procs", "held_out"):
+        if getattr(a, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
+    if a.batch_size < 2 or not 0 < a.gamma <= 1 or a.ood < 0 or min(a.seeds) < 0:
+        p.error(f"--batch-size must be >= 2 ({a.batch_size}), --gamma in (0, 1] ({a.gamma}), "
+                f"--ood >= 0 ({a.ood}), --seeds >= 0 ({a.seeds})")
+    if a.n_envs % a.procs:
+        p.error(f"--n-envs ({a.n_envs}) must be a multiple of --procs ({a.procs})")
+    if not a.local:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            p.error('Ray is not installed: pip install -e ".[cluster]", or run with --local')
+    jobs = list(dict.fromkeys((arm, s) for s in a.seeds for arm in a.arms))  # seed-major
+    cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,
+           "procs": a.procs, **{k: getattr(a, k) for k in STUDY_PPO},
+           "eval": eval_config(a.held_out, a.ood, a.eval_seed, a.eval_max_strides)}
+    from experiments.train_sb3 import check_run
+
+    for arm, seed in jobs:  # a run of another gait library or preview: refuse before starting
+        config = a.runs / run_name(arm, seed) / "config.json"
         if config.exists():
             try:
                 check_run(config.parent, json.loads(config.read_text()))
             except ValueError as e:
                 p.error(str(e))
-    pool = ThreadPoolExecutor(a.jobs)
-    try:
-        results = list(pool.map(lambda j: train_one(*j, a.timesteps, a.runs), jobs))
-    except KeyboardInterrupt:  # start no queued run; the running ones stop with the signal
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown()
-    failed = [name for name, code in results if code != 0]
-    for name, code in results:
-        print(f"  {name}: {'done' if code == 0 else f'FAILED (exit {code}), see train.log'}")
-    if failed:
-        print(f"{len(failed)} run(s) failed; rerun the same command to resume them")
-        return 1
-    from experiments.evaluate_policies import main as evaluate
-
-    dirs = [str(a.runs / f"{arm}-s{seed}") for arm, seed in jobs]
-    evaluate([*dirs, "--tracks", str(a.tracks), "--seed", str(a.eval_seed),
-              "--json", str(a.json), "--plot", str(a.plot)])
-    return 0
+    evals, baselines = run_local(jobs, cfg) if a.local else run_ray(jobs, cfg, a.address)
+    result = finish(evals, baselines, cfg["eval"])
+    curves = {run_name(arm, s): a.results / "rl_runs" / f"{run_name(arm, s)}.curve.csv"
+              for arm, s in jobs}
+    result["budget"] = budget_check(curves, a.timesteps)
+    result["study"] = {k: v for k, v in cfg.items() if k not in ("runs", "results")}
+    write_json_atomic(a.results / "rl_eval.json", result)
+    plot(result, a.results / "rl_eval.png")
+    plot_curves(curves, a.results / "rl_curves.png")
+    log(f"wrote {a.results / 'rl_eval.json'}, rl_eval.png, rl_curves.png")
+    return result
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

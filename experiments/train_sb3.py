@@ -73,6 +73,66 @@ def save_atomic(model, path: Path) -> None:
     os.replace(tmp, path)
 
 
+CURVE = "curve.csv"  # a run's learning curve: one row per rollout
+
+
+def read_curve(out: Path, name: str = CURVE) -> list[dict]:
+    """A run's learning curve (``out/name``): per rollout ``timesteps``, ``episodes`` ended in
+    it and their ``mean_return`` and ``mean_strides`` (nan: none ended)."""
+    import csv
+
+    path = out / name
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [{k: (int(v) if k in ("timesteps", "episodes") else float(v))
+                 for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _learning_curve_callback():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class LearningCurve(BaseCallback):
+        """Appends a row to ``curve.csv`` after each rollout: the training episodes (stochastic
+        policy, VecMonitor's ``info["episode"]``) that ended in it. On resume, rows past the
+        checkpoint are dropped first, so a resumed run's curve has each rollout once."""
+
+        def __init__(self, path: Path, start: int):
+            super().__init__()
+            self.path, self.returns, self.lengths = path, [], []
+            kept = [r for r in read_curve(path.parent) if r["timesteps"] <= start]
+            self._write(kept, "w")
+
+        def _write(self, rows: list[dict], mode: str) -> None:
+            import csv
+
+            with self.path.open(mode, newline="") as f:
+                w = csv.DictWriter(f, ["timesteps", "episodes", "mean_return", "mean_strides"])
+                if mode == "w":
+                    w.writeheader()
+                w.writerows(rows)
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "episode" in info:
+                    self.returns.append(info["episode"]["r"])
+                    self.lengths.append(info["episode"]["l"])
+            return True
+
+        def _on_rollout_end(self) -> None:
+            n = len(self.returns)
+
+            def mean(v):
+                return float(sum(v) / n) if n else float("nan")
+
+            self._write([{"timesteps": self.model.num_timesteps, "episodes": n,
+                          "mean_return": mean(self.returns),
+                          "mean_strides": mean(self.lengths)}], "a")
+            self.returns, self.lengths = [], []
+
+    return LearningCurve
+
+
 def gait_params() -> dict[str, list[float]]:
     """The library as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
     return {n: [g.period, g.duty, g.sweep, g.offset] for n, g in GAIT_LIBRARY.items()}
@@ -105,11 +165,12 @@ def check_run(run_dir: Path, config: dict) -> None:
                          f"{config['arm']!r} arm now has {arm_preview(config['arm'])} m")
 
 
-def load_policy(run_dir: Path):
-    """``act(obs) -> gait index`` of a finished run (deterministic), with its observation
-    normalisation applied."""
+def load_batch_policy(run_dir: Path):
+    """``act(obs batch) -> gait indices`` of a finished run (deterministic), with its
+    observation normalisation applied."""
     import pickle
 
+    import numpy as np
     from stable_baselines3 import PPO
 
     config = json.loads((run_dir / "config.json").read_text())
@@ -132,10 +193,17 @@ def load_policy(run_dir: Path):
         norm.training = False
 
     def act(obs):
-        o = norm.normalize_obs(obs) if norm is not None else obs
-        return int(model.predict(o, deterministic=True)[0])
+        o = np.asarray(obs, np.float32)
+        o = norm.normalize_obs(o) if norm is not None else o
+        return np.asarray(model.predict(o, deterministic=True)[0], np.int64)
 
     return act
+
+
+def load_policy(run_dir: Path):
+    """``act(obs) -> gait index`` of a finished run, for one env (``load_batch_policy``)."""
+    batch = load_batch_policy(run_dir)
+    return lambda obs: int(batch(obs[None])[0])
 
 
 def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 1):
@@ -235,6 +303,8 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
                     **config["ppo"])
     remaining = timesteps - model.num_timesteps
 
+    LearningCurve = _learning_curve_callback()
+
     class Checkpoint(BaseCallback):
         """Saves at the start of a rollout, i.e. after the previous update: a resumed run
         repeats no environment step and loses no update."""
@@ -247,7 +317,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
         def _on_step(self) -> bool:
             return stop_after is None or self.model.num_timesteps < stop_after
 
-    callbacks = [Checkpoint()]
+    callbacks = [Checkpoint(), LearningCurve(out / CURVE, model.num_timesteps)]
     t0 = time.perf_counter()
     if remaining > 0:
         model.learn(total_timesteps=remaining, reset_num_timesteps=fresh,
@@ -282,6 +352,10 @@ def main(argv: list[str] | None = None) -> dict:
                    help="sub-envs stepped together")
     p.add_argument("--n-steps", type=int, default=PPO_DEFAULTS["n_steps"],
                    help="PPO rollout length per sub-env [strides]")
+    p.add_argument("--batch-size", type=int, default=PPO_DEFAULTS["batch_size"],
+                   help="PPO minibatch size")
+    p.add_argument("--gamma", type=float, default=PPO_DEFAULTS["gamma"],
+                   help="PPO discount per stride")
     p.add_argument("--checkpoint-every", type=int, default=None,
                    help="timesteps between checkpoints (None: every 4 rollouts)")
     p.add_argument("--procs", type=int, default=1,
@@ -292,11 +366,15 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
-    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or (
+    if not 0.0 < a.gamma <= 1.0:
+        p.error(f"--gamma must be in (0, 1], got {a.gamma}")
+    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or a.batch_size < 2 or (
             a.checkpoint_every is not None and a.checkpoint_every < 1):
-        p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1")
+        p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1, "
+                "--batch-size >= 2")
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
-              not a.no_progress, ppo_kwargs={"n_steps": a.n_steps},
+              not a.no_progress, ppo_kwargs={"n_steps": a.n_steps, "batch_size": a.batch_size,
+                                         "gamma": a.gamma},
               vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs)
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")

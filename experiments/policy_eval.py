@@ -1,0 +1,176 @@
+"""Play gait-choice policies over the evaluation tracks, many at once in the native vector env.
+
+The evaluation tracks (``eval_tracks``), disjoint from training by construction:
+
+- ``held_out``: random-preset tracks of seeds ``grounds.heldout_track_seed(k)`` = 2^30 + k
+  (training draws its track seeds from [0, 2^30));
+- ``mixed``: the fixed track through every ground;
+- ``ood``: ``grounds.ood_track(k)`` (seed 2^31 + k): 1-3 m segments of grounds between the
+  library's.
+
+``play`` gives every policy every track once: one vector env of policies x tracks sub-envs,
+each policy acting on its own block of sub-envs. A policy is an object with ``reset(tracks)``
+and ``act(obs, x) -> gait indices`` (obs: its block's observations, x [m]: each body's x at
+the stride's start).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from experiments.arms import make_vec_arm
+from rhex_gym.grounds import (
+    GROUNDS,
+    TABLE1_STIFFNESS,
+    ground_name,
+    heldout_track_seed,
+    mixed_track,
+    ood_track,
+    track_from_seed,
+)
+from rhex_gym.params import GRAVITY
+
+HELD_OUT_TRACKS = 50
+OOD_TRACKS = 20
+
+
+def eval_tracks(held_out: int = HELD_OUT_TRACKS, ood: int = OOD_TRACKS) -> list[tuple]:
+    """[(set name, Track)] of the evaluation: ``held_out`` held-out random tracks, the mixed
+    track, ``ood`` out-of-distribution tracks."""
+    return ([("held_out", track_from_seed("random", heldout_track_seed(k)))
+             for k in range(held_out)] + [("mixed", mixed_track())]
+            + [("ood", ood_track(k)) for k in range(ood)])
+
+
+def nearest_ground(segment) -> str:
+    """The library ground a segment is, or the nearest one for grounds between them: slippery
+    -> ice; a soil -> sand or mud by its hardening; compliant -> the nearest Table I
+    stiffness in log k."""
+    name = ground_name(segment)
+    if name != "custom":
+        return name
+    if segment.friction is not None:
+        return "ice"
+    if segment.bearing is not None:
+        sand, mud = GROUNDS["sand"]["hardening"], GROUNDS["mud"]["hardening"]
+        return "sand" if abs(segment.hardening - sand) <= abs(segment.hardening - mud) else "mud"
+    k = min(TABLE1_STIFFNESS, key=lambda s: abs(math.log(s / segment.stiffness)))
+    return f"k{k:.0f}"
+
+
+class FixedGait:
+    """One gait index all the time."""
+
+    def __init__(self, index: int):
+        self.index = index
+
+    def reset(self, tracks) -> None:
+        self.n = len(tracks)
+
+    def act(self, obs, x):
+        return np.full(len(obs), self.index)
+
+
+class TruthPolicy:
+    """The best gait (``best``: ground name -> gait index) for the true ground under the body
+    ``lag`` stride starts ago (0: now); no preview."""
+
+    def __init__(self, best: dict[str, int], lag: int = 0):
+        self.best, self.lag = best, lag
+
+    def reset(self, tracks) -> None:
+        self.tracks, self.starts = tracks, deque(maxlen=self.lag + 1)
+
+    def act(self, obs, x):
+        self.starts.append(np.array(x))
+        then = self.starts[0]
+        return np.array([self.best[nearest_ground(t.segment_at(float(xi)))]
+                         for t, xi in zip(self.tracks, then, strict=True)])
+
+
+class LabelPolicy:
+    """The best gait for the held label's ground, read from the observation's one-hot
+    (``label_slice`` of it, slots named ``names``); ``fallback`` before the first label."""
+
+    def __init__(self, best: dict[str, int], names: list[str], label_slice: slice,
+                 fallback: int):
+        self.best, self.names, self.sl, self.fallback = best, names, label_slice, fallback
+
+    def reset(self, tracks) -> None:
+        pass
+
+    def act(self, obs, x):
+        onehot = np.asarray(obs)[:, self.sl]
+        out = np.full(len(obs), self.fallback)
+        has = onehot.max(axis=1) > 0.5
+        for i in np.flatnonzero(has):
+            out[i] = self.best.get(self.names[int(onehot[i].argmax())], self.fallback)
+        return out
+
+
+class LearnedPolicy:
+    """A trained run's deterministic policy (``train_sb3.load_batch_policy``), with an
+    optional observation ``transform(obs) -> obs`` (the ablations)."""
+
+    def __init__(self, act, transform=None):
+        self._act, self.transform = act, transform
+
+    def reset(self, tracks) -> None:
+        if hasattr(self.transform, "reset"):
+            self.transform.reset(tracks)
+
+    def act(self, obs, x):
+        return self._act(obs if self.transform is None else self.transform(obs))
+
+
+def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
+         max_strides: int | None = None) -> list[list[dict]]:
+    """Every policy plays every track once (``arm``'s observation; episodes truncated after
+    ``max_strides``, None: the registration's 1000). Returns, per policy, per track: return,
+    distance [m], strides, cost of transport (energy / (M g distance)), fell, stalled, and
+    the set name."""
+    n_tracks = len(tracks)
+    n = len(policies) * n_tracks
+    extra = {} if max_strides is None else {"max_episode_steps": max_strides}
+    env = make_vec_arm(arm, n, track=None, tracks=[t for _ in policies for _, t in tracks],
+                       **extra)
+    weight = env.unwrapped.robot.total_mass * GRAVITY
+    obs, info = env.reset(seed=seed)
+    x0 = np.asarray(info["x"], float).copy()
+    x = x0.copy()
+    ret, energy = np.zeros(n), np.zeros(n)
+    strides = np.zeros(n, int)
+    fell, stalled, done = (np.zeros(n, bool) for _ in range(3))
+    blocks = [slice(p * n_tracks, (p + 1) * n_tracks) for p in range(len(policies))]
+    for p in policies:
+        p.reset([t for _, t in tracks])
+    while not done.all():
+        actions = np.zeros(n, np.int64)
+        for p, b in zip(policies, blocks, strict=True):
+            actions[b] = p.act(obs[b], x[b])
+        obs, r, term, trunc, info = env.step(actions)
+        live = ~done  # NEXT_STEP: a sub-env resets only on the step after its end
+        ret[live] += r[live]
+        energy[live] += np.asarray(info["energy_total"])[live]
+        strides[live] += 1
+        x[live] = np.asarray(info["x"])[live]
+        end = live & (np.asarray(term) | np.asarray(trunc))
+        fell[end] = np.asarray(info["fell"])[end]
+        stalled[end] = np.asarray(info["stalled"])[end]
+        done |= end
+    env.close()
+    dist = x - x0
+    out = []
+    for b in blocks:
+        rows = []
+        for i, (where, _) in zip(range(b.start, b.stop), tracks, strict=True):
+            rows.append({"set": where, "return": float(ret[i]), "distance": float(dist[i]),
+                         "strides": int(strides[i]),
+                         "cost_of_transport": float(energy[i] / (weight * dist[i]))
+                         if dist[i] > 0 else math.inf,
+                         "fell": bool(fell[i]), "stalled": bool(stalled[i])})
+        out.append(rows)
+    return out
