@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# torch first: 2.13.0 is the CPU wheel on this disk; a newer one would be a CUDA download.
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[train,render,plot,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[train,render,plot,dev,cluster]"
 	touch $(STAMP)
 
 # writes into out/ (ignored by git); results/table1_static.* are the reference copies

@@ -8,7 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rhex_gym.results_io import write_json_atomic  # noqa: E402,F401 (the scripts' import)
+from rhex_gym.results_io import (  # noqa: E402,F401 (the scripts' import)
+    write_json_atomic,
+    write_text_atomic,
+)
 
 
 def libpython_shared() -> bool | None:

@@ -70,6 +70,11 @@ def interval(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
 
 
+def finite(v) -> bool:
+    """A number, not inf or nan (None: how a stored result writes them)."""
+    return v is not None and math.isfinite(v)
+
+
 def summarise(episodes: list[dict]) -> dict:
     """Per evaluation set: mean return, distance, cost of transport (finite ones), falls,
     stalls, episodes."""
@@ -78,7 +83,7 @@ def summarise(episodes: list[dict]) -> dict:
         eps = [e for e in episodes if e["set"] == where]
         if not eps:
             continue
-        row = {k: float(np.mean([e[k] for e in eps if math.isfinite(e[k])] or [math.nan]))
+        row = {k: float(np.mean([e[k] for e in eps if finite(e[k])] or [math.nan]))
                for k in METRICS}
         row.update(falls=sum(e["fell"] for e in eps), stalls=sum(e["stalled"] for e in eps),
                    episodes=len(eps))
@@ -287,6 +292,34 @@ def print_table(out: dict) -> None:
         print(f"  {name:<58} {e['seeds']:>5}  {cell(e, 'held_out'):>14}  {g:>10.2f}  "
               f"{cell(e, 'mixed'):>14}  {cell(e, 'ood'):>14}  "
               f"{e['held_out_stalls']:>6}/{e['held_out_falls']:<3}")
+
+
+def markdown_table(out: dict) -> str:
+    """The evaluation table in markdown: per policy, per set the mean return +- 95% interval
+    (with the per-seed values on held-out tracks), the gap closed, distance, cost of transport,
+    stalls and falls."""
+    gaps = out["gap_closed"].get("held_out", {})
+    lines = ["| policy | seeds | held-out return | per seed | gap closed [95%] | mixed | "
+             "out-of-distribution | held-out distance [m] | CoT | stalls / falls |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def mi(e, key, digits=2):
+        m, h = e[key]["mean_interval"]
+        return f"{m:.{digits}f}" + ("" if math.isnan(h) else f" +- {h:.{digits}f}")
+
+    for name, e in out["table"].items():
+        g = gaps.get(name)
+        gap = "" if g is None or name in ("proprio", "oracle") else \
+            f"{g['gap_closed']:.2f} [{g['interval'][0]:.2f}, {g['interval'][1]:.2f}]"
+        seeds = ", ".join(f"{v:.1f}" for v in e["held_out_return"]["per_seed"]) \
+            if e["seeds"] > 1 else ""
+        stalls = sum(e[f"{w}_stalls"] for w in SETS)
+        falls = sum(e[f"{w}_falls"] for w in SETS)
+        lines.append(f"| {name} | {e['seeds']} | {mi(e, 'held_out_return')} | {seeds} | {gap} | "
+                     f"{mi(e, 'mixed_return')} | {mi(e, 'ood_return')} | "
+                     f"{mi(e, 'held_out_distance', 1)} | {mi(e, 'held_out_cost_of_transport')} | "
+                     f"{stalls} / {falls} |")
+    return "\n".join(lines) + "\n"
 
 
 def plot(out: dict, path: Path) -> None:

@@ -3,8 +3,9 @@
     python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 204800]
         [--local | --address ADDR] [--runs runs] [--results results]
 
-Every (arm, seed) training is a Ray task (``ray.init()`` on this machine, ``--address`` for
-a cluster), and so is every run's evaluation and the baselines' (``evaluate_policies.py``).
+Every (arm, seed) training is a Ray task (a new local Ray instance on this machine,
+``--address`` for a cluster, e.g. ``auto``), and so is every run's evaluation and the
+baselines' (``evaluate_policies.py``).
 ``--local`` runs the same functions one after the other in this process, without Ray; for the
 same seeds both give the same results (the learner runs on one torch thread in both).
 Resumable: a training resumes from its newest checkpoint (``train_sb3.py --resume``), a
@@ -13,7 +14,8 @@ the same command continues an interrupted study. Progress is printed as tasks st
 
 Writes (atomically): ``RESULTS/rl_runs/<arm>-s<seed>.json`` (run summary) and
 ``.curve.csv`` (learning curve), ``RESULTS/rl_eval/`` (per-run evaluations),
-``RESULTS/rl_eval.json`` (the table), ``RESULTS/rl_eval.png``, ``RESULTS/rl_curves.png``.
+``RESULTS/rl_eval.json`` (the table; in markdown ``rl_eval.md``), ``RESULTS/rl_eval.png``,
+``RESULTS/rl_curves.png``.
 Ray is an optional extra: ``pip install -e ".[cluster]"``.
 """
 
@@ -29,12 +31,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from experiments._common import write_json_atomic  # noqa: E402
+from experiments._common import write_json_atomic, write_text_atomic  # noqa: E402
 from experiments.arms import ARMS  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     baselines_evaluation,
     eval_config,
     finish,
+    markdown_table,
     plot,
     run_evaluation,
 )
@@ -116,8 +119,9 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
                    "excludes": [".venv/", "runs/", "out/", ".git/", "results/*.gif"]}
         ray.init(address=address, runtime_env=runtime)
     else:
-        ray.init(runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}},
-                 include_dashboard=False, log_to_driver=True)
+        # a new local instance, never one another study on this machine has started
+        ray.init(address="local", runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}},
+                 include_dashboard=False)
     try:
         train_r = ray.remote(num_cpus=max(cfg["procs"] - EVAL_CPUS, EVAL_CPUS))(train_task)
         eval_r = ray.remote(num_cpus=EVAL_CPUS)(eval_task)
@@ -210,9 +214,10 @@ def main(argv: list[str] | None = None) -> dict:
     result["budget"] = budget_check(curves, a.timesteps)
     result["study"] = {k: v for k, v in cfg.items() if k not in ("runs", "results")}
     write_json_atomic(a.results / "rl_eval.json", result)
+    write_text_atomic(a.results / "rl_eval.md", markdown_table(result))
     plot(result, a.results / "rl_eval.png")
     plot_curves(curves, a.results / "rl_curves.png")
-    log(f"wrote {a.results / 'rl_eval.json'}, rl_eval.png, rl_curves.png")
+    log(f"wrote {a.results / 'rl_eval.json'}, rl_eval.md, rl_eval.png, rl_curves.png")
     return result
 
 

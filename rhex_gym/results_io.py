@@ -1,5 +1,5 @@
-"""Atomic JSON results: written to a temporary file and renamed into place, strict JSON (NaN and
-infinities as null), numpy values as plain numbers."""
+"""Atomic results (JSON and text): written to a temporary file and renamed into place; strict
+JSON (NaN and infinities as null), numpy values as plain numbers."""
 
 from __future__ import annotations
 
@@ -49,7 +49,19 @@ _UMASK = _read_umask()  # once, at import: os.umask cannot be read without setti
 def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write JSON to a temporary file next to ``path`` and rename it into place, so that an
     interrupted run never leaves a half-written result."""
-    path = Path(path)
+    def dump(f) -> None:
+        json.dump(_finite(data), f, indent=1, default=_default, allow_nan=False)
+        f.write("\n")
+
+    _write_atomic(Path(path), dump)
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write text (a markdown table, say) atomically, as ``write_json_atomic``."""
+    _write_atomic(Path(path), lambda f: f.write(text))
+
+
+def _write_atomic(path: Path, write) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
@@ -61,8 +73,7 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
     try:
         with f:
             os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # mkstemp makes it owner-only
-            json.dump(_finite(data), f, indent=1, default=_default, allow_nan=False)
-            f.write("\n")
+            write(f)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

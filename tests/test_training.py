@@ -7,8 +7,20 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from experiments.arms import ARMS, make_env  # noqa: E402
-from experiments.evaluate_policies import interval, run_episode  # noqa: E402
-from experiments.train_sb3 import latest_checkpoint, load_policy, stats_path, train  # noqa: E402
+from experiments.evaluate_policies import interval  # noqa: E402
+from experiments.policy_eval import LearnedPolicy, play  # noqa: E402
+from experiments.train_sb3 import (  # noqa: E402
+    latest_checkpoint,
+    load_batch_policy,
+    load_policy,
+    read_curve,
+    stats_path,
+    train,
+)
+from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.track import Track  # noqa: E402
+
+GAITS = len(GAIT_LIBRARY)
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
 TINY_VEC = {"n_steps": 8, "batch_size": 16, "n_epochs": 2}  # 2 sub-envs: rollouts of 16
@@ -29,9 +41,10 @@ def test_smoke_train_and_evaluate(tmp_path):
     assert s["timesteps"] == 32
     assert stats_path(tmp_path / "run" / "model.zip").exists()  # observation statistics
     policy = load_policy(tmp_path / "run")
-    ep = run_episode("label", [{"length": 2.0, "stiffness": 20000.0}], 0,
-                     lambda o, x, t: policy(o))
-    assert ep["strides"] > 0 and ep["distance"] > 0
+    assert 0 <= policy(make_env("label", track="uniform:15000").reset(seed=0)[0]) < GAITS
+    [eps] = play("label", [LearnedPolicy(load_batch_policy(tmp_path / "run"))],
+                 [("held_out", Track([{"length": 2.0, "stiffness": 20000.0}]))])
+    assert eps[0]["strides"] > 0 and eps[0]["distance"] > 0
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["arm"] == "label" and cfg["ppo"]["n_steps"] == 8
     assert cfg["vec_env"] == "native"
@@ -54,6 +67,9 @@ def test_killed_training_resumes_to_the_same_timesteps(tmp_path, capsys):
     whole = train("proprio", 64, 1, tmp_path / "whole", **kw)
     assert resumed["timesteps"] == whole["timesteps"] == 64
     assert (out / "model.zip").exists()
+    # the learning curve: one row per rollout, the rollout the kill cut short not kept twice
+    assert [r["timesteps"] for r in read_curve(out)] == [16, 32, 48, 64]
+    assert [r["timesteps"] for r in read_curve(tmp_path / "whole")] == [16, 32, 48, 64]
     with pytest.raises(ValueError, match="--resume: seed"):
         train("proprio", 64, 2, out, resume=True, **kw)
     with pytest.raises(ValueError, match="--resume: vec_env"):
