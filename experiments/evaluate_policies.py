@@ -11,7 +11,8 @@ held-out random tracks, the mixed track, ``--ood`` out-of-distribution tracks.
   test time: ``label held constant`` (the whole terrain part at its reset value: no label),
   ``label shuffled`` (each stride's terrain part drawn at random from the strides of the
   same run's unablated episode on that track: the same labels, at the wrong places) and
-  ``label age removed`` (``label_age`` and ``since_steady`` held at their reset values).
+  ``label age removed`` (``label_age`` and ``since_steady`` held at their mean over the same
+  run's unablated episode on that track: values the policy has seen, carrying no timing).
 - **Baselines**: every fixed gait (the best on the held-out tracks is reported); the
   hand-written per-ground policy on the true ground under the body (no preview), and the same
   3 strides late; the hand-written label-driven policy (best gait for the held label).
@@ -47,16 +48,22 @@ from experiments.policy_eval import (  # noqa: E402
     play,
 )
 from rhex_gym.grounds import GROUNDS  # noqa: E402
-from wrappers.observation import AGE_FIELDS, EXTRA_FIELDS, MAX_AGE  # noqa: E402
+from wrappers.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = ROOT / "results" / "gait_sweep.json"
 SETS = ("held_out", "mixed", "ood")
 METRICS = ("return", "distance", "cost_of_transport")
 LAG = 3  # strides: the late per-ground baseline
-# Student t quantiles t_0.975(df), df = seeds - 1
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-       9: 2.262, 10: 2.228}
+# Student t quantiles t_0.975(df), df = seeds - 1 (df > 30: the normal's 1.96, within 4%)
+T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+       2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+       2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def t95(df: int) -> float:
+    return T95[df - 1] if df <= len(T95) else 1.96
+
 ABLATIONS = ("label held constant", "label shuffled", "label age removed")
 BOOTSTRAP = 10000
 
@@ -66,8 +73,7 @@ def interval(values: list[float]) -> tuple[float, float]:
     v = np.asarray(values, float)
     if len(v) < 2:
         return float(v.mean()), math.nan
-    t = T95.get(len(v) - 1, 1.96)
-    return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
+    return float(v.mean()), float(t95(len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
 
 
 def finite(v) -> bool:
@@ -76,15 +82,19 @@ def finite(v) -> bool:
 
 
 def summarise(episodes: list[dict]) -> dict:
-    """Per evaluation set: mean return, distance, cost of transport (finite ones), falls,
-    stalls, episodes."""
+    """Per evaluation set: mean return and distance, the set's cost of transport (its energy
+    over its distance, so that an episode that went nowhere weighs in), falls, stalls,
+    episodes. A diverged episode (no finite distance) counts as 0 m."""
     out = {}
     for where in SETS:
         eps = [e for e in episodes if e["set"] == where]
         if not eps:
             continue
-        row = {k: float(np.mean([e[k] for e in eps if finite(e[k])] or [math.nan]))
-               for k in METRICS}
+        dist = [e["distance"] if finite(e["distance"]) else 0.0 for e in eps]
+        row = {"return": float(np.mean([e["return"] for e in eps])),
+               "distance": float(np.mean(dist)),
+               "cost_of_transport": float(sum(e["energy_per_weight"] for e in eps) / sum(dist))
+               if sum(dist) > 0 else math.inf}
         row.update(falls=sum(e["fell"] for e in eps), stalls=sum(e["stalled"] for e in eps),
                    episodes=len(eps))
         out[where] = row
@@ -98,7 +108,8 @@ def best_gaits() -> dict[str, int]:
 
 
 class ConstantTerrain:
-    """Ablation: columns ``cols`` of the observation held at ``value``."""
+    """Ablation: columns ``cols`` of the observation held at ``value`` (one row for all
+    sub-envs, or one per sub-env)."""
 
     def __init__(self, cols: slice, value: np.ndarray):
         self.cols, self.value = cols, value
@@ -165,13 +176,15 @@ def evaluate_run(run_dir: Path, tracks: list[tuple], seed: int,
     age = slice(n_inner + n_labels + len(EXTRA_FIELDS),
                 n_inner + n_labels + len(EXTRA_FIELDS) + len(AGE_FIELDS))
     recorder = Recorder(terrain)
-    normal, constant, no_age = play(arm, [
-        LearnedPolicy(act, recorder), LearnedPolicy(act, ConstantTerrain(terrain, empty)),
-        LearnedPolicy(act, ConstantTerrain(age, np.array([0.0, MAX_AGE], np.float32)))],
-        tracks, seed, max_strides)
+    normal, constant = play(arm, [LearnedPolicy(act, recorder),
+                                  LearnedPolicy(act, ConstantTerrain(terrain, empty))],
+                            tracks, seed, max_strides)
     pools = recorder.pools(normal)
-    shuffled = play(arm, [LearnedPolicy(act, ShuffledTerrain(terrain, pools, seed))],
-                    tracks, seed, max_strides)[0]
+    mean_age = np.array([p[:, age.start - n_inner:age.stop - n_inner].mean(axis=0)
+                         for p in pools], np.float32)
+    shuffled, no_age = play(arm, [LearnedPolicy(act, ShuffledTerrain(terrain, pools, seed)),
+                                  LearnedPolicy(act, ConstantTerrain(age, mean_age))],
+                            tracks, seed, max_strides)
     return {"arm": arm, "run": run_dir.name,
             "policies": {"label": normal, "label held constant": constant,
                          "label shuffled": shuffled, "label age removed": no_age}}
@@ -214,16 +227,27 @@ def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = No
     return {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
 
 
+def file_hash(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
 def run_evaluation(run_dir: Path, out: Path, config: dict) -> dict:
-    """Evaluate one run (or reuse its stored evaluation in ``out``)."""
+    """Evaluate one run (or reuse its stored evaluation in ``out``: same tracks, seeds and
+    model file)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
-    return cached(out / f"{run_dir.name}.json", {**config, "run": str(run_dir)},
+    key = {**config, "run": run_dir.name, "model_sha256": file_hash(run_dir / "model.zip")}
+    return cached(out / f"{run_dir.name}.json", key,
                   lambda: evaluate_run(run_dir, tracks, config["seed"], config["max_strides"]))
 
 
 def baselines_evaluation(out: Path, config: dict) -> dict:
+    """The baselines' evaluation (or its stored copy: same tracks, seeds, gait sweep and
+    library)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
-    return cached(out / "baselines.json", config,
+    key = {**config, "gaits": GAITS, "gait_sweep_sha256": file_hash(SWEEP)}
+    return cached(out / "baselines.json", key,
                   lambda: evaluate_baselines(tracks, config["seed"], config["max_strides"]))
 
 
@@ -238,8 +262,9 @@ def gap_closed(arm: list[float], low: list[float], high: list[float], seed: int 
 
     boot = ratio(*(v[rng.integers(len(v), size=(BOOTSTRAP, len(v)))] for v in (a, lo, hi)))
     boot = boot[np.isfinite(boot)]
-    return {"gap_closed": float(ratio(a, lo, hi)),
-            "interval": [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))]}
+    ends = [float(np.percentile(boot, q)) for q in (2.5, 97.5)] if len(boot) else \
+        [math.nan, math.nan]
+    return {"gap_closed": float(ratio(a, lo, hi)), "interval": ends}
 
 
 def aggregate(runs: list[dict], baselines: dict) -> dict:
@@ -370,8 +395,8 @@ def main(argv: list[str] | None = None) -> dict:
     missing = [str(d) for d in a.run_dirs if not (d / "model.zip").exists()]
     if missing:
         p.error(f"no model.zip in {missing} (train with experiments/train_sb3.py)")
-    if a.held_out < 1 or a.ood < 0 or a.seed < 0:
-        p.error(f"--held-out must be >= 1, --ood and --seed >= 0, got {a.held_out}, {a.ood}, "
+    if a.held_out < 1 or a.ood < 1 or a.seed < 0:
+        p.error(f"--held-out and --ood must be >= 1, --seed >= 0, got {a.held_out}, {a.ood}, "
                 f"{a.seed}")
     result = evaluate(a.run_dirs, a.out, eval_config(a.held_out, a.ood, a.seed))
     if a.json:

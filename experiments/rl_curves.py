@@ -17,11 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from experiments._common import pyplot, save_figure
+from experiments.evaluate_policies import t95
 
 WINDOW = 20480  # [timesteps]
 FLAT = 0.02  # relative change between the last two fifths of the budget
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-       9: 2.262}
 
 
 def read_curve(path: Path) -> list[dict]:
@@ -59,7 +58,7 @@ def mean_band(runs: list[list[dict]], edges: np.ndarray) -> tuple[np.ndarray, np
     mean = np.where(k > 0, np.nansum(w, axis=0) / np.maximum(k, 1), math.nan)
     sd = np.array([np.nanstd(w[:, i], ddof=1) if k[i] > 1 else math.nan
                    for i in range(w.shape[1])])
-    t = np.array([T95.get(int(ki) - 1, 1.96) if ki > 1 else math.nan for ki in k])
+    t = np.array([t95(int(ki) - 1) if ki > 1 else math.nan for ki in k])
     return mean, t * sd / np.sqrt(np.maximum(k, 1))
 
 

@@ -16,7 +16,8 @@ Writes (atomically): ``RESULTS/rl_runs/<arm>-s<seed>.json`` (run summary) and
 ``.curve.csv`` (learning curve), ``RESULTS/rl_eval/`` (per-run evaluations),
 ``RESULTS/rl_eval.json`` (the table; in markdown ``rl_eval.md``), ``RESULTS/rl_eval.png``,
 ``RESULTS/rl_curves.png``.
-Ray is an optional extra: ``pip install -e ".[cluster]"``.
+Ray is an optional extra: ``pip install -e ".[cluster]"``. On a cluster, RUNS and RESULTS
+must be on a filesystem every node sees (tasks write there).
 """
 
 from __future__ import annotations
@@ -114,16 +115,22 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
     that one evaluation runs beside a training instead of holding a core idle."""
     import ray
 
+    threads = {"OMP_NUM_THREADS": str(TORCH_THREADS), "MKL_NUM_THREADS": str(TORCH_THREADS)}
     if address:  # a cluster: ship the code (not the runs or the virtual env)
-        runtime = {"working_dir": str(ROOT),
+        runtime = {"working_dir": str(ROOT), "env_vars": threads,
                    "excludes": [".venv/", "runs/", "out/", ".git/", "results/*.gif"]}
         ray.init(address=address, runtime_env=runtime)
     else:
         # a new local instance, never one another study on this machine has started
-        ray.init(address="local", runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}},
-                 include_dashboard=False)
+        ray.init(address="local", include_dashboard=False,
+                 runtime_env={"env_vars": {"PYTHONPATH": str(ROOT), **threads}})
     try:
-        train_r = ray.remote(num_cpus=max(cfg["procs"] - EVAL_CPUS, EVAL_CPUS))(train_task)
+        train_cpus = max(cfg["procs"] - EVAL_CPUS, EVAL_CPUS)
+        have = ray.cluster_resources().get("CPU", 0.0)
+        if train_cpus > have:
+            raise ValueError(f"--procs {cfg['procs']}: a training needs {train_cpus} CPUs, the "
+                             f"Ray cluster has {have}")
+        train_r = ray.remote(num_cpus=train_cpus)(train_task)
         eval_r = ray.remote(num_cpus=EVAL_CPUS)(eval_task)
         base_r = ray.remote(num_cpus=EVAL_CPUS)(baselines_task)
         pending = {base_r.remote(cfg): ("baselines", None)}
@@ -131,11 +138,16 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
         for arm, seed in jobs:
             pending[train_r.remote(arm, seed, cfg)] = ("train", run_name(arm, seed))
             log(f"train {run_name(arm, seed)}: submitted")
-        evals, baselines = {}, None
+        evals, baselines, failed = {}, None, []
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
             kind, name = pending.pop(ref)
-            result = ray.get(ref)  # a task's exception is raised here, with its traceback
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayError as e:  # the others go on; this one is rerun later
+                log(f"{kind} {name or ''}: FAILED\n{e}")
+                failed.append(f"{kind} {name or ''}".strip())
+                continue
             if kind == "train":
                 log(f"train {name}: done, {result['timesteps']} timesteps in "
                     f"{result['wall_s']:.0f} s")
@@ -146,6 +158,9 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
             else:
                 log("baselines: done")
                 baselines = result
+        if failed:
+            raise RuntimeError(f"{len(failed)} task(s) failed: {failed}; what finished is "
+                               "stored, so the same command resumes the rest")
         return [evals[run_name(a, s)] for a, s in jobs], baselines
     finally:
         ray.shutdown()
@@ -184,9 +199,9 @@ def main(argv: list[str] | None = None) -> dict:
     for name in ("timesteps", "n_envs", "n_steps", "procs", "held_out"):
         if getattr(a, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
-    if a.batch_size < 2 or not 0 < a.gamma <= 1 or a.ood < 0 or min(a.seeds) < 0:
+    if a.batch_size < 2 or not 0 < a.gamma <= 1 or a.ood < 1 or min(a.seeds) < 0:
         p.error(f"--batch-size must be >= 2 ({a.batch_size}), --gamma in (0, 1] ({a.gamma}), "
-                f"--ood >= 0 ({a.ood}), --seeds >= 0 ({a.seeds})")
+                f"--ood >= 1 ({a.ood}), --seeds >= 0 ({a.seeds})")
     if a.n_envs % a.procs:
         p.error(f"--n-envs ({a.n_envs}) must be a multiple of --procs ({a.procs})")
     if not a.local:
