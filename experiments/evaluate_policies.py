@@ -13,13 +13,14 @@ held-out random tracks, the mixed track, ``--ood`` out-of-distribution tracks.
   same run's unablated episode on that track: the same labels, at the wrong places) and
   ``label age removed`` (``label_age`` and ``since_steady`` held at their mean over the same
   run's unablated episode on that track: values the policy has seen, carrying no timing).
-- **Baselines**: every fixed gait (the best on the held-out tracks is reported); the
+- **Baselines**: the two best fixed gaits of ``no_preview.py`` (the better on the held-out
+  tracks is reported); the
   hand-written per-ground policy on the true ground under the body (no preview), and the same
   3 strides late; the hand-written label-driven policy (best gait for the held label).
 
 Per arm: the mean over seeds of each seed's mean over tracks, with a 95% interval (Student t
 over seeds), and the per-seed values; the gap closed between ``proprio`` and ``oracle``
-with a 95% bootstrap interval over seeds. Each run's and the baselines' evaluation is written
+with a 95% bootstrap interval over seeds. Each arm's and the baselines' evaluation is written
 to ``--out`` (atomically) and reused when its configuration matches.
 """
 
@@ -55,6 +56,10 @@ SWEEP = ROOT / "results" / "gait_sweep.json"
 SETS = ("held_out", "mixed", "ood")
 METRICS = ("return", "distance", "cost_of_transport")
 LAG = 3  # strides: the late per-ground baseline
+# The fixed gaits tried as the best-fixed baseline: the best two of experiments/no_preview.py
+# on its 12 random tracks (results/no_preview.json: fast 36.45, allround 36.00; the next,
+# short, 32.19). The slower gaits would take most of the evaluation's time to lose.
+FIXED_CANDIDATES = ("fast", "allround")
 # Student t quantiles t_0.975(df), df = seeds - 1 (df > 30: the normal's 1.96, within 4%)
 T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
@@ -161,52 +166,65 @@ def terrain_layout(arm: str) -> tuple[int, int, np.ndarray, list[str]]:
     return out
 
 
-def evaluate_run(run_dir: Path, tracks: list[tuple], seed: int,
-                 max_strides: int | None = None) -> dict:
-    """One run's policy (and, for a ``label`` run, its ablations) on ``tracks``."""
+def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
+                 max_strides: int | None = None) -> list[dict]:
+    """The runs of one arm (and, for ``label`` runs, their ablations) on ``tracks``, all in
+    one vector env: a vector step costs about the same for 70 sub-envs as for 700. Returns
+    one dict per run: arm, run, policies (name -> episodes)."""
     from experiments.train_sb3 import load_batch_policy
 
-    arm = json.loads((run_dir / "config.json").read_text())["arm"]
-    act = load_batch_policy(run_dir)
+    arms = {json.loads((d / "config.json").read_text())["arm"] for d in run_dirs}
+    if len(arms) != 1:
+        raise ValueError(f"evaluate_arm: runs of one arm, got arms {sorted(arms)}")
+    arm = arms.pop()
+    acts = [load_batch_policy(d) for d in run_dirs]
     if arm != "label":
-        return {"arm": arm, "run": run_dir.name,
-                "policies": {arm: play(arm, [LearnedPolicy(act)], tracks, seed, max_strides)[0]}}
+        played = play(arm, [LearnedPolicy(a) for a in acts], tracks, seed, max_strides)
+        return [{"arm": arm, "run": d.name, "policies": {arm: eps}}
+                for d, eps in zip(run_dirs, played, strict=True)]
     n_inner, n_labels, empty, _ = terrain_layout(arm)
     terrain = slice(n_inner, None)
     age = slice(n_inner + n_labels + len(EXTRA_FIELDS),
                 n_inner + n_labels + len(EXTRA_FIELDS) + len(AGE_FIELDS))
-    recorder = Recorder(terrain)
-    normal, constant = play(arm, [LearnedPolicy(act, recorder),
-                                  LearnedPolicy(act, ConstantTerrain(terrain, empty))],
-                            tracks, seed, max_strides)
-    pools = recorder.pools(normal)
-    mean_age = np.array([p[:, age.start - n_inner:age.stop - n_inner].mean(axis=0)
-                         for p in pools], np.float32)
-    shuffled, no_age = play(arm, [LearnedPolicy(act, ShuffledTerrain(terrain, pools, seed)),
-                                  LearnedPolicy(act, ConstantTerrain(age, mean_age))],
-                            tracks, seed, max_strides)
-    return {"arm": arm, "run": run_dir.name,
-            "policies": {"label": normal, "label held constant": constant,
-                         "label shuffled": shuffled, "label age removed": no_age}}
+    recorders = [Recorder(terrain) for _ in acts]
+    first = play(arm, [LearnedPolicy(a, r) for a, r in zip(acts, recorders, strict=True)] +
+                 [LearnedPolicy(a, ConstantTerrain(terrain, empty)) for a in acts],
+                 tracks, seed, max_strides)
+    normal, constant = first[:len(acts)], first[len(acts):]
+    pools = [r.pools(eps) for r, eps in zip(recorders, normal, strict=True)]
+    mean_age = [np.array([p[:, age.start - n_inner:age.stop - n_inner].mean(axis=0)
+                          for p in run_pools], np.float32) for run_pools in pools]
+    second = play(arm, [LearnedPolicy(a, ShuffledTerrain(terrain, ps, seed))
+                        for a, ps in zip(acts, pools, strict=True)] +
+                  [LearnedPolicy(a, ConstantTerrain(age, m))
+                   for a, m in zip(acts, mean_age, strict=True)], tracks, seed, max_strides)
+    shuffled, no_age = second[:len(acts)], second[len(acts):]
+    return [{"arm": arm, "run": d.name,
+             "policies": {"label": normal[i], "label held constant": constant[i],
+                          "label shuffled": shuffled[i], "label age removed": no_age[i]}}
+            for i, d in enumerate(run_dirs)]
 
 
 def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None = None) -> dict:
-    """The fixed gaits, the per-ground policy on the true ground (now and ``LAG`` strides
-    late) and the label-driven policy."""
+    """The candidate fixed gaits (``FIXED_CANDIDATES``: the best two of ``no_preview.py`` on
+    its own random tracks; the better on the held-out tracks is reported), the per-ground
+    policy on the true ground (now and ``LAG`` strides late) and the label-driven policy."""
     best = best_gaits()
-    fixed = play("proprio", [FixedGait(i) for i in range(len(GAITS))] +
+    fixed_ids = [GAITS.index(g) for g in FIXED_CANDIDATES]
+    fixed = play("proprio", [FixedGait(i) for i in fixed_ids] +
                  [TruthPolicy(best), TruthPolicy(best, LAG)], tracks, seed, max_strides)
     means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
-             for eps in fixed[:len(GAITS)]]
-    best_fixed = int(np.argmax(means))
+             for eps in fixed[:len(fixed_ids)]]
+    best_fixed = fixed_ids[int(np.argmax(means))]
     n_inner, n_labels, _, names = terrain_layout("label")
     label = play("label", [LabelPolicy(best, names, slice(n_inner, n_inner + n_labels),
                                        best_fixed)], tracks, seed, max_strides)[0]
-    policies = {f"fixed {g}": eps for g, eps in zip(GAITS, fixed, strict=False)}
+    policies = {f"fixed {GAITS[i]}": eps for i, eps in zip(fixed_ids, fixed, strict=False)}
     policies.update({
-        f"baseline: best fixed gait ({GAITS[best_fixed]})": fixed[best_fixed],
-        "baseline: per-ground best gait, true ground": fixed[len(GAITS)],
-        f"baseline: per-ground best gait, true ground {LAG} strides late": fixed[len(GAITS) + 1],
+        f"baseline: best fixed gait ({GAITS[best_fixed]})": policies[f"fixed {GAITS[best_fixed]}"],
+        "baseline: per-ground best gait, true ground": fixed[len(fixed_ids)],
+        f"baseline: per-ground best gait, true ground {LAG} strides late":
+            fixed[len(fixed_ids) + 1],
         "baseline: per-ground best gait for the label": label})
     return {"policies": policies, "best_gait_per_ground": {g: GAITS[i] for g, i in best.items()}}
 
@@ -233,13 +251,15 @@ def file_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def run_evaluation(run_dir: Path, out: Path, config: dict) -> dict:
-    """Evaluate one run (or reuse its stored evaluation in ``out``: same tracks, seeds and
-    model file)."""
+def arm_evaluation(run_dirs: list[Path], out: Path, config: dict) -> list[dict]:
+    """Evaluate one arm's runs (or reuse the stored evaluation in ``out``: same tracks, seeds
+    and model files)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
-    key = {**config, "run": run_dir.name, "model_sha256": file_hash(run_dir / "model.zip")}
-    return cached(out / f"{run_dir.name}.json", key,
-                  lambda: evaluate_run(run_dir, tracks, config["seed"], config["max_strides"]))
+    arm = json.loads((run_dirs[0] / "config.json").read_text())["arm"]
+    key = {**config, "runs": [d.name for d in run_dirs],
+           "model_sha256": [file_hash(d / "model.zip") for d in run_dirs]}
+    return cached(out / f"{arm}.json", key, lambda: {"runs": evaluate_arm(
+        run_dirs, tracks, config["seed"], config["max_strides"])})["runs"]
 
 
 def baselines_evaluation(out: Path, config: dict) -> dict:
@@ -294,7 +314,19 @@ def aggregate(runs: list[dict], baselines: dict) -> dict:
             high = table["oracle"][f"{where}_return"]["per_seed"]
             gaps[where] = {name: gap_closed(e[f"{where}_return"]["per_seed"], low, high)
                            for name, e in table.items()}
-    return {"table": table, "gap_closed": gaps,
+    drops = {}
+    for r in runs:
+        if "label" not in r["policies"] or r["arm"] != "label":
+            continue
+        base = summarise(r["policies"]["label"])
+        for name in ABLATIONS:
+            ablated = summarise(r["policies"][name])
+            for where in SETS:
+                drops.setdefault(name, {}).setdefault(where, []).append(
+                    base[where]["return"] - ablated[where]["return"])
+    ablation_drop = {name: {where: {"mean_interval": interval(v), "per_seed": v}
+                            for where, v in sets.items()} for name, sets in drops.items()}
+    return {"table": table, "gap_closed": gaps, "ablation_drop": ablation_drop,
             "fixed_gaits": {n: summarise(e) for n, e in baselines["policies"].items()
                             if n.startswith("fixed ")},
             "best_gait_per_ground": baselines["best_gait_per_ground"]}
@@ -344,6 +376,16 @@ def markdown_table(out: dict) -> str:
                      f"{mi(e, 'mixed_return')} | {mi(e, 'ood_return')} | "
                      f"{mi(e, 'held_out_distance', 1)} | {mi(e, 'held_out_cost_of_transport')} | "
                      f"{stalls} / {falls} |")
+    if out.get("ablation_drop"):
+        lines += ["", "Return lost when the `label` policy's label is ablated (label minus "
+                  "ablated, paired by run; mean +- 95% interval over seeds):", "",
+                  "| ablation | held-out | mixed | out-of-distribution |", "|---|---|---|---|"]
+        for name, sets in out["ablation_drop"].items():
+            cells = []
+            for where in SETS:
+                m, h = sets[where]["mean_interval"]
+                cells.append(f"{m:.2f}" + ("" if math.isnan(h) else f" +- {h:.2f}"))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -367,7 +409,10 @@ def plot(out: dict, path: Path) -> None:
 
 
 def evaluate(run_dirs: list[Path], out: Path, config: dict) -> dict:
-    runs = [run_evaluation(d, out, config) for d in run_dirs]
+    by_arm: dict[str, list[Path]] = {}
+    for d in run_dirs:
+        by_arm.setdefault(json.loads((d / "config.json").read_text())["arm"], []).append(d)
+    runs = [r for dirs in by_arm.values() for r in arm_evaluation(dirs, out, config)]
     return finish(runs, baselines_evaluation(out, config), config)
 
 

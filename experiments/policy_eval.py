@@ -148,10 +148,15 @@ def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
     blocks = [slice(p * n_tracks, (p + 1) * n_tracks) for p in range(len(policies))]
     for p in policies:
         p.reset([t for _, t in tracks])
+    # a sub-env whose episode has ended walks on (autoreset) until all have: with the clock
+    # of the shortest period its strides cost the fewest substeps
+    periods = [g.period for _, g in env.unwrapped.template.gait_library]
+    idle = int(np.argmin(periods))
     while not done.all():
-        actions = np.zeros(n, np.int64)
+        actions = np.full(n, idle, np.int64)
         for p, b in zip(policies, blocks, strict=True):
-            actions[b] = p.act(obs[b], x[b])
+            live_b = ~done[b]
+            actions[b] = np.where(live_b, p.act(obs[b], x[b]), idle)
         obs, r, term, trunc, info = env.step(actions)
         live = ~done  # NEXT_STEP: a sub-env resets only on the step after its end
         ret[live] += r[live]

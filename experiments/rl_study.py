@@ -1,10 +1,10 @@
 """The gait-adaptation study on Ray: every arm x seed trained and evaluated, then the table.
 
-    python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 204800]
+    python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 163840]
         [--local | --address ADDR] [--runs runs] [--results results]
 
 Every (arm, seed) training is a Ray task (a new local Ray instance on this machine,
-``--address`` for a cluster, e.g. ``auto``), and so is every run's evaluation and the
+``--address`` for a cluster, e.g. ``auto``), and so is every arm's evaluation and the
 baselines' (``evaluate_policies.py``).
 ``--local`` runs the same functions one after the other in this process, without Ray; for the
 same seeds both give the same results (the learner runs on one torch thread in both).
@@ -35,12 +35,12 @@ sys.path.insert(0, str(ROOT))
 from experiments._common import write_json_atomic, write_text_atomic  # noqa: E402
 from experiments.arms import ARMS  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
+    arm_evaluation,
     baselines_evaluation,
     eval_config,
     finish,
     markdown_table,
     plot,
-    run_evaluation,
 )
 from experiments.policy_eval import HELD_OUT_TRACKS, OOD_TRACKS  # noqa: E402
 from experiments.rl_curves import budget_check, plot_curves  # noqa: E402
@@ -61,6 +61,23 @@ def run_name(arm: str, seed: int) -> str:
     return f"{arm}-s{seed}"
 
 
+def finished_summary(out: Path, cfg: dict) -> dict | None:
+    """A finished run's summary (its model has at least the budget's timesteps), else None;
+    a run made with other PPO settings is refused."""
+    path = out / "train_summary.json"
+    if not ((out / "model.zip").exists() and path.exists()):
+        return None
+    summary = json.loads(path.read_text())
+    made = {"n_envs": summary.get("n_envs"),
+            **{k: summary.get("ppo", {}).get(k) for k in ("n_steps", "batch_size", "gamma")}}
+    want = {k: cfg[k] for k in made}
+    if made != want:
+        raise ValueError(f"{out}: trained with {made}, the study asks for {want}; use another "
+                         "--runs directory")
+    # PPO ends on a whole rollout, so a run may end a little past the budget
+    return summary if summary.get("timesteps", 0) >= cfg["timesteps"] else None
+
+
 def train_task(arm: str, seed: int, cfg: dict) -> dict:
     """Train (resume, or skip when finished) one run; copy its summary and curve to
     RESULTS/rl_runs."""
@@ -70,10 +87,12 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
 
     torch.set_num_threads(TORCH_THREADS)
     out = Path(cfg["runs"]) / run_name(arm, seed)
-    log(f"train {out.name}: start")
     ppo = {k: cfg[k] for k in ("n_steps", "batch_size", "gamma")}
-    summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
-                    progress=False, ppo_kwargs=ppo, procs=cfg["procs"])
+    summary = finished_summary(out, cfg)
+    if summary is None:
+        log(f"train {out.name}: start")
+        summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
+                        progress=False, ppo_kwargs=ppo, procs=cfg["procs"])
     dest = Path(cfg["results"]) / "rl_runs"
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(out / "train_summary.json", dest / f".{out.name}.json.partial")
@@ -83,36 +102,47 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
     return {"run": out.name, "timesteps": summary["timesteps"], "wall_s": summary["wall_s"]}
 
 
-def eval_task(run_dir: str, cfg: dict) -> dict:
+def eval_task(arm: str, run_names: list[str], cfg: dict) -> list[dict]:
+    """Evaluate one arm's runs together (``evaluate_policies.arm_evaluation``)."""
     import torch
 
     torch.set_num_threads(TORCH_THREADS)
-    log(f"evaluate {Path(run_dir).name}: start")
-    return run_evaluation(Path(run_dir), Path(cfg["results"]) / "rl_eval", cfg["eval"])
+    log(f"evaluate {arm}: start")
+    return arm_evaluation([Path(cfg["runs"]) / n for n in run_names],
+                          Path(cfg["results"]) / "rl_eval", cfg["eval"])
 
 
 def baselines_task(cfg: dict) -> dict:
     return baselines_evaluation(Path(cfg["results"]) / "rl_eval", cfg["eval"])
 
 
+def arms_of(jobs: list[tuple[str, int]]) -> dict[str, list[str]]:
+    """Arm -> its run names, in the jobs' order."""
+    out: dict[str, list[str]] = {}
+    for arm, seed in jobs:
+        out.setdefault(arm, []).append(run_name(arm, seed))
+    return out
+
+
 def run_local(jobs: list[tuple[str, int]], cfg: dict) -> tuple[list[dict], dict]:
     log("baselines: start")
     baselines = baselines_task(cfg)
     log("baselines: done")
-    evals = []
     for arm, seed in jobs:
-        log(f"train {run_name(arm, seed)}: start")
         s = train_task(arm, seed, cfg)
         log(f"train {s['run']}: done, {s['timesteps']} timesteps")
-        evals.append(eval_task(str(Path(cfg["runs"]) / s["run"]), cfg))
-        log(f"evaluate {s['run']}: done")
+    evals = []
+    for arm, names in arms_of(jobs).items():
+        evals += eval_task(arm, names, cfg)
+        log(f"evaluate {arm}: done")
     return evals, baselines
 
 
 def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tuple[list, dict]:
-    """The same tasks as ``run_local``, as Ray tasks. A training asks for ``procs`` - 0.5 CPUs
-    (its worker processes; its learner waits while they step) and an evaluation for 0.5, so
-    that one evaluation runs beside a training instead of holding a core idle."""
+    """The same tasks as ``run_local``, as Ray tasks: an arm's evaluation starts when its last
+    run is trained. A training asks for ``procs`` - 0.5 CPUs (its worker processes; its
+    learner waits while they step) and an evaluation for 0.5, so that one evaluation runs
+    beside a training instead of holding a core idle."""
     import ray
 
     threads = {"OMP_NUM_THREADS": str(TORCH_THREADS), "MKL_NUM_THREADS": str(TORCH_THREADS)}
@@ -138,6 +168,7 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
         for arm, seed in jobs:
             pending[train_r.remote(arm, seed, cfg)] = ("train", run_name(arm, seed))
             log(f"train {run_name(arm, seed)}: submitted")
+        waiting = {arm: set(names) for arm, names in arms_of(jobs).items()}
         evals, baselines, failed = {}, None, []
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
@@ -151,8 +182,11 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
             if kind == "train":
                 log(f"train {name}: done, {result['timesteps']} timesteps in "
                     f"{result['wall_s']:.0f} s")
-                pending[eval_r.remote(str(Path(cfg["runs"]) / name), cfg)] = ("eval", name)
-            elif kind == "eval":
+                arm = name.rsplit("-s", 1)[0]
+                waiting[arm].discard(name)
+                if not waiting[arm]:
+                    pending[eval_r.remote(arm, arms_of(jobs)[arm], cfg)] = ("evaluate", arm)
+            elif kind == "evaluate":
                 log(f"evaluate {name}: done")
                 evals[name] = result
             else:
@@ -161,7 +195,7 @@ def run_ray(jobs: list[tuple[str, int]], cfg: dict, address: str | None) -> tupl
         if failed:
             raise RuntimeError(f"{len(failed)} task(s) failed: {failed}; what finished is "
                                "stored, so the same command resumes the rest")
-        return [evals[run_name(a, s)] for a, s in jobs], baselines
+        return [r for arm in arms_of(jobs) for r in evals[arm]], baselines
     finally:
         ray.shutdown()
 
@@ -173,7 +207,7 @@ def main(argv: list[str] | None = None) -> dict:
                    help="arms to train (experiments/arms.py)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
                    help="training seeds (one run per arm and seed)")
-    p.add_argument("--timesteps", type=int, default=204800, help="env strides per run")
+    p.add_argument("--timesteps", type=int, default=163840, help="env strides per run")
     for k, v in STUDY_PPO.items():
         p.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v,
                        help=f"PPO {k} of every run")

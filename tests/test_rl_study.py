@@ -36,16 +36,20 @@ def test_a_tiny_study_on_ray_gives_the_local_results_and_resumes(tmp_path, capsy
     on_ray = tiny_study(tmp_path, "ray")
     assert on_ray["table"] == local["table"]
     assert set(local["table"]) >= {"proprio", "label", "label held constant", "label shuffled",
-                                   "label age removed", "baseline: best fixed gait (fast)"} \
-        or any(k.startswith("baseline: best fixed gait") for k in local["table"])
+                                   "label age removed",
+                                   "baseline: per-ground best gait, true ground 3 strides late",
+                                   "baseline: per-ground best gait for the label"}
+    assert any(k.startswith("baseline: best fixed gait") for k in local["table"])
+    assert set(local["ablation_drop"]) == {"label held constant", "label shuffled",
+                                           "label age removed"}
     for name in ("rl_eval.json", "rl_eval.png", "rl_curves.png", "rl_runs/label-s0.json",
-                 "rl_runs/label-s0.curve.csv", "rl_eval/label-s0.json",
+                 "rl_runs/label-s0.curve.csv", "rl_eval/label.json",
                  "rl_eval/baselines.json"):
         assert (tmp_path / "ray" / "results" / name).exists(), name
     out = capsys.readouterr().out
-    assert "train label-s0: done" in out and "evaluate label-s0: done" in out
+    assert "train label-s0: done" in out and "evaluate label: done" in out
     # run again: nothing is retrained or re-evaluated, the same table comes out
-    stored = tmp_path / "local" / "results" / "rl_eval" / "label-s0.json"
+    stored = tmp_path / "local" / "results" / "rl_eval" / "label.json"
     before = stored.stat().st_mtime_ns
     again = tiny_study(tmp_path, "local", "--local")
     assert again["table"] == local["table"] and stored.stat().st_mtime_ns == before
