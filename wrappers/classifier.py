@@ -16,6 +16,16 @@ With a detector of ``max_period`` > 1, a stride steady on a period-n cycle is ma
 mean marker of the cycle's last n strides (one stride's marker alternates along the cycle; the
 mean over a period does not).
 
+Static mode also says when a steady marker lies outside the table (issue 16, ``coverage``):
+``StrideLabel.unknown`` when its table distance (to the segment between its two best entries)
+exceeds the novelty threshold of dynamic mode plus ``novelty_z`` x the entries' spread, and
+``StrideLabel.extrapolated`` when the stiffness estimate's projection lies beyond its two
+entries by more than ``novelty_z`` x (noise distance + spread). The flags are always computed;
+only with ``unknown=True`` (static mode) does an unknown stride get the label ``UNKNOWN``.
+Dynamic mode keeps its own logic: a stride farther than the novelty threshold from every
+*entry* starts a new ground (a ground between two entries is new to it, but covered for
+static mode, whose table is interpolated).
+
 Nothing here reads the true terrain. ``gap_fill`` is the paper's offline filling of transients.
 """
 
@@ -29,8 +39,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .coverage import entry_spread, table_distance
 from .markers import DEFAULT_K, resample_bins, sample_period, stride_errors
-from .matchers import interpolate_stiffness, make_matcher
+from .matchers import make_matcher, stiffness_estimate
 from .poincare import SteadyDetector
 from .table import MarkerTable, TableEntry, gait_key
 
@@ -41,6 +52,7 @@ from .table import MarkerTable, TableEntry, gait_key
 DEFAULT_NOVELTY_REL = 0.05
 DEFAULT_NOVELTY_Z = 3.0
 MIN_RUN = 4  # steady strides needed before a new entry is made
+UNKNOWN = -2  # static mode with unknown=True: the label of a steady stride outside the table
 
 
 @dataclass
@@ -57,6 +69,10 @@ class StrideLabel:
     distance: float  # best score (Eq. 9 distance for the template matcher)
     new_entry: bool = False  # dynamic: this stride closed a run that became a new entry
     pending: int = -1  # dynamic: the terrain id a run being collected will get
+    unknown: bool = False  # steady and farther than ``unknown_limit`` from the table
+    extrapolated: bool = False  # the stiffness estimate is clipped at the end of its entries
+    table_distance: float = math.nan  # Eq. 9 distance to the table's chain (``coverage``)
+    unknown_limit: float = math.nan  # the table distance beyond which a steady stride is unknown
 
 
 @dataclass
@@ -73,9 +89,14 @@ class TerrainClassifier:
                  matcher: str = "template", k: int | None = None,
                  detector: SteadyDetector | None = None,
                  novelty_rel: float = DEFAULT_NOVELTY_REL, novelty_z: float = DEFAULT_NOVELTY_Z,
-                 min_run: int = MIN_RUN, max_terrains: int | None = None):
+                 min_run: int = MIN_RUN, max_terrains: int | None = None,
+                 unknown: bool = False):
         if mode not in ("static", "dynamic"):
             raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
+        if unknown and mode == "dynamic":
+            raise ValueError("TerrainClassifier: unknown=True is for static mode; dynamic mode "
+                             "makes a new entry of a ground outside its table")
+        self.unknown = bool(unknown)
         if mode == "static" and (table is None or len(table) == 0):
             raise ValueError("static mode needs a marker table with at least one entry")
         self.mode = mode
@@ -107,21 +128,22 @@ class TerrainClassifier:
         self.history: list[StrideLabel] = []
 
     def _matcher_for(self, key: tuple):
-        """(entry indices, fitted matcher, markers, stiffnesses) for one gait; refitted when the
-        table's entries of that gait change."""
+        """(entry indices, fitted matcher, markers, stiffnesses, spreads) for one gait;
+        refitted when the table's entries of that gait change."""
         cached = self._matchers.get(key)
-        if cached is not None and cached[4] == len(self.table):
-            return cached[:4]
+        if cached is not None and cached[5] == len(self.table):
+            return cached[:5]
         idx = self.table.entries_for(key)
         if not idx:
-            return idx, None, None, None
+            return idx, None, None, None, None
         m = make_matcher(self.matcher_name)
         entries = [self.table.entries[i] for i in idx]
         markers = np.array([e.marker for e in entries])
         m.fit(markers, [e.samples for e in entries], [e.gait[0] for e in entries], self._period)
         stiffness = np.array([e.stiffness for e in entries])
-        self._matchers[key] = (idx, m, markers, stiffness, len(self.table))
-        return idx, m, markers, stiffness
+        spreads = np.array([entry_spread(e.marker, e.samples) for e in entries])
+        self._matchers[key] = (idx, m, markers, stiffness, spreads, len(self.table))
+        return idx, m, markers, stiffness, spreads
 
     def _novelty_threshold(self, marker: np.ndarray) -> float:
         """Eq. 9 distance beyond which a steady marker is not the ground of an entry."""
@@ -152,9 +174,11 @@ class TerrainClassifier:
         if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle
             marker = np.mean(list(self._recent)[-st.period:], axis=0)
         label, margin, est, best = -1, 0.0, math.nan, math.inf
-        new_entry = False
+        new_entry = unknown = extrapolated = False
+        dist = limit_u = math.nan
+        self._noise_distance = noise_eq9(st.sigma, len(stride["t"]), self.k, self._period)
 
-        idx, matcher, markers, stiff = self._matcher_for(key)
+        idx, matcher, markers, stiff, spreads = self._matcher_for(key)
         if matcher is None and self.mode == "static" and not self._warned:
             self._warned.add(key)
             warnings.warn(f"TerrainClassifier: the table has no entry for gait {key}; strides "
@@ -169,10 +193,16 @@ class TerrainClassifier:
             best = float(scores[j])
             eq9 = scores if matcher.name == "template" else \
                 np.linalg.norm(markers - marker[None], axis=2).sum(1)
-            est = interpolate_stiffness(marker, markers, stiff, eq9)
+            est, over = stiffness_estimate(marker, markers, stiff, eq9)
+            dist, e1, e2 = table_distance(marker, markers, eq9)
+            spread = max(spreads[e1], spreads[e2])
+            limit_u = float(self._novelty_threshold(marker) + self.novelty_z * spread)
+            unknown = bool(st.steady and dist > limit_u)
+            extrapolated = bool(over > self.novelty_z * (self._noise_distance + spread))
+            if unknown and self.unknown:
+                label = UNKNOWN
 
         if self.mode == "dynamic":
-            self._noise_distance = noise_eq9(st.sigma, len(stride["t"]), self.k, self._period)
             if st.steady and not gait_changed:
                 limit = self._novelty_threshold(marker)
                 run = self._run
@@ -192,13 +222,14 @@ class TerrainClassifier:
                     label, margin, est = run.terrain_id, 0.0, math.nan
             elif not st.steady and self._run is not None:
                 new_entry = self._close_run()
-        if st.steady and label >= 0:
+        if st.steady and label != -1:
             self._held = label
             self._carry = None if not gait_changed else self._carry
         if not st.steady and not gait_changed and st.disturbance:
             self._carry = None  # a ground-caused transient: the carried terrain is stale
         out = StrideLabel(st.steady, st.d, st.threshold, label, self._held, margin, est, best,
-                          new_entry, self._run.terrain_id if self._run else -1)
+                          new_entry, self._run.terrain_id if self._run else -1, unknown,
+                          extrapolated, dist, limit_u)
         self.history.append(out)
         self._stride += 1
         return out

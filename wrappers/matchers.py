@@ -35,16 +35,27 @@ def interpolate_stiffness(marker: np.ndarray, markers: np.ndarray, stiffness: np
     linearly along it (markers move about linearly in log k over Table I, see
     tests/test_physics.py). Outside the segment the estimate is the nearer entry's stiffness.
     """
+    return stiffness_estimate(marker, markers, stiffness, scores)[0]
+
+
+def stiffness_estimate(marker: np.ndarray, markers: np.ndarray, stiffness: np.ndarray,
+                       scores: np.ndarray) -> tuple[float, float]:
+    """``interpolate_stiffness`` and its overshoot: the Eq. 9 length [same units as Eq. 9] by
+    which the marker's projection lies beyond the end of the segment (0 inside it; the
+    marker's whole Eq. 9 distance when only one entry has a known stiffness)."""
     known = np.flatnonzero(np.isfinite(stiffness))
     if len(known) == 0:
-        return math.nan
+        return math.nan, 0.0
     if len(known) == 1:
-        return float(stiffness[known[0]])
+        return float(stiffness[known[0]]), float(scores[known[0]])
     i, j = known[np.argsort(scores[known])[:2]]
     a, b = markers[i].ravel(), markers[j].ravel()
     ab = b - a
-    t = float(np.clip(np.dot(marker.ravel() - a, ab) / max(np.dot(ab, ab), 1e-300), 0.0, 1.0))
-    return float(math.exp((1 - t) * math.log(stiffness[i]) + t * math.log(stiffness[j])))
+    raw = float(np.dot(marker.ravel() - a, ab) / max(np.dot(ab, ab), 1e-300))
+    t = min(max(raw, 0.0), 1.0)
+    span = float(np.linalg.norm((markers[j] - markers[i]), axis=1).sum())  # Eq. 9 of a to b
+    est = float(math.exp((1 - t) * math.log(stiffness[i]) + t * math.log(stiffness[j])))
+    return est, abs(raw - t) * span
 
 
 class TemplateMatcher:

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
-from .classifier import TerrainClassifier
+from .classifier import UNKNOWN, TerrainClassifier
 from .table import MarkerTable
 
 # The shipped table: every library gait on every ground of rhex_gym/grounds.py (8 terrains).
@@ -100,17 +100,32 @@ def check_stride_trace(base) -> None:
 
 
 def terrain_names(table: MarkerTable, terrain_ids: list[int], mode: str) -> list[str]:
-    """The name of each one-hot slot: the table's ground names (static), or "ground k"
-    (dynamic: the k-th ground met in the walk)."""
+    """The name of each one-hot slot: the table's ground names (static; "unknown" for the
+    slot of ``classifier.UNKNOWN``), or "ground k" (dynamic: the k-th ground met in the
+    walk)."""
     if mode == "dynamic":
         return [f"ground {k}" for k in terrain_ids]
-    return [table.terrain_name(i) for i in terrain_ids]
+    return ["unknown" if i == UNKNOWN else table.terrain_name(i) for i in terrain_ids]
 
 
-def check_label_args(mode: str, max_terrains) -> None:
+def slot_ids(table: MarkerTable, mode: str, max_terrains: int, unknown: bool) -> list[int]:
+    """The terrain id of each one-hot slot: the table's terrains (static) then, with
+    ``unknown``, ``classifier.UNKNOWN``; or 0 .. max_terrains - 1 (dynamic)."""
+    if mode == "dynamic":
+        return list(range(max_terrains))
+    return table.terrain_ids + ([UNKNOWN] if unknown else [])
+
+
+def check_label_args(mode: str, max_terrains, unknown: bool = False) -> None:
     if mode not in ("static", "dynamic"):
         raise ValueError(f"TerrainLabelObservation: mode must be 'static' or 'dynamic', "
                          f"got {mode!r}")
+    if not isinstance(unknown, bool):
+        raise ValueError(f"TerrainLabelObservation: unknown must be a bool, got {unknown!r}")
+    if unknown and mode == "dynamic":
+        raise ValueError("TerrainLabelObservation: unknown=True is for static mode (dynamic "
+                         "mode makes a new ground of a marker outside its table), got "
+                         "mode='dynamic'")
     if isinstance(max_terrains, bool) or not isinstance(max_terrains, int) or \
             max_terrains < 1:
         raise ValueError(f"TerrainLabelObservation: max_terrains must be an int >= 1, "
@@ -181,6 +196,11 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         max_terrains: one-hot size in dynamic mode.
         dynamic_memory: keep the dynamic table across episodes.
         label_age: append ``label_age`` and ``since_steady`` (False: the four fields only).
+        unknown: static mode only. True: one more one-hot slot, named "unknown", after the
+            table's terrains; it is set when the last steady stride's marker lay outside the
+            table (``TerrainClassifier(unknown=True)``, ``wrappers.coverage``), and then
+            ``info["terrain_label"]["name"]`` is "unknown". False (default): the layout and
+            labels of earlier versions, for policies trained on them.
 
     Example:
         >>> import gymnasium as gym
@@ -203,10 +223,11 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
-                 label_age: bool = True):
+                 label_age: bool = True, unknown: bool = False):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
                                        flatten=flatten, max_terrains=max_terrains,
-                                       dynamic_memory=dynamic_memory, label_age=label_age)
+                                       dynamic_memory=dynamic_memory, label_age=label_age,
+                                       unknown=unknown)
         self.clock = LabelClock()
         self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
@@ -214,13 +235,13 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 len(env.observation_space.shape) != 1:
             raise TypeError("TerrainLabelObservation needs a flat Box observation space, got "
                             f"{env.observation_space}")
-        check_label_args(mode, max_terrains)
+        check_label_args(mode, max_terrains, unknown)
         check_stride_trace(env.unwrapped)
         table = resolve_table(env.unwrapped, table, mode)
         self.classifier = TerrainClassifier(
             table, mode=mode, matcher=matcher,
-            max_terrains=max_terrains if mode == "dynamic" else None)
-        self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
+            max_terrains=max_terrains if mode == "dynamic" else None, unknown=unknown)
+        self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.flatten = flatten
@@ -269,6 +290,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
         info["terrain_label"] = {"label": lab.held_label, "steady": lab.steady, "d": lab.d,
                                  "margin": lab.margin, "estimate": lab.estimate,
-                                 "stride_label": lab.label,
+                                 "stride_label": lab.label, "unknown": lab.unknown,
+                                 "extrapolated": lab.extrapolated,
                                  "name": "" if held is None else self.terrain_names[held]}
         return self.observation(obs), reward, terminated, truncated, info

@@ -24,24 +24,27 @@ from .observation import (
     label_space,
     label_vector,
     resolve_table,
+    slot_ids,
     terrain_names,
 )
 from .table import MarkerTable
 
-LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label")
+LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label", "unknown",
+              "extrapolated")
 
 
 class VectorTerrainLabelObservation(VectorWrapper):
     """Appends each sub-env's terrain label to its observation (flat ``Box``).
 
     Args are those of ``TerrainLabelObservation`` (``table``, ``mode``, ``matcher``,
-    ``max_terrains``, ``dynamic_memory``, ``label_age``); the observation is always flat.
+    ``max_terrains``, ``dynamic_memory``, ``label_age``, ``unknown``); the observation is
+    always flat.
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
     ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
-    ``estimate``, ``stride_label`` (with the mask ``_terrain_label``: the sub-envs that
-    strode). ``terrain_names`` names the one-hot slots. In static mode the sub-envs share one
-    table and its fitted matchers.
+    ``estimate``, ``stride_label``, ``unknown``, ``extrapolated`` (with the mask
+    ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
+    In static mode the sub-envs share one table and its fitted matchers.
 
     Example:
         >>> import gymnasium as gym
@@ -56,7 +59,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
     def __init__(self, env: VectorEnv, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template",
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
-                 label_age: bool = True):
+                 label_age: bool = True, unknown: bool = False):
         super().__init__(env)
         base = env.unwrapped
         if not hasattr(base, "traces"):
@@ -68,7 +71,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
             raise TypeError("VectorTerrainLabelObservation needs a flat Box observation space, "
                             f"got {inner}")
-        check_label_args(mode, max_terrains)
+        check_label_args(mode, max_terrains, unknown)
         base.traces = True
         self.mode = mode
         self.dynamic_memory = bool(dynamic_memory)
@@ -78,11 +81,12 @@ class VectorTerrainLabelObservation(VectorWrapper):
         for _ in range(n):
             c = TerrainClassifier(table if mode == "static" else _copy_table(table),
                                   mode=mode, matcher=matcher,
-                                  max_terrains=max_terrains if mode == "dynamic" else None)
+                                  max_terrains=max_terrains if mode == "dynamic" else None,
+                                  unknown=unknown)
             if mode == "static" and self.classifiers:
                 c._matchers = self.classifiers[0]._matchers  # one table: fit once
             self.classifiers.append(c)
-        self.terrain_ids = table.terrain_ids if mode == "static" else list(range(max_terrains))
+        self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.terrain_space = label_space(self.n_labels, bool(label_age))
@@ -131,7 +135,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
             self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
         out.update({k: np.full(n, -1, np.int64) for k in ("label", "stride_label")})
-        out["steady"] = np.zeros(n, bool)
+        out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
         traces = info.get("stride")
         for i in np.flatnonzero(strode):
             lab = self.classifiers[i].update(traces[i])
@@ -141,6 +145,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
             out["label"][i], out["stride_label"][i] = lab.held_label, lab.label
             out["steady"][i], out["d"][i] = lab.steady, lab.d
             out["margin"][i], out["estimate"][i] = lab.margin, lab.estimate
+            out["unknown"][i], out["extrapolated"][i] = lab.unknown, lab.extrapolated
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
         if ended.any():  # SAME_STEP: label the final observations, then start afresh

@@ -1,0 +1,144 @@
+"""Out-of-table detection in static mode (issue 16): synthetic markers, then one env walk."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rhex_gym  # noqa: F401
+from tests.synthetic import N, make_stride, shape, walk
+from tests.test_classifier import synthetic_table
+from wrappers import TerrainLabelObservation
+from wrappers.classifier import UNKNOWN, TerrainClassifier
+from wrappers.coverage import entry_spread, table_distance
+from wrappers.matchers import stiffness_estimate
+
+# synthetic_table(): levels 0, 1, 2, 3 at 30000, 15000, 8000, 5000 N/m; shape() is linear in
+# the level, so the entries lie on one straight chain
+
+
+def last_label(level_or_errors, unknown=True, strides=6):
+    clf = TerrainClassifier(synthetic_table(), unknown=unknown)
+    if isinstance(level_or_errors, float):
+        seq, _ = walk([level_or_errors], strides)
+    else:
+        seq = [make_stride(level_or_errors)] * strides
+    out = [clf.update(s) for s in seq]
+    assert out[-1].steady
+    return out[-1]
+
+
+def off_chain(level: float) -> np.ndarray:
+    """The pattern of ``level`` plus a speed component no entry has (a fifth harmonic)."""
+    e = shape(level)
+    ph = np.arange(N) / N * 2 * np.pi
+    e[:, 2] += 0.3 * np.sin(5 * ph)
+    e[:, 3] += 0.3 * np.cos(5 * ph)
+    return e
+
+
+@pytest.mark.parametrize("level", [0.0, 2.0, 3.0])
+def test_a_ground_of_the_table_is_not_unknown(level):
+    lab = last_label(level)
+    assert not lab.unknown and not lab.extrapolated
+    assert lab.label == lab.held_label == [0.0, 1.0, 2.0, 3.0].index(level)
+
+
+def test_a_ground_between_two_entries_is_covered_and_interpolated():
+    lab = last_label(1.5)
+    assert lab.distance > lab.unknown_limit  # far from every entry...
+    assert lab.table_distance < lab.unknown_limit  # ...but on the segment between two
+    assert not lab.unknown and not lab.extrapolated and lab.label in (1, 2)
+    assert lab.estimate == pytest.approx(math.sqrt(15000.0 * 8000.0))
+
+
+@pytest.mark.parametrize("level", [-1.0, 4.0, 6.0])
+def test_a_ground_beyond_the_end_entries_is_unknown_and_extrapolated(level):
+    lab = last_label(level)
+    assert lab.unknown and lab.extrapolated
+    assert lab.label == lab.held_label == UNKNOWN
+    # clipped at the table's end
+    assert lab.estimate == pytest.approx(30000.0 if level < 0 else 5000.0)
+
+
+def test_a_ground_off_the_chain_is_unknown_but_not_extrapolated():
+    lab = last_label(off_chain(1.5))
+    assert lab.unknown and not lab.extrapolated and lab.label == UNKNOWN
+
+
+def test_default_keeps_the_labels_and_still_flags():
+    lab = last_label(6.0, unknown=False)
+    assert lab.unknown and lab.label == lab.held_label == 3  # the nearest entry, as before
+
+
+def test_held_label_stays_unknown_through_a_transient():
+    seq, _ = walk([6.0, 0.0], 12, decay=0.5)
+    clf = TerrainClassifier(synthetic_table(), unknown=True)
+    out = [clf.update(s) for s in seq]
+    assert out[11].held_label == UNKNOWN
+    first_transient = next(o for o in out[12:] if not o.steady)
+    assert first_transient.held_label == UNKNOWN and not first_transient.unknown
+    assert out[-1].held_label == 0 and not out[-1].unknown
+
+
+def test_unknown_needs_static_mode():
+    with pytest.raises(ValueError, match="unknown=True is for static mode"):
+        TerrainClassifier(None, mode="dynamic", k=50, unknown=True)
+
+
+def test_stiffness_overshoot_and_table_distance():
+    a, b = np.zeros((5, 4)), np.ones((5, 4))
+    markers, k = np.stack([a, b]), np.array([20000.0, 5000.0])
+    est, over = stiffness_estimate(-b, markers, k, np.array([10.0, 20.0]))
+    # the projection lies one a-to-b length (Eq. 9) beyond a
+    assert est == pytest.approx(20000.0) and over == pytest.approx(10.0)
+    assert stiffness_estimate(0.5 * b, markers, k, np.ones(2))[1] == 0.0
+    d, i, j = table_distance(0.5 * b, markers, np.array([5.0, 5.0]))
+    assert d == pytest.approx(0.0) and {i, j} == {0, 1}
+    assert table_distance(-b, markers, np.array([10.0, 20.0]))[0] == pytest.approx(10.0)
+    assert entry_spread(a, np.stack([a + 1, a - 1])) == pytest.approx(10.0)
+    assert entry_spread(a, np.zeros((0, 5, 4))) == 0.0
+
+
+def test_wrapper_unknown_slot_on_a_stiffer_ground_than_table1():
+    def make(unknown):
+        env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:100000", gaits=["default"])
+        return TerrainLabelObservation(env, table="table1", unknown=unknown)
+
+    old, env = make(False), make(True)
+    assert env.observation_space.shape[0] == old.observation_space.shape[0] + 1
+    assert env.terrain_names == old.terrain_names + ["unknown"]
+    env.reset(seed=0)
+    names, steady = [], []
+    for _ in range(8):
+        obs, *_, info = env.step(0)
+        names.append(info["terrain_label"]["name"])
+        steady.append(info["terrain_label"]["steady"])
+    assert steady[-1] and names[-1] == "unknown" and info["terrain_label"]["unknown"]
+    n = env.n_labels
+    onehot = obs[-(n + 6):-6]
+    assert onehot[-1] == 1.0 and onehot[:-1].sum() == 0.0
+    assert "k30000" not in [m for m, s in zip(names, steady, strict=True) if s]
+    with pytest.raises(ValueError, match="unknown=True is for static mode"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), mode="dynamic",
+                                unknown=True)
+
+
+def test_vector_wrapper_unknown_slot():
+    from wrappers.vector_observation import VectorTerrainLabelObservation
+
+    def make(unknown):
+        return VectorTerrainLabelObservation(gym.make_vec(
+            "rhex_gym:BipedRHex-v1", num_envs=2, vectorization_mode="vector_entry_point",
+            track="uniform:100000", gaits=["default"]), table="table1", unknown=unknown)
+
+    old, env = make(False), make(True)
+    assert env.single_observation_space.shape[0] == old.single_observation_space.shape[0] + 1
+    assert env.terrain_names[-1] == "unknown"
+    env.reset(seed=0)
+    for _ in range(8):
+        obs, *_, info = env.step(np.zeros(2, np.int64))
+    lab = info["terrain_label"]
+    assert lab["steady"].all() and lab["unknown"].all() and (lab["label"] == UNKNOWN).all()
+    assert (obs[:, -(env.n_labels + 6):-6].argmax(axis=1) == env.n_labels - 1).all()
