@@ -12,6 +12,9 @@ Walks with the default gait and classifies every stride with
 3. ``--tracks`` random Table I-valued tracks (``random-table1``, seeds seed .. seed+N-1):
    the share of steady strides wrongly "unknown" (target <= 1%).
 
+Also, for information, the shipped track ``off_table`` (grounds between the Table I values,
+which the stiffness estimate interpolates): the share of its steady strides called unknown.
+
 A stride's truth is the ground under the body at the end of the stride (as in
 ``benchmark_classifier.py``).
 """
@@ -35,6 +38,7 @@ from wrappers.markers import add_sensor_noise  # noqa: E402
 from wrappers.table import MarkerTable  # noqa: E402
 
 OFF_TABLE = (100000.0, 3000.0, 30000.0)  # [N/m], the issue's track
+BETWEEN = Path(__file__).resolve().parents[1] / "rhex_gym" / "tracks" / "off_table.toml"
 
 
 def classify(track: Track, table: MarkerTable, seed: int, noise: float) -> dict:
@@ -103,6 +107,7 @@ def main(argv: list[str] | None = None) -> dict:
                    a.noise)
     first_two = off["steady"] & np.isin(off["truth"], OFF_TABLE[:2])
     t1 = classify(resolve_track("table1"), table, a.seed, a.noise)
+    between = classify(resolve_track(str(BETWEEN)), table, a.seed, a.noise)
     runs = [classify(random_track(np.random.default_rng(a.seed + n)), table, a.seed + n,
                      a.noise) for n in range(a.tracks)]
     r_steady = np.concatenate([r["steady"] for r in runs])
@@ -115,12 +120,14 @@ def main(argv: list[str] | None = None) -> dict:
         "random_wrongly_unknown": float(r_unknown.mean()),
         "random_steady_right": float(r_right.mean()),
         "random_n_steady": int(r_steady.sum()),
+        "between_entries_unknown": float(between["unknown"][between["steady"]].mean()),
     }
     targets = {"off_table_first_two_unknown": figures["off_table_first_two_unknown"] >= 0.9,
                "table1_steady_right": figures["table1_steady_right"] == 1.0,
                "random_wrongly_unknown": figures["random_wrongly_unknown"] <= 0.01}
     out = {"figures": figures, "targets_met": targets,
            "off_table": per_ground(off), "table1": per_ground(t1),
+           "between_entries": per_ground(between),
            "fell": bool(off["fell"] or t1["fell"] or any(r["fell"] for r in runs)),
            "config": {k: (repo_relative(v) if isinstance(v, Path) else v)
                       for k, v in vars(a).items()},
@@ -139,6 +146,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{a.tracks} random Table I tracks: {100 * f['random_wrongly_unknown']:.2f}% of "
           f"{f['random_n_steady']} steady strides wrongly unknown (target <= 1%); "
           f"{100 * f['random_steady_right']:.1f}% right")
+    print(f"between-entries track (off_table): {100 * f['between_entries_unknown']:.1f}% of "
+          "steady strides unknown (inside the table's chain: ideally 0)")
     write_json_atomic(a.json, out)
     print(f"wrote {a.json}")
     return out
