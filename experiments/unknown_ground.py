@@ -1,10 +1,11 @@
 """Out-of-table detection in static mode (issue 16): the three figures of the issue.
 
-    python experiments/unknown_ground.py [--tracks 20] [--seed 0] [--noise SIGMA]
+    python experiments/unknown_ground.py [--tracks 20] [--seed 0] [--noise SIGMA ...]
         [--table FILE] [--segment-length 10] [--json results/unknown_ground.json]
 
-Walks with the default gait and classifies every stride with
-``TerrainClassifier(table, unknown=True)`` (``wrappers.coverage``):
+Walks with the default gait (each track once) and classifies every stride with
+``TerrainClassifier(table, unknown=True)`` (``wrappers.coverage``), once per ``--noise``
+level (hip-encoder noise added to the recorded traces, ``wrappers.markers.add_sensor_noise``):
 
 1. a track of 100000, 3000 and 30000 N/m (``--segment-length`` m each): the share of the
    first two grounds' steady strides labelled "unknown" (target >= 90%);
@@ -41,10 +42,10 @@ OFF_TABLE = (100000.0, 3000.0, 30000.0)  # [N/m], the issue's track
 BETWEEN = Path(__file__).resolve().parents[1] / "rhex_gym" / "tracks" / "off_table.toml"
 
 
-def classify(track: Track, table: MarkerTable, seed: int, noise: float) -> dict:
-    """Walk ``track`` and label its strides; per stride the truth [N/m], the steady flag, the
+def classify(walked: dict, table: MarkerTable, seed: int, noise: float) -> dict:
+    """Label the strides of one walk (``benchmark_classifier.walk``) seen through sensor noise
+    ``noise`` [rad] (drawn from ``seed``); per stride the truth [N/m], the steady flag, the
     label's stiffness [N/m] (nan for unknown), the unknown and extrapolated flags."""
-    walked = walk(track, seed)
     rng = np.random.default_rng(seed)
     clf = TerrainClassifier(table, unknown=True)
     name2k = {e.terrain_id: e.stiffness for e in table.entries}
@@ -80,43 +81,22 @@ def per_ground(run: dict) -> list[dict]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--tracks", type=int, default=20,
-                   help="random Table I-valued tracks to walk (figure 3)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the resets, the random tracks (track n: seed + n) and the noise")
-    p.add_argument("--noise", type=float, default=0.0,
-                   help="hip-angle sensor noise SIGMA [rad] (wrappers.markers.add_sensor_noise)")
-    p.add_argument("--table", type=Path, default=DEFAULT_TABLE, help="marker table (.npz)")
-    p.add_argument("--segment-length", type=float, default=10.0,
-                   help="length of each ground of the off-table track [m]")
-    p.add_argument("--json", type=Path, default=Path("results/unknown_ground.json"),
-                   help="where to write the figures (JSON, written atomically)")
-    a = p.parse_args(argv)
-    if a.tracks < 1:
-        p.error(f"--tracks must be >= 1, got {a.tracks}")
-    if not (math.isfinite(a.noise) and a.noise >= 0):
-        p.error(f"--noise must be a finite number >= 0 [rad], got {a.noise}")
-    if not (math.isfinite(a.segment_length) and a.segment_length > 0):
-        p.error(f"--segment-length must be a positive number [m], got {a.segment_length}")
-    table = MarkerTable.load(a.table)
-
-    off = classify(Track([Segment(a.segment_length, k) for k in OFF_TABLE]), table, a.seed,
-                   a.noise)
+def figures_at(noise: float, walks: dict, table: MarkerTable, seed: int) -> dict:
+    """The issue's figures (and per-ground rows) at one sensor noise level [rad]."""
+    off = classify(walks["off"], table, seed, noise)
     first_two = off["steady"] & np.isin(off["truth"], OFF_TABLE[:2])
-    t1 = classify(resolve_track("table1"), table, a.seed, a.noise)
-    between = classify(resolve_track(str(BETWEEN)), table, a.seed, a.noise)
-    runs = [classify(random_track(np.random.default_rng(a.seed + n)), table, a.seed + n,
-                     a.noise) for n in range(a.tracks)]
+    t1 = classify(walks["table1"], table, seed, noise)
+    between = classify(walks["between"], table, seed, noise)
+    runs = [classify(w, table, seed + n, noise) for n, w in enumerate(walks["random"])]
     r_steady = np.concatenate([r["steady"] for r in runs])
     r_unknown = np.concatenate([r["unknown"] for r in runs])[r_steady]
     r_right = np.concatenate([r["label_k"] == r["truth"] for r in runs])[r_steady]
     figures = {
         "off_table_first_two_unknown": float(off["unknown"][first_two].mean()),
+        "off_table_n_steady": int(first_two.sum()),
         "table1_steady_right": float((t1["label_k"] == t1["truth"])[t1["steady"]].mean()),
         "table1_steady_unknown": int(t1["unknown"][t1["steady"]].sum()),
+        "table1_wrongly_unknown": float(t1["unknown"][t1["steady"]].mean()),
         "random_wrongly_unknown": float(r_unknown.mean()),
         "random_steady_right": float(r_right.mean()),
         "random_n_steady": int(r_steady.sum()),
@@ -125,29 +105,72 @@ def main(argv: list[str] | None = None) -> dict:
     targets = {"off_table_first_two_unknown": figures["off_table_first_two_unknown"] >= 0.9,
                "table1_steady_right": figures["table1_steady_right"] == 1.0,
                "random_wrongly_unknown": figures["random_wrongly_unknown"] <= 0.01}
-    out = {"figures": figures, "targets_met": targets,
-           "off_table": per_ground(off), "table1": per_ground(t1),
-           "between_entries": per_ground(between),
-           "fell": bool(off["fell"] or t1["fell"] or any(r["fell"] for r in runs)),
+    return {"noise": noise, "figures": figures, "targets_met": targets,
+            "off_table": per_ground(off), "table1": per_ground(t1),
+            "between_entries": per_ground(between)}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--tracks", type=int, default=20,
+                   help="random Table I-valued tracks to walk (figure 3)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the resets, the random tracks (track n: seed + n) and the noise")
+    p.add_argument("--noise", type=float, nargs="+", default=[0.0], metavar="SIGMA",
+                   help="hip-angle sensor noise levels [rad] (wrappers.markers."
+                        "add_sensor_noise); every track is walked once and classified at each")
+    p.add_argument("--table", type=Path, default=DEFAULT_TABLE, help="marker table (.npz)")
+    p.add_argument("--segment-length", type=float, default=10.0,
+                   help="length of each ground of the off-table track [m]")
+    p.add_argument("--json", type=Path, default=Path("results/unknown_ground.json"),
+                   help="where to write the figures (JSON, written atomically)")
+    a = p.parse_args(argv)
+    if a.tracks < 1:
+        p.error(f"--tracks must be >= 1, got {a.tracks}")
+    for sigma in a.noise:
+        if not (math.isfinite(sigma) and sigma >= 0):
+            p.error(f"--noise must be finite numbers >= 0 [rad], got {sigma}")
+    if not (math.isfinite(a.segment_length) and a.segment_length > 0):
+        p.error(f"--segment-length must be a positive number [m], got {a.segment_length}")
+    table = MarkerTable.load(a.table)
+
+    walks = {"off": walk(Track([Segment(a.segment_length, k) for k in OFF_TABLE]), a.seed),
+             "table1": walk(resolve_track("table1"), a.seed),
+             "between": walk(resolve_track(str(BETWEEN)), a.seed),
+             "random": [walk(random_track(np.random.default_rng(a.seed + n)), a.seed + n)
+                        for n in range(a.tracks)]}
+    fell = bool(walks["off"]["fell"] or walks["table1"]["fell"] or walks["between"]["fell"]
+                or any(w["fell"] for w in walks["random"]))
+    by_noise = [figures_at(sigma, walks, table, a.seed) for sigma in a.noise]
+    out = {"by_noise": by_noise, "fell": fell,
            "config": {k: (repo_relative(v) if isinstance(v, Path) else v)
                       for k, v in vars(a).items()},
            "machine": machine()}
-    f = figures
-    print(f"off-table track ({', '.join(f'{k:g}' for k in OFF_TABLE)} N/m): first two grounds "
-          f"unknown on {100 * f['off_table_first_two_unknown']:.1f}% of {int(first_two.sum())}"
-          " steady strides (target >= 90%)")
-    for row in out["off_table"]:
-        print(f"  {row['stiffness']:>8g} N/m: {row['n_steady']:>3} steady, unknown "
-              f"{100 * row['unknown']:.0f}%, right {100 * row['right']:.0f}%, extrapolated "
-              f"{100 * row['extrapolated']:.0f}%, table distance "
-              f"{row['median_table_distance']:.2f} (limit {row['median_limit']:.2f})")
-    print(f"Table I: {100 * f['table1_steady_right']:.1f}% of steady strides right, "
-          f"{f['table1_steady_unknown']} unknown (target 100%)")
-    print(f"{a.tracks} random Table I tracks: {100 * f['random_wrongly_unknown']:.2f}% of "
-          f"{f['random_n_steady']} steady strides wrongly unknown (target <= 1%); "
-          f"{100 * f['random_steady_right']:.1f}% right")
-    print(f"between-entries track (off_table): {100 * f['between_entries_unknown']:.1f}% of "
-          "steady strides unknown (inside the table's chain: ideally 0)")
+    for res in by_noise:
+        f = res["figures"]
+        print(f"--- sensor noise {res['noise']:g} rad")
+        print(f"off-table track ({', '.join(f'{k:g}' for k in OFF_TABLE)} N/m): first two "
+              f"grounds unknown on {100 * f['off_table_first_two_unknown']:.1f}% of "
+              f"{f['off_table_n_steady']} steady strides (target >= 90%)")
+        for row in res["off_table"]:
+            print(f"  {row['stiffness']:>8g} N/m: {row['n_steady']:>3} steady, unknown "
+                  f"{100 * row['unknown']:.0f}%, right {100 * row['right']:.0f}%, extrapolated "
+                  f"{100 * row['extrapolated']:.0f}%, table distance "
+                  f"{row['median_table_distance']:.2f} (limit {row['median_limit']:.2f})")
+        print(f"Table I: {100 * f['table1_steady_right']:.1f}% of steady strides right, "
+              f"{f['table1_steady_unknown']} unknown (target 100%)")
+        print(f"{a.tracks} random Table I tracks: {100 * f['random_wrongly_unknown']:.2f}% of "
+              f"{f['random_n_steady']} steady strides wrongly unknown (target <= 1%); "
+              f"{100 * f['random_steady_right']:.1f}% right")
+        print(f"between-entries track (off_table): {100 * f['between_entries_unknown']:.1f}% "
+              "of steady strides unknown (inside the table's chain: ideally 0)")
+    print("noise [rad] | off-table unknown | Table I wrongly unknown | random wrongly unknown")
+    for res in by_noise:
+        f = res["figures"]
+        print(f"{res['noise']:>11g} | {100 * f['off_table_first_two_unknown']:>16.1f}% | "
+              f"{100 * f['table1_wrongly_unknown']:>22.1f}% | "
+              f"{100 * f['random_wrongly_unknown']:>21.2f}%")
     write_json_atomic(a.json, out)
     print(f"wrote {a.json}")
     return out

@@ -1,4 +1,5 @@
-"""Out-of-table detection in static mode (issue 16): synthetic markers, then one env walk."""
+"""Out-of-table detection in static mode (issue 16): synthetic markers (noise-free and noisy),
+the noise statistics of the limit, then one env walk."""
 
 import math
 
@@ -10,8 +11,9 @@ import rhex_gym  # noqa: F401
 from tests.synthetic import N, make_stride, shape, walk
 from tests.test_classifier import synthetic_table
 from wrappers import TerrainLabelObservation
-from wrappers.classifier import UNKNOWN, TerrainClassifier
-from wrappers.coverage import entry_spread, table_distance
+from wrappers.classifier import UNKNOWN, TerrainClassifier, noise_eq9
+from wrappers.coverage import NEIGHBOUR_CORR, bin_noise, entry_spread, table_distance, unknown_limit
+from wrappers.markers import add_sensor_noise, marker_noise
 from wrappers.matchers import stiffness_estimate
 
 # synthetic_table(): levels 0, 1, 2, 3 at 30000, 15000, 8000, 5000 N/m; shape() is linear in
@@ -142,3 +144,53 @@ def test_vector_wrapper_unknown_slot():
     lab = info["terrain_label"]
     assert lab["steady"].all() and lab["unknown"].all() and (lab["label"] == UNKNOWN).all()
     assert (obs[:, -(env.n_labels + 6):-6].argmax(axis=1) == env.n_labels - 1).all()
+
+
+def test_unknown_limit_matches_the_noisy_eq9_statistics():
+    """Monte Carlo of add_sensor_noise's marker noise (wrappers.markers.marker_noise): the
+    noisy table distance of a known ground has the mean and standard deviation that
+    coverage.unknown_limit assumes, and exceeds the limit rarely, with and without an offset."""
+    n, k, period, sigma = 600, 100, 0.001, 0.002
+    noise = marker_noise(np.random.default_rng(0), n, k, sigma, period, 4000)
+    s = bin_noise(noise_eq9(sigma, n, k, period), k)
+    assert np.sqrt((np.linalg.norm(noise, axis=2) ** 2).mean()) == pytest.approx(s, rel=0.02)
+    sd_assumed = s * math.sqrt((1 - math.pi / 4) * (k + 2 * NEIGHBOUR_CORR * (k - 1)))
+    for offset in (0.0, 0.5 * s, 2.0 * s):  # per bin, spread over the four channels
+        point = np.zeros((k, 4))
+        delta = np.full((k, 4), offset / 2)
+        d = np.linalg.norm(noise + delta, axis=2).sum(axis=1)
+        rel = offset / np.linalg.norm(np.ones((k, 4)), axis=1).sum() * k  # allowance = offset
+        limit = unknown_limit(point + 1.0, 0.0, s, rel, 3.0)
+        mean = np.sqrt(offset ** 2 + math.pi / 4 * s * s) * k
+        assert d.mean() == pytest.approx(mean, rel=0.01)
+        assert d.std() <= sd_assumed * 1.05  # largest without an offset
+        assert (d > limit).mean() <= 0.005  # a 3 sd margin: 0.13% for a normal sum
+    assert np.linalg.norm(noise, axis=2).sum(axis=1).std() == pytest.approx(sd_assumed,
+                                                                            rel=0.05)
+    # without noise the limit is the noise-free allowance
+    assert unknown_limit(np.ones((k, 4)), 2.0, 0.0, 0.05, 3.0) == pytest.approx(
+        0.05 * 2.0 * k + 3.0 * 2.0)
+
+
+def test_unknown_under_sensor_noise():
+    """Hip-encoder noise of 2 mrad puts about 15 of Eq. 9 noise distance between a noisy
+    marker and its entry (synthetic table, K = 50): the limit must follow the noise floor, not
+    three times the distance between two noisy markers (about 70, which hid every unknown
+    ground), so a ground well beyond the table stays unknown and the table's own grounds do
+    not become unknown."""
+    rng = np.random.default_rng(1)
+    known_steady = known_unknown = 0
+    for level, want in ((0.0, False), (2.0, False), (1.5, False), (6.0, True), (-3.0, True)):
+        clf = TerrainClassifier(synthetic_table(), unknown=True)
+        seq, _ = walk([level], 40)
+        out = [clf.update(add_sensor_noise(s, 0.002, rng)) for s in seq]
+        steady = [o for o in out if o.steady]
+        assert len(steady) >= 30, level
+        assert all(o.unknown_limit < 30.0 for o in steady)
+        assert all((o.label == UNKNOWN) == o.unknown for o in steady)
+        if want:  # table distance about 46: 20 sd beyond the limit
+            assert all(o.unknown for o in steady), level
+        else:  # a 3 sd margin: about 0.13% of a known ground's strides are unknown
+            known_steady += len(steady)
+            known_unknown += sum(o.unknown for o in steady)
+    assert known_unknown <= 0.02 * known_steady

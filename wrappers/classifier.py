@@ -18,7 +18,10 @@ mean over a period does not).
 
 Static mode also says when a steady marker lies outside the table (issue 16, ``coverage``):
 ``StrideLabel.unknown`` when its table distance (to the segment between its two best entries)
-exceeds the novelty threshold of dynamic mode plus ``novelty_z`` x the entries' spread, and
+exceeds ``coverage.unknown_limit``: the noise-free allowance (``novelty_rel`` x the size of
+the nearest table point plus ``novelty_z`` x the entries' spread) combined per bin in
+quadrature with the mean sensor-noise norm, plus ``novelty_z`` standard deviations of the
+noisy Eq. 9 sum; and
 ``StrideLabel.extrapolated`` when the stiffness estimate's projection lies beyond its two
 entries by more than ``novelty_z`` x (noise distance + spread). The flags are always computed;
 only with ``unknown=True`` (static mode) does an unknown stride get the label ``UNKNOWN``.
@@ -39,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .coverage import entry_spread, table_distance
+from .coverage import bin_noise, entry_spread, nearest_point, unknown_limit
 from .markers import DEFAULT_K, resample_bins, sample_period, stride_errors
 from .matchers import make_matcher, stiffness_estimate
 from .poincare import SteadyDetector
@@ -194,9 +197,13 @@ class TerrainClassifier:
             eq9 = scores if matcher.name == "template" else \
                 np.linalg.norm(markers - marker[None], axis=2).sum(1)
             est, over = stiffness_estimate(marker, markers, stiff, eq9)
-            dist, e1, e2 = table_distance(marker, markers, eq9)
+            point, e1, e2 = nearest_point(marker, markers, eq9)
+            dist = float(np.linalg.norm(marker - point, axis=1).sum())
             spread = max(spreads[e1], spreads[e2])
-            limit_u = float(self._novelty_threshold(marker) + self.novelty_z * spread)
+            averaged = st.period if st.period > 1 and len(self._recent) >= st.period else 1
+            limit_u = unknown_limit(point, spread, bin_noise(self._noise_distance, self.k,
+                                                             averaged),
+                                    self.novelty_rel, self.novelty_z)
             unknown = bool(st.steady and dist > limit_u)
             extrapolated = bool(over > self.novelty_z * (self._noise_distance + spread))
             if unknown and self.unknown:
