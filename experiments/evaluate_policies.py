@@ -312,7 +312,11 @@ def aggregate(runs: list[dict], baselines: dict) -> dict:
         for where in SETS:
             low = table["proprio"][f"{where}_return"]["per_seed"]
             high = table["oracle"][f"{where}_return"]["per_seed"]
-            gaps[where] = {name: gap_closed(e[f"{where}_return"]["per_seed"], low, high)
+            # with oracle <= proprio there is no gap to close: the ratio is not defined
+            defined = bool(np.mean(high) > np.mean(low))
+            gaps[where] = {name: {**gap_closed(e[f"{where}_return"]["per_seed"], low, high),
+                                  "defined": defined, "oracle_minus_proprio": float(
+                                      np.mean(high) - np.mean(low))}
                            for name, e in table.items()}
     drops = {}
     for r in runs:
@@ -367,6 +371,7 @@ def markdown_table(out: dict) -> str:
     for name, e in out["table"].items():
         g = gaps.get(name)
         gap = "" if g is None or name in ("proprio", "oracle") else \
+            "n/a (oracle <= proprio)" if not g["defined"] else \
             f"{g['gap_closed']:.2f} [{g['interval'][0]:.2f}, {g['interval'][1]:.2f}]"
         seeds = ", ".join(f"{v:.1f}" for v in e["held_out_return"]["per_seed"]) \
             if e["seeds"] > 1 else ""
