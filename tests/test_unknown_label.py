@@ -69,9 +69,10 @@ def test_a_ground_off_the_chain_is_unknown_but_not_extrapolated():
     assert lab.unknown and not lab.extrapolated and lab.label == UNKNOWN
 
 
-def test_default_keeps_the_labels_and_still_flags():
-    lab = last_label(6.0, unknown=False)
-    assert lab.unknown and lab.label == lab.held_label == 3  # the nearest entry, as before
+def test_default_keeps_the_labels_and_skips_the_test():
+    lab = last_label(6.0, unknown=False)  # the unknown test is opt-in (it costs time)
+    assert not lab.unknown and lab.label == lab.held_label == 3  # the nearest entry, as before
+    assert last_label(6.0, unknown=True).unknown
 
 
 def test_held_label_stays_unknown_through_a_transient():

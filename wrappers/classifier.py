@@ -23,8 +23,9 @@ the nearest table point plus ``novelty_z`` x the entries' spread) combined per b
 quadrature with the mean sensor-noise norm, plus ``novelty_z`` standard deviations of the
 noisy Eq. 9 sum; and
 ``StrideLabel.extrapolated`` when the stiffness estimate's projection lies beyond its two
-entries by more than ``novelty_z`` x (noise distance + spread). The flags are always computed;
-only with ``unknown=True`` (static mode) does an unknown stride get the label ``UNKNOWN``.
+entries by more than ``novelty_z`` x (noise distance + spread). ``extrapolated`` is always
+computed; the unknown test (about 40 us per stride) only with ``unknown=True`` (static mode),
+which then gives an unknown stride the label ``UNKNOWN``.
 Dynamic mode keeps its own logic: a stride farther than the novelty threshold from every
 *entry* starts a new ground (a ground between two entries is new to it, but covered for
 static mode, whose table is interpolated).
@@ -197,17 +198,21 @@ class TerrainClassifier:
             eq9 = scores if matcher.name == "template" else \
                 np.linalg.norm(markers - marker[None], axis=2).sum(1)
             est, over = stiffness_estimate(marker, markers, stiff, eq9)
-            point, e1, e2 = nearest_point(marker, markers, eq9)
-            dist = float(np.linalg.norm(marker - point, axis=1).sum())
-            spread = max(spreads[e1], spreads[e2])
-            averaged = st.period if st.period > 1 and len(self._recent) >= st.period else 1
-            limit_u = unknown_limit(point, spread, bin_noise(self._noise_distance, self.k,
-                                                             averaged),
-                                    self.novelty_rel, self.novelty_z)
-            unknown = bool(st.steady and dist > limit_u)
+            if self.unknown:  # the coverage test costs about 40 us per stride: opt-in
+                point, e1, e2 = nearest_point(marker, markers, eq9)
+                dist = float(np.linalg.norm(marker - point, axis=1).sum())
+                spread = max(spreads[e1], spreads[e2])
+                averaged = st.period if st.period > 1 and len(self._recent) >= st.period else 1
+                limit_u = unknown_limit(point, spread, bin_noise(self._noise_distance, self.k,
+                                                                 averaged),
+                                        self.novelty_rel, self.novelty_z)
+                unknown = bool(st.steady and dist > limit_u)
+                if unknown:
+                    label = UNKNOWN
+            else:
+                order = np.argsort(eq9)
+                spread = max(spreads[int(order[0])], spreads[int(order[min(1, len(order) - 1)])])
             extrapolated = bool(over > self.novelty_z * (self._noise_distance + spread))
-            if unknown and self.unknown:
-                label = UNKNOWN
 
         if self.mode == "dynamic":
             if st.steady and not gait_changed:
