@@ -3,10 +3,12 @@
     rhex-gym walk [--track table1] [--gait default] [--seed 0] [--json OUT]
     rhex-gym classify [--track mixed] [--gait slow] [--table grounds] [--seed 0] [--json OUT]
     rhex-gym build-table --out FILE.npz [--stiffness K ...] [--grounds sand mud ...] ...
+    rhex-gym log-walk --out FILE.csv [--track table1] [--gait default] [--seed 0]
 
 ``walk``: one episode with a fixed gait, per segment. ``classify``: the same walk under the
 terrain-label wrapper, each stride's label against the true ground. ``build-table``: a
 marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` argument.
+``log-walk``: a walk as a joint log (``walk_logs.py``), the file format of ``rhex-logs``.
 """
 
 from __future__ import annotations
@@ -119,8 +121,27 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build-table", help="build a marker table by simulation",
                        formatter_class=fmt)
     add_build_table_args(b)
+    lw = sub.add_parser("log-walk", help="write a walk as a joint log (.csv or .npz)",
+                        formatter_class=fmt)
+    add_walk_args(lw)
+    lw.add_argument("--out", type=Path, required=True, help="the log (.csv or .npz)")
+    lw.add_argument("--strides", type=int, default=None, help="stop after this many strides")
     a = p.parse_args(argv)
-    if a.command == "walk":
+    if a.command == "log-walk":
+        from wrappers.logs import write_log
+
+        from .walk_logs import walk_log
+
+        if a.out.suffix.lower() not in (".csv", ".npz"):
+            p.error(f"--out must end in .csv or .npz, got {str(a.out)!r}")
+        if a.strides is not None and a.strides < 1:
+            p.error(f"--strides must be >= 1, got {a.strides}")
+        log, online = walk_log(a.track, a.gait, a.seed, a.strides)
+        write_log(log, a.out)
+        print(f"wrote {a.out}: {len(online)} strides, {len(log.t)} rows, channels "
+              f"{', '.join(log.names)}")
+        out = {"log": str(a.out), "strides": len(online)}
+    elif a.command == "walk":
         from .walks import print_walk, walk
 
         out = walk(a.track, a.gait, a.seed)

@@ -99,7 +99,10 @@ class LdaMatcher:
                     if sigma > 0 else 0.0
                 xs.append((pick + noise).reshape(self.draws, -1))
                 ys.append(np.full(self.draws, j))
-        x, y = np.concatenate(xs), np.concatenate(ys)
+        return self.fit_samples(np.concatenate(xs), np.concatenate(ys), n_entries)
+
+    def fit_samples(self, x: np.ndarray, y: np.ndarray, n_entries: int) -> LdaMatcher:
+        """Fit on flattened markers x (N, D) of entries y (N,) in 0 .. n_entries - 1."""
         self.scale = x.std(axis=0) + 1e-9
         z = x / self.scale
         self.means = np.array([z[y == j].mean(axis=0) for j in range(n_entries)])

@@ -1,0 +1,313 @@
+"""Joint logs of a periodic legged robot: the file format of offline classification.
+
+A log is time ``t`` [s] and C joint channels sampled at the same times, with optionally:
+
+- a reference per channel (what the clock or CPG commanded), column ``<name>.ref``; the
+  marker then uses the error ``<name> - <name>.ref`` as the paper's Eq. 8 does;
+- ``phase``: the clock's phase in cycles, wrapping from 1 to 0 or counting up (a stride
+  starts where its integer part steps);
+- ``label``: the ground of each row (text); or one label for the whole log (``# label: sand``
+  in a CSV header, the ``label`` array of an NPZ, or the folder the log sits in);
+- ``gait.t_c``, ``gait.duty``, ``gait.phi_s``, ``gait.phi_0``: the Buehler clock of each row
+  (the env's own logs, ``rhex_gym.walk_logs``).
+
+CSV: ``# key: value`` comment lines (``period [s]``, ``label``), then a header row, then one
+row per sample. NPZ: arrays ``t`` (n,), ``channels`` (n, C), ``names`` (C,), and optionally
+``refs`` (n, C, NaN where a channel has none), ``phase`` (n,), ``row_labels`` (n,),
+``gait`` (n, 4), ``label`` and ``period`` (scalars).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+PHASE, LABEL, TIME = "phase", "label", "t"
+GAIT_COLUMNS = ("gait.t_c", "gait.duty", "gait.phi_s", "gait.phi_0")
+REF_SUFFIX = ".ref"
+MAX_CHANNELS = 24
+
+
+class LogError(ValueError):
+    """A log that cannot be read or used; the message names the file, field and value."""
+
+
+@dataclass
+class JointLog:
+    """One log. Arrays share their first axis (n samples); ``refs`` holds NaN for channels
+    without a reference."""
+
+    t: np.ndarray  # (n,) [s], strictly increasing
+    channels: np.ndarray  # (n, C)
+    names: tuple[str, ...]  # (C,) channel names
+    refs: np.ndarray | None = None  # (n, C) or None
+    phase: np.ndarray | None = None  # (n,) [cycles]
+    row_labels: np.ndarray | None = None  # (n,) str
+    gait: np.ndarray | None = None  # (n, 4)
+    label: str | None = None  # the log's ground, if one
+    period: float | None = None  # the gait period [s], if known
+    source: str = "<memory>"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, dtype=np.float64)
+        self.channels = np.asarray(self.channels, dtype=np.float64)
+        if self.channels.ndim == 1:
+            self.channels = self.channels[:, None]
+        self.names = tuple(str(n) for n in self.names)
+        validate(self)
+
+    @property
+    def rate(self) -> float:
+        """Median sample rate [Hz]."""
+        return float(1.0 / np.median(np.diff(self.t)))
+
+    def errors(self) -> np.ndarray:
+        """(n, C): each channel minus its reference where it has one (Eq. 8), else itself."""
+        if self.refs is None:
+            return self.channels
+        return np.where(np.isnan(self.refs), self.channels, self.channels - self.refs)
+
+
+def _fail(log: JointLog | str, msg: str) -> LogError:
+    src = log if isinstance(log, str) else log.source
+    return LogError(f"{src}: {msg}")
+
+
+def validate(log: JointLog) -> None:
+    t, x = log.t, log.channels
+    n = len(t)
+    if t.ndim != 1 or n < 4:
+        raise _fail(log, f"'t' must hold at least 4 samples, got shape {t.shape}")
+    if x.ndim != 2 or len(x) != n:
+        raise _fail(log, f"'channels' must have shape (n={n}, C), got {x.shape}")
+    c = x.shape[1]
+    if not 1 <= c <= MAX_CHANNELS:
+        raise _fail(log, f"a log has 1 to {MAX_CHANNELS} channels, got {c}")
+    if len(log.names) != c or len(set(log.names)) != c:
+        raise _fail(log, f"'names' must be {c} distinct channel names, got {log.names}")
+    if not np.all(np.isfinite(t)):
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise _fail(log, f"'t' at row {i} is {float(t[i])!r}; times must be finite")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        i = int(np.flatnonzero(dt <= 0)[0])
+        raise _fail(log, f"'t' must increase strictly: row {i + 1} is {float(t[i + 1])!r} after "
+                         f"{float(t[i])!r}")
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise _fail(log, f"channel {log.names[j]!r} at row {i} is {float(x[i, j])!r}; "
+                         "channels must be finite")
+    for name, arr, width in (("refs", log.refs, c), ("gait", log.gait, 4)):
+        if arr is not None:
+            arr = np.asarray(arr, dtype=np.float64)
+            if arr.shape != (n, width):
+                raise _fail(log, f"{name!r} must have shape ({n}, {width}), got {arr.shape}")
+            setattr(log, name, arr)
+    if log.phase is not None:
+        log.phase = np.asarray(log.phase, dtype=np.float64)
+        if log.phase.shape != (n,) or not np.all(np.isfinite(log.phase)):
+            raise _fail(log, f"'phase' must be {n} finite values [cycles]")
+    if log.row_labels is not None:
+        log.row_labels = np.asarray(log.row_labels).astype(str)
+        if log.row_labels.shape != (n,):
+            raise _fail(log, f"'label' must have one value per row ({n}), got "
+                             f"{log.row_labels.shape}")
+    if log.period is not None and not (math.isfinite(log.period) and log.period > 0):
+        raise _fail(log, f"'period' must be a positive number of seconds, got {log.period!r}")
+
+
+# -- CSV ---------------------------------------------------------------------------------------
+def _meta_lines(text: str) -> tuple[dict[str, str], list[str]]:
+    meta, body = {}, []
+    for line in text.splitlines():
+        if line.startswith("#"):
+            key, sep, value = line[1:].partition(":")
+            if sep:
+                meta[key.strip()] = value.strip()
+        elif line.strip():
+            body.append(line)
+    return meta, body
+
+
+def _float_column(path: str, name: str, values: list[str]) -> np.ndarray:
+    try:
+        return np.array([float(v) for v in values])
+    except ValueError:
+        bad = next(i for i, v in enumerate(values) if not _is_float(v))
+        raise LogError(f"{path}: column {name!r} row {bad} is {values[bad]!r}, not a "
+                       "number") from None
+
+
+def _is_float(v: str) -> bool:
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return False
+
+
+def _period_from(meta: dict, path: str) -> float | None:
+    for key in ("period [s]", "period"):
+        if key in meta:
+            try:
+                return float(meta[key])
+            except ValueError:
+                raise LogError(f"{path}: header '{key}' is {meta[key]!r}, not a number of "
+                               "seconds") from None
+    return None
+
+
+def read_csv_log(path: str | Path, label: str | None = None) -> JointLog:
+    path = str(path)
+    meta, body = _meta_lines(Path(path).read_text())
+    if not body:
+        raise LogError(f"{path}: no header row")
+    rows = list(csv.reader(body))
+    header = [h.strip() for h in rows[0]]
+    data = rows[1:]
+    for i, r in enumerate(data):
+        if len(r) != len(header):
+            raise LogError(f"{path}: data row {i} has {len(r)} fields, the header {len(header)}")
+    cols = {h: [r[j].strip() for r in data] for j, h in enumerate(header)}
+    if TIME not in cols:
+        raise LogError(f"{path}: no time column 't' [s] (columns: {header})")
+    t = _float_column(path, TIME, cols.pop(TIME))
+    phase = _float_column(path, PHASE, cols.pop(PHASE)) if PHASE in cols else None
+    row_labels = np.array(cols.pop(LABEL)) if LABEL in cols else None
+    gait = None
+    if any(g in cols for g in GAIT_COLUMNS):
+        missing = [g for g in GAIT_COLUMNS if g not in cols]
+        if missing:
+            raise LogError(f"{path}: gait columns {missing} are missing")
+        gait = np.stack([_float_column(path, g, cols.pop(g)) for g in GAIT_COLUMNS], axis=1)
+    names = [h for h in cols if not h.endswith(REF_SUFFIX)]
+    orphans = [h for h in cols if h.endswith(REF_SUFFIX) and h[:-len(REF_SUFFIX)] not in names]
+    if orphans:
+        raise LogError(f"{path}: reference columns {orphans} have no channel of their name")
+    x = np.stack([_float_column(path, h, cols[h]) for h in names], axis=1) if names else \
+        np.zeros((len(t), 0))
+    refs = None
+    if any(h + REF_SUFFIX in cols for h in names):
+        refs = np.stack([_float_column(path, h + REF_SUFFIX, cols[h + REF_SUFFIX])
+                         if h + REF_SUFFIX in cols else np.full(len(t), np.nan)
+                         for h in names], axis=1)
+    return JointLog(t, x, tuple(names), refs, phase, row_labels, gait,
+                    label or meta.get("label") or None, _period_from(meta, path), path, meta)
+
+
+def write_csv_log(log: JointLog, path: str | Path) -> None:
+    """Write atomically (a temporary file, then renamed); floats round-trip exactly."""
+    buf = io.StringIO()
+    if log.label is not None:
+        buf.write(f"# label: {log.label}\n")
+    if log.period is not None:
+        buf.write(f"# period [s]: {log.period!r}\n")
+    cols: list[tuple[str, np.ndarray]] = [(TIME, log.t)]
+    if log.phase is not None:
+        cols.append((PHASE, log.phase))
+    for j, name in enumerate(log.names):
+        cols.append((name, log.channels[:, j]))
+        if log.refs is not None and not np.isnan(log.refs[:, j]).all():
+            cols.append((name + REF_SUFFIX, log.refs[:, j]))
+    if log.gait is not None:
+        cols += [(g, log.gait[:, i]) for i, g in enumerate(GAIT_COLUMNS)]
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([c for c, _ in cols] + ([LABEL] if log.row_labels is not None else []))
+    values = [[repr(float(v)) for v in col] for _, col in cols]
+    for i in range(len(log.t)):
+        w.writerow([v[i] for v in values] + ([log.row_labels[i]] if log.row_labels is not None
+                                             else []))
+    _write_atomic(Path(path), buf.getvalue().encode())
+
+
+# -- NPZ ---------------------------------------------------------------------------------------
+def read_npz_log(path: str | Path, label: str | None = None) -> JointLog:
+    path = str(path)
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise LogError(f"{path}: not a readable .npz ({e})") from None
+    for key in (TIME, "channels"):
+        if key not in z:
+            raise LogError(f"{path}: no array {key!r} (arrays: {sorted(z.files)})")
+    x = z["channels"]
+    names = tuple(z["names"]) if "names" in z else \
+        tuple(f"q{i}" for i in range(x.shape[1] if x.ndim == 2 else 1))
+
+    def get(key):
+        return z[key] if key in z else None
+
+    file_label = str(z["label"]) if "label" in z else None
+    period = float(z["period"]) if "period" in z else None
+    return JointLog(z[TIME], x, names, get("refs"), get(PHASE), get("row_labels"), get("gait"),
+                    label or file_label, period, path)
+
+
+def write_npz_log(log: JointLog, path: str | Path) -> None:
+    arrays = {TIME: log.t, "channels": log.channels, "names": np.array(log.names)}
+    for key in ("refs", "phase", "row_labels", "gait"):
+        if getattr(log, key) is not None:
+            arrays[key] = getattr(log, key)
+    if log.label is not None:
+        arrays["label"] = np.array(log.label)
+    if log.period is not None:
+        arrays["period"] = np.array(log.period)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    _write_atomic(Path(path), buf.getvalue())
+
+
+def read_log(path: str | Path, label: str | None = None) -> JointLog:
+    """A ``.csv`` or ``.npz`` log; ``label`` (the ground) overrides the file's own."""
+    p = Path(path)
+    if not p.is_file():
+        raise LogError(f"{p}: no such log file")
+    if p.suffix.lower() == ".csv":
+        return read_csv_log(p, label)
+    if p.suffix.lower() == ".npz":
+        return read_npz_log(p, label)
+    raise LogError(f"{p}: a log is a .csv or .npz file, got suffix {p.suffix!r}")
+
+
+def write_log(log: JointLog, path: str | Path) -> None:
+    p = Path(path)
+    if p.suffix.lower() not in (".csv", ".npz"):
+        raise LogError(f"{p}: a log is written as .csv or .npz, got suffix {p.suffix!r}")
+    (write_csv_log if p.suffix.lower() == ".csv" else write_npz_log)(log, p)
+
+
+def read_labelled_logs(paths: list[str | Path]) -> list[JointLog]:
+    """Logs for building a table: files; folders whose name is the ground of the logs in them
+    (one folder per ground); or a folder of such ground folders. A log's own label (header or
+    column) wins over its folder's name."""
+    logs = []
+    for path in paths:
+        p = Path(path)
+        subdirs = sorted(d for d in p.iterdir() if d.is_dir()) if p.is_dir() else []
+        if subdirs and not any(f.suffix.lower() in (".csv", ".npz") for f in p.iterdir()):
+            logs += read_labelled_logs(subdirs)
+        elif p.is_dir():
+            files = sorted(f for f in p.iterdir() if f.suffix.lower() in (".csv", ".npz"))
+            if not files:
+                raise LogError(f"{p}: a ground folder with no .csv or .npz log")
+            for f in files:
+                log = read_log(f)
+                log.label = log.label or p.name
+                logs.append(log)
+        else:
+            logs.append(read_log(p))
+    return logs
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
