@@ -12,6 +12,7 @@ import pytest
 from wrappers.logs import (
     JointLog,
     LogError,
+    LogFormat,
     LogTable,
     build_table,
     classify_env_log,
@@ -55,7 +56,7 @@ def test_log_files_round_trip_exactly(tmp_path, suffix):
 
 
 @pytest.mark.parametrize("text, match", [
-    ("# period [s]: 1\nq\n1\n2\n3\n4\n", "no time column 't'"),
+    ("# period [s]: 1\nq\n1\n2\n3\n4\n", "no time column"),
     ("t,q\n0,1\n0.1,2\n0.1,3\n0.3,4\n", r"row 2 is 0.1 after 0.1"),
     ("t,q\n0,1\n0.1,nan\n0.2,3\n0.3,4\n", r"channel 'q' at row 1 is nan"),
     ("t,q\n0,1\n0.1,x\n0.2,3\n0.3,4\n", r"column 'q' row 1 is 'x'"),
@@ -231,3 +232,36 @@ def test_console_script(tmp_path, capsys):
     assert "no file" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         logs_main(["build", str(tmp_path / "logs"), "--out", str(tmp_path / "t.txt")])
+
+
+def test_another_robots_csv(tmp_path):
+    """A log as another robot writes it: semicolons, time in ms, extra non-joint columns, a
+    phase in radians; read with a LogFormat, and through the console script's options."""
+    src = synthetic_log(4, channels=2, rate=50.0, strides=4.0, jitter=0.0, period=0.8,
+                        rng=np.random.default_rng(1), phase_channel=True)
+    lines = ["Time;knee_l;knee_r;status;cpg_phase"]
+    for i, t in enumerate(src.t):
+        row = (1000 * t, src.channels[i, 0], src.channels[i, 1], 2 * np.pi * src.phase[i])
+        lines.append("{!r};{!r};{!r};ok;{!r}".format(*(float(v) for v in row)))
+    path = tmp_path / "robot.csv"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(LogError, match=r"column 'status' row 0 is 'ok'"):
+        read_log(path, fmt=LogFormat(time_unit="ms", phase_column="cpg_phase"))
+    fmt = LogFormat(time_unit="ms", channels=("knee_*",), phase_column="cpg_phase",
+                    phase_unit="rad")
+    log = read_log(path, fmt=fmt)
+    assert log.names == ("knee_l", "knee_r") and np.allclose(log.t, src.t, rtol=1e-12)
+    assert np.allclose(log.phase, src.phase)
+    st = log_strides(log)
+    assert st.period_source == "phase" and np.allclose(np.diff(st.starts), 0.8)
+    with pytest.raises(LogError, match="'ankle' matches no column"):
+        read_log(path, fmt=LogFormat(time_unit="ms", channels=("ankle",)))
+    with pytest.raises(LogError, match="time_unit must be one of"):
+        LogFormat(time_unit="min")
+    table = tmp_path / "t.npz"
+    build_table([synthetic_log(g, channels=2, rate=50.0, period=0.8,
+                               rng=np.random.default_rng(g)) for g in range(8)]).save(table)
+    args = ["--time-unit", "ms", "--channels", "knee_*", "--phase-column", "cpg_phase",
+            "--phase-unit", "rad"]
+    # the table's channels are q0, q1: a clear error, exit code 2
+    assert logs_main(["classify", str(path), "--table", str(table), *args]) == 2

@@ -9,10 +9,11 @@ console script is ``rhex-logs`` (``cli``). Pure numpy, like the rest of ``wrappe
 
 from .classify import LogLabels, build_table, classify_log, cross_validate, folds_by_log
 from .env_logs import classify_env_log, env_strides, is_env_log
-from .io import JointLog, LogError, read_labelled_logs, read_log, write_log
+from .io import JointLog, LogError, LogFormat, read_labelled_logs, read_log, write_log
 from .log_table import LogTable
 from .strides import estimate_period, log_strides
 
-__all__ = ["JointLog", "LogError", "LogLabels", "LogTable", "build_table", "classify_env_log",
-           "classify_log", "cross_validate", "env_strides", "estimate_period", "folds_by_log",
-           "is_env_log", "log_strides", "read_labelled_logs", "read_log", "write_log"]
+__all__ = ["JointLog", "LogError", "LogFormat", "LogLabels", "LogTable", "build_table",
+           "classify_env_log", "classify_log", "cross_validate", "env_strides",
+           "estimate_period", "folds_by_log", "is_env_log", "log_strides", "read_labelled_logs",
+           "read_log", "write_log"]

@@ -9,10 +9,10 @@ STEADY_REL, in quadrature with what sensor noise alone adds, n^2 the mean square
 of two noisy bins (per-sample noise from third differences, ``poincare.noise_from_errors``,
 divided by the samples in a bin), plus z standard deviations of its mean over K C bins.
 
-STEADY_REL = 0.03 was chosen on the env's own walks (hip angles, their references and the
-phase channel): there the test agrees with the paper's Eq. 3 detector (the wrapper's) on
-98.8% of strides, and on 96.3-98.2% for 0.01, 0.02, 0.05 and 0.1 (four walks,
-``experiments/offline_logs.py``, ``results/offline_logs.json``).
+STEADY_REL = 0.02 is the best of 0.01, 0.02, 0.03, 0.05 and 0.1 on the env's own walks (hip
+angles, their references and the phase channel): there the test agrees with the paper's
+Eq. 3 detector (the wrapper's) on 99.3% of strides, and on 96.9-98.8% with the others (four
+walks, ``experiments/offline_logs.py``, ``results/offline_logs.json``).
 
 The per-log label is the table's label of the log's mean steady marker (of all its strides
 when none is steady), with the fraction of steady strides whose own label agrees.
@@ -31,7 +31,7 @@ from .io import JointLog, LogError
 from .log_table import LogTable
 from .strides import DEFAULT_LOG_K, LogStrides, log_strides, periodic_part
 
-STEADY_REL = 0.03  # noise-free RMS change of a steady stride, in units of the channel spread
+STEADY_REL = 0.02  # noise-free RMS change of a steady stride, in units of the channel spread
 
 
 @dataclass

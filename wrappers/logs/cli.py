@@ -24,7 +24,18 @@ from pathlib import Path
 
 from ..table import TableError
 from .classify import build_table, classify_log, cross_validate
-from .io import LogError, _write_atomic, read_labelled_logs, read_log
+from .io import (
+    LABEL,
+    PHASE,
+    PHASE_UNITS,
+    TIME_NAMES,
+    TIME_UNITS,
+    LogError,
+    LogFormat,
+    _write_atomic,
+    read_labelled_logs,
+    read_log,
+)
 from .log_table import LOG_MATCHERS, LogTable
 from .strides import DEFAULT_LOG_K, periodic_part
 
@@ -39,6 +50,25 @@ def _positive(kind):
             raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
         return value
     return parse
+
+
+def _format_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("reading another robot's CSV logs")
+    g.add_argument("--time-column", default=None,
+                   help=f"the time column (default: the first of {list(TIME_NAMES)} present)")
+    g.add_argument("--time-unit", default="s", choices=sorted(TIME_UNITS), help="its unit")
+    g.add_argument("--channels", nargs="+", default=None, metavar="NAME_OR_PATTERN",
+                   help="the joint channels (names or patterns such as 'hip_*'; default: "
+                        "every other column)")
+    g.add_argument("--phase-column", default=PHASE, help="the clock phase column, if any")
+    g.add_argument("--phase-unit", default="cycles", choices=sorted(PHASE_UNITS),
+                   help="its unit")
+    g.add_argument("--label-column", default=LABEL, help="the ground label column, if any")
+
+
+def _format(a: argparse.Namespace) -> LogFormat:
+    return LogFormat(a.time_column, a.time_unit, tuple(a.channels) if a.channels else None,
+                     a.phase_column, a.phase_unit, a.label_column)
 
 
 def _marker_args(p: argparse.ArgumentParser) -> None:
@@ -75,11 +105,11 @@ def load_table(spec: str):
         return MarkerTable.load(spec)
 
 
-def classify_one(path: str, table, period: float | None) -> dict:
+def classify_one(path: str, table, period: float | None, fmt: LogFormat | None = None) -> dict:
     from ..table import MarkerTable
     from .env_logs import classify_env_log, is_env_log
 
-    log = read_log(path)
+    log = read_log(path, fmt=fmt)
     if isinstance(table, LogTable):
         return classify_log(log, table, period).as_dict()
     if not is_env_log(log):
@@ -99,14 +129,14 @@ def classify_one(path: str, table, period: float | None) -> dict:
                                    for lab in labs]}
 
 
-def plot_log(path: str, result: dict, out: Path) -> None:
+def plot_log(path: str, result: dict, out: Path, fmt: LogFormat | None = None) -> None:
     try:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
         raise LogError('--plot needs matplotlib: pip install "rhex_gym[plot]"') from None
-    log = read_log(path)
+    log = read_log(path, fmt=fmt)
     fig, ax = plt.subplots(figsize=(9, 3.2))
     x = periodic_part(log)
     for c, name in enumerate(log.names):
@@ -137,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     b.add_argument("--out", type=Path, required=True, help="the table (.npz)")
     _marker_args(b)
+    _format_args(b)
     c = sub.add_parser("classify", help="per-stride and per-log labels of logs")
     c.add_argument("logs", nargs="+", help=".csv or .npz logs")
     c.add_argument("--table", required=True, help="a table of `rhex-logs build`, or a marker "
@@ -145,19 +176,22 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--json", type=Path, default=None, help="write the results here")
     c.add_argument("--plot", type=Path, default=None,
                    help="a PNG per log (LOG's name appended when several logs)")
+    _format_args(c)
     v = sub.add_parser("crossval", help="accuracy, cross-validated by log")
     v.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     v.add_argument("--folds", type=int, default=5, help="folds (logs, never strides, split)")
     v.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
     v.add_argument("--json", type=Path, default=None, help="write the results here")
     _marker_args(v)
+    _format_args(v)
     a = p.parse_args(argv)
     try:
+        _format(a)  # checks the units before any file is read
         if a.cmd == "build":
             if a.out.suffix != ".npz":
                 p.error(f"--out must end in .npz, got {str(a.out)!r}")
-            table = build_table(read_labelled_logs(a.paths), a.matcher, a.k, a.derivatives,
-                                a.period, a.align_channel)
+            logs = read_labelled_logs(a.paths, _format(a))
+            table = build_table(logs, a.matcher, a.k, a.derivatives, a.period, a.align_channel)
             table.save(a.out)
             sizes = ", ".join(f"{g} ({len(s)})" for g, s in zip(table.labels, table.samples,
                                                                 strict=True))
@@ -166,19 +200,20 @@ def main(argv: list[str] | None = None) -> int:
             table = load_table(a.table)
             results = []
             for path in a.logs:
-                r = classify_one(path, table, a.period)
+                r = classify_one(path, table, a.period, _format(a))
                 results.append(r)
                 print(f"{path}: {r['log_label'] or '-'} ({sum(r['steady'])} of "
                       f"{len(r['steady'])} strides steady)")
                 if a.plot:
                     out = a.plot if len(a.logs) == 1 else \
                         a.plot.with_name(f"{a.plot.stem}-{Path(path).stem}{a.plot.suffix}")
-                    plot_log(path, r, out)
+                    plot_log(path, r, out, _format(a))
             if a.json:
                 write_json(a.json, results if len(results) > 1 else results[0])
         else:
-            r = cross_validate(read_labelled_logs(a.paths), a.folds, a.seed, matcher=a.matcher,
-                               k=a.k, derivatives=a.derivatives, period=a.period,
+            logs = read_labelled_logs(a.paths, _format(a))
+            r = cross_validate(logs, a.folds, a.seed, matcher=a.matcher, k=a.k,
+                               derivatives=a.derivatives, period=a.period,
                                align_channel=a.align_channel)
             stride = r["per_stride_accuracy"]
             print(f"{r['logs']} logs in {r['folds']} folds: {100 * r['per_log_accuracy']:.1f}% "

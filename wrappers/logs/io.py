@@ -12,14 +12,18 @@ A log is time ``t`` [s] and C joint channels sampled at the same times, with opt
   (the env's own logs, ``rhex_gym.walk_logs``).
 
 CSV: ``# key: value`` comment lines (``period [s]``, ``label``), then a header row, then one
-row per sample. NPZ: arrays ``t`` (n,), ``channels`` (n, C), ``names`` (C,), and optionally
-``refs`` (n, C, NaN where a channel has none), ``phase`` (n,), ``row_labels`` (n,),
-``gait`` (n, 4), ``label`` and ``period`` (scalars).
+row per sample, separated by commas, tabs or semicolons. Another robot's CSV is read with a
+``LogFormat``: its time column and unit (s, ms, us, ns), its joint channels (names or
+patterns; at most 24), and its phase (cycles, rad or deg) and label columns. NPZ: arrays
+``t`` (n,), ``channels`` (n, C), ``names`` (C,), and optionally ``refs`` (n, C, NaN where a
+channel has none), ``phase`` (n,), ``row_labels`` (n,), ``gait`` (n, 4), ``label`` and
+``period`` (scalars).
 """
 
 from __future__ import annotations
 
 import csv
+import fnmatch
 import io
 import math
 import os
@@ -165,33 +169,98 @@ def _period_from(meta: dict, path: str) -> float | None:
     return None
 
 
-def read_csv_log(path: str | Path, label: str | None = None) -> JointLog:
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+PHASE_UNITS = {"cycles": 1.0, "rad": 1.0 / (2 * math.pi), "deg": 1.0 / 360.0}
+TIME_NAMES = ("t", "time", "timestamp", "t [s]", "time [s]", "time_s")
+
+
+@dataclass
+class LogFormat:
+    """How to read another robot's CSV log: which column is time and in what unit, which
+    columns are the joint channels (names or fnmatch patterns; default: every other numeric
+    column), and the names and units of the phase and label columns."""
+
+    time_column: str | None = None  # None: the first of TIME_NAMES (any case) present
+    time_unit: str = "s"
+    channels: tuple[str, ...] | None = None
+    phase_column: str = PHASE
+    phase_unit: str = "cycles"
+    label_column: str = LABEL
+
+    def __post_init__(self) -> None:
+        if self.time_unit not in TIME_UNITS:
+            raise LogError(f"time_unit must be one of {sorted(TIME_UNITS)}, got "
+                           f"{self.time_unit!r}")
+        if self.phase_unit not in PHASE_UNITS:
+            raise LogError(f"phase_unit must be one of {sorted(PHASE_UNITS)}, got "
+                           f"{self.phase_unit!r}")
+
+
+def _delimiter(header: str) -> str:
+    for d in (",", "\t", ";"):
+        if d in header:
+            return d
+    return ","
+
+
+def _time_column(path: str, header: list[str], fmt: LogFormat) -> str:
+    if fmt.time_column is not None:
+        if fmt.time_column not in header:
+            raise LogError(f"{path}: no time column {fmt.time_column!r} (columns: {header})")
+        return fmt.time_column
+    lower = {h.lower(): h for h in header}
+    for name in TIME_NAMES:
+        if name in lower:
+            return lower[name]
+    raise LogError(f"{path}: no time column (one of {list(TIME_NAMES)}, or give its name: "
+                   f"time_column / --time-column; columns: {header})")
+
+
+def _pick_channels(path: str, cols: dict[str, list[str]], fmt: LogFormat) -> list[str]:
+    if fmt.channels is None:
+        return [h for h in cols if not h.endswith(REF_SUFFIX)]
+    names = []
+    for pattern in fmt.channels:
+        hit = [h for h in cols if fnmatch.fnmatchcase(h, pattern) and not h.endswith(REF_SUFFIX)]
+        if not hit:
+            raise LogError(f"{path}: channel {pattern!r} matches no column (columns: "
+                           f"{list(cols)})")
+        names += [h for h in hit if h not in names]
+    return names
+
+
+def read_csv_log(path: str | Path, label: str | None = None,
+                 fmt: LogFormat | None = None) -> JointLog:
+    fmt = fmt or LogFormat()
     path = str(path)
     meta, body = _meta_lines(Path(path).read_text())
     if not body:
         raise LogError(f"{path}: no header row")
-    rows = list(csv.reader(body))
+    rows = list(csv.reader(body, delimiter=_delimiter(body[0])))
     header = [h.strip() for h in rows[0]]
     data = rows[1:]
     for i, r in enumerate(data):
         if len(r) != len(header):
             raise LogError(f"{path}: data row {i} has {len(r)} fields, the header {len(header)}")
     cols = {h: [r[j].strip() for r in data] for j, h in enumerate(header)}
-    if TIME not in cols:
-        raise LogError(f"{path}: no time column 't' [s] (columns: {header})")
-    t = _float_column(path, TIME, cols.pop(TIME))
-    phase = _float_column(path, PHASE, cols.pop(PHASE)) if PHASE in cols else None
-    row_labels = np.array(cols.pop(LABEL)) if LABEL in cols else None
+    tname = _time_column(path, header, fmt)
+    t = _float_column(path, tname, cols.pop(tname)) * TIME_UNITS[fmt.time_unit]
+    phase = _float_column(path, fmt.phase_column, cols.pop(fmt.phase_column)) * \
+        PHASE_UNITS[fmt.phase_unit] if fmt.phase_column in cols else None
+    row_labels = np.array(cols.pop(fmt.label_column)) if fmt.label_column in cols else None
     gait = None
     if any(g in cols for g in GAIT_COLUMNS):
         missing = [g for g in GAIT_COLUMNS if g not in cols]
         if missing:
             raise LogError(f"{path}: gait columns {missing} are missing")
         gait = np.stack([_float_column(path, g, cols.pop(g)) for g in GAIT_COLUMNS], axis=1)
-    names = [h for h in cols if not h.endswith(REF_SUFFIX)]
-    orphans = [h for h in cols if h.endswith(REF_SUFFIX) and h[:-len(REF_SUFFIX)] not in names]
+    names = _pick_channels(path, cols, fmt)
+    orphans = [h for h in cols if h.endswith(REF_SUFFIX) and h[:-len(REF_SUFFIX)] not in cols]
     if orphans:
         raise LogError(f"{path}: reference columns {orphans} have no channel of their name")
+    if len(names) > MAX_CHANNELS:
+        raise LogError(f"{path}: {len(names)} channel columns, at most {MAX_CHANNELS}; pick "
+                       "the joint channels (channels= / --channels NAME_OR_PATTERN ...)")
     x = np.stack([_float_column(path, h, cols[h]) for h in names], axis=1) if names else \
         np.zeros((len(t), 0))
     refs = None
@@ -265,13 +334,15 @@ def write_npz_log(log: JointLog, path: str | Path) -> None:
     _write_atomic(Path(path), buf.getvalue())
 
 
-def read_log(path: str | Path, label: str | None = None) -> JointLog:
-    """A ``.csv`` or ``.npz`` log; ``label`` (the ground) overrides the file's own."""
+def read_log(path: str | Path, label: str | None = None,
+             fmt: LogFormat | None = None) -> JointLog:
+    """A ``.csv`` or ``.npz`` log; ``label`` (the ground) overrides the file's own; ``fmt``
+    says how to read a CSV of another robot (``LogFormat``)."""
     p = Path(path)
     if not p.is_file():
         raise LogError(f"{p}: no such log file")
     if p.suffix.lower() == ".csv":
-        return read_csv_log(p, label)
+        return read_csv_log(p, label, fmt)
     if p.suffix.lower() == ".npz":
         return read_npz_log(p, label)
     raise LogError(f"{p}: a log is a .csv or .npz file, got suffix {p.suffix!r}")
@@ -284,7 +355,8 @@ def write_log(log: JointLog, path: str | Path) -> None:
     (write_csv_log if p.suffix.lower() == ".csv" else write_npz_log)(log, p)
 
 
-def read_labelled_logs(paths: list[str | Path]) -> list[JointLog]:
+def read_labelled_logs(paths: list[str | Path], fmt: LogFormat | None = None
+                       ) -> list[JointLog]:
     """Logs for building a table: files; folders whose name is the ground of the logs in them
     (one folder per ground); or a folder of such ground folders. A log's own label (header or
     column) wins over its folder's name."""
@@ -293,17 +365,17 @@ def read_labelled_logs(paths: list[str | Path]) -> list[JointLog]:
         p = Path(path)
         subdirs = sorted(d for d in p.iterdir() if d.is_dir()) if p.is_dir() else []
         if subdirs and not any(f.suffix.lower() in (".csv", ".npz") for f in p.iterdir()):
-            logs += read_labelled_logs(subdirs)
+            logs += read_labelled_logs(subdirs, fmt)
         elif p.is_dir():
             files = sorted(f for f in p.iterdir() if f.suffix.lower() in (".csv", ".npz"))
             if not files:
                 raise LogError(f"{p}: a ground folder with no .csv or .npz log")
             for f in files:
-                log = read_log(f)
+                log = read_log(f, fmt=fmt)
                 log.label = log.label or p.name
                 logs.append(log)
         else:
-            logs.append(read_log(p))
+            logs.append(read_log(p, fmt=fmt))
     return logs
 
 
