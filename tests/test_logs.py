@@ -265,3 +265,20 @@ def test_another_robots_csv(tmp_path):
             "--phase-unit", "rad"]
     # the table's channels are q0, q1: a clear error, exit code 2
     assert logs_main(["classify", str(path), "--table", str(table), *args]) == 2
+
+
+def test_log_walk_and_classify_commands(tmp_path, capsys):
+    from rhex_gym.cli import main as gym_main
+
+    log = tmp_path / "walk.npz"
+    assert gym_main(["log-walk", "--track", "table1", "--strides", "25", "--out", str(log)]) == 0
+    out = tmp_path / "walk.json"
+    assert logs_main(["classify", str(log), "--table", "table1", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert len(result["labels"]) == 25 and result["log_label"] == "k30000"
+    with pytest.raises(SystemExit):
+        gym_main(["log-walk", "--out", str(tmp_path / "walk.txt")])
+    generic = tmp_path / "generic.csv"
+    write_log(JointLog(np.arange(100) / 50.0, np.sin(np.arange(100) / 5.0), ("q",)), generic)
+    assert logs_main(["classify", str(generic), "--table", "table1"]) == 2
+    assert "classifies the env's own logs" in capsys.readouterr().err
