@@ -57,14 +57,15 @@ def test_log_files_round_trip_exactly(tmp_path, suffix):
 
 @pytest.mark.parametrize("text, match", [
     ("# period [s]: 1\nq\n1\n2\n3\n4\n", "no time column"),
-    ("t,q\n0,1\n0.1,2\n0.1,3\n0.3,4\n", r"row 2 is 0.1 after 0.1"),
-    ("t,q\n0,1\n0.1,nan\n0.2,3\n0.3,4\n", r"channel 'q' at row 1 is nan"),
+    ("t,q\n0,1\n0.1,2\n0.1,3\n0.3,4\n", "at least 4 samples"),  # a repeated time dropped
+    ("t,q\n0,1\nx,2\n0.2,3\n0.3,4\n", r"column 't' row 1 is 'x'"),
     ("t,q\n0,1\n0.1,x\n0.2,3\n0.3,4\n", r"column 'q' row 1 is 'x'"),
     ("t,q,r.ref\n0,1,1\n0.1,2,1\n0.2,3,1\n0.3,4,1\n", r"\['r.ref'\] have no channel"),
     ("# period [s]: soon\nt,q\n0,1\n0.1,2\n0.2,3\n0.3,4\n", "header 'period \\[s\\]' is 'soon'"),
     ("t,q\n0,1\n0.1,2\n", "at least 4 samples"),
     ("t,q\n0,1,2\n0.1,2\n", "data row 0 has 3 fields"),
 ])
+@pytest.mark.filterwarnings("ignore:.*repeating a time dropped")
 def test_bad_logs_say_which_field_and_value(tmp_path, text, match):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -245,8 +246,10 @@ def test_another_robots_csv(tmp_path):
         lines.append("{!r};{!r};{!r};ok;{!r}".format(*(float(v) for v in row)))
     path = tmp_path / "robot.csv"
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(LogError, match=r"column 'status' row 0 is 'ok'"):
-        read_log(path, fmt=LogFormat(time_unit="ms", phase_column="cpg_phase"))
+    with pytest.warns(UserWarning, match=r"columns \['status'\] are not numbers"):
+        log = read_log(path, fmt=LogFormat(time_unit="ms", phase_column="cpg_phase",
+                                           phase_unit="rad"))
+    assert log.names == ("knee_l", "knee_r")
     fmt = LogFormat(time_unit="ms", channels=("knee_*",), phase_column="cpg_phase",
                     phase_unit="rad")
     log = read_log(path, fmt=fmt)
@@ -282,3 +285,79 @@ def test_log_walk_and_classify_commands(tmp_path, capsys):
     write_log(JointLog(np.arange(100) / 50.0, np.sin(np.arange(100) / 5.0), ("q",)), generic)
     assert logs_main(["classify", str(generic), "--table", "table1"]) == 2
     assert "classifies the env's own logs" in capsys.readouterr().err
+
+
+def test_cross_validation_never_sees_a_test_log():
+    """Each log its own ground: a fold's table never holds its test logs' grounds, so an
+    honest cross-validation gets every log wrong."""
+    logs = synthetic_logs(2, seed=3, grounds=6)
+    for i, log in enumerate(logs):
+        log.label = f"log{i}"
+    assert cross_validate(logs, folds=4)["per_log_accuracy"] == 0.0
+
+
+def test_period_of_two_strides_and_of_dense_logs():
+    rng = np.random.default_rng(7)
+    log = synthetic_log(5, strides=2.2, rate=20.0, jitter=0.0, period=0.7, rng=rng)
+    assert abs(estimate_period(log) / 0.7 - 1) < 0.01
+    assert len(log_strides(log)) == 2
+    t = np.arange(0, 20, 0.001)  # 1 kHz, noisy: no short-lag false peak
+    x = np.sin(2 * np.pi * t / 0.8) + 0.05 * rng.standard_normal(len(t))
+    assert abs(estimate_period(JointLog(t, x, ("q",))) / 0.8 - 1) < 1e-3
+    knee = 0.3 * np.sin(2 * np.pi * t) + np.sin(4 * np.pi * t + 0.5)  # strong 2nd harmonic
+    assert abs(estimate_period(JointLog(t, knee, ("q",))) - 1.0) < 1e-3
+    exact = JointLog(np.arange(40) / 20.0, np.sin(np.arange(40) * np.pi / 10), ("q",))
+    assert len(log_strides(exact, period=1.0)) == 2  # 2 strides ending at 2 T - dt
+
+
+def test_phase_in_the_wrong_unit_and_noisy_phase():
+    t = np.arange(0, 5, 0.001)
+    x = np.sin(2 * np.pi * t)
+    with pytest.raises(LogError, match="give its unit"):
+        log_strides(JointLog(t, x, ("q",), phase=(2 * np.pi * t) % (2 * np.pi)))
+    noisy = (t + 0.005 * np.random.default_rng(0).standard_normal(len(t))) % 1.0
+    st = log_strides(JointLog(t, x, ("q",), phase=noisy))
+    assert len(st) == 3 and np.allclose(np.diff(st.starts), 1.0, atol=0.02)  # starts 1 .. 4 s
+
+
+def test_turning_joints_in_degrees_or_unwrapped():
+    t = np.arange(0, 6, 0.005)
+    turn = np.degrees(2 * np.pi * t / 0.6 + 0.3 * np.sin(2 * np.pi * t / 0.6))
+    for x in (turn % 360.0, turn, np.radians(turn)):
+        st = log_strides(JointLog(t, x, ("hip",)))
+        spread = np.ptp(st.markers[..., 0], axis=1).mean()  # the wobble, 0.6 rad or 34 deg
+        assert np.ptp(st.markers[..., 0].mean(axis=1)) < 0.02 * spread  # no climb per stride
+
+
+def test_constant_align_channel_is_refused():
+    t = np.arange(0, 4, 0.01)
+    log = JointLog(t, np.stack([np.ones_like(t), np.sin(2 * np.pi * t)], 1), ("c", "q"),
+                   period=1.0)
+    with pytest.raises(LogError, match="align channel 'c' has no fundamental"):
+        log_strides(log)
+    assert len(log_strides(log, align_channel=1)) == 4
+
+
+def test_steady_limit_does_not_grow_at_low_rates():
+    """Noise-free logs: the steady limit is STEADY_REL whatever the rate (a third-difference
+    noise estimate alone takes a 10 Hz stride's curvature for noise)."""
+    from wrappers.logs.classify import STEADY_REL
+
+    for rate in (10.0, 20.0, 100.0):
+        log = synthetic_log(2, rate=rate, strides=6.0, jitter=0.0, noise=0.0,
+                            rng=np.random.default_rng(1))
+        _, steady, limit = steady_flags(log, log_strides(log))
+        assert limit == pytest.approx(STEADY_REL, rel=0.05) and steady[1:].all()
+
+
+def test_messy_csv_rows(tmp_path):
+    t = np.arange(60) / 20.0
+    rows = [f"{v!r} {float(np.sin(2 * np.pi * v))!r}" for v in t.tolist()]
+    rows[5] = f"{float(t[5])!r} nan"  # a missing value
+    rows.insert(9, rows[8])  # a repeated time
+    path = tmp_path / "spaces.csv"
+    path.write_text("\ufefftime q\n" + "\n".join(rows) + "\n")  # BOM, spaces
+    with pytest.warns(UserWarning, match="1 rows with a missing value dropped; 1 rows "
+                                         "repeating a time dropped"):
+        log = read_log(path)
+    assert len(log.t) == 59 and log.meta["rows_missing"] == 1

@@ -6,8 +6,8 @@ previous stride's. With every channel in units of its spread over the log (``s_c
 stride-to-stride change is d_i = RMS over bins and channels of (m_i - m_(i-1)) / s_c, and the
 stride is steady when d_i^2 < STEADY_REL^2 + n^2 (1 + z sqrt(2 / (K C))): the noise-free ball,
 STEADY_REL, in quadrature with what sensor noise alone adds, n^2 the mean squared difference
-of two noisy bins (per-sample noise from third differences, ``poincare.noise_from_errors``,
-divided by the samples in a bin), plus z standard deviations of its mean over K C bins.
+of two noisy bins (per-sample noise, ``_channel_noise``, divided by the samples in a bin),
+plus z standard deviations of its mean over K C bins.
 
 STEADY_REL = 0.02 is the best of 0.01, 0.02, 0.03, 0.05 and 0.1 on the env's own walks (hip
 angles, their references and the phase channel): there the test agrees with the paper's
@@ -29,7 +29,7 @@ import numpy as np
 from ..poincare import DEFAULT_Z
 from .io import JointLog, LogError
 from .log_table import LogTable
-from .strides import DEFAULT_LOG_K, LogStrides, log_strides, periodic_part
+from .strides import DEFAULT_LOG_K, REFINE_HARMONICS, LogStrides, log_strides, periodic_part
 
 STEADY_REL = 0.02  # noise-free RMS change of a steady stride, in units of the channel spread
 
@@ -59,11 +59,22 @@ class LogLabels:
         return out
 
 
-def _channel_noise(log: JointLog) -> np.ndarray:
-    """Per-channel sample noise [channel units]: ``poincare.noise_from_errors``'s estimate."""
-    e = periodic_part(log)
+def _channel_noise(log: JointLog, period: float) -> np.ndarray:
+    """Per-channel sample noise [channel units]: the smaller of two upper bounds, the third-
+    difference estimate of ``poincare.noise_from_errors`` (which takes a curved signal for
+    noise when a stride has few samples) and the residual of a Fourier series of the gait
+    period fitted to the whole log (which takes transients and high harmonics for noise)."""
+    e = periodic_part(log, period)
     d3 = np.abs(e[3:] - 3.0 * e[2:-1] + 3.0 * e[1:-2] - e[:-3])
-    return 1.4826 * np.median(d3, axis=0) / math.sqrt(20.0)
+    third = 1.4826 * np.median(d3, axis=0) / math.sqrt(20.0)
+    h = max(1, min(REFINE_HARMONICS, int(period * log.rate - 1) // 2))
+    tt = log.t - log.t[0]
+    w = 2 * np.pi * np.arange(1, h + 1) / period
+    a = np.concatenate([np.ones((len(tt), 1)), tt[:, None], np.cos(np.outer(tt, w)),
+                        np.sin(np.outer(tt, w))], axis=1)
+    resid = e - a @ np.linalg.lstsq(a, e, rcond=None)[0]
+    dof = max(1, len(e) - a.shape[1])
+    return np.minimum(third, np.sqrt((resid ** 2).sum(axis=0) / dof))
 
 
 def steady_flags(log: JointLog, strides: LogStrides, z: float = DEFAULT_Z
@@ -77,10 +88,10 @@ def steady_flags(log: JointLog, strides: LogStrides, z: float = DEFAULT_Z
         diff = (m[1:] - m[:-1]) / s
         d[1:] = np.sqrt(np.mean(diff ** 2, axis=(1, 2)))
     per_bin = max(1.0, strides.period * log.rate / m.shape[1])
-    noise = _channel_noise(log)
+    noise = _channel_noise(log, strides.period)
     c = log.channels.shape[1]
-    if m.shape[-1] > c:  # derivative channels: the noise of a difference over one sample
-        noise = np.concatenate([noise, noise * math.sqrt(2.0) * log.rate])
+    if m.shape[-1] > c:  # derivative channels: central differences over two samples
+        noise = np.concatenate([noise, noise * log.rate / math.sqrt(2.0)])  # np.gradient
     n2 = float(np.mean(2.0 * noise ** 2 / per_bin / s ** 2))
     k_c = m.shape[1] * m.shape[2]
     threshold = math.sqrt(STEADY_REL ** 2 + n2 * (1.0 + z * math.sqrt(2.0 / k_c)))
@@ -143,7 +154,7 @@ def build_table(logs: list[JointLog], matcher: str = "template", k: int = DEFAUL
         st, _, steady, _ = strides_of(log, k, period, derivatives, align_channel, cache)
         use = steady if steady.any() else np.ones(len(st), bool)
         for i in np.flatnonzero(use):
-            ground = st.labels[i] if log.row_labels is not None else log.label
+            ground = (st.labels[i] if log.row_labels is not None else None) or log.label
             if ground is not None:
                 by_label.setdefault(ground, []).append(st.markers[i])
     labels = sorted(by_label)
@@ -173,9 +184,10 @@ def ground_of(log: JointLog) -> str:
     """The log's ground: its label, else the most common of its row labels."""
     if log.label is not None:
         return log.label
-    if log.row_labels is None:
+    named = [v for v in (log.row_labels.tolist() if log.row_labels is not None else []) if v]
+    if not named:
         raise LogError(f"{log.source}: no ground label")
-    return Counter(log.row_labels.tolist()).most_common(1)[0][0]
+    return Counter(named).most_common(1)[0][0]
 
 
 def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, **table_args) -> dict:

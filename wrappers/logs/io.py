@@ -12,7 +12,9 @@ A log is time ``t`` [s] and C joint channels sampled at the same times, with opt
   (the env's own logs, ``rhex_gym.walk_logs``).
 
 CSV: ``# key: value`` comment lines (``period [s]``, ``label``), then a header row, then one
-row per sample, separated by commas, tabs or semicolons. Another robot's CSV is read with a
+row per sample, separated by commas, tabs, semicolons or spaces. Rows with a missing cell
+(empty, nan, NA, null) or repeating a time are dropped and rows out of time order sorted,
+with a warning (``meta`` counts them). Another robot's CSV is read with a
 ``LogFormat``: its time column and unit (s, ms, us, ns), its joint channels (names or
 patterns; at most 24), and its phase (cycles, rad or deg) and label columns. NPZ: arrays
 ``t`` (n,), ``channels`` (n, C), ``names`` (C,), and optionally ``refs`` (n, C, NaN where a
@@ -27,6 +29,7 @@ import fnmatch
 import io
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,21 +144,62 @@ def _meta_lines(text: str) -> tuple[dict[str, str], list[str]]:
     return meta, body
 
 
+MISSING = ("", "nan", "na", "n/a", "null", "none", "-")  # cells read as a missing value
+
+
 def _float_column(path: str, name: str, values: list[str]) -> np.ndarray:
-    try:
-        return np.array([float(v) for v in values])
-    except ValueError:
-        bad = next(i for i, v in enumerate(values) if not _is_float(v))
-        raise LogError(f"{path}: column {name!r} row {bad} is {values[bad]!r}, not a "
-                       "number") from None
+    """The column as floats, a missing cell (``MISSING``) as NaN."""
+    out = np.empty(len(values))
+    for i, v in enumerate(values):
+        try:
+            out[i] = float(v)
+        except ValueError:
+            if v.strip().lower() not in MISSING:
+                raise LogError(f"{path}: column {name!r} row {i} is {v!r}, not a "
+                               "number") from None
+            out[i] = np.nan
+    return out
 
 
-def _is_float(v: str) -> bool:
-    try:
-        float(v)
-        return True
-    except ValueError:
-        return False
+def _is_numeric(values: list[str]) -> bool:
+    for v in values:
+        try:
+            float(v)
+        except ValueError:
+            if v.strip().lower() not in MISSING:
+                return False
+    return True
+
+
+def clean_rows(path: str, t: np.ndarray, x: np.ndarray, extra: dict[str, np.ndarray | None]
+               ) -> tuple[np.ndarray, np.ndarray, dict, dict[str, int]]:
+    """What real logs need before use: rows sorted by time, repeated times dropped (the first
+    kept), and rows with a missing time or channel value dropped; each counted and warned
+    about. More than half the rows lost is an error."""
+    n = len(t)
+    keep = np.isfinite(t) & np.all(np.isfinite(x), axis=1)
+    for key in ("phase", "refs_present"):
+        if extra.get(key) is not None:
+            keep &= np.isfinite(extra[key]).reshape(n, -1).all(axis=1)
+    counts = {"missing": int(n - keep.sum())}
+    order = np.flatnonzero(keep)
+    order = order[np.argsort(t[order], kind="stable")]
+    counts["unsorted"] = int(np.any(np.diff(order) < 0))
+    dup = np.concatenate([[False], np.diff(t[order]) == 0])
+    counts["repeated_times"] = int(dup.sum())
+    order = order[~dup]
+    if len(order) < n / 2:
+        raise LogError(f"{path}: {n - len(order)} of {n} rows have a missing value or a "
+                       "repeated time")
+    said = [f"{counts['missing']} rows with a missing value dropped"] * bool(counts["missing"])
+    said += [f"{counts['repeated_times']} rows repeating a time dropped"] * \
+        bool(counts["repeated_times"])
+    said += ["rows sorted by time"] * counts["unsorted"]
+    if said:
+        warnings.warn(f"{path}: " + "; ".join(said), UserWarning, stacklevel=3)
+    out = {k: (None if v is None else v[order]) for k, v in extra.items()
+           if k != "refs_present"}
+    return t[order], x[order], out, counts
 
 
 def _period_from(meta: dict, path: str) -> float | None:
@@ -196,11 +240,12 @@ class LogFormat:
                            f"{self.phase_unit!r}")
 
 
-def _delimiter(header: str) -> str:
+def _delimiter(header: str) -> str | None:
+    """Commas, tabs or semicolons, whichever the header has; None: runs of spaces."""
     for d in (",", "\t", ";"):
         if d in header:
             return d
-    return ","
+    return None
 
 
 def _time_column(path: str, header: list[str], fmt: LogFormat) -> str:
@@ -218,7 +263,14 @@ def _time_column(path: str, header: list[str], fmt: LogFormat) -> str:
 
 def _pick_channels(path: str, cols: dict[str, list[str]], fmt: LogFormat) -> list[str]:
     if fmt.channels is None:
-        return [h for h in cols if not h.endswith(REF_SUFFIX)]
+        names = [h for h in cols if not h.endswith(REF_SUFFIX)]
+        text = [h for h in names if not _is_numeric(cols[h])]
+        if text and len(text) == len(names):  # nothing numeric: say where
+            _float_column(path, text[0], cols[text[0]])
+        if text:
+            warnings.warn(f"{path}: columns {text} are not numbers; left out of the channels",
+                          UserWarning, stacklevel=4)
+        return [h for h in names if h not in text]
     names = []
     for pattern in fmt.channels:
         hit = [h for h in cols if fnmatch.fnmatchcase(h, pattern) and not h.endswith(REF_SUFFIX)]
@@ -233,10 +285,17 @@ def read_csv_log(path: str | Path, label: str | None = None,
                  fmt: LogFormat | None = None) -> JointLog:
     fmt = fmt or LogFormat()
     path = str(path)
-    meta, body = _meta_lines(Path(path).read_text())
+    raw = Path(path).read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # numbers are ASCII either way; names may be Latin-1
+    meta, body = _meta_lines(text)
     if not body:
         raise LogError(f"{path}: no header row")
-    rows = list(csv.reader(body, delimiter=_delimiter(body[0])))
+    delim = _delimiter(body[0])
+    rows = [line.split() for line in body] if delim is None else \
+        list(csv.reader(body, delimiter=delim))
     header = [h.strip() for h in rows[0]]
     data = rows[1:]
     for i, r in enumerate(data):
@@ -263,13 +322,21 @@ def read_csv_log(path: str | Path, label: str | None = None,
                        "the joint channels (channels= / --channels NAME_OR_PATTERN ...)")
     x = np.stack([_float_column(path, h, cols[h]) for h in names], axis=1) if names else \
         np.zeros((len(t), 0))
-    refs = None
+    refs = present = None
     if any(h + REF_SUFFIX in cols for h in names):
         refs = np.stack([_float_column(path, h + REF_SUFFIX, cols[h + REF_SUFFIX])
                          if h + REF_SUFFIX in cols else np.full(len(t), np.nan)
                          for h in names], axis=1)
-    return JointLog(t, x, tuple(names), refs, phase, row_labels, gait,
-                    label or meta.get("label") or None, _period_from(meta, path), path, meta)
+        present = refs[:, [h + REF_SUFFIX in cols for h in names]]
+    if row_labels is not None:
+        row_labels = np.where(np.char.lower(row_labels) == "nan", "", row_labels)
+    t, x, extra, counts = clean_rows(path, t, x, {"refs": refs, "phase": phase,
+                                                  "row_labels": row_labels, "gait": gait,
+                                                  "refs_present": present})
+    meta = {**meta, **{f"rows_{k}": v for k, v in counts.items()}}
+    return JointLog(t, x, tuple(names), extra["refs"], extra["phase"], extra["row_labels"],
+                    extra["gait"], label or meta.get("label") or None, _period_from(meta, path),
+                    path, meta)
 
 
 def write_csv_log(log: JointLog, path: str | Path) -> None:
@@ -316,8 +383,20 @@ def read_npz_log(path: str | Path, label: str | None = None) -> JointLog:
 
     file_label = str(z["label"]) if "label" in z else None
     period = float(z["period"]) if "period" in z else None
-    return JointLog(z[TIME], x, names, get("refs"), get(PHASE), get("row_labels"), get("gait"),
-                    label or file_label, period, path)
+    t = np.asarray(z[TIME], dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or len(x) != len(t):
+        raise LogError(f"{path}: 'channels' must have shape (n={len(t)}, C), got {x.shape}")
+    refs = get("refs")
+    present = None if refs is None else refs[:, ~np.isnan(refs).all(axis=0)]
+    t, x, extra, counts = clean_rows(path, t, x, {"refs": refs, "phase": get(PHASE),
+                                                  "row_labels": get("row_labels"),
+                                                  "gait": get("gait"), "refs_present": present})
+    return JointLog(t, x, names, extra["refs"], extra["phase"], extra["row_labels"],
+                    extra["gait"], label or file_label, period, path,
+                    {f"rows_{k}": v for k, v in counts.items()})
 
 
 def write_npz_log(log: JointLog, path: str | Path) -> None:

@@ -15,13 +15,14 @@ Stride boundaries, by what the log has:
 
 The marker of a stride is the channels' periodic part (``periodic_part``: the error against
 the reference where the log has one) at K equal phase bins: bin means when the stride has at
-least two samples in every bin (footnote 5's box filter), else linear interpolation at the bin
-centres (logs of 10 Hz and up have few samples per stride). ``derivatives=True`` appends each
-channel's time derivative, as Eq. 8 pairs angles with speeds.
+least 2 K samples and every bin one (footnote 5's box filter), else linear interpolation at
+the bin centres (logs of 10 Hz and up have few samples per stride). ``derivatives=True``
+appends each channel's time derivative, as Eq. 8 pairs angles with speeds.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,9 @@ DEFAULT_LOG_K = 32  # marker bins per stride for logs (a 20 Hz log of a 1.6 s ga
 MIN_SAMPLES_PER_STRIDE = 4  # below this a stride's shape is not resolved
 REFINE_HARMONICS = 4  # harmonics of the period fit (``refine_period``)
 REFINE_SPAN = 0.05  # the fit searches +-5% around the autocorrelation's period
+BLOCKS_PER_PERIOD = 64  # samples per period the fit needs (block means of denser logs)
+MAX_ACF_SAMPLES = 1 << 16  # longer logs are block-averaged for the autocorrelation
+SUBHARMONIC_GAIN = 0.5  # twice the period wins when it halves the unexplained variance
 
 
 @dataclass
@@ -49,29 +53,50 @@ class LogStrides:
         return len(self.markers)
 
 
+def turns_unit(x: np.ndarray) -> float | None:
+    """If ``x`` is a joint that turns round and round (RHex's legs): the angle of one turn of
+    its wrapped log (2 pi or 360: it spans at most one turn and jumps by more than half a turn
+    somewhere), or 0.0 for an unwrapped log (it drifts by more than two turns, much more than
+    it wobbles about its trend); it must have turned more than one revolution. Else None."""
+    for turn in (2 * np.pi, 360.0):
+        if np.ptp(x) <= turn * 1.01 and np.any(np.abs(np.diff(x)) > turn / 2):
+            u = np.unwrap(x, period=turn)
+            return turn if abs(u[-1] - u[0]) > turn else None
+    drift = abs(x[-1] - x[0])
+    if drift > 2 * 2 * np.pi:
+        i = np.arange(len(x), dtype=np.float64)
+        if np.std(x - np.polyval(np.polyfit(i, x, 1), i)) < 0.1 * drift:
+            return 0.0
+    return None
+
+
 def rotating(x: np.ndarray) -> bool:
-    """A joint that turns round and round (RHex's legs), logged as an angle wrapped into one
-    turn [rad]: its values span at most 2 pi, it jumps by more than pi somewhere, and once
-    unwrapped it has turned more than one revolution."""
-    if np.ptp(x) > 2 * np.pi * 1.01 or not np.any(np.abs(np.diff(x)) > np.pi):
-        return False
-    return bool(abs(np.unwrap(x)[-1] - np.unwrap(x)[0]) > 2 * np.pi)
+    """``turns_unit`` found a turning joint."""
+    return turns_unit(x) is not None
 
 
 def periodic_part(log: JointLog, period: float | None = None) -> np.ndarray:
     """(n, C) what the markers are made of: each channel's error against its reference (Eq.
-    8) where the log has one; else the channel, and for a rotating joint (``rotating``) its
+    8) where the log has one; else the channel, and for a rotating joint (``turns_unit``) its
     unwrapped angle minus a clock of constant speed, which stands in for the missing
-    reference: the best straight line in time, or, with the gait ``period`` [s] known, the
-    whole number of turns per period that line rounds to (so that a log's length and phase do
-    not tilt it)."""
+    reference: the best straight line in time, or, for a wrapped log with the gait ``period``
+    [s] known, the whole number of turns per period that line rounds to (so that a log's length
+    and phase do not tilt it)."""
     x = log.errors().copy()
     for c in range(x.shape[1]):
-        if (log.refs is None or np.isnan(log.refs[:, c]).all()) and rotating(x[:, c]):
-            u = np.unwrap(x[:, c])
+        if log.refs is not None and not np.isnan(log.refs[:, c]).all():
+            continue
+        turn = turns_unit(x[:, c])
+        if turn is not None:
+            u = np.unwrap(x[:, c], period=turn) if turn else x[:, c]
             slope = np.polyfit(log.t, u, 1)[0]
-            if period is not None:
-                slope = 2 * np.pi * round(slope * period / (2 * np.pi)) / period
+            if period is not None and turn:
+                slope = turn * round(slope * period / turn) / period
+            elif period is not None:  # unwrapped, unit unknown: the line fitted with the cycle
+                w = 2 * np.pi * np.arange(1, REFINE_HARMONICS + 1) / period
+                a = np.concatenate([np.ones((len(log.t), 1)), log.t[:, None],
+                                    np.cos(np.outer(log.t, w)), np.sin(np.outer(log.t, w))], 1)
+                slope = np.linalg.lstsq(a, u, rcond=None)[0][1]
             ramp = slope * log.t
             x[:, c] = u - ramp - np.mean(u - ramp)
     return x
@@ -98,14 +123,33 @@ def uniform(t: np.ndarray, x: np.ndarray) -> tuple[float, np.ndarray]:
     return dt, np.stack([np.interp(grid, t, x[:, c]) for c in range(x.shape[1])], axis=1)
 
 
+def block_means(t: np.ndarray, x: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, x) averaged over blocks of ``step`` [s] when the samples are closer than that: a
+    1 kHz log is fitted as fast as a 64-samples-per-stride one, and noise is averaged, not
+    aliased."""
+    dt = float(np.median(np.diff(t)))
+    f = int(step // dt)
+    if f < 2:
+        return t, x
+    n = len(t) // f * f
+    return t[:n].reshape(-1, f).mean(axis=1), x[:n].reshape(-1, f, x.shape[1]).mean(axis=1)
+
+
 def estimate_period(log: JointLog, min_period: float | None = None,
                     max_period: float | None = None) -> float:
-    """The gait period [s] from the autocorrelation of the standardised channels, summed over
-    channels (unbiased: divided by the overlap at each lag): the first peak within 80% of the
-    highest, refined by a parabola through it and its neighbours. Lags up to 2/3 of the log,
-    so that a log of two strides and a bit is enough."""
+    """The gait period [s] from the signal. The autocorrelation of the standardised channels,
+    summed over channels (unbiased: divided by the overlap at each lag), is searched for peaks
+    after its first fall below zero (so that noise at short lags is not a period), up to 2/3 of
+    the log (so that two strides and a bit are enough): the first peak within 80% of the
+    highest. A peak at twice that lag wins when a Fourier series of that period explains the
+    log much better (``SUBHARMONIC_GAIN``: a strong second harmonic, as a knee has, puts an
+    autocorrelation peak at half the period). ``refine_period`` then fits it."""
     x = detrend(log.t, periodic_part(log))
     dt, x = uniform(log.t, x)
+    if len(x) > MAX_ACF_SAMPLES:  # block means: the autocorrelation only needs the shape
+        f = -(-len(x) // MAX_ACF_SAMPLES)
+        x = x[:len(x) // f * f].reshape(-1, f, x.shape[1]).mean(axis=1)
+        dt *= f
     z = standardise(x)
     n = len(z)
     spec = np.fft.rfft(z, 2 * n, axis=0)
@@ -114,9 +158,10 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     if acf[0] <= 0:
         raise LogError(f"{log.source}: every channel is constant; no period to estimate")
     acf = acf / acf[0]
-    lo = max(2, int(np.ceil((min_period or 0.0) / dt)))
-    hi = min(int(2 * n / 3), n - 2, int((max_period or np.inf) / dt) if max_period else n)
-    peaks = [i for i in range(max(lo, 1), hi) if acf[i] > 0 and acf[i] >= acf[i - 1]
+    below = np.flatnonzero(acf < 0)
+    lo = max(2, int(below[0]) if len(below) else 2, int(np.ceil((min_period or 0.0) / dt)))
+    hi = min(int(2 * n / 3), n - 2, int(max_period / dt) if max_period else n)
+    peaks = [i for i in range(lo, hi) if acf[i] > 0 and acf[i] >= acf[i - 1]
              and acf[i] > acf[i + 1]]
     if not peaks:
         raise LogError(f"{log.source}: no periodic structure found between lags of {lo * dt:g} "
@@ -125,29 +170,45 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     i = next(i for i in peaks if acf[i] >= 0.8 * top)
     a, b, c = acf[i - 1], acf[i], acf[i + 1]
     shift = 0.5 * (a - c) / (a - 2 * b + c) if a - 2 * b + c != 0 else 0.0
-    return refine_period(log.t, detrend(log.t, periodic_part(log)), float((i + shift) * dt))
+    period = float((i + shift) * dt)
+    xt = detrend(log.t, periodic_part(log))
+    period = refine_period(log.t, xt, period)
+    if 2 * period < (log.t[-1] - log.t[0]) * 2 / 3:  # room for two strides of twice that
+        tb, xb = block_means(log.t, xt, period / BLOCKS_PER_PERIOD)
+        zb = standardise(xb)
+        one = harmonic_power(tb, zb, np.array([period]), REFINE_HARMONICS)[0]
+        two = harmonic_power(tb, zb, np.array([2 * period]), 2 * REFINE_HARMONICS)[0]
+        total = float(np.sum(zb ** 2))
+        if total - two < (1 - SUBHARMONIC_GAIN) * (total - one):
+            period = refine_period(log.t, xt, 2 * period)
+    return period
 
 
-def harmonic_power(t: np.ndarray, z: np.ndarray, periods: np.ndarray) -> np.ndarray:
+def harmonic_power(t: np.ndarray, z: np.ndarray, periods: np.ndarray,
+                   harmonics: int = REFINE_HARMONICS) -> np.ndarray:
     """For each T in ``periods``: the variance of z (n, C) that a Fourier series of period T
-    (harmonics 1..REFINE_HARMONICS and a constant) explains, by least squares, summed over
-    channels: how well one period explains the whole log. A least-squares fit, unlike a
-    periodogram peak, is not pulled off by a log that is not a whole number of periods."""
+    (``harmonics`` harmonics and a constant) explains, by least squares (normal equations),
+    summed over channels: how well one period explains the whole log. A least-squares fit,
+    unlike a periodogram peak, is not pulled off by a log that is not a whole number of
+    periods."""
     tt = t - t[0]
     out = np.empty(len(periods))
     for i, period in enumerate(periods):
-        w = 2 * np.pi * np.arange(1, REFINE_HARMONICS + 1) / period
+        w = 2 * np.pi * np.arange(1, harmonics + 1) / period
         a = np.concatenate([np.ones((len(tt), 1)), np.cos(np.outer(tt, w)),
                             np.sin(np.outer(tt, w))], axis=1)
-        q, _ = np.linalg.qr(a)
-        out[i] = float(np.sum((q.T @ z) ** 2))
+        ata, atz = a.T @ a, a.T @ z
+        coef = np.linalg.lstsq(ata, atz, rcond=None)[0]
+        out[i] = float(np.sum(coef * atz))
     return out
 
 
 def refine_period(t: np.ndarray, x: np.ndarray, period: float) -> float:
     """The period within REFINE_SPAN of ``period`` [s] that maximises ``harmonic_power``: the
     autocorrelation peak is good to a few percent, and an error of e per stride shifts the
-    stride starts by e more every stride; the harmonic fit uses every sample of the log."""
+    stride starts by e more every stride; the harmonic fit uses every stride of the log
+    (block means of BLOCKS_PER_PERIOD per period)."""
+    t, x = block_means(t, x, period / BLOCKS_PER_PERIOD)
     z = standardise(x)
     grid = period * (1.0 + np.linspace(-REFINE_SPAN, REFINE_SPAN, 201))
     power = harmonic_power(t, z, grid)
@@ -157,23 +218,29 @@ def refine_period(t: np.ndarray, x: np.ndarray, period: float) -> float:
 
 
 def phase_starts(log: JointLog) -> np.ndarray:
-    """Times [s] where the clock phase passes an integer (phase in cycles, wrapping or not)."""
+    """Times [s] where the clock phase passes an integer (phase in cycles, wrapping or not).
+    A crossing counts only once the phase has moved half a cycle on from the last one, so
+    that a noisy phase near an integer does not start strides of a few samples."""
     ph = log.phase
     steps = np.diff(ph)
-    wraps = steps < -0.5  # a wrap from ~1 to ~0
-    unwrapped = np.concatenate([[ph[0]], ph[0] + np.cumsum(steps + wraps)])
-    cycle = np.floor(unwrapped)
-    idx = np.flatnonzero(np.diff(cycle) > 0) + 1  # first sample of a new cycle
-    starts = []
-    for i in idx:
-        target = cycle[i]
-        if unwrapped[i] == target:
-            starts.append(log.t[i])
-        else:
+    if np.any(steps < -0.5) and np.ptp(ph) > 1.5:
+        raise LogError(f"{log.source}: the phase wraps but spans {np.ptp(ph):.3g}; in cycles a "
+                       "wrapping phase stays in [0, 1): give its unit (phase_unit='rad' or "
+                       "'deg', --phase-unit)")
+    steps = steps - np.round(steps)  # a wrap either way (noise about 0 and 1) is no progress
+    unwrapped = np.concatenate([[ph[0]], ph[0] + np.cumsum(steps)])
+    starts, armed, last = [], True, unwrapped[0]
+    if unwrapped[0] == np.floor(unwrapped[0]):
+        starts.append(log.t[0])
+        armed = False
+    for i in range(1, len(unwrapped)):
+        if not armed and unwrapped[i] - last >= 0.5:
+            armed = True
+        target = np.floor(unwrapped[i])
+        if armed and unwrapped[i - 1] < target <= unwrapped[i]:
             f = (target - unwrapped[i - 1]) / (unwrapped[i] - unwrapped[i - 1])
             starts.append(log.t[i - 1] + f * (log.t[i] - log.t[i - 1]))
-    if unwrapped[0] == cycle[0]:
-        starts.insert(0, log.t[0])
+            armed, last = False, target
     return np.array(starts)
 
 
@@ -183,10 +250,15 @@ def fundamental_peak(log: JointLog, period: float, channel: int = 0) -> float:
     if not 0 <= channel < log.channels.shape[1]:
         raise LogError(f"{log.source}: align channel {channel} is not one of its "
                        f"{log.channels.shape[1]} channels")
-    x = detrend(log.t, periodic_part(log, period)[:, [channel]])[:, 0]
+    raw = periodic_part(log, period)[:, [channel]]
+    x = detrend(log.t, raw)[:, 0]
     w = 2 * np.pi / period
     a = np.stack([np.cos(w * log.t), np.sin(w * log.t), np.ones_like(log.t)], axis=1)
     c, s, _ = np.linalg.lstsq(a, x, rcond=None)[0]
+    scale = float(np.std(raw))
+    if scale == 0 or not math.hypot(c, s) > 1e-6 * scale:
+        raise LogError(f"{log.source}: align channel {log.names[channel]!r} has no fundamental "
+                       "to align strides by; choose another (align_channel=, --align-channel)")
     return float(np.arctan2(s, c) / w)
 
 
@@ -205,6 +277,8 @@ def window_marker(t: np.ndarray, x: np.ndarray, start: float, end: float, ref: f
             return sums / counts[:, None]
     tau = ref + (np.arange(k) + 0.5) / k * period
     tau = start + (tau - start) % period
+    late = (tau > t[-1]) & (tau - period >= t[0])  # a last window a sample short: one period
+    tau[late] -= period  # earlier, the same phase
     return np.stack([np.interp(tau, t, x[:, c]) for c in range(x.shape[1])], axis=1)
 
 
@@ -215,8 +289,8 @@ def _stride_values(values: np.ndarray | None, t: np.ndarray, start: float, end: 
     got = values[inside]
     if len(got) == 0:
         return None
-    if got.ndim == 1:  # labels: the stride's ground only if all its rows agree
-        return str(got[0]) if np.all(got == got[0]) else None
+    if got.ndim == 1:  # labels: the stride's ground only if all its rows agree (not empty)
+        return str(got[0]) if np.all(got == got[0]) and got[0] != "" else None
     return tuple(float(v) for v in got[0]) if np.all(got == got[0]) else None
 
 
@@ -235,7 +309,8 @@ def log_strides(log: JointLog, k: int = DEFAULT_LOG_K, period: float | None = No
     else:
         source = "given" if period is not None else "estimated"
         period = period if period is not None else estimate_period(log)
-        whole = int(np.floor((log.t[-1] - log.t[0]) / period * (1 + 1e-12)))
+        dt = float(np.median(np.diff(log.t)))  # the last sample stands for one step
+        whole = int(np.floor((log.t[-1] - log.t[0] + dt) / period * (1 + 1e-12)))
         starts = log.t[0] + period * np.arange(whole + 1)
     if len(starts) < 2:
         raise LogError(f"{log.source}: not one complete stride in "
