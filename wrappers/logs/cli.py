@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
                                          "steady strides"))
             if a.json:
                 write_json(a.json, r)
-    except (LogError, TableError) as e:
+    except (LogError, TableError, OSError) as e:
         print(f"rhex-logs: error: {e}", file=sys.stderr)
         return 2
     return 0
