@@ -73,39 +73,6 @@ def run_build_table(p: argparse.ArgumentParser, a: argparse.Namespace):
     return table
 
 
-def classify_walk(track: str, gait: str, seed: int, table: str | None = None) -> dict:
-    """One walk with ``gait`` under ``TerrainLabelObservation``: per stride the true ground
-    (``grounds.ground_name`` of the segment under the body at the stride's start) and the
-    label; the share of steady strides labelled with the true ground's name."""
-    import gymnasium as gym
-
-    from wrappers import TerrainLabelObservation
-
-    from .grounds import ground_name
-
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track=track,
-                                           gaits=[gait]), table=table)
-    env.reset(seed=seed)
-    strides = []
-    while True:
-        x0 = env.unwrapped.sim.body_x()
-        truth = ground_name(env.unwrapped.track.segment_at(x0))
-        *_, term, trunc, info = env.step(0)
-        lab = info["terrain_label"]
-        stride_name = (env.terrain_names[env.terrain_ids.index(lab["stride_label"])]
-                       if lab["stride_label"] in env.terrain_ids else "")
-        strides.append({"x": x0, "truth": truth, "steady": bool(lab["steady"]),
-                        "label": stride_name, "held": lab["name"]})
-        if term or trunc:
-            break
-    steady = [s for s in strides if s["steady"]]
-    right = sum(s["label"] == s["truth"] for s in steady)
-    return {"track": track, "gait": gait, "seed": seed, "strides": len(strides),
-            "steady": len(steady), "correct": right,
-            "correct_fraction": right / len(steady) if steady else None,
-            "per_stride": strides}
-
-
 def main(argv: list[str] | None = None) -> int:
     fmt = argparse.ArgumentDefaultsHelpFormatter
     p = argparse.ArgumentParser(prog="rhex-gym", description=__doc__.split("\n")[0],
@@ -147,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
         out = walk(a.track, a.gait, a.seed)
         print_walk(out)
     elif a.command == "classify":
+        from .walks import classify_walk
+
         out = classify_walk(a.track, a.gait, a.seed, a.table)
         share = out["correct_fraction"]
         print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides, {out['steady']} "

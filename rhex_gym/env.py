@@ -16,6 +16,7 @@ from . import observation as obs_spec
 from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
 from .grounds import TRAIN_TRACK_SEEDS, track_from_seed
+from .marker_tables import MarkerSimulation
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .track import Track, resolve_track
@@ -107,7 +108,7 @@ def proprio_observation(shape: tuple[int, ...], sl: dict[str, slice], stride,
     return obs
 
 
-class BipedRHexEnv(gym.Env):
+class BipedRHexEnv(MarkerSimulation, gym.Env):
     """
     ## Description
 

@@ -20,7 +20,8 @@ from wrappers.markers import DEFAULT_K, stride_marker
 from wrappers.poincare import DEFAULT_BASE_THRESHOLD, SteadyDetector
 from wrappers.table import MarkerTable, TableEntry
 
-from .gaits import GAIT_LIBRARY
+from .gait import Gait
+from .gaits import CONTINUOUS_RANGES, GAIT_LIBRARY
 from .params import RobotParams, SimParams
 from .sim import BipedSim
 from .track import RIGID_DAMPING, RIGID_STIFFNESS, Track
@@ -36,13 +37,13 @@ def table_metadata(robot: RobotParams, sim: SimParams, k: int,
             "threshold": threshold}
 
 
-def build_entry(gait_name: str, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
+def build_entry(gait_name: str | Gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
                 robot: RobotParams | None = None, sim: SimParams | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(mean marker (k, 4), steady markers (n_steady, k, 4)) of one gait on one ground
-    (``ground``: segment properties without the length)."""
+    """(mean marker (k, 4), steady markers (n_steady, k, 4)) of one gait (a library name or
+    any ``Gait``) on one ground (``ground``: segment properties without the length)."""
     robot, sim_params = robot or RobotParams(), sim or SimParams()
-    gait = GAIT_LIBRARY[gait_name]
+    gait = resolve_gait(gait_name)
     track = Track([{"length": RIGID_RUN, "stiffness": RIGID_STIFFNESS,
                    "damping": RIGID_DAMPING}, {"length": 1000.0, **ground}])
     s = BipedSim(robot, sim_params, track, gait)
@@ -66,8 +67,41 @@ def build_entry(gait_name: str, ground: dict, k: int = DEFAULT_K, n_steady: int 
                 return stack.mean(axis=0), stack
     # No period-1 steady state (slip and yield make some gaits period-n or irregular): the
     # entry is the mean over the last strides, flagged by the caller.
+    if not recent:
+        raise GaitFailed(f"gait {gait_name!r} never reached {ground} in {MAX_STRIDES} strides "
+                         "(it stalls)")
     stack = np.array(recent)
     raise Aperiodic(stack.mean(axis=0), stack)
+
+
+def resolve_gait(gait: str | Gait) -> Gait:
+    """A library gait by name, or the clock itself."""
+    return gait if isinstance(gait, Gait) else GAIT_LIBRARY[gait]
+
+
+def gait_label(gait: str | Gait) -> str:
+    """How a gait is named in a table's metadata: its library name, or its clock."""
+    if isinstance(gait, str):
+        return gait
+    return "clock(" + ", ".join(f"{x:.5f}" for x in gait.as_array().astype(float)) + ")"
+
+
+def box_gaits(n: int, seed: int = 0) -> list[Gait]:
+    """``n`` clocks spread over the continuous action box (``gaits.CONTINUOUS_RANGES``): a
+    Latin hypercube (each field's range cut in n equal strata, one clock per stratum, strata
+    paired at random), drawn from ``seed``. Rounded to 1e-5 so that the table's gait keys are
+    the clocks themselves."""
+    if n < 1:
+        raise ValueError(f"box_gaits: n must be >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    u = (np.array([rng.permutation(n) for _ in CONTINUOUS_RANGES]).T
+         + rng.uniform(size=(n, len(CONTINUOUS_RANGES)))) / n
+    out = []
+    for row in u:
+        values = [round(lo + x * (hi - lo), 5)
+                  for x, (_, lo, hi, _) in zip(row, CONTINUOUS_RANGES, strict=True)]
+        out.append(Gait(*values))
+    return out
 
 
 class GaitFailed(RuntimeError):
@@ -82,6 +116,32 @@ class Aperiodic(Exception):  # noqa: N818 - an outcome, not an error
         self.mean, self.samples = mean, samples
 
 
+def simulate_marker(gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
+                    robot: RobotParams | None = None, sim: SimParams | None = None
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``build_entry`` for a clock given as (t_c [s], duty, phi_s [rad], phi_0 [rad]): (mean
+    marker, steady markers), the mean of the last strides when there is no period-1 steady
+    state, or None when the gait falls, diverges or stalls on ``ground``. What the envs'
+    ``simulate_marker`` runs for the terrain-label wrapper (``wrappers.clock_entries``)."""
+    try:
+        return build_entry(Gait(*(float(x) for x in gait)), ground, k, n_steady, robot, sim)
+    except GaitFailed:
+        return None
+    except Aperiodic as a:
+        return a.mean, a.samples
+
+
+class MarkerSimulation:
+    """Mixin of the envs (``self.robot``, ``self.sim_params``): table entries for any clock,
+    for the terrain-label wrapper (``wrappers.clock_entries``)."""
+
+    provides_marker_simulation = True
+
+    def simulate_marker(self, gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16):
+        """``simulate_marker`` with this env's robot and simulation parameters."""
+        return simulate_marker(gait, ground, k, n_steady, self.robot, self.sim_params)
+
+
 def _job(args):
     gait, name, ground, k, n_steady = args
     try:
@@ -92,10 +152,15 @@ def _job(args):
         return args, (a.mean, a.samples, "aperiodic")
 
 
-def build_table(gaits: list[str], grounds: dict[str, dict], k: int = DEFAULT_K,
-                n_steady: int = 16, jobs: int | None = None, progress: bool = True
-                ) -> MarkerTable:
-    """``grounds``: name -> segment properties (``rhex_gym.grounds.GROUNDS`` style)."""
+def build_table(gaits: list[str | Gait], grounds: dict[str, dict], k: int = DEFAULT_K,
+                n_steady: int = 16, jobs: int | None = None, progress: bool = True,
+                box: list[Gait] | None = None) -> MarkerTable:
+    """``gaits``: library names or clocks; ``grounds``: name -> segment properties
+    (``rhex_gym.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose entries
+    feed the classifier's model of markers over the continuous box (``wrappers.gait_model``);
+    a box clock without a period-1 steady state on a ground gets no entry there (its mean
+    marker is no limit cycle's), and is listed under ``aperiodic`` like a library gait."""
+    gaits = list(gaits) + list(box or [])
     jobs = jobs or os.cpu_count() or 1
     tasks = [(g, name, props, k, n_steady) for g in gaits for name, props in grounds.items()]
     results = {}
@@ -122,17 +187,21 @@ def build_table(gaits: list[str], grounds: dict[str, dict], k: int = DEFAULT_K,
         bar.close()
     meta = table_metadata(RobotParams(), SimParams(), k)
     names = list(grounds)
-    failed = [f"{t[0]} on {t[1]}" for t in tasks if results[t[0], t[1]] is None]
-    aperiodic = [f"{t[0]} on {t[1]}" for t in tasks
+    failed = [f"{gait_label(t[0])} on {t[1]}" for t in tasks if results[t[0], t[1]] is None]
+    aperiodic = [f"{gait_label(t[0])} on {t[1]}" for t in tasks
                  if results[t[0], t[1]] is not None and len(results[t[0], t[1]]) == 3]
-    meta.update({"gaits": gaits, "grounds": grounds, "no_entry": failed,
+    n_box = len(box or [])
+    meta.update({"gaits": [gait_label(g) for g in gaits[:len(gaits) - n_box]],
+                 "box_gaits": n_box, "grounds": grounds, "no_entry": failed,
                  "aperiodic": aperiodic})
     table = MarkerTable(k, meta)
+    box_ids = {id(g) for g in box or []}
     for t in tasks:
-        if results[t[0], t[1]] is None:
+        res = results[t[0], t[1]]
+        if res is None or (id(t[0]) in box_ids and len(res) == 3):
             continue
         g, name, props = t[0], t[1], t[2]
-        mean, samples = results[g, name][:2]
-        table.add(TableEntry(mean, tuple(GAIT_LIBRARY[g].as_array().astype(float)),
+        mean, samples = res[:2]
+        table.add(TableEntry(mean, tuple(resolve_gait(g).as_array().astype(float)),
                              names.index(name), name, float(props["stiffness"]), samples))
     return table

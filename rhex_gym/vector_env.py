@@ -17,13 +17,14 @@ from gymnasium.vector.utils import batch_space
 
 from .env import BipedRHexEnv, draw_track, proprio_observation
 from .gait import Gait
+from .marker_tables import MarkerSimulation
 from .params import GRAVITY
 from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
 from .track import Track, resolve_track
 from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
 
 
-class BipedRHexVectorEnv(VectorEnv):
+class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     """
     ``num_envs`` BipedRHex-v1 robots stepped together: the same physics, spaces, reward and
     episode end as :class:`rhex_gym.env.BipedRHexEnv` (see its reference), for the same seeds

@@ -59,3 +59,47 @@ def print_walk(out: dict) -> None:
               f"  {'-' if cot is None else f'{cot:.2f}':>7}  {r['reward']:>6.2f}")
     speeds = [r["speed"] for r in out["segments"]]
     print(f"mean speed {sum(speeds) / len(speeds):.3f} m/s")
+
+
+def classify_walk(track: str, gait: str | None, seed: int, table: str | None = None,
+                  action=None, simulate_clocks: bool | None = None) -> dict:
+    """One walk under ``TerrainLabelObservation``: with library ``gait``, or with the
+    continuous ``action`` (4 numbers in [-1, 1], ``action_mode="continuous"``) held for the
+    whole walk. Per stride the true ground (``grounds.ground_name`` of the segment under the
+    body at the stride's start) and the label; the share of steady strides labelled with the
+    true ground's name, the steady strides with no label, and the seconds the wrapper spent
+    simulating table entries for the clock (``wrappers.clock_entries``)."""
+    import numpy as np
+
+    from wrappers import TerrainLabelObservation
+
+    if action is None:
+        base, act = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait]), 0
+    else:
+        base = gym.make("rhex_gym:BipedRHex-v1", track=track, action_mode="continuous")
+        act = np.asarray(action, dtype=np.float32)
+    env = TerrainLabelObservation(base, table=table, simulate_clocks=simulate_clocks)
+    env.reset(seed=seed)
+    strides = []
+    while True:
+        x0 = env.unwrapped.sim.body_x()
+        truth = ground_name(env.unwrapped.track.segment_at(x0))
+        *_, term, trunc, info = env.step(act)
+        lab = info["terrain_label"]
+        stride_name = (env.terrain_names[env.terrain_ids.index(lab["stride_label"])]
+                       if lab["stride_label"] in env.terrain_ids else "")
+        strides.append({"x": x0, "truth": truth, "steady": bool(lab["steady"]),
+                        "label": stride_name, "held": lab["name"]})
+        if term or trunc:
+            break
+    steady = [s for s in strides if s["steady"]]
+    right = sum(s["label"] == s["truth"] for s in steady)
+    clocks = env.clock_entries
+    return {"track": track, "gait": gait, "seed": seed,
+            "clock": [float(x) for x in info["stride"]["gait"]], "strides": len(strides),
+            "steady": len(steady), "correct": right,
+            "correct_fraction": right / len(steady) if steady else None,
+            "steady_without_label": sum(s["label"] == "" for s in steady),
+            "ended": "terminated" if term else "truncated",
+            "clocks_simulated": clocks.clocks if clocks else 0,
+            "simulation_seconds": clocks.seconds if clocks else 0.0, "per_stride": strides}

@@ -30,6 +30,12 @@ Dynamic mode keeps its own logic: a stride farther than the novelty threshold fr
 *entry* starts a new ground (a ground between two entries is new to it, but covered for
 static mode, whose table is interpolated).
 
+With ``complete_gait`` (static mode), a steady stride of a clock the table lacks, played
+for two strides running (so that Eq. 3 compared two samples of that clock's return map),
+asks it for that clock's entries (``clock_entries.ClockEntries``: the env simulates the clock
+on the table's grounds), once per clock; they join the table and the stride is matched at
+once. A clock that changes every stride (a stochastic policy) never asks.
+
 Nothing here reads the true terrain. ``gap_fill`` is the paper's offline filling of transients.
 """
 
@@ -94,13 +100,17 @@ class TerrainClassifier:
                  detector: SteadyDetector | None = None,
                  novelty_rel: float = DEFAULT_NOVELTY_REL, novelty_z: float = DEFAULT_NOVELTY_Z,
                  min_run: int = MIN_RUN, max_terrains: int | None = None,
-                 unknown: bool = False):
+                 unknown: bool = False, complete_gait=None):
         if mode not in ("static", "dynamic"):
             raise ValueError(f"mode must be 'static' or 'dynamic', got {mode!r}")
         if unknown and mode == "dynamic":
             raise ValueError("TerrainClassifier: unknown=True is for static mode; dynamic mode "
                              "makes a new entry of a ground outside its table")
         self.unknown = bool(unknown)
+        if complete_gait is not None and mode == "dynamic":
+            raise ValueError("TerrainClassifier: complete_gait is for static mode; dynamic mode "
+                             "learns the entries of a new clock while walking")
+        self.complete_gait = complete_gait
         if mode == "static" and (table is None or len(table) == 0):
             raise ValueError("static mode needs a marker table with at least one entry")
         self.mode = mode
@@ -116,6 +126,7 @@ class TerrainClassifier:
         self.max_terrains = max_terrains
         self._matchers: dict[tuple, tuple] = {}
         self._warned: set[tuple] = set()
+        self._completed: set[tuple] = set()  # clocks complete_gait was asked for
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
@@ -183,7 +194,14 @@ class TerrainClassifier:
         self._noise_distance = noise_eq9(st.sigma, len(stride["t"]), self.k, self._period)
 
         idx, matcher, markers, stiff, spreads = self._matcher_for(key)
-        if matcher is None and self.mode == "static" and not self._warned:
+        if matcher is None and st.steady and not gait_changed and \
+                self.complete_gait is not None and key not in self._completed:
+            self._completed.add(key)
+            for entry in self.complete_gait(key):  # a clock the table lacks, simulated once
+                self.table.add(entry)
+            idx, matcher, markers, stiff, spreads = self._matcher_for(key)
+        if matcher is None and self.mode == "static" and self.complete_gait is None and \
+                not self._warned:
             self._warned.add(key)
             warnings.warn(f"TerrainClassifier: the table has no entry for gait {key}; strides "
                           "of such gaits get no label (build a table for them with "

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from .classifier import UNKNOWN, TerrainClassifier
+from .clock_entries import clock_entries_for
 from .table import MarkerTable
 
 # The shipped table: every library gait on every ground of rhex_gym/grounds.py (8 terrains).
@@ -201,6 +202,13 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             table (``TerrainClassifier(unknown=True)``, ``wrappers.coverage``), and then
             ``info["terrain_label"]["name"]`` is "unknown". False (default): the layout and
             labels of earlier versions, for policies trained on them.
+        simulate_clocks: static mode. A clock the table lacks (a continuous action, or a
+            library gait a table was not built for) gets its entries simulated by the env on
+            the table's grounds at its first steady stride (``wrappers.clock_entries``, about
+            0.2 s per ground, once per clock), so that every steady stride is labelled.
+            None (default): when the env can (``simulate_marker``); True: required; False:
+            never (such strides get no label, with a warning). The new entries join the
+            table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
 
     Example:
         >>> import gymnasium as gym
@@ -223,11 +231,12 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def __init__(self, env: gym.Env, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
-                 label_age: bool = True, unknown: bool = False):
+                 label_age: bool = True, unknown: bool = False,
+                 simulate_clocks: bool | None = None):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
                                        flatten=flatten, max_terrains=max_terrains,
                                        dynamic_memory=dynamic_memory, label_age=label_age,
-                                       unknown=unknown)
+                                       unknown=unknown, simulate_clocks=simulate_clocks)
         self.clock = LabelClock()
         self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
@@ -238,9 +247,12 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         check_label_args(mode, max_terrains, unknown)
         check_stride_trace(env.unwrapped)
         table = resolve_table(env.unwrapped, table, mode)
+        self.clock_entries = clock_entries_for(env.unwrapped, table, simulate_clocks) \
+            if mode == "static" else None
         self.classifier = TerrainClassifier(
             table, mode=mode, matcher=matcher,
-            max_terrains=max_terrains if mode == "dynamic" else None, unknown=unknown)
+            max_terrains=max_terrains if mode == "dynamic" else None, unknown=unknown,
+            complete_gait=self.clock_entries)
         self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)

@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from .classifier import TerrainClassifier
+from .clock_entries import clock_entries_for
 from .observation import (
     DEFAULT_MAX_TERRAINS,
     LabelClock,
@@ -37,8 +38,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
     """Appends each sub-env's terrain label to its observation (flat ``Box``).
 
     Args are those of ``TerrainLabelObservation`` (``table``, ``mode``, ``matcher``,
-    ``max_terrains``, ``dynamic_memory``, ``label_age``, ``unknown``); the observation is
-    always flat.
+    ``max_terrains``, ``dynamic_memory``, ``label_age``, ``unknown``, ``simulate_clocks``);
+    the observation is always flat.
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
     ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
@@ -59,7 +60,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
     def __init__(self, env: VectorEnv, table: MarkerTable | str | Path | None = None,
                  mode: str = "static", matcher: str = "template",
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
-                 label_age: bool = True, unknown: bool = False):
+                 label_age: bool = True, unknown: bool = False,
+                 simulate_clocks: bool | None = None):
         super().__init__(env)
         base = env.unwrapped
         if not hasattr(base, "traces"):
@@ -77,12 +79,14 @@ class VectorTerrainLabelObservation(VectorWrapper):
         self.dynamic_memory = bool(dynamic_memory)
         table = resolve_table(base, table, mode)
         n = self.num_envs
+        self.clock_entries = clock_entries_for(base, table, simulate_clocks) \
+            if mode == "static" else None  # one table: each clock simulated once
         self.classifiers = []
         for _ in range(n):
             c = TerrainClassifier(table if mode == "static" else _copy_table(table),
                                   mode=mode, matcher=matcher,
                                   max_terrains=max_terrains if mode == "dynamic" else None,
-                                  unknown=unknown)
+                                  unknown=unknown, complete_gait=self.clock_entries)
             if mode == "static" and self.classifiers:
                 c._matchers = self.classifiers[0]._matchers  # one table: fit once
             self.classifiers.append(c)

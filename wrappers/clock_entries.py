@@ -1,0 +1,83 @@
+"""Table entries for a clock the table lacks, simulated by the env (issue 16, any gait).
+
+The paper's table (Section IV-A) holds one steady marker per (gait, ground), made by
+experiment; a continuous-action policy plays clocks no table holds. Interpolating the
+table between clocks does not work: the marker moves by more than the distance between two
+Table I grounds when the duty changes by 0.005 or the stance offset by 0.02 rad (touchdown
+and the clock's phase switch move across the marker's bins), and a model of the marker over
+the box from 256 clocks labels only half of the held-out strides right
+(``experiments/gait_model_study.py``). So the table is completed the paper's way, by
+experiment: for a clock without entries, the env simulates that clock on each of the
+table's grounds (``env.simulate_marker``, the same procedure that built the table,
+``rhex_gym.marker_tables``) and the entries join the table.
+
+It happens on the clock's first steady stride (only a steady stride gets a label) that
+follows a stride of the same clock (Eq. 3 then compared two samples of that clock's return
+map), so a stochastic policy whose clock changes every stride never pays for it. It costs
+about 0.2 s per ground (``experiments/continuous_clocks.py``), once per clock and table.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from .table import MarkerTable, TableEntry
+
+
+class ClockEntries:
+    """``__call__(gait_key)`` -> the new entries of that clock, one per ground of ``table``
+    on which the clock neither falls nor stalls. ``simulate`` is the env's
+    ``simulate_marker(gait, ground, k, n_steady)``; the grounds are the table's
+    ``metadata["grounds"]`` (name -> segment properties, written by ``rhex-gym
+    build-table``). ``clocks`` and ``seconds`` count the work done."""
+
+    def __init__(self, simulate, table: MarkerTable, n_steady: int = 16):
+        grounds = table.metadata.get("grounds")
+        if not isinstance(grounds, dict) or not grounds:
+            raise ValueError("ClockEntries: the table's metadata has no 'grounds' (name -> "
+                             "segment properties), so its entries cannot be simulated for "
+                             "another clock; build the table with `rhex-gym build-table`")
+        self.simulate, self.table, self.n_steady = simulate, table, int(n_steady)
+        self.grounds = dict(grounds)
+        self.ids = {e.name: e.terrain_id for e in table.entries}
+        self.clocks, self.seconds = 0, 0.0
+
+    def _terrain_id(self, name: str) -> int:
+        if name not in self.ids:
+            self.ids[name] = max(list(self.ids.values()) + [-1]) + 1
+        return self.ids[name]
+
+    def __call__(self, gait: tuple[float, float, float, float]) -> list[TableEntry]:
+        start = time.perf_counter()
+        out = []
+        for name, props in sorted(self.grounds.items()):
+            res = self.simulate(gait, props, self.table.k, self.n_steady)
+            if res is None:
+                continue
+            mean, samples = res
+            out.append(TableEntry(mean, gait, self._terrain_id(name), name,
+                                  float(props.get("stiffness", math.nan)), samples))
+        self.clocks += 1
+        self.seconds += time.perf_counter() - start
+        return out
+
+
+def clock_entries_for(base, table: MarkerTable, simulate_clocks: bool | None
+                      ) -> ClockEntries | None:
+    """The wrappers' ``simulate_clocks`` argument: None (default) completes the table when
+    the env can simulate (``provides_marker_simulation``) and the table names its grounds;
+    True requires both; False never completes."""
+    if simulate_clocks is not None and not isinstance(simulate_clocks, bool):
+        raise ValueError(f"simulate_clocks must be None, True or False, got {simulate_clocks!r}")
+    if simulate_clocks is False:
+        return None
+    can = bool(getattr(base, "provides_marker_simulation", False))
+    named = isinstance(table.metadata.get("grounds"), dict) and bool(table.metadata["grounds"])
+    if simulate_clocks and not can:
+        raise ValueError(f"simulate_clocks=True needs an env with simulate_marker "
+                         f"(provides_marker_simulation); {type(base).__name__} has none")
+    if simulate_clocks and not named:
+        raise ValueError("simulate_clocks=True needs a table whose metadata names its grounds "
+                         "(built with `rhex-gym build-table`)")
+    return ClockEntries(base.simulate_marker, table) if can and named else None
