@@ -19,6 +19,11 @@ import numpy as np
 TWO_PI = 2.0 * math.pi
 
 
+# the range of each field a Gait accepts (period [s], duty [-], sweep [rad], offset [rad])
+GAIT_BOUNDS = {"period": (0.05, 5.0), "duty": (0.05, 0.95), "sweep": (0.05, math.pi),
+               "offset": (-math.pi / 2, math.pi / 2)}
+
+
 @dataclass(frozen=True)
 class Gait:
     """One Buehler-clock setting."""
@@ -29,13 +34,8 @@ class Gait:
     offset: float = 0.0  # phi_0 [rad], centre of the stance sweep
 
     def __post_init__(self) -> None:
-        checks = {
-            "period": (self.period, 0.05, 5.0),
-            "duty": (self.duty, 0.05, 0.95),
-            "sweep": (self.sweep, 0.05, math.pi),
-            "offset": (self.offset, -math.pi / 2, math.pi / 2),
-        }
-        for name, (value, lo, hi) in checks.items():
+        for name, (lo, hi) in GAIT_BOUNDS.items():
+            value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"Gait.{name} must be a finite number in [{lo}, {hi}], "
                                  f"got {value!r}")

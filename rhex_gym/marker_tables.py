@@ -20,7 +20,7 @@ from wrappers.markers import DEFAULT_K, stride_marker
 from wrappers.poincare import DEFAULT_BASE_THRESHOLD, SteadyDetector
 from wrappers.table import MarkerTable, TableEntry
 
-from .gait import Gait
+from .gait import GAIT_BOUNDS, Gait
 from .gaits import CONTINUOUS_RANGES, GAIT_LIBRARY
 from .params import RobotParams, SimParams
 from .sim import BipedSim
@@ -122,9 +122,13 @@ def simulate_marker(gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
     """``build_entry`` for a clock given as (t_c [s], duty, phi_s [rad], phi_0 [rad]): (mean
     marker, steady markers), the mean of the last strides when there is no period-1 steady
     state, or None when the gait falls, diverges or stalls on ``ground``. What the envs'
-    ``simulate_marker`` runs for the terrain-label wrapper (``wrappers.clock_entries``)."""
+    ``simulate_marker`` runs for the terrain-label wrapper (``wrappers.clock_entries``). The
+    clock is clipped to ``GAIT_BOUNDS`` (a table's gait key is rounded to 1e-5, which can
+    step over a bound such as offset pi/2)."""
+    values = [min(max(float(x), lo), hi)
+              for x, (lo, hi) in zip(gait, GAIT_BOUNDS.values(), strict=True)]
     try:
-        return build_entry(Gait(*(float(x) for x in gait)), ground, k, n_steady, robot, sim)
+        return build_entry(Gait(*values), ground, k, n_steady, robot, sim)
     except GaitFailed:
         return None
     except Aperiodic as a:
@@ -157,7 +161,7 @@ def build_table(gaits: list[str | Gait], grounds: dict[str, dict], k: int = DEFA
                 box: list[Gait] | None = None) -> MarkerTable:
     """``gaits``: library names or clocks; ``grounds``: name -> segment properties
     (``rhex_gym.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose entries
-    feed the classifier's model of markers over the continuous box (``wrappers.gait_model``);
+    sample the map from clock to marker over the continuous box (``experiments/_gait_model.py``);
     a box clock without a period-1 steady state on a ground gets no entry there (its mean
     marker is no limit cycle's), and is listed under ``aperiodic`` like a library gait."""
     gaits = list(gaits) + list(box or [])

@@ -25,9 +25,12 @@ OTHER = np.array([0.8, 0.65, 1.1, 0.05])  # a clock synthetic_table() has no ent
 
 
 def grounds_table() -> MarkerTable:
+    """synthetic_table() with its grounds named in the metadata, in the reverse of the ids'
+    order (a saved table's JSON metadata is sorted by name, not by id)."""
     t = synthetic_table()
     t.metadata["grounds"] = {f"level {lv}": {"stiffness": k, "level": lv}
-                             for lv, k in zip(LEVELS, STIFFNESS, strict=True)}
+                             for lv, k in reversed(list(zip(LEVELS, STIFFNESS, strict=True)))}
+    t.metadata["grounds"]["no entry"] = {"stiffness": 1.0, "level": 9.0}  # no slot: skipped
     return t
 
 
@@ -54,7 +57,20 @@ def test_clock_entries_one_per_ground_that_holds_with_the_tables_ids():
     assert all(e.terrain_id == ids[e.name] and e.gait == gait_key(OTHER) for e in entries)
     assert all(e.samples.shape == (3, table.k, 4) for e in entries)
     assert {e.name: e.stiffness for e in entries}["level 2.0"] == STIFFNESS[2]
-    assert len(sim.calls) == 4
+    assert len(sim.calls) == 4  # not the ground without a slot
+
+
+def test_a_clock_with_no_entry_is_simulated_once_for_all_classifiers_and_warns():
+    table = grounds_table()
+    table.metadata["grounds"] = {"level 3.0": table.metadata["grounds"]["level 3.0"]}  # falls
+    sim = FakeSimulation()
+    complete = ClockEntries(sim, table)
+    strides, _ = walk([3.0], 6, gait=OTHER)
+    with pytest.warns(RuntimeWarning, match="every ground"):
+        for _ in range(3):  # three sub-envs' classifiers on one table
+            clf = TerrainClassifier(table, complete_gait=complete)
+            assert all(clf.update(s).label == -1 for s in strides)
+    assert len(sim.calls) == 1 and complete.clocks == 1
 
 
 def test_classifier_completes_a_clock_once_at_its_first_steady_stride():
@@ -139,7 +155,8 @@ def test_wrapper_labels_every_steady_stride_of_a_clock_outside_the_table():
     labels = continuous_walk(env, gait, 14)
     steady = [lab for lab in labels if lab["steady"]]
     assert len(steady) >= 5
-    assert all(lab["name"] == "k8000" for lab in steady)
+    k8000 = env.terrain_ids[env.terrain_names.index("k8000")]
+    assert all(lab["stride_label"] == k8000 and lab["name"] == "k8000" for lab in steady)
     assert env.clock_entries.clocks == 1 and env.clock_entries.seconds > 0
     assert 8000 * 0.9 < steady[-1]["estimate"] < 8000 * 1.1
 
@@ -172,4 +189,20 @@ def test_vector_wrapper_simulates_a_shared_clock_once():
                   for x, s in zip(lab["label"], lab["steady"], strict=True) if s]
     assert env.clock_entries.clocks == 1
     assert len(names) >= 9 and set(names) == {"k15000"}
-    assert not math.isnan(env.clock_entries.seconds)
+    assert env.clock_entries.seconds > 0
+
+
+def test_library_gaits_are_never_simulated():
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="table1"))
+    env.reset(seed=0)
+    for a in range(9):  # every library gait, two strides each
+        env.step(a)
+        env.step(a)
+    assert env.clock_entries.clocks == 0
+
+
+def test_a_clock_at_a_gait_bound_is_simulated():
+    key = gait_key((0.6, 0.6, 0.9, math.pi / 2))  # rounds to 1.5708 > pi / 2
+    assert key[3] > math.pi / 2
+    res = simulate_marker(key, {"stiffness": 30000.0}, 10, 2)  # clipped, not a ValueError
+    assert res is None or res[0].shape == (10, 4)

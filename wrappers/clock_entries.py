@@ -13,14 +13,17 @@ table's grounds (``env.simulate_marker``, the same procedure that built the tabl
 
 It happens on the clock's first steady stride (only a steady stride gets a label) that
 follows a stride of the same clock (Eq. 3 then compared two samples of that clock's return
-map), so a stochastic policy whose clock changes every stride never pays for it. It costs
-about 0.2 s per ground (``experiments/continuous_clocks.py``), once per clock and table.
+map), so a stochastic policy whose clock changes every stride never pays for it (nor gets
+a label: strides on no clock's cycle are not labelled). It costs 0.2-0.5 s per ground
+(``experiments/continuous_clocks.py``), once per clock and wrapper (each wrapper loads its
+own table; the vector wrapper's sub-envs share one).
 """
 
 from __future__ import annotations
 
 import math
 import time
+import warnings
 
 from .table import MarkerTable, TableEntry
 
@@ -39,16 +42,18 @@ class ClockEntries:
                              "segment properties), so its entries cannot be simulated for "
                              "another clock; build the table with `rhex-gym build-table`")
         self.simulate, self.table, self.n_steady = simulate, table, int(n_steady)
-        self.grounds = dict(grounds)
+        # the terrain id of each ground, by name, from the table's entries (the metadata's
+        # order is not the ids'); a ground with no entry has no label slot and is left out
         self.ids = {e.name: e.terrain_id for e in table.entries}
+        self.grounds = {name: props for name, props in grounds.items() if name in self.ids}
+        self.done: set[tuple] = set()  # clocks simulated (shared by the classifiers using it)
         self.clocks, self.seconds = 0, 0.0
 
-    def _terrain_id(self, name: str) -> int:
-        if name not in self.ids:
-            self.ids[name] = max(list(self.ids.values()) + [-1]) + 1
-        return self.ids[name]
-
     def __call__(self, gait: tuple[float, float, float, float]) -> list[TableEntry]:
+        key = tuple(gait)
+        if key in self.done:
+            return []
+        self.done.add(key)
         start = time.perf_counter()
         out = []
         for name, props in sorted(self.grounds.items()):
@@ -56,11 +61,18 @@ class ClockEntries:
             if res is None:
                 continue
             mean, samples = res
-            out.append(TableEntry(mean, gait, self._terrain_id(name), name,
+            out.append(TableEntry(mean, gait, self.ids[name], name,
                                   float(props.get("stiffness", math.nan)), samples))
         self.clocks += 1
         self.seconds += time.perf_counter() - start
+        if not out and not self._warned_empty:
+            self._warned_empty = True
+            warnings.warn(f"ClockEntries: clock {key} falls, diverges or stalls on every ground "
+                          "of the table, so its strides get no label; warned once",
+                          RuntimeWarning, stacklevel=3)
         return out
+
+    _warned_empty = False
 
 
 def clock_entries_for(base, table: MarkerTable, simulate_clocks: bool | None

@@ -204,8 +204,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             labels of earlier versions, for policies trained on them.
         simulate_clocks: static mode. A clock the table lacks (a continuous action, or a
             library gait a table was not built for) gets its entries simulated by the env on
-            the table's grounds at its first steady stride (``wrappers.clock_entries``, about
-            0.2 s per ground, once per clock), so that every steady stride is labelled.
+            the table's grounds at its first steady stride that follows a stride of the same
+            clock (``wrappers.clock_entries``, 0.2-0.5 s per ground, once per clock and
+            wrapper), so that every steady stride of a clock held for two strides is
+            labelled.
             None (default): when the env can (``simulate_marker``); True: required; False:
             never (such strides get no label, with a warning). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
