@@ -9,7 +9,8 @@ of ``gaits.CONTINUOUS_RANGES``) and walks each one, held for the whole walk, on 
 ``TerrainLabelObservation``. The wrapper simulates the table's entries for each clock at its
 first steady stride (``wrappers.clock_entries``). Reports per track the share of steady
 strides labelled with the true ground, the steady strides with no label (the target is
-none), and the simulation seconds per clock; per walk in ``walks``.
+none), and the simulation seconds per clock; per walk in ``walks``. First, the seconds one
+entry takes for the default gait on each ground (run it on an idle machine).
 """
 
 from __future__ import annotations
@@ -25,16 +26,36 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine  # noqa: E402
-from rhex_gym.gaits import gait_from_continuous  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY, gait_from_continuous  # noqa: E402
+from rhex_gym.grounds import GROUNDS  # noqa: E402
+from rhex_gym.marker_tables import simulate_marker  # noqa: E402
 from rhex_gym.results_io import write_json_atomic  # noqa: E402
 from rhex_gym.walks import classify_walk  # noqa: E402
 
 TRACKS = (("table1", "table1"), ("mixed", "grounds"))  # (track, table)
 
 
+def entry_cost(repeats: int = 3) -> dict:
+    """Seconds to simulate one table entry (``marker_tables.simulate_marker``) of the default
+    gait on each ground of ``rhex_gym/grounds.py``: the median of ``repeats`` runs each."""
+    gait = tuple(float(x) for x in GAIT_LIBRARY["default"].as_array())
+    out = {}
+    for name, props in GROUNDS.items():
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            simulate_marker(gait, props)
+            times.append(time.perf_counter() - t0)
+        out[name] = statistics.median(times)
+    print("seconds per entry, default gait: " +
+          ", ".join(f"{k} {v:.3f}" for k, v in out.items()), flush=True)
+    return out
+
+
 def run(clocks: int, seed: int) -> dict:
     actions = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(clocks, 4))
-    out = {"clocks": clocks, "seed": seed, "machine": machine(), "tracks": {}}
+    out = {"clocks": clocks, "seed": seed, "machine": machine(), "tracks": {},
+           "entry_seconds_default_gait": entry_cost()}
     for track, table in TRACKS:
         walks = []
         for i, a in enumerate(actions):

@@ -143,22 +143,23 @@ class TerrainClassifier:
         self.history: list[StrideLabel] = []
 
     def _matcher_for(self, key: tuple):
-        """(entry indices, fitted matcher, markers, stiffnesses, spreads) for one gait;
-        refitted when the table's entries of that gait change."""
+        """(entry indices, fitted matcher, markers, stiffnesses, spreads, the stiffness
+        estimate's cache) for one gait; refitted when the table's entries change."""
         cached = self._matchers.get(key)
         if cached is not None and cached[5] == len(self.table):
-            return cached[:5]
+            return cached[:5] + (cached[6],)
         idx = self.table.entries_for(key)
         if not idx:
-            return idx, None, None, None, None
+            return idx, None, None, None, None, None
         m = make_matcher(self.matcher_name)
         entries = [self.table.entries[i] for i in idx]
         markers = np.array([e.marker for e in entries])
         m.fit(markers, [e.samples for e in entries], [e.gait[0] for e in entries], self._period)
         stiffness = np.array([e.stiffness for e in entries])
         spreads = np.array([entry_spread(e.marker, e.samples) for e in entries])
-        self._matchers[key] = (idx, m, markers, stiffness, spreads, len(self.table))
-        return idx, m, markers, stiffness, spreads
+        pairs: dict = {}  # stiffness_estimate's per-entry-pair work
+        self._matchers[key] = (idx, m, markers, stiffness, spreads, len(self.table), pairs)
+        return idx, m, markers, stiffness, spreads, pairs
 
     def _novelty_threshold(self, marker: np.ndarray) -> float:
         """Eq. 9 distance beyond which a steady marker is not the ground of an entry."""
@@ -193,13 +194,13 @@ class TerrainClassifier:
         dist = limit_u = math.nan
         self._noise_distance = noise_eq9(st.sigma, len(stride["t"]), self.k, self._period)
 
-        idx, matcher, markers, stiff, spreads = self._matcher_for(key)
+        idx, matcher, markers, stiff, spreads, pairs = self._matcher_for(key)
         if matcher is None and st.steady and not gait_changed and \
                 self.complete_gait is not None and key not in self._completed:
             self._completed.add(key)
             for entry in self.complete_gait(key):  # a clock the table lacks, simulated once
                 self.table.add(entry)
-            idx, matcher, markers, stiff, spreads = self._matcher_for(key)
+            idx, matcher, markers, stiff, spreads, pairs = self._matcher_for(key)
         if matcher is None and self.mode == "static" and self.complete_gait is None and \
                 not self._warned:
             self._warned.add(key)
@@ -215,7 +216,7 @@ class TerrainClassifier:
             best = float(scores[j])
             eq9 = scores if matcher.name == "template" else \
                 np.linalg.norm(markers - marker[None], axis=2).sum(1)
-            est, over = stiffness_estimate(marker, markers, stiff, eq9)
+            est, over = stiffness_estimate(marker, markers, stiff, eq9, pairs)
             if self.unknown:  # the coverage test costs about 40 us per stride: opt-in
                 point, e1, e2 = nearest_point(marker, markers, eq9)
                 dist = float(np.linalg.norm(marker - point, axis=1).sum())

@@ -7,6 +7,7 @@ uniformly over one clock period.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 
 import numpy as np
@@ -28,10 +29,17 @@ def resample_bins(x: np.ndarray, k: int) -> np.ndarray:
     if n < k:
         x = np.repeat(x, -(-k // n), axis=0)
         n = len(x)
+    edges, counts = _bins(n, k)
+    return np.add.reduceat(x, edges, axis=0) / counts
+
+
+@functools.lru_cache(maxsize=64)
+def _bins(n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first sample of each of k equal bins of n samples, samples per bin as a column)."""
     edges = (np.arange(k) * n) // k
-    sums = np.add.reduceat(x, edges, axis=0)
-    counts = np.diff(np.append(edges, n))
-    return sums / counts[:, None]
+    counts = np.diff(np.append(edges, n))[:, None]
+    edges.flags.writeable = counts.flags.writeable = False
+    return edges, counts
 
 
 def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:

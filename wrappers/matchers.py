@@ -39,21 +39,33 @@ def interpolate_stiffness(marker: np.ndarray, markers: np.ndarray, stiffness: np
 
 
 def stiffness_estimate(marker: np.ndarray, markers: np.ndarray, stiffness: np.ndarray,
-                       scores: np.ndarray) -> tuple[float, float]:
+                       scores: np.ndarray, pairs: dict | None = None) -> tuple[float, float]:
     """``interpolate_stiffness`` and its overshoot: the Eq. 9 length [same units as Eq. 9] by
     which the marker's projection lies beyond the end of the segment (0 inside it; the
-    marker's whole Eq. 9 distance when only one entry has a known stiffness)."""
-    known = np.flatnonzero(np.isfinite(stiffness))
+    marker's whole Eq. 9 distance when only one entry has a known stiffness). ``pairs``: a
+    dict kept with ``markers`` and ``stiffness`` (the classifier keeps one per gait), where
+    what depends on the entries alone is kept between calls."""
+    known = pairs.get("known") if pairs is not None else None
+    if known is None:
+        known = np.flatnonzero(np.isfinite(stiffness))
+        if pairs is not None:
+            pairs["known"] = known
     if len(known) == 0:
         return math.nan, 0.0
     if len(known) == 1:
         return float(stiffness[known[0]]), float(scores[known[0]])
-    i, j = known[np.argsort(scores[known])[:2]]
-    a, b = markers[i].ravel(), markers[j].ravel()
-    ab = b - a
-    raw = float(np.dot(marker.ravel() - a, ab) / max(np.dot(ab, ab), 1e-300))
+    i, j = (int(x) for x in known[np.argsort(scores[known])[:2]])
+    pair = pairs.get((i, j)) if pairs is not None else None
+    if pair is None:
+        a, b = markers[i].ravel(), markers[j].ravel()
+        ab = b - a
+        span = float(np.linalg.norm((markers[j] - markers[i]), axis=1).sum())  # Eq. 9, a to b
+        pair = (a, ab, max(np.dot(ab, ab), 1e-300), span)
+        if pairs is not None:
+            pairs[i, j] = pair
+    a, ab, ab2, span = pair
+    raw = float(np.dot(marker.ravel() - a, ab) / ab2)
     t = min(max(raw, 0.0), 1.0)
-    span = float(np.linalg.norm((markers[j] - markers[i]), axis=1).sum())  # Eq. 9 of a to b
     est = float(math.exp((1 - t) * math.log(stiffness[i]) + t * math.log(stiffness[j])))
     return est, abs(raw - t) * span
 

@@ -59,10 +59,16 @@ def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
 
 def noise_from_errors(errors: np.ndarray) -> float:
     """``estimate_sensor_noise`` on the (n, 4) error array (angle columns 0-1)."""
-    e = errors[:, :2]
-    d3 = np.abs(e[3:] - 3.0 * e[2:-1] + 3.0 * e[1:-2] - e[:-3]).ravel()
-    half = len(d3) // 2
-    return float(1.4826 * np.partition(d3, half)[half] / math.sqrt(20.0))
+    e = np.ascontiguousarray(errors[:, :2])  # contiguous rows: numpy loops over them as 1-D
+    # |e[3:] - 3 e[2:-1] + 3 e[1:-2] - e[:-3]|, in that order, into one buffer
+    d3 = np.multiply(e[2:-1], 3.0)
+    np.subtract(e[3:], d3, out=d3)
+    np.add(d3, np.multiply(e[1:-2], 3.0), out=d3)
+    np.subtract(d3, e[:-3], out=d3)
+    flat = np.abs(d3, out=d3).ravel()
+    half = len(flat) // 2
+    flat.partition(half)
+    return float(1.4826 * flat[half] / math.sqrt(20.0))
 
 
 def noise_floor_of_d(sigma: float, window: int, period: float) -> float:

@@ -22,6 +22,21 @@ FORMAT_VERSION = 1
 
 def gait_key(gait: np.ndarray | tuple[float, ...]) -> tuple[float, float, float, float]:
     """Hashable gait identity, rounded to 1e-5 (robust to float32 round trips)."""
+    if isinstance(gait, np.ndarray) and gait.dtype.kind == "f" and gait.size == 4:
+        raw = (gait.dtype.str, gait.tobytes())
+        key = _GAIT_KEYS.get(raw)
+        if key is None:
+            if len(_GAIT_KEYS) > 4096:  # continuous clocks: keep the cache small
+                _GAIT_KEYS.clear()
+            key = _GAIT_KEYS[raw] = _gait_key(gait)
+        return key
+    return _gait_key(gait)
+
+
+_GAIT_KEYS: dict[tuple[str, bytes], tuple[float, float, float, float]] = {}
+
+
+def _gait_key(gait) -> tuple[float, float, float, float]:
     g = np.asarray(gait, dtype=np.float64).ravel()
     if g.shape != (4,):
         raise ValueError(f"gait must have 4 components (t_c, duty, phi_s, phi_0), got {g!r}")
