@@ -61,8 +61,8 @@ def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, 
 
 def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     """us per stride: the full static classifier update (shipped all-grounds table, 8 entries
-    per gait), and marker + Eq. 9 against 25 entries; and the wrapper's share of a wrapped env
-    step."""
+    per gait; median of 7 passes over 60 strides), and marker + Eq. 9 against 25 entries;
+    and the wrapper's share of a wrapped env step."""
     import numpy as np
 
     from wrappers import TerrainLabelObservation
@@ -75,11 +75,14 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     env = gym.make("rhex_gym:BipedRHex-v1", track="table1")
     env.reset(seed=seed)
     traces = [env.step(0)[4]["stride"] for _ in range(strides)]
-    clf = TerrainClassifier(table)
-    t0 = time.perf_counter()
-    for tr in traces:
-        clf.update(tr)
-    update_us = (time.perf_counter() - t0) / strides * 1e6
+    runs = []
+    for _ in range(7):  # median of 7 walks through the same strides, each from a reset
+        clf = TerrainClassifier(table)
+        t0 = time.perf_counter()
+        for tr in traces:
+            clf.update(tr)
+        runs.append((time.perf_counter() - t0) / strides * 1e6)
+    update_us = statistics.median(runs)
     all_markers = np.array([e.marker for e in table.entries[:25]])  # a 25-entry table
     t0 = time.perf_counter()
     for tr in traces:

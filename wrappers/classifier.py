@@ -210,13 +210,17 @@ class TerrainClassifier:
                           RuntimeWarning, stacklevel=2)
         if matcher is not None:
             scores = matcher.scores(marker)
-            j = int(np.argmin(scores))
+            order = np.argsort(scores, kind="stable")  # order[0] is argmin's first best
+            j = int(order[0])
             label = self.table.entries[idx[j]].terrain_id
-            margin = matcher.margin(scores)
+            margin = matcher.margin(scores, order)
             best = float(scores[j])
-            eq9 = scores if matcher.name == "template" else \
-                np.linalg.norm(markers - marker[None], axis=2).sum(1)
-            est, over = stiffness_estimate(marker, markers, stiff, eq9, pairs)
+            if matcher.name != "template":
+                eq9 = np.linalg.norm(markers - marker[None], axis=2).sum(1)
+                order = np.argsort(eq9, kind="stable")
+            else:
+                eq9 = scores
+            est, over = stiffness_estimate(marker, markers, stiff, eq9, pairs, order)
             if self.unknown:  # the coverage test costs about 40 us per stride: opt-in
                 point, e1, e2 = nearest_point(marker, markers, eq9)
                 dist = float(np.linalg.norm(marker - point, axis=1).sum())
@@ -229,7 +233,6 @@ class TerrainClassifier:
                 if unknown:
                     label = UNKNOWN
             else:
-                order = np.argsort(eq9)
                 spread = max(spreads[int(order[0])], spreads[int(order[min(1, len(order) - 1)])])
             extrapolated = bool(over > self.novelty_z * (self._noise_distance + spread))
 

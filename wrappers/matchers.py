@@ -19,11 +19,13 @@ import numpy as np
 from .markers import marker_distances, marker_noise
 
 
-def distance_margin(scores: np.ndarray) -> float:
-    """(s_second - s_best) / s_second in [0, 1] for distances: 0 ambiguous, 1 clear-cut."""
+def distance_margin(scores: np.ndarray, order: np.ndarray | None = None) -> float:
+    """(s_second - s_best) / s_second in [0, 1] for distances: 0 ambiguous, 1 clear-cut
+    (``order``: an argsort of ``scores``, when the caller has one)."""
     if len(scores) < 2:
         return 1.0
-    a, b = np.partition(scores, 1)[:2]
+    a, b = (scores[order[0]], scores[order[1]]) if order is not None else \
+        np.partition(scores, 1)[:2]
     return float((b - a) / b) if b > 0 else 0.0
 
 
@@ -39,12 +41,14 @@ def interpolate_stiffness(marker: np.ndarray, markers: np.ndarray, stiffness: np
 
 
 def stiffness_estimate(marker: np.ndarray, markers: np.ndarray, stiffness: np.ndarray,
-                       scores: np.ndarray, pairs: dict | None = None) -> tuple[float, float]:
+                       scores: np.ndarray, pairs: dict | None = None,
+                       order: np.ndarray | None = None) -> tuple[float, float]:
     """``interpolate_stiffness`` and its overshoot: the Eq. 9 length [same units as Eq. 9] by
     which the marker's projection lies beyond the end of the segment (0 inside it; the
     marker's whole Eq. 9 distance when only one entry has a known stiffness). ``pairs``: a
     dict kept with ``markers`` and ``stiffness`` (the classifier keeps one per gait), where
-    what depends on the entries alone is kept between calls."""
+    what depends on the entries alone is kept between calls; ``order``: a stable argsort of
+    ``scores``, when the caller has one."""
     known = pairs.get("known") if pairs is not None else None
     if known is None:
         known = np.flatnonzero(np.isfinite(stiffness))
@@ -54,7 +58,10 @@ def stiffness_estimate(marker: np.ndarray, markers: np.ndarray, stiffness: np.nd
         return math.nan, 0.0
     if len(known) == 1:
         return float(stiffness[known[0]]), float(scores[known[0]])
-    i, j = (int(x) for x in known[np.argsort(scores[known])[:2]])
+    if order is not None and len(known) == len(scores):
+        i, j = int(order[0]), int(order[1])
+    else:
+        i, j = (int(x) for x in known[np.argsort(scores[known], kind="stable")[:2]])
     pair = pairs.get((i, j)) if pairs is not None else None
     if pair is None:
         a, b = markers[i].ravel(), markers[j].ravel()
@@ -82,8 +89,8 @@ class TemplateMatcher:
         return marker_distances(marker, self.markers)
 
     @staticmethod
-    def margin(scores: np.ndarray) -> float:
-        return distance_margin(scores)
+    def margin(scores: np.ndarray, order: np.ndarray | None = None) -> float:
+        return distance_margin(scores, order)
 
 
 class LdaMatcher:
@@ -131,8 +138,9 @@ class LdaMatcher:
         return self.offsets - self.precision_means @ z
 
     @staticmethod
-    def margin(scores: np.ndarray) -> float:
-        """Posterior probability of the best entry minus that of the second."""
+    def margin(scores: np.ndarray, order: np.ndarray | None = None) -> float:
+        """Posterior probability of the best entry minus that of the second (``order`` is
+        not needed)."""
         if len(scores) < 2:
             return 1.0
         p = np.exp(-(scores - scores.min()))
