@@ -32,10 +32,22 @@ def repo_relative(path: str | Path) -> str:
     return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
 
 
+def interpreter_name(executable: str | None = None, prefix: str | None = None) -> str:
+    """The interpreter, with no absolute path of this machine: relative to the repository
+    when inside it, else relative to the parent of its environment (``sys.prefix``; a venv
+    shared by a git worktree gives ``.venv/bin/python``), else its file name."""
+    executable = executable or sys.executable
+    rel = repo_relative(executable)
+    if not os.path.isabs(rel):
+        return rel
+    exe, root = Path(os.path.abspath(executable)), Path(os.path.abspath(prefix or sys.prefix))
+    return str(Path(root.name) / exe.relative_to(root)) if exe.is_relative_to(root) else exe.name
+
+
 def machine() -> dict[str, Any]:
     """What a figure was measured on: the interpreter (its speed differs between builds of the
     same version, see the README), the platform and the core count."""
-    return {"python": sys.version.split()[0], "executable": repo_relative(sys.executable),
+    return {"python": sys.version.split()[0], "executable": interpreter_name(),
             "base_prefix": sys.base_prefix, "libpython_shared": libpython_shared(),
             "platform": platform.platform(), "cpus": os.cpu_count()}
 

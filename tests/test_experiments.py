@@ -188,3 +188,12 @@ def test_console_script_walk_classify_and_build_table(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["build-table", "--out", str(tmp_path / "x.npz")])  # no ground given
     assert "give --stiffness" in capsys.readouterr().err
+
+
+def test_interpreter_name_has_no_absolute_path():
+    from experiments._common import interpreter_name
+
+    assert interpreter_name("/elsewhere/.venv/bin/python", "/elsewhere/.venv") == \
+        ".venv/bin/python"
+    assert interpreter_name("/opt/py/bin/python3", "/usr") == "python3"
+    assert not interpreter_name().startswith("/")
