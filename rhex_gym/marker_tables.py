@@ -199,10 +199,10 @@ def build_table(gaits: list[str | Gait], grounds: dict[str, dict], k: int = DEFA
                  "box_gaits": n_box, "grounds": grounds, "no_entry": failed,
                  "aperiodic": aperiodic})
     table = MarkerTable(k, meta)
-    box_ids = {id(g) for g in box or []}
+    box_set = set(box or [])
     for t in tasks:
         res = results[t[0], t[1]]
-        if res is None or (id(t[0]) in box_ids and len(res) == 3):
+        if res is None or (t[0] in box_set and len(res) == 3):
             continue
         g, name, props = t[0], t[1], t[2]
         mean, samples = res[:2]

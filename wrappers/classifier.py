@@ -33,7 +33,7 @@ static mode, whose table is interpolated).
 With ``complete_gait`` (static mode), a steady stride of a clock the table lacks, played
 for two strides running (so that Eq. 3 compared two samples of that clock's return map),
 asks it for that clock's entries (``clock_entries.ClockEntries``: the env simulates the clock
-on the table's grounds), once per clock; they join the table and the stride is matched at
+on the table's grounds, once per clock); they join the table and the stride is matched at
 once. A clock that changes every stride (a stochastic policy) never asks.
 
 Nothing here reads the true terrain. ``gap_fill`` is the paper's offline filling of transients.
@@ -126,7 +126,6 @@ class TerrainClassifier:
         self.max_terrains = max_terrains
         self._matchers: dict[tuple, tuple] = {}
         self._warned: set[tuple] = set()
-        self._completed: set[tuple] = set()  # clocks complete_gait was asked for
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
@@ -196,8 +195,7 @@ class TerrainClassifier:
 
         idx, matcher, markers, stiff, spreads, pairs = self._matcher_for(key)
         if matcher is None and st.steady and not gait_changed and \
-                self.complete_gait is not None and key not in self._completed:
-            self._completed.add(key)
+                self.complete_gait is not None:
             for entry in self.complete_gait(key):  # a clock the table lacks, simulated once
                 self.table.add(entry)
             idx, matcher, markers, stiff, spreads, pairs = self._matcher_for(key)

@@ -30,9 +30,9 @@ from .table import MarkerTable, TableEntry
 
 class ClockEntries:
     """``__call__(gait_key)`` -> the new entries of that clock, one per ground of ``table``
-    on which the clock neither falls nor stalls. ``simulate`` is the env's
-    ``simulate_marker(gait, ground, k, n_steady)``; the grounds are the table's
-    ``metadata["grounds"]`` (name -> segment properties, written by ``rhex-gym
+    on which the clock neither falls nor stalls; [] for a clock it has done before.
+    ``simulate`` is the env's ``simulate_marker(gait, ground, k, n_steady)``; the grounds are
+    the table's ``metadata["grounds"]`` (name -> segment properties, written by ``rhex-gym
     build-table``). ``clocks`` and ``seconds`` count the work done."""
 
     def __init__(self, simulate, table: MarkerTable, n_steady: int = 16):
@@ -48,6 +48,7 @@ class ClockEntries:
         self.grounds = {name: props for name, props in grounds.items() if name in self.ids}
         self.done: set[tuple] = set()  # clocks simulated (shared by the classifiers using it)
         self.clocks, self.seconds = 0, 0.0
+        self._warned_empty = False
 
     def __call__(self, gait: tuple[float, float, float, float]) -> list[TableEntry]:
         key = tuple(gait)
@@ -71,8 +72,6 @@ class ClockEntries:
                           "of the table, so its strides get no label; warned once",
                           RuntimeWarning, stacklevel=3)
         return out
-
-    _warned_empty = False
 
 
 def clock_entries_for(base, table: MarkerTable, simulate_clocks: bool | None
