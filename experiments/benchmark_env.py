@@ -61,8 +61,9 @@ def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, 
 
 def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     """us per stride: the full static classifier update (shipped all-grounds table, 8 entries
-    per gait; median of 7 passes over 60 strides), and marker + Eq. 9 against 25 entries;
-    and the wrapper's share of a wrapped env step."""
+    per gait; median of 7 passes over 60 strides, each after ``reset()``, as the wrapper
+    resets its classifier each episode: the gait's fit, once per process, is left out), and
+    marker + Eq. 9 against 25 entries; and the wrapper's share of a wrapped env step."""
     import numpy as np
 
     from wrappers import TerrainLabelObservation
@@ -76,8 +77,11 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     env.reset(seed=seed)
     traces = [env.step(0)[4]["stride"] for _ in range(strides)]
     runs = []
+    clf = TerrainClassifier(table)
+    for tr in traces:  # the first walk fits the gait's entries, once
+        clf.update(tr)
     for _ in range(7):  # median of 7 walks through the same strides, each from a reset
-        clf = TerrainClassifier(table)
+        clf.reset()
         t0 = time.perf_counter()
         for tr in traces:
             clf.update(tr)

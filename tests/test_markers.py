@@ -61,3 +61,18 @@ def test_marker_noise_matches_trace_noise_statistics():
     direct = marker_noise(rng, 600, 50, 0.003, 0.001, 300)
     for c in range(4):
         assert direct[:, :, c].std() == pytest.approx(via_trace[:, :, c].std(), rel=0.1)
+
+
+def test_eq9_distance_is_its_definition_and_the_same_for_any_channel_count():
+    rng = np.random.default_rng(3)
+    for c in (4, 3):
+        table = rng.normal(size=(6, 50, c)) * 10.0 ** rng.uniform(-3, 1, size=c)
+        marker = table[2] + rng.normal(size=(50, c)) * 0.01
+        expected = np.linalg.norm(table - marker[None], axis=2).sum(axis=1)
+        assert np.allclose(marker_distances(marker, table), expected, rtol=1e-12, atol=0.0)
+    # 4 channels take a path of their own: it sums the squares as the einsum of the others
+    table4 = rng.normal(size=(5, 40, 4))
+    marker4 = rng.normal(size=(40, 4))
+    diff = table4 - marker4[None]
+    assert np.array_equal(marker_distances(marker4, table4),
+                          np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1))

@@ -9,6 +9,7 @@ from wrappers.poincare import (
     SteadyDetector,
     estimate_sensor_noise,
     noise_floor_of_d,
+    noise_from_errors,
     poincare_from_trace,
 )
 
@@ -47,6 +48,18 @@ def test_noise_estimate_and_threshold_follow_sensor_noise():
     assert noisy[-1].threshold > 0.01
     assert np.mean([s.steady for s in noisy[1:]]) > 0.95  # noise alone is not a transient
     assert noise_floor_of_d(0.0, 20, 0.001) == 0.0
+
+
+def test_noise_estimate_is_the_median_third_difference_of_each_leg():
+    rng = np.random.default_rng(1)
+    for n in (4, 5, 97, 500):
+        errors = np.cumsum(rng.normal(size=(n, 4)), axis=0) * 1e-3
+        d3 = np.abs(np.diff(errors[:, :2], n=3, axis=0)).ravel()  # both legs, never across
+        upper_median = np.sort(d3)[len(d3) // 2]
+        assert noise_from_errors(errors) == pytest.approx(1.4826 * upper_median / math.sqrt(20),
+                                                          rel=1e-9)
+    with pytest.raises(ValueError, match="at least 4 samples, got 3"):
+        noise_from_errors(np.zeros((3, 4)))
 
 
 def test_invalid_detector_settings():

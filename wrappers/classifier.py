@@ -183,7 +183,7 @@ class TerrainClassifier:
             self._recent.clear()
         self._gait = key
         errors = stride_errors(stride)
-        st = self.detector.update(stride, errors)
+        st = self.detector.update(stride, errors, self._period)
         marker = resample_bins(errors, self.k)
         self._recent.append(marker)
         if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle

@@ -29,15 +29,18 @@ def resample_bins(x: np.ndarray, k: int) -> np.ndarray:
     if n < k:
         x = np.repeat(x, -(-k // n), axis=0)
         n = len(x)
-    edges, counts = _bins(n, k)
+    edges, counts = _bins(n, k, x.shape[1:])
     return np.add.reduceat(x, edges, axis=0) / counts
 
 
 @functools.lru_cache(maxsize=64)
-def _bins(n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(first sample of each of k equal bins of n samples, samples per bin as a column)."""
+def _bins(n: int, k: int, tail: tuple[int, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """(first sample of each of k equal bins of n samples, samples per bin as floats of shape
+    (k, *tail): a full array divides faster than a broadcast column, with the same result)."""
     edges = (np.arange(k) * n) // k
-    counts = np.diff(np.append(edges, n))[:, None]
+    per_bin = np.diff(np.append(edges, n)).astype(np.float64)
+    counts = np.ascontiguousarray(np.broadcast_to(per_bin.reshape(k, *([1] * len(tail))),
+                                                  (k, *tail)))
     edges.flags.writeable = counts.flags.writeable = False
     return edges, counts
 
@@ -45,8 +48,9 @@ def _bins(n: int, k: int) -> tuple[np.ndarray, np.ndarray]:
 def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:
     """(n, 4): hip angle errors phi - phi_ref and speed errors dphi - dphi_ref of both legs."""
     out = np.empty((len(stride["hip_angle"]), 4))
-    np.subtract(stride["hip_angle"], stride["ref_angle"], out=out[:, :2])
-    np.subtract(stride["hip_speed"], stride["ref_speed"], out=out[:, 2:])
+    # order="F": numpy then loops down the n samples, not across the 2 columns n times
+    np.subtract(stride["hip_angle"], stride["ref_angle"], out=out[:, :2], order="F")
+    np.subtract(stride["hip_speed"], stride["ref_speed"], out=out[:, 2:], order="F")
     return out
 
 
@@ -64,7 +68,15 @@ def poincare_distance(p: np.ndarray, q: np.ndarray) -> float:
 def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     """s_j = sum_k ||m(t_k) - m_j(t_k)||_2 (Eq. 9) against every entry of ``table`` (M, k, c)."""
     diff = np.asarray(table)[:, :, :] - np.asarray(marker)[None, :, :]
-    return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
+    if diff.shape[2] != 4:
+        return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
+    # 4 columns (a stride marker): the squares summed in einsum's own order,
+    # (d0^2 + d2^2) + (d1^2 + d3^2), bit for bit, in 4 ufunc calls (einsum calls its inner
+    # loop once per bin, M K times)
+    np.multiply(diff, diff, out=diff)
+    sq = np.add(diff[:, :, 0], diff[:, :, 2])
+    sq += np.add(diff[:, :, 1], diff[:, :, 3], out=diff[:, :, 1])
+    return np.sqrt(sq, out=sq).sum(axis=1)
 
 
 def sample_period(stride: Mapping[str, np.ndarray]) -> float:

@@ -44,7 +44,7 @@ def poincare_from_trace(stride: Mapping[str, np.ndarray], window: int = DEFAULT_
 def poincare_from_errors(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np.ndarray:
     """``poincare_from_trace`` on the (n, 4) error array of ``markers.stride_errors``."""
     w = min(window, len(errors))
-    return errors[-w:].sum(axis=0) / w
+    return np.add.reduce(errors[-w:], axis=0) / w
 
 
 def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
@@ -59,14 +59,22 @@ def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
 
 def noise_from_errors(errors: np.ndarray) -> float:
     """``estimate_sensor_noise`` on the (n, 4) error array (angle columns 0-1)."""
-    e = np.ascontiguousarray(errors[:, :2])  # contiguous rows: numpy loops over them as 1-D
-    # |e[3:] - 3 e[2:-1] + 3 e[1:-2] - e[:-3]|, in that order, into one buffer
-    d3 = np.multiply(e[2:-1], 3.0)
-    np.subtract(e[3:], d3, out=d3)
-    np.add(d3, np.multiply(e[1:-2], 3.0), out=d3)
-    np.subtract(d3, e[:-3], out=d3)
-    flat = np.abs(d3, out=d3).ravel()
-    half = len(flat) // 2
+    n = len(errors)
+    if n < 4:
+        raise ValueError(f"noise_from_errors: a third difference needs at least 4 samples, got "
+                         f"{n}")
+    # both legs' angle errors end to end, f = (e_1(0..n-1), e_2(0..n-1)), and their third
+    # difference |f[3:] - 3 f[2:-1] + 3 f[1:-2] - f[:-3]| in that order: each numpy call is
+    # one contiguous loop. The 3 differences that straddle the two legs are set to inf, so
+    # the median below, at index n - 3 of the 2 (n - 3) true values, is theirs alone.
+    f = np.ascontiguousarray(errors[:, :2].T).ravel()
+    f3 = np.multiply(f, 3.0)
+    d3 = np.subtract(f[3:], f3[2:-1])
+    d3 += f3[1:-2]
+    d3 -= f[:-3]
+    flat = np.abs(d3, out=d3)
+    flat[n - 3:n] = math.inf
+    half = n - 3
     flat.partition(half)
     return float(1.4826 * flat[half] / math.sqrt(20.0))
 
@@ -115,20 +123,27 @@ class SteadyDetector:
         self._was_steady = False
         self._sigmas.clear()
 
-    def update(self, stride: Mapping[str, np.ndarray],
-               errors: np.ndarray | None = None) -> SteadyState:
-        """One stride; ``errors`` (n, 4) may be passed when already computed."""
+    def update(self, stride: Mapping[str, np.ndarray], errors: np.ndarray | None = None,
+               period_s: float | None = None) -> SteadyState:
+        """One stride; ``errors`` (n, 4) and the sampling period [s] may be passed when
+        already computed."""
         errors = stride_errors(stride) if errors is None else errors
+        period_s = sample_period(stride) if period_s is None else period_s
         p = poincare_from_errors(errors, self.window)
         self._sigmas.append(noise_from_errors(errors))
         sigma = float(statistics.median(self._sigmas))
         threshold = max(self.base_threshold,
-                        self.z * noise_floor_of_d(sigma, self.window, sample_period(stride)))
-        # d_n for n = 1 .. max_period (only as far back as this walk goes)
-        dn = [float(np.linalg.norm(p - q)) for q in reversed(self._previous)]
+                        self.z * noise_floor_of_d(sigma, self.window, period_s))
+        # d_n = ||p_i - p_(i-n)|| for n = 1 .. max_period (as far back as this walk goes);
+        # sqrt(v . v) is what np.linalg.norm computes for a vector, without its overhead
+        dn = [math.sqrt(v.dot(v)) for v in (p - q for q in reversed(self._previous))]
         self._previous.append(p)
         d = dn[0] if dn else math.inf
-        period = next((n for n, dist in enumerate(dn, 1) if dist < threshold), 0)
+        period = 0
+        for n, dist in enumerate(dn, 1):
+            if dist < threshold:
+                period = n
+                break
         steady = period > 0
         disturbance = self._was_steady and not steady
         self._was_steady = steady
