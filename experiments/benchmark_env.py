@@ -154,6 +154,8 @@ def main(argv: list[str] | None = None) -> dict:
         **clf,
         "rhex_realtime_factor": med(x for x, _ in lean),
         "rhex_us_per_substep_at_step": med(u for _, u in lean),
+        # the classifier's cost in env substeps of the same run: robust to the machine's speed
+        "classifier_update_in_env_substeps": clf["classifier_update_us"] / med(u for _, u in lean),
         "plain_api_us_per_substep": med(u for _, u in plain),
         "plain_api_realtime_factor": med(x for x, _ in plain),
         "lean_speedup_over_plain_api": med(p[1] / lo[1] for lo, p in zip(lean, plain,
@@ -174,7 +176,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"plain-API reference substep: {out['plain_api_us_per_substep']:.1f} us "
           f"({out['plain_api_realtime_factor']:.0f}x); lean is "
           f"{out['lean_speedup_over_plain_api']:.1f}x faster")
-    print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9); "
+    print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9; the "
+          f"time of {out['classifier_update_in_env_substeps']:.1f} env substeps in this run); "
           f"marker + Eq. 9 against {clf['table_entries']} entries "
           f"{clf['marker_and_eq9_vs_25_entries_us']:.0f} us; TerrainLabelObservation adds "
           f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")

@@ -67,7 +67,11 @@ def poincare_distance(p: np.ndarray, q: np.ndarray) -> float:
 
 def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     """s_j = sum_k ||m(t_k) - m_j(t_k)||_2 (Eq. 9) against every entry of ``table`` (M, k, c)."""
-    diff = np.asarray(table)[:, :, :] - np.asarray(marker)[None, :, :]
+    table, marker = np.asarray(table), np.asarray(marker)
+    if table.ndim != 3 or marker.shape != table.shape[1:]:
+        raise ValueError(f"marker_distances: need a (k, c) marker and an (M, k, c) table, got "
+                         f"{marker.shape} and {table.shape}")
+    diff = table - marker
     if diff.shape[2] != 4:
         return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
     # 4 columns (a stride marker): the squares summed in einsum's own order,
@@ -76,7 +80,7 @@ def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     np.multiply(diff, diff, out=diff)
     sq = np.add(diff[:, :, 0], diff[:, :, 2])
     sq += np.add(diff[:, :, 1], diff[:, :, 3], out=diff[:, :, 1])
-    return np.sqrt(sq, out=sq).sum(axis=1)
+    return np.add.reduce(np.sqrt(sq, out=sq), axis=1)
 
 
 def sample_period(stride: Mapping[str, np.ndarray]) -> float:
