@@ -63,7 +63,8 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     """us per stride: the full static classifier update (shipped all-grounds table, 8 entries
     per gait; median of 7 passes over 60 strides, each after ``reset()``, as the wrapper
     resets its classifier each episode: the gait's fit, once per process, is left out), and
-    marker + Eq. 9 against 25 entries; and the wrapper's share of a wrapped env step."""
+    what ``unknown=True`` adds to it (interleaved passes); marker + Eq. 9 against 25 entries;
+    and the wrapper's share of a wrapped env step."""
     import numpy as np
 
     from wrappers import TerrainLabelObservation
@@ -76,17 +77,21 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     env = gym.make("rhex_gym:BipedRHex-v1", track="table1")
     env.reset(seed=seed)
     traces = [env.step(0)[4]["stride"] for _ in range(strides)]
-    runs = []
-    clf = TerrainClassifier(table)
-    for tr in traces:  # the first walk fits the gait's entries, once
-        clf.update(tr)
-    for _ in range(7):  # median of 7 walks through the same strides, each from a reset
-        clf.reset()
-        t0 = time.perf_counter()
-        for tr in traces:
+    runs: dict[bool, list[float]] = {False: [], True: []}  # by unknown=
+    clfs = {u: TerrainClassifier(table, unknown=u) for u in runs}
+    for clf in clfs.values():
+        for tr in traces:  # the first walk fits the gait's entries, once
             clf.update(tr)
-        runs.append((time.perf_counter() - t0) / strides * 1e6)
-    update_us = statistics.median(runs)
+    for _ in range(7):  # median of 7 walks through the same strides, each from a reset
+        for u, clf in clfs.items():
+            clf.reset()
+            t0 = time.perf_counter()
+            for tr in traces:
+                clf.update(tr)
+            runs[u].append((time.perf_counter() - t0) / strides * 1e6)
+    update_us = statistics.median(runs[False])
+    unknown_extra = statistics.median(b / a - 1.0 for a, b in zip(runs[False], runs[True],
+                                                                   strict=True))
     all_markers = np.array([e.marker for e in table.entries[:25]])  # a 25-entry table
     t0 = time.perf_counter()
     for tr in traces:
@@ -104,7 +109,8 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
             costs[name].append(time.perf_counter() - t0)
     overhead = statistics.median(w / p - 1 for w, p in zip(costs["wrapped"], costs["plain"],
                                                             strict=True))
-    return {"classifier_update_us": update_us, "marker_and_eq9_vs_25_entries_us": match25_us,
+    return {"classifier_update_us": update_us, "unknown_test_extra_fraction": unknown_extra,
+            "marker_and_eq9_vs_25_entries_us": match25_us,
             "wrapper_overhead_fraction": overhead, "table_entries": len(all_markers)}
 
 
@@ -177,7 +183,8 @@ def main(argv: list[str] | None = None) -> dict:
           f"({out['plain_api_realtime_factor']:.0f}x); lean is "
           f"{out['lean_speedup_over_plain_api']:.1f}x faster")
     print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9; the "
-          f"time of {out['classifier_update_in_env_substeps']:.1f} env substeps in this run); "
+          f"time of {out['classifier_update_in_env_substeps']:.1f} env substeps in this run; "
+          f"unknown=True adds {100 * clf['unknown_test_extra_fraction']:.0f}%); "
           f"marker + Eq. 9 against {clf['table_entries']} entries "
           f"{clf['marker_and_eq9_vs_25_entries_us']:.0f} us; TerrainLabelObservation adds "
           f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")

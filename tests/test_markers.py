@@ -76,3 +76,5 @@ def test_eq9_distance_is_its_definition_and_the_same_for_any_channel_count():
     diff = table4 - marker4[None]
     assert np.array_equal(marker_distances(marker4, table4),
                           np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1))
+    with pytest.raises(ValueError, match=r"\(k, c\) marker and an \(M, k, c\) table"):
+        marker_distances(marker4.ravel(), table4)

@@ -58,6 +58,13 @@ def test_noise_estimate_is_the_median_third_difference_of_each_leg():
         upper_median = np.sort(d3)[len(d3) // 2]
         assert noise_from_errors(errors) == pytest.approx(1.4826 * upper_median / math.sqrt(20),
                                                           rel=1e-9)
+    one_leg_lost = errors.copy()
+    one_leg_lost[:, 0] = np.nan  # half the differences NaN: no median
+    assert math.isnan(noise_from_errors(one_leg_lost))
+    one_leg = errors[:, :1]
+    assert noise_from_errors(one_leg) == pytest.approx(
+        1.4826 * np.sort(np.abs(np.diff(one_leg[:, 0], n=3)))[(len(one_leg) - 3) // 2]
+        / math.sqrt(20), rel=1e-9)
     with pytest.raises(ValueError, match="at least 4 samples, got 3"):
         noise_from_errors(np.zeros((3, 4)))
 

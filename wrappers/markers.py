@@ -68,13 +68,13 @@ def poincare_distance(p: np.ndarray, q: np.ndarray) -> float:
 def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     """s_j = sum_k ||m(t_k) - m_j(t_k)||_2 (Eq. 9) against every entry of ``table`` (M, k, c)."""
     table, marker = np.asarray(table), np.asarray(marker)
-    if table.ndim != 3 or marker.shape != table.shape[1:]:
+    if table.ndim != 3 or marker.ndim != 2:
         raise ValueError(f"marker_distances: need a (k, c) marker and an (M, k, c) table, got "
-                         f"{marker.shape} and {table.shape}")
+                         f"shapes {marker.shape} and {table.shape}")
     diff = table - marker
-    if diff.shape[2] != 4:
+    if diff.shape[2] != 4 or diff.dtype != np.float64:
         return np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)).sum(axis=1)
-    # 4 columns (a stride marker): the squares summed in einsum's own order,
+    # 4 float columns (a stride marker): the squares summed in einsum's own order,
     # (d0^2 + d2^2) + (d1^2 + d3^2), bit for bit, in 4 ufunc calls (einsum calls its inner
     # loop once per bin, M K times)
     np.multiply(diff, diff, out=diff)

@@ -63,18 +63,21 @@ def noise_from_errors(errors: np.ndarray) -> float:
     if n < 4:
         raise ValueError(f"noise_from_errors: a third difference needs at least 4 samples, got "
                          f"{n}")
-    # both legs' angle errors end to end, f = (e_1(0..n-1), e_2(0..n-1)), and their third
+    # the legs' angle errors end to end, f = (e_1(0..n-1), e_2(0..n-1)), and their third
     # difference |f[3:] - 3 f[2:-1] + 3 f[1:-2] - f[:-3]| in that order: each numpy call is
-    # one contiguous loop. The 3 differences that straddle the two legs are set to inf, so
-    # the median below, at index n - 3 of the 2 (n - 3) true values, is theirs alone.
-    f = np.ascontiguousarray(errors[:, :2].T).ravel()
+    # one contiguous loop. The 3 differences that straddle two legs are set to NaN, which
+    # partition sorts after every number (and after the legs' own NaNs), so the element at
+    # index legs (n - 3) // 2 is the same as among the legs' own differences.
+    legs = min(2, errors.shape[1])
+    f = np.ascontiguousarray(errors[:, :legs].T).ravel()
     f3 = np.multiply(f, 3.0)
     d3 = np.subtract(f[3:], f3[2:-1])
     d3 += f3[1:-2]
     d3 -= f[:-3]
     flat = np.abs(d3, out=d3)
-    flat[n - 3:n] = math.inf
-    half = n - 3
+    for leg in range(1, legs):
+        flat[leg * n - 3:leg * n] = math.nan
+    half = legs * (n - 3) // 2
     flat.partition(half)
     return float(1.4826 * flat[half] / math.sqrt(20.0))
 
