@@ -24,7 +24,7 @@ quadrature with the mean sensor-noise norm, plus ``novelty_z`` standard deviatio
 noisy Eq. 9 sum; and
 ``StrideLabel.extrapolated`` when the stiffness estimate's projection lies beyond its two
 entries by more than ``novelty_z`` x (noise distance + spread). ``extrapolated`` is always
-computed; the unknown test (about 40% more per stride, ``make bench``) only with
+computed; the unknown test (about 50% more per stride, ``make bench``) only with
 ``unknown=True`` (static mode),
 which then gives an unknown stride the label ``UNKNOWN``.
 Dynamic mode keeps its own logic: a stride farther than the novelty threshold from every
@@ -220,7 +220,7 @@ class TerrainClassifier:
             else:
                 eq9 = scores
             est, over = stiffness_estimate(marker, markers, stiff, eq9, pairs, order)
-            if self.unknown:  # the coverage test costs about 40% more per stride: opt-in
+            if self.unknown:  # the coverage test costs about 50% more per stride: opt-in
                 point, e1, e2 = nearest_point(marker, markers, eq9)
                 dist = float(np.linalg.norm(marker - point, axis=1).sum())
                 spread = max(spreads[e1], spreads[e2])
