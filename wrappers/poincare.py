@@ -66,8 +66,8 @@ def noise_from_errors(errors: np.ndarray) -> float:
     # the legs' angle errors end to end, f = (e_1(0..n-1), e_2(0..n-1)), and their third
     # difference |f[3:] - 3 f[2:-1] + 3 f[1:-2] - f[:-3]| in that order: each numpy call is
     # one contiguous loop. The 3 differences that straddle two legs are set to NaN, which
-    # partition sorts after every number (and after the legs' own NaNs), so the element at
-    # index legs (n - 3) // 2 is the same as among the legs' own differences.
+    # partition sorts after every number, so the element at index legs * (n - 3) // 2 is the
+    # one it is among the legs' own differences (NaN when half of those are NaN).
     legs = min(2, errors.shape[1])
     f = np.ascontiguousarray(errors[:, :legs].T).ravel()
     f3 = np.multiply(f, 3.0)
