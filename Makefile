@@ -3,7 +3,7 @@
 # The interpreter of .venv: Debian's python3.11 where the machine has it with venv support,
 # else python3. Debian's is a statically linked build; the substep runs about 7% fewer
 # instructions on it than on pyenv's shared-library 3.11 (callgrind, same code, bit-identical
-# results; README, Speed).
+# results).
 PY ?= $(shell /usr/bin/python3.11 -c 'import ensurepip, venv' >/dev/null 2>&1 \
 	&& echo /usr/bin/python3.11 || echo python3)
 VENV := .venv

@@ -161,7 +161,8 @@ def plot_log(path: str, result: dict, out: Path, fmt: LogFormat | None = None) -
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="rhex-logs", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="rhex-logs", description=" ".join(
+        __doc__.split("\n\n")[0].split()))
     sub = p.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build", help="a table from labelled logs")
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
