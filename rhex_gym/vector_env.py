@@ -82,7 +82,7 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  traces: bool = False, render_mode: str | None = None,
-                 tracks: list | None = None, **kwargs: Any):
+                 tracks: list | None = None, substep: str | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
                 num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -138,7 +138,8 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
         self.robot, self.sim_params = t.robot, t.sim_params
         self.gait_names = t.gait_names
         self.obs_slices = t.obs_slices
-        self.vsim = VectorSim(n, t.robot, t.sim_params)
+        self.vsim = VectorSim(n, t.robot, t.sim_params, substep)
+        self.substep = "numpy" if self.vsim.kernel is None else "c"
         self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.tracks: list[Track | None] = [None] * n
         self.track_seeds = np.full(n, -1, np.int64)

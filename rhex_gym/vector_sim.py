@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _substep_kernel
 from ._body_block import BodyBlock
 from .dynamics import TOUCHDOWN_CLEARANCE
 from .gait import ClockArrays, Gait, clock_arrays
@@ -171,8 +172,10 @@ class VectorSim:
 
     FALL_HEIGHT = 0.05  # as BipedSim
 
-    def __init__(self, n: int, robot: RobotParams, sim: SimParams):
+    def __init__(self, n: int, robot: RobotParams, sim: SimParams, substep: str | None = None):
         self.n, self.robot, self.params = n, robot, sim
+        # the compiled substep (``_substep.c``), or None for the numpy one
+        self.kernel = _substep_kernel.load(substep)
         self.block = BodyBlock([robot.body_mass] * n + [robot.foot_mass] * (2 * n))
         self.tracks = TrackArrays(n, robot.belly_half_length)
         self._tables: dict[Gait, ClockArrays] = {}
@@ -286,8 +289,11 @@ class VectorSim:
         start_err = self.reset_samples(gaits)[:, 0:2].T.copy()
         x0 = self.state()[0, :, 0].copy()
         td0 = self.leg["td"].copy()
-        with np.errstate(all="ignore"):
-            out = self._substeps(n_sub, n_max, ref_a, ref_s, gidx, samples, every, r)
+        if self.kernel is not None:
+            out = self._substeps_c(n_sub, n_max, ref_a, ref_s, gidx, samples, every, r)
+        else:
+            with np.errstate(all="ignore"):
+                out = self._substeps(n_sub, n_max, ref_a, ref_s, gidx, samples, every, r)
         energy, fell, min_fy, slips, bellies = out
         end = self.state()
         diverged = ~np.isfinite(end).all(axis=(0, 2))
@@ -297,30 +303,78 @@ class VectorSim:
         return BatchStride(n_done, n_sub, energy * self.params.dt, fell, min_fy, slips, bellies,
                            samples, x0, x1, self.leg["td"] - td0, start_err, diverged)
 
+    def constants(self, r: RobotParams) -> dict[str, float]:
+        """The substep's constants, as the lean loop computes them (``(-kp) * e`` is what
+        ``-kp * e`` computes)."""
+        dt = self.params.dt
+        m, mu, ts = r.foot_mass, r.leg_damping, r.stall_torque
+        return {"dt": dt, "mu": mu, "nkp": -r.hip_kp, "nk": -r.leg_stiffness, "nmu": -mu,
+                "l0": r.leg_rest_length, "kd": r.hip_kd, "ts": ts, "ts2": 2.0 * ts,
+                "ts_wnl": ts / r.no_load_speed, "wnl": r.no_load_speed,
+                "rloss": r.winding_loss_coefficient, "m_dt": m / dt, "a": mu * dt / m,
+                "a1": 1.0 + mu * dt / m, "dtg": dt * GRAVITY, "mg": m * GRAVITY,
+                "belly": r.belly_height, "kb": r.belly_stiffness, "cb": r.belly_damping,
+                "mub": r.belly_friction, "mb_dt": r.body_mass / dt,
+                "fall_height": self.FALL_HEIGHT, "clearance": TOUCHDOWN_CLEARANCE}
+
+    def _substeps_c(self, n_sub, n_max, ref_a, ref_s, gidx, samples, every, r):
+        """The substep loop with the compiled kernel (``_substep.c``): the same per-robot
+        arithmetic as ``_substeps``, and pymunk steps the Space between its calls."""
+        n = self.n
+        dt = self.params.dt
+        block, tracks = self.block, self.tracks
+        energy = np.zeros(n)
+        min_fy = np.full(n, INF)
+        slips = np.zeros(n, np.int64)
+        bellies = np.zeros(n, np.int64)
+        fell = np.zeros(n, bool)
+        n_done = n_sub.astype(np.int64)
+        saved_state = np.empty((3, n, 4))
+        active = np.ones(n, bool)
+        landed = np.empty(2 * n, np.int64)
+        ref_a, ref_s = np.ascontiguousarray(ref_a), np.ascontiguousarray(ref_s)
+        gidx = np.ascontiguousarray(gidx, np.int64)
+        arrays = {"ref_a": ref_a, "ref_s": ref_s, "gidx": gidx, "n_sub": n_done.copy(),
+                  "ends": tracks.ends, "laws": tracks.laws, "belly_lo": tracks.belly_lo,
+                  "belly_hi": tracks.belly_hi, "last": tracks.last,
+                  "active": active, "fell": fell, "n_done": n_done, "slips": slips,
+                  "bellies": bellies, "energy": energy, "min_fy": min_fy,
+                  "saved": saved_state, "samples": samples, "landed": landed}
+        arrays.update(self.leg)
+        scalars = self.constants(r) | {"n": n, "every": every, "n_gaits": ref_a.shape[2],
+                                       "n_seg": tracks.capacity, "n_active": n}
+        batch = self.kernel.batch(scalars, arrays, {"pv": block.pv, "force": block.force})
+        substep, read, write_force, step = self.kernel.substep, block.read, block.write_force, \
+            block.step
+        set_pv = block.mode == "batch"  # a copy of pymunk's state: touchdowns go through pymunk
+        pv = block.pv
+        for i in range(n_max):
+            read()
+            k = substep(batch, i)
+            if k and set_pv:
+                for body in landed[:k].tolist():
+                    block.set_vx(body, float(pv[body, 2]))
+            if not batch.n_active:
+                break
+            write_force()
+            step(dt)
+        idle = ~active  # robots that finished early: back to their state at their end
+        if idle.any():
+            rows = np.flatnonzero(idle)
+            state = saved_state[:, rows].reshape(3 * len(rows), 4)
+            block.set_states((np.arange(3)[:, None] * n + rows).reshape(-1), state)
+        self._n_done = n_done
+        return energy, fell, min_fy, slips, bellies
+
     def _substeps(self, n_sub, n_max, ref_a, ref_s, gidx, samples, every, r):
         """The substep loop: ``_lean_stride.run_stride`` over arrays (legs (2, N))."""
         n = self.n
-        dt = self.params.dt
-        m = r.foot_mass
-        mu = r.leg_damping
-        nkp, nk, nmu = -r.hip_kp, -r.leg_stiffness, -mu
-        l0 = r.leg_rest_length
-        kd = r.hip_kd
-        ts = r.stall_torque
-        ts2 = 2.0 * ts
-        ts_wnl = ts / r.no_load_speed
-        wnl = r.no_load_speed
-        rloss = r.winding_loss_coefficient
-        m_dt = m / dt
-        a = mu * dt / m
-        a1 = 1.0 + a
-        dtg = dt * GRAVITY
-        mg = m * GRAVITY
-        belly = r.belly_height
-        kb, cb, mub = r.belly_stiffness, r.belly_damping, r.belly_friction
-        mb_dt = r.body_mass / dt
-        fall_height = self.FALL_HEIGHT
-        clearance = TOUCHDOWN_CLEARANCE
+        c = self.constants(r)
+        dt, m_dt, a, a1, dtg, mg = c["dt"], c["m_dt"], c["a"], c["a1"], c["dtg"], c["mg"]
+        mu, nkp, nk, nmu, l0, kd = c["mu"], c["nkp"], c["nk"], c["nmu"], c["l0"], c["kd"]
+        ts, ts2, ts_wnl, wnl, rloss = c["ts"], c["ts2"], c["ts_wnl"], c["wnl"], c["rloss"]
+        belly, kb, cb, mub, mb_dt = c["belly"], c["kb"], c["cb"], c["mub"], c["mb_dt"]
+        fall_height, clearance = c["fall_height"], c["clearance"]
         leg = self.leg
         tracks = self.tracks
         block = self.block
