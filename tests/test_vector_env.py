@@ -13,8 +13,15 @@ from rhex_gym.grounds import GROUNDS, ground_segment
 from rhex_gym.vector_env import BipedRHexVectorEnv
 
 ENV_ID = "rhex_gym:BipedRHex-v1"
-# The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward).
+# The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward),
+# on the numpy substep; the compiled substep agrees exactly.
 TOL = 1e-9
+SUBSTEPS = ("c", "numpy")
+
+
+def agrees(worst: float, substep: str) -> bool:
+    """The compiled substep is bit-identical to the single env; the numpy one within TOL."""
+    return worst == 0.0 if substep == "c" else worst < TOL
 INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
                  "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
                  "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
@@ -41,11 +48,13 @@ def state_of(single):
     return np.concatenate([s.body, s.feet.ravel()])
 
 
-def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000):
+def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000,
+            substep="c"):
     """Step a vector env and n single envs with the same seeds and actions; return the worst
     relative difference of state, reward and info values, how many episodes ended and how
     many of those by termination."""
-    venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, **kw)
+    venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, substep=substep,
+                    **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
     sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
@@ -109,39 +118,60 @@ def continuous_random(n, seed=0):
     return lambda k: plan[k // 2]
 
 
-def test_vector_env_follows_the_single_env_on_table1_for_100_strides():
-    worst, *_ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3))
-    assert worst < TOL
+@pytest.mark.parametrize("substep", SUBSTEPS)
+def test_vector_env_follows_the_single_env_on_table1_for_100_strides(substep):
+    worst, *_ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3), substep=substep)
+    assert agrees(worst, substep), worst
 
 
+@pytest.mark.parametrize("substep", SUBSTEPS)
 @pytest.mark.parametrize("track", ["mixed", "random"])
-def test_vector_env_follows_the_single_env_with_gait_switches(track):
+def test_vector_env_follows_the_single_env_with_gait_switches(track, substep):
     worst, *_ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4, 30,
-                       5, discrete_switching(4, 1))
-    assert worst < TOL
+                        5, discrete_switching(4, 1), substep=substep)
+    assert agrees(worst, substep), worst
 
 
-def test_vector_env_follows_the_single_env_with_continuous_actions():
+@pytest.mark.parametrize("substep", SUBSTEPS)
+def test_vector_env_follows_the_single_env_with_continuous_actions(substep):
     worst, *_ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
-                       continuous_random(4))
-    assert worst < TOL
+                        continuous_random(4), substep=substep)
+    assert agrees(worst, substep), worst
 
 
+@pytest.mark.parametrize("substep", SUBSTEPS)
 @pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
-def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
+def test_autoreset_matches_single_envs_reset_at_the_end(autoreset, substep):
     worst, ended, _ = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,
-                              continuous_random(4, 2), autoreset=autoreset, max_steps=8)
+                              continuous_random(4, 2), autoreset=autoreset, max_steps=8,
+                              substep=substep)
     assert ended >= 8
-    assert worst < TOL
+    assert agrees(worst, substep), worst
 
 
-def test_falls_terminate_as_in_the_single_env():
+@pytest.mark.parametrize("substep", SUBSTEPS)
+def test_falls_terminate_as_in_the_single_env(substep):
     from rhex_gym.params import RobotParams
 
     weak = RobotParams(stall_torque=0.4)  # hips too weak to hold the body up: it falls
     worst, ended, terminated = compare({"track": "table1", "robot": weak}, 3, 8, 0,
-                                       discrete_switching(3))
-    assert terminated >= 3 and worst < TOL
+                                       discrete_switching(3), substep=substep)
+    assert terminated >= 3 and agrees(worst, substep), worst
+
+
+@pytest.mark.parametrize("substep", SUBSTEPS)
+def test_pymunks_batch_api_gives_the_same_trajectories(monkeypatch, substep):
+    """Where the contiguous body layout is not recognised, pymunk's batch API carries the
+    state: touchdowns then set the foot's velocity through pymunk."""
+    import functools
+
+    from rhex_gym import vector_sim
+
+    monkeypatch.setattr(vector_sim, "BodyBlock", functools.partial(vector_sim.BodyBlock,
+                                                                   mode="batch"))
+    assert make_vec(1).unwrapped.vsim.block.mode == "batch"
+    worst, *_ = compare({"track": "mixed"}, 3, 12, 7, discrete_switching(3, 2), substep=substep)
+    assert agrees(worst, substep), worst
 
 
 def test_make_vec_gives_the_native_env_with_its_metadata():
