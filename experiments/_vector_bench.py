@@ -32,10 +32,11 @@ def _steps_for(n: int) -> int:
 
 
 def vector_rate(n: int, track: str, seed: int, steps: int | None = None,
-                start_at: float | None = None) -> float:
-    """Simulated robot-seconds per wall-second of the vector env (one process)."""
+                start_at: float | None = None, substep: str | None = None) -> float:
+    """Simulated robot-seconds per wall-second of the vector env (one process; ``substep``:
+    the vector env's argument, None its default)."""
     env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                       **track_kwargs(track, n))
+                       substep=substep, **track_kwargs(track, n))
     env.reset(seed=seed)
     act = np.full(n, DEFAULT_ACTION)
     env.step(act)  # warm-up: clock tables, caches
@@ -197,18 +198,25 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
     import statistics
 
     med = statistics.median
-    out: dict = {"rates": {}}
+    probe = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point")
+    out: dict = {"substep": probe.unwrapped.substep, "rates": {}}
+    probe.close()
+    numpy_sizes = (128, 512)  # the numpy substep beside it, for the speed-up
     for track in ("table1", "mixed"):
         rates = {n: [] for n in sizes}
+        numpy_rates = {n: [] for n in numpy_sizes}
         single, sync, asyn = [], [], []
         for r in range(runs):  # interleaved: machine noise hits every N alike
             for n in sizes:
                 rates[n].append(vector_rate(n, track, seed + r))
+            for n in numpy_sizes:
+                numpy_rates[n].append(vector_rate(n, track, seed + r, substep="numpy"))
             single.append(single_rate(track, seed + r))
             sync.append(gym_vector_rate("sync", 8, track, seed + r))
             asyn.append(gym_vector_rate("async", 8, track, seed + r))
         out["rates"][track] = {
             "vector_env": {str(n): med(v) for n, v in rates.items()},
+            "vector_env_numpy_substep": {str(n): med(v) for n, v in numpy_rates.items()},
             "single_env": med(single), "sync_vector_env_8": med(sync),
             "async_vector_env_8": med(asyn)}
     best = max(sizes, key=lambda n: out["rates"]["mixed"]["vector_env"][str(n)])

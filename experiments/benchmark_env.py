@@ -10,6 +10,7 @@ installed (``pip install box2d``), also in the same run.
 
 The native vector env (``experiments/_vector_bench.py``), in the same run: simulated
 robot-seconds per wall-second for N = 1, 8, 32, 128 and 512 on Table I and on the mixed track
+(and with the numpy substep at N = 128 and 512)
 (sub-env i on the mixed track rotated by i segments, so that all its grounds are underfoot from
 the first stride), beside the single env and Gymnasium's Sync/AsyncVectorEnv of 8 single envs
 on the same tracks; two processes of the vector env at once; the label wrapper's share of a
@@ -206,11 +207,15 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def print_vector(vec: dict, runs: int) -> None:
-    print(f"native vector env, robot-s simulated per wall-s (median of {runs}):")
+    print(f"native vector env ({vec['substep']} substep), robot-s simulated per wall-s "
+          f"(median of {runs}):")
     for track, r in vec["rates"].items():
         cells = ", ".join(f"N={n}: {v:.0f}" for n, v in r["vector_env"].items())
-        print(f"  {track}: {cells}; single env {r['single_env']:.0f}, SyncVectorEnv(8) "
-              f"{r['sync_vector_env_8']:.0f}, AsyncVectorEnv(8) {r['async_vector_env_8']:.0f}")
+        numpy_cells = ", ".join(f"N={n}: {v:.0f}"
+                                for n, v in r["vector_env_numpy_substep"].items())
+        print(f"  {track}: {cells}; numpy substep {numpy_cells}; single env "
+              f"{r['single_env']:.0f}, SyncVectorEnv(8) {r['sync_vector_env_8']:.0f}, "
+              f"AsyncVectorEnv(8) {r['async_vector_env_8']:.0f}")
     two = vec["two_processes_mixed"]
     print(f"  two processes of N={two['num_envs_each']} on the mixed track: "
           f"{two['robot_s_per_s']:.0f} ({' + '.join(f'{x:.0f}' for x in two['per_process'])})")

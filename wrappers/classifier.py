@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .coverage import bin_noise, entry_spread, nearest_point, unknown_limit
+from .features import StrideFeatures
 from .markers import DEFAULT_K, resample_bins, sample_period, stride_errors
 from .matchers import make_matcher, stiffness_estimate
 from .poincare import SteadyDetector
@@ -173,7 +174,23 @@ class TerrainClassifier:
         return np.linalg.norm(markers - marker[None], axis=2).sum(1)
 
     # -- per stride ---------------------------------------------------------------------------
-    def update(self, stride: Mapping[str, np.ndarray]) -> StrideLabel:
+    def entry_markers(self, key: tuple) -> np.ndarray | None:
+        """The markers the template matcher of gait ``key`` scores against, once fitted and
+        current (else None): what ``features.batch_features`` takes as ``entries``."""
+        cached = self._matchers.get(key)
+        if cached is None or cached[5] != len(self.table) or cached[1].name != "template":
+            return None
+        return cached[2]
+
+    def update(self, stride: Mapping[str, np.ndarray],
+               features: StrideFeatures | None = None) -> StrideLabel:
+        """Label one stride. ``features``: its ``StrideFeatures`` when already computed
+        (``features.batch_features``, for many strides at once); the answer is the same."""
+        if features is not None and (features.marker.shape[0] != self.k or
+                                     features.window != self.detector.window):
+            raise ValueError(f"TerrainClassifier.update: features of K={features.marker.shape[0]}"
+                             f" and window {features.window}, the classifier has K={self.k} "
+                             f"and window {self.detector.window}")
         self._period = sample_period(stride)
         key = gait_key(stride["gait"])
         gait_changed = self._gait is not None and key != self._gait
@@ -183,9 +200,14 @@ class TerrainClassifier:
             self._carry = self._held  # r changed, e did not (after the run closed or merged)
             self._recent.clear()
         self._gait = key
-        errors = stride_errors(stride)
-        st = self.detector.update(stride, errors, self._period)
-        marker = resample_bins(errors, self.k)
+        if features is None:
+            errors = stride_errors(stride)
+            st = self.detector.update(stride, errors, self._period)
+            marker = resample_bins(errors, self.k)
+        else:
+            st = self.detector.update(stride, None, self._period, features.sample,
+                                      features.sigma)
+            marker = features.marker
         self._recent.append(marker)
         if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle
             marker = np.mean(list(self._recent)[-st.period:], axis=0)
@@ -208,7 +230,11 @@ class TerrainClassifier:
                           "`rhex-gym build-table`); warned once",
                           RuntimeWarning, stacklevel=2)
         if matcher is not None:
-            scores = matcher.scores(marker)
+            if features is not None and features.scores is not None and \
+                    features.entries is markers and marker is features.marker:
+                scores = features.scores  # Eq. 9, computed with the other strides
+            else:
+                scores = matcher.scores(marker)
             order = np.argsort(scores, kind="stable")  # order[0] is argmin's first best
             j = int(order[0])
             label = self.table.entries[idx[j]].terrain_id

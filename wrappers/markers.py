@@ -45,12 +45,83 @@ def _bins(n: int, k: int, tail: tuple[int, ...] = ()) -> tuple[np.ndarray, np.nd
     return edges, counts
 
 
+def resample_bins_batch(x: np.ndarray, k: int) -> np.ndarray:
+    """``resample_bins`` of each stride of x (M, c, n) (stride g: x[g].T), bit for bit:
+    (M, k, c).
+
+    Each bin's sum is numpy's own reduction order (``_pairwise``), done for all strides and all
+    bins of one width at once: a few calls, where ``np.add.reduceat`` loops over bins. The
+    samples are the last axis, so that every call runs along a long contiguous axis."""
+    m, c, n = x.shape
+    if k < 1 or n < 1:
+        raise ValueError(f"resample_bins: need k >= 1 and at least one sample, got k={k}, n={n}")
+    x = np.asarray(x, np.float64)
+    if n < k:
+        x = np.repeat(x, -(-k // n), axis=2)
+        n = x.shape[2]
+    edges, counts = _bins(n, k, (c,))
+    sums = np.empty((m, c, k))
+    if n % k == 0:  # bins of one width: each term is a strided view, no gather
+        w = n // k
+        view = x.reshape(m, c, k, w)
+        rest = [view[..., j] for j in range(1, w)]
+        sums[:] = view[..., 0] + _pairwise(rest) if rest else view[..., 0]
+    else:
+        widths = counts[:, 0].astype(np.int64)
+        for w in np.unique(widths).tolist():
+            rows = np.flatnonzero(widths == w)
+            first = edges[rows]
+            rest = [x[:, :, first + j] for j in range(1, w)]
+            sums[:, :, rows] = x[:, :, first] + _pairwise(rest) if rest else x[:, :, first]
+    return np.divide(sums.transpose(0, 2, 1), counts, out=np.empty((m, k, c)))
+
+
+def _pairwise(parts: list[np.ndarray]) -> np.ndarray:
+    """parts[0] + ... + parts[-1] (elementwise) in the order of numpy's pairwise summation of
+    a reduction (``DOUBLE_pairwise_sum``): below 8 terms one by one; up to 128, eight running
+    sums combined as a tree, then the remainder; beyond, the two halves (at a multiple of 8)."""
+    n = len(parts)
+    if n < 8:
+        out = parts[0].copy()
+        for p in parts[1:]:
+            out += p
+        return out
+    if n > 128:
+        half = n // 2
+        half -= half % 8
+        return _pairwise(parts[:half]) + _pairwise(parts[half:])
+    r = [parts[j].copy() for j in range(8)]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += parts[i + j]
+        i += 8
+    out = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for p in parts[i:]:
+        out += p
+    return out
+
+
 def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:
     """(n, 4): hip angle errors phi - phi_ref and speed errors dphi - dphi_ref of both legs."""
     out = np.empty((len(stride["hip_angle"]), 4))
     # order="F": numpy then loops down the n samples, not across the 2 columns n times
     np.subtract(stride["hip_angle"], stride["ref_angle"], out=out[:, :2], order="F")
     np.subtract(stride["hip_speed"], stride["ref_speed"], out=out[:, 2:], order="F")
+    return out
+
+
+def stride_errors_batch(strides: list[Mapping[str, np.ndarray]]) -> np.ndarray:
+    """``stride_errors`` of strides with as many samples each, channels first: (M, 4, n)
+    (stride g's errors are out[g].T)."""
+    out = np.empty((len(strides), 4, len(strides[0]["hip_angle"])))
+    for cols, key, ref in ((slice(0, 2), "hip_angle", "ref_angle"),
+                           (slice(2, 4), "hip_speed", "ref_speed")):
+        part = np.stack([s[key].T for s in strides])
+        if all(s[ref] is strides[0][ref] for s in strides):  # one clock: one reference
+            np.subtract(part, strides[0][ref].T, out=out[:, cols])
+        else:
+            np.subtract(part, np.stack([s[ref].T for s in strides]), out=out[:, cols])
     return out
 
 
@@ -81,6 +152,20 @@ def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
     sq = np.add(diff[:, :, 0], diff[:, :, 2])
     sq += np.add(diff[:, :, 1], diff[:, :, 3], out=diff[:, :, 1])
     return np.add.reduce(np.sqrt(sq, out=sq), axis=1)
+
+
+def marker_distances_batch(markers: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """``marker_distances`` of each of ``markers`` (G, k, 4) against ``table`` (M, k, 4), bit
+    for bit: (G, M). Channels first inside, so that each call runs along the k bins."""
+    markers, table = np.asarray(markers, np.float64), np.asarray(table, np.float64)
+    if markers.ndim != 3 or table.ndim != 3 or markers.shape[2] != 4 or table.shape[2] != 4:
+        raise ValueError(f"marker_distances_batch: need (G, k, 4) markers and an (M, k, 4) "
+                         f"table, got shapes {markers.shape} and {table.shape}")
+    diff = table.transpose(0, 2, 1)[None] - markers.transpose(0, 2, 1)[:, None]  # (G, M, 4, k)
+    np.multiply(diff, diff, out=diff)
+    sq = np.add(diff[:, :, 0], diff[:, :, 2])
+    sq += np.add(diff[:, :, 1], diff[:, :, 3], out=diff[:, :, 1])
+    return np.add.reduce(np.sqrt(sq, out=sq), axis=2)
 
 
 def sample_period(stride: Mapping[str, np.ndarray]) -> float:

@@ -47,6 +47,16 @@ def poincare_from_errors(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np
     return np.add.reduce(errors[-w:], axis=0) / w
 
 
+def poincare_from_errors_batch(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np.ndarray:
+    """``poincare_from_errors`` of each stride of errors (M, c, n), bit for bit: (M, c). The
+    window's samples are added one by one, in order, as numpy reduces the rows of one stride."""
+    w = min(window, errors.shape[2])
+    total = errors[:, :, -w].copy()
+    for j in range(1 - w, 0):
+        total += errors[:, :, j]
+    return total / w
+
+
 def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
     """Robust estimate of the per-sample hip-angle noise [rad] from the trace itself.
 
@@ -80,6 +90,26 @@ def noise_from_errors(errors: np.ndarray) -> float:
     half = legs * (n - 3) // 2
     flat.partition(half)
     return float(1.4826 * flat[half] / math.sqrt(20.0))
+
+
+def noise_from_errors_batch(errors: np.ndarray) -> np.ndarray:
+    """``noise_from_errors`` of each stride of errors (M, c, n), bit for bit: (M,)."""
+    m, c, n = errors.shape
+    if n < 4:
+        raise ValueError(f"noise_from_errors: a third difference needs at least 4 samples, got "
+                         f"{n}")
+    legs = min(2, c)
+    f = np.ascontiguousarray(errors[:, :legs]).reshape(m, legs * n)
+    f3 = np.multiply(f, 3.0)
+    d3 = np.subtract(f[:, 3:], f3[:, 2:-1])
+    d3 += f3[:, 1:-2]
+    d3 -= f[:, :-3]
+    flat = np.abs(d3, out=d3)
+    for leg in range(1, legs):
+        flat[:, leg * n - 3:leg * n] = math.nan
+    half = legs * (n - 3) // 2
+    flat.partition(half, axis=1)
+    return 1.4826 * flat[:, half] / math.sqrt(20.0)
 
 
 def noise_floor_of_d(sigma: float, window: int, period: float) -> float:
@@ -127,13 +157,16 @@ class SteadyDetector:
         self._sigmas.clear()
 
     def update(self, stride: Mapping[str, np.ndarray], errors: np.ndarray | None = None,
-               period_s: float | None = None) -> SteadyState:
-        """One stride; ``errors`` (n, 4) and the sampling period [s] may be passed when
-        already computed."""
-        errors = stride_errors(stride) if errors is None else errors
+               period_s: float | None = None, sample: np.ndarray | None = None,
+               sigma: float | None = None) -> SteadyState:
+        """One stride; ``errors`` (n, 4), the sampling period [s], the Poincare sample
+        (``poincare_from_errors``) and the noise estimate [rad] (``noise_from_errors``) may be
+        passed when already computed."""
+        errors = stride_errors(stride) if errors is None and (sample is None or sigma is None) \
+            else errors
         period_s = sample_period(stride) if period_s is None else period_s
-        p = poincare_from_errors(errors, self.window)
-        self._sigmas.append(noise_from_errors(errors))
+        p = poincare_from_errors(errors, self.window) if sample is None else sample
+        self._sigmas.append(noise_from_errors(errors) if sigma is None else sigma)
         sigma = float(statistics.median(self._sigmas))
         threshold = max(self.base_threshold,
                         self.z * noise_floor_of_d(sigma, self.window, period_s))

@@ -17,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 
 from .classifier import TerrainClassifier
 from .clock_entries import clock_entries_for
+from .features import StrideFeatures, batch_features
 from .observation import (
     DEFAULT_MAX_TERRAINS,
     LabelClock,
@@ -28,7 +29,7 @@ from .observation import (
     slot_ids,
     terrain_names,
 )
-from .table import MarkerTable
+from .table import MarkerTable, gait_key
 
 LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label", "unknown",
               "extrapolated")
@@ -116,6 +117,24 @@ class VectorTerrainLabelObservation(VectorWrapper):
             self.clocks[i].reset()
             self._terrain[i] = self._empty
 
+    def _features(self, rows: np.ndarray, traces) -> dict[int, StrideFeatures]:
+        """The classifiers' per-stride numbers for the sub-envs ``rows``, computed together
+        for the sub-envs of each gait (the same numbers, in far fewer numpy calls)."""
+        groups: dict[tuple, list[int]] = {}
+        for i in rows.tolist():
+            tr = traces[i]
+            groups.setdefault((len(tr["hip_angle"]), gait_key(tr["gait"])), []).append(i)
+        out: dict[int, StrideFeatures] = {}
+        first = self.classifiers[0]
+        for (_, key), members in groups.items():
+            if len(members) < 2:
+                continue
+            entries = first.entry_markers(key) if self.mode == "static" else None
+            feats = batch_features([traces[i] for i in members], first.k,
+                                   first.detector.window, entries)
+            out.update(zip(members, feats, strict=True))
+        return out
+
     def _with_label(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(obs, np.float32), self._terrain], axis=1)
 
@@ -141,8 +160,10 @@ class VectorTerrainLabelObservation(VectorWrapper):
         out.update({k: np.full(n, -1, np.int64) for k in ("label", "stride_label")})
         out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
         traces = info.get("stride")
-        for i in np.flatnonzero(strode):
-            lab = self.classifiers[i].update(traces[i])
+        rows = np.flatnonzero(strode)
+        features = self._features(rows, traces)
+        for i in rows:
+            lab = self.classifiers[i].update(traces[i], features.get(i))
             self.clocks[i].update(lab)
             self._terrain[i] = label_vector(lab, self.terrain_ids, self.terrain_space,
                                             self.clocks[i])
