@@ -192,7 +192,8 @@ class TerrainClassifier:
                              f" and window {features.window}, the classifier has K={self.k} "
                              f"and window {self.detector.window}")
         self._period = sample_period(stride)
-        key = gait_key(stride["gait"])
+        key = features.key if features is not None and features.key is not None else \
+            gait_key(stride["gait"])
         gait_changed = self._gait is not None and key != self._gait
         if gait_changed:
             if self._run is not None:

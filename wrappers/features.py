@@ -24,13 +24,14 @@ from .poincare import DEFAULT_WINDOW, noise_from_errors_batch, poincare_from_err
 CHUNK = 32  # strides per batch: the working arrays stay in the cache (about 0.6 MB)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StrideFeatures:
     """One stride's ``marker`` (k, 4) (``resample_bins`` of ``markers.stride_errors``),
     Poincare ``sample`` (4,) over ``window`` samples, noise estimate ``sigma`` [rad]
     (``poincare.noise_from_errors``); and, optionally, the Eq. 9 ``scores`` of ``marker``
     against ``entries`` (the (M, k, 4) markers a template matcher holds, used only if the
-    classifier's are that very array)."""
+    classifier's are that very array); ``key``, the stride's ``table.gait_key``, when known.
+    """
 
     marker: np.ndarray
     sample: np.ndarray
@@ -38,13 +39,14 @@ class StrideFeatures:
     window: int = DEFAULT_WINDOW
     scores: np.ndarray | None = None
     entries: np.ndarray | None = None
+    key: tuple | None = None
 
 
 def batch_features(strides: Sequence[Mapping[str, np.ndarray]], k: int,
-                   window: int = DEFAULT_WINDOW, entries: np.ndarray | None = None
-                   ) -> list[StrideFeatures]:
+                   window: int = DEFAULT_WINDOW, entries: np.ndarray | None = None,
+                   key: tuple | None = None) -> list[StrideFeatures]:
     """``StrideFeatures`` of strides with as many samples each (K = ``k`` marker bins), with
-    the Eq. 9 scores against ``entries`` when given."""
+    the Eq. 9 scores against ``entries`` when given (and ``key``, their gait's, if one)."""
     if not strides:
         return []
     lengths = {len(s["hip_angle"]) for s in strides}
@@ -60,6 +62,6 @@ def batch_features(strides: Sequence[Mapping[str, np.ndarray]], k: int,
         sigmas = noise_from_errors_batch(errors).tolist()
         scores = marker_distances_batch(markers, entries) if entries is not None else None
         out += [StrideFeatures(markers[g], samples[g], sigmas[g], window,
-                               None if scores is None else scores[g], entries)
+                               None if scores is None else scores[g], entries, key)
                 for g in range(len(part))]
     return out

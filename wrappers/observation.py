@@ -76,18 +76,30 @@ def label_vector(lab, terrain_ids: list[int], space: spaces.Box,
                  clock: LabelClock | None = None) -> np.ndarray:
     """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``), with the
     ages of ``clock`` (already updated with ``lab``) when the space has them."""
+    return label_rows([lab], terrain_ids, space, None if clock is None else [clock])[0]
+
+
+def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
+               clocks: list[LabelClock] | None = None) -> np.ndarray:
+    """``label_vector`` of each of ``labs`` (with ``clocks[i]``): (len(labs), L) float32."""
     n = len(terrain_ids)
-    v = np.zeros(space.shape, np.float64)
-    if lab.held_label in terrain_ids:
-        v[terrain_ids.index(lab.held_label)] = 1.0
-    v[n] = float(lab.steady)
-    v[n + 1] = math.log10(lab.d) if 0 < lab.d < math.inf else \
-        (LOG_D_RANGE[0] if lab.d == 0 else LOG_D_RANGE[1])
-    v[n + 2] = lab.margin if math.isfinite(lab.margin) else 0.0
-    v[n + 3] = math.log10(lab.estimate) if math.isfinite(lab.estimate) and \
-        lab.estimate > 0 else 0.0
-    if clock is not None and space.shape[0] > n + len(EXTRA_FIELDS):
-        v[n + 4], v[n + 5] = clock.age, clock.since_steady
+    v = np.zeros((len(labs), space.shape[0]), np.float64)
+    slot: dict[int, int] = {}
+    for i, t in enumerate(terrain_ids):
+        slot.setdefault(t, i)  # the first slot of an id, as list.index
+    for row, lab in zip(v, labs, strict=True):
+        i = slot.get(lab.held_label)
+        if i is not None:
+            row[i] = 1.0
+        d, margin, est = lab.d, lab.margin, lab.estimate
+        row[n:n + 4] = (float(lab.steady),
+                        math.log10(d) if 0 < d < math.inf else
+                        (LOG_D_RANGE[0] if d == 0 else LOG_D_RANGE[1]),
+                        margin if math.isfinite(margin) else 0.0,
+                        math.log10(est) if math.isfinite(est) and est > 0 else 0.0)
+    if clocks is not None and space.shape[0] > n + len(EXTRA_FIELDS):
+        v[:, n + 4] = [c.age for c in clocks]
+        v[:, n + 5] = [c.since_steady for c in clocks]
     return np.clip(v, space.low, space.high).astype(np.float32)
 
 

@@ -99,7 +99,7 @@ def noise_from_errors_batch(errors: np.ndarray) -> np.ndarray:
         raise ValueError(f"noise_from_errors: a third difference needs at least 4 samples, got "
                          f"{n}")
     legs = min(2, c)
-    f = np.ascontiguousarray(errors[:, :legs]).reshape(m, legs * n)
+    f = errors[:, :legs].reshape(m, legs * n)  # a view where each stride's block is one
     f3 = np.multiply(f, 3.0)
     d3 = np.subtract(f[:, 3:], f3[:, 2:-1])
     d3 += f3[:, 1:-2]

@@ -23,8 +23,8 @@ from .observation import (
     LabelClock,
     check_label_args,
     empty_label,
+    label_rows,
     label_space,
-    label_vector,
     resolve_table,
     slot_ids,
     terrain_names,
@@ -131,7 +131,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
                 continue
             entries = first.entry_markers(key) if self.mode == "static" else None
             feats = batch_features([traces[i] for i in members], first.k,
-                                   first.detector.window, entries)
+                                   first.detector.window, entries, key)
             out.update(zip(members, feats, strict=True))
         return out
 
@@ -162,15 +162,19 @@ class VectorTerrainLabelObservation(VectorWrapper):
         traces = info.get("stride")
         rows = np.flatnonzero(strode)
         features = self._features(rows, traces)
-        for i in rows:
+        labs = []
+        for i in rows.tolist():
             lab = self.classifiers[i].update(traces[i], features.get(i))
             self.clocks[i].update(lab)
-            self._terrain[i] = label_vector(lab, self.terrain_ids, self.terrain_space,
-                                            self.clocks[i])
-            out["label"][i], out["stride_label"][i] = lab.held_label, lab.label
-            out["steady"][i], out["d"][i] = lab.steady, lab.d
-            out["margin"][i], out["estimate"][i] = lab.margin, lab.estimate
-            out["unknown"][i], out["extrapolated"][i] = lab.unknown, lab.extrapolated
+            labs.append(lab)
+        if labs:
+            self._terrain[rows] = label_rows(labs, self.terrain_ids, self.terrain_space,
+                                             [self.clocks[i] for i in rows.tolist()])
+            for key, field in (("label", "held_label"), ("stride_label", "label"),
+                               ("steady", "steady"), ("d", "d"), ("margin", "margin"),
+                               ("estimate", "estimate"), ("unknown", "unknown"),
+                               ("extrapolated", "extrapolated")):
+                out[key][rows] = [getattr(lab, field) for lab in labs]
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
         if ended.any():  # SAME_STEP: label the final observations, then start afresh
