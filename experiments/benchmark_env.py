@@ -10,10 +10,10 @@ installed (``pip install box2d``), also in the same run.
 
 The native vector env (``experiments/_vector_bench.py``), in the same run: simulated
 robot-seconds per wall-second for N = 1, 8, 32, 128 and 512 on Table I and on the mixed track
-(and with the numpy substep at N = 128 and 512)
 (sub-env i on the mixed track rotated by i segments, so that all its grounds are underfoot from
-the first stride), beside the single env and Gymnasium's Sync/AsyncVectorEnv of 8 single envs
-on the same tracks; two processes of the vector env at once; the label wrapper's share of a
+the first stride), with the compiled substep and, at N = 128 and 512, the numpy one, beside
+the single env and Gymnasium's Sync/AsyncVectorEnv of 8 single envs on the same tracks; two
+processes of the vector env at once; the label wrapper's share of a
 labelled step; resident memory over 10^6 robot-substeps; PPO training strides/s of
 ``train_sb3.py`` for the proprio and label arms (1024 sub-envs in 2 processes, rollouts of 4
 strides per sub-env, 3 rollouts).

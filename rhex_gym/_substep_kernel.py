@@ -3,9 +3,11 @@
 The kernel is plain C with no Python API, so it needs only a C compiler (``$CC``, else ``cc``),
 not Python's headers. It is compiled once per source and compiler into the cache folder
 (``$RHEX_GYM_CACHE``, else ``$XDG_CACHE_HOME/rhex_gym``, else ``~/.cache/rhex_gym``), written
-atomically, so concurrent workers are safe, and loaded with ``cffi`` (pymunk's own dependency)
-in ABI mode. ``substep="auto"`` falls back to the numpy substep, with one warning, where no
-compiler works; ``"c"`` raises instead; ``"numpy"`` never compiles.
+atomically so that concurrent workers are safe, and loaded with ``cffi`` (pymunk's own
+dependency) in ABI mode. A cache folder that cannot be written counts as no compiler: set
+``$RHEX_GYM_CACHE`` to a folder of your own.
+``substep="auto"`` falls back to the numpy substep, with one warning, where no compiler works;
+``"c"`` raises instead; ``"numpy"`` never compiles.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ def compiler() -> list[str]:
 def build(source: str, folder: Path) -> Path:
     """The shared library of ``source``, compiled unless the cache has it."""
     cc = compiler()
-    key = hashlib.sha256("\0".join([source, *cc, *FLAGS, platform.machine()]).encode())
+    key = hashlib.sha256("\0".join([source, *cc, *FLAGS, platform.machine(), platform.system(),
+                                    *platform.libc_ver()]).encode())
     target = folder / f"substep-{key.hexdigest()[:16]}.so"
     if target.exists():
         return target
@@ -96,14 +99,23 @@ class SubstepKernel:
 
     def batch(self, scalars: dict, arrays: dict, bodies: dict):
         """The kernel's struct: ``scalars`` by field, ``arrays`` (contiguous) by field, and
-        ``bodies`` {field: (n, k) array of rows}, whose row stride is set too."""
+        ``bodies`` {field: (n, k) array of rows}, whose row stride is set too. Every field
+        must be given, each array of its field's C type."""
+        fields = dict(self.ffi.typeof("rhex_batch").fields)
+        given = {**scalars, **arrays, **bodies, **{f"{k}_stride": 0 for k in bodies}}
+        if set(given) != set(fields):
+            raise ValueError(f"substep kernel: fields missing {sorted(set(fields) - set(given))}"
+                             f", unknown {sorted(set(given) - set(fields))}")
         b = self.ffi.new("rhex_batch *")
         for k, v in scalars.items():
             setattr(b, k, v)
-        for k, v in arrays.items():
-            setattr(b, k, self.pointer(k, v))
+        for k, v in {**arrays, **bodies}.items():
+            want = fields[k].type.cname
+            if _CTYPES.get(v.dtype) != want:
+                raise TypeError(f"substep kernel: {k} must be an array of {want[:-2]}, got "
+                                f"{v.dtype}")
+            setattr(b, k, self.pointer(k, v, rows=k in bodies))
         for k, v in bodies.items():
-            setattr(b, k, self.pointer(k, v, rows=True))
             setattr(b, f"{k}_stride", v.strides[0] // 8)
         return b
 
@@ -113,7 +125,13 @@ def _load() -> SubstepKernel | Exception:
     """The kernel, or why it could not be had (kept, so a missing compiler is tried once)."""
     try:
         source = SOURCE.read_text()
-        return SubstepKernel(build(source, cache_dir()), source)
+        folder = cache_dir()
+        path = build(source, folder)
+        try:
+            return SubstepKernel(path, source)
+        except OSError:  # a cached library this machine cannot load: build it anew, once
+            path.unlink(missing_ok=True)
+            return SubstepKernel(build(source, folder), source)
     except (OSError, RuntimeError, subprocess.SubprocessError, cffi.FFIError) as err:
         return err
 

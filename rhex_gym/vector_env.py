@@ -23,14 +23,19 @@ from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
 from .track import Track, resolve_track
 from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
 
+OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (about 2 MB)
+
 
 class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     """
     ``num_envs`` BipedRHex-v1 robots stepped together: the same physics, spaces, reward and
     episode end as :class:`rhex_gym.env.BipedRHexEnv` (see its reference), for the same seeds
-    the same trajectories (to about 1e-13 relative on a stable gait; numpy's ``arctan2`` is
-    not libm's ``atan2`` in the last bit), and one pymunk Space whose forces are computed for
-    all robots at once in numpy (``vector_sim.py``).
+    the same trajectories, and one pymunk Space whose forces are computed for all robots at
+    once (``vector_sim.py``): by a compiled substep (``_substep.c``, bit-identical to the single
+    env), or, where no C compiler works, in numpy (to about 1e-12 relative on a stable gait;
+    numpy's ``arctan2`` is not libm's ``atan2`` in the last bit). One exception to both: a
+    stride the single env ends as diverged on a division by zero goes on in floating point
+    here, and ends with ``diverged`` set when its state is no longer finite.
 
     ## Arguments
 
@@ -45,6 +50,12 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     | traces | False | each sub-env's ``StrideTrace`` in ``info["stride"]`` |
     | render_mode | None | "rgb_array": ``render()`` gives one frame per sub-env |
     | tracks | None | one track spec per sub-env (instead of ``track`` for all) |
+    | substep | None | "c", "numpy" or "auto" (None: ``$RHEX_GYM_SUBSTEP``, else "auto") |
+
+    ``substep``: "c" is the compiled substep, built with the machine's C compiler on first use
+    and cached (``_substep_kernel.py``); it raises if no compiler works. "numpy" is the array
+    substep, about 3x slower. "auto" takes "c", else "numpy" with one warning.
+    ``self.substep`` says which one runs.
 
     ``gym.make_vec`` passes the registration's ``max_episode_steps`` (1000 strides); the label
     wrapper turns ``traces`` on.
@@ -394,7 +405,6 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
         n = self.num_envs
         period = self.sim_params.trace_period
         every = self.sim_params.substeps_per_sample
-        sl = self.obs_slices
         obs64 = self._obs.astype(np.float64)
         poincare = np.zeros((n, 4))
         strides = np.full(n, None, object) if self.traces else None
@@ -409,35 +419,15 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
             full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
             short += rows[~full].tolist()
             rows = rows[full]
-            if not len(rows):
-                continue
-            samples = rec.samples[:m, :, rows]  # (m, 4, G)
-            errors = np.concatenate([rec.start_errors[None, :, rows], samples[:, 0:2]])
             ref = table.sample_angle.T[:, :, None]  # (m + 1, 2, 1)
-            angle = ref + errors
-            hip_speed = np.diff(angle, axis=0) / period
             ref_speed = np.diff(ref, axis=0) / period
-            chan = np.concatenate([angle[:-1] - ref[:-1], hip_speed - ref_speed,
-                                   samples[:, 2:4]], axis=1)  # (m, 6, G)
-            o = np.zeros((len(rows), obs64.shape[1]))
-            o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
-            o[:, sl["motor_energy"]] = rec.energy[rows, None]
-            p = np.empty((len(rows), 4))
-            p[:, 0:2] = (angle[-1] - (ref[-2] + ref_speed[-1] * period)).T
-            p[:, 2:4] = (hip_speed[-1] - ref_speed[-1]).T
-            o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
-            o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
-            o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
-            obs64[rows] = o
-            poincare[rows] = np.nan_to_num(p)
-            if strides is not None:
-                common = {"t": np.arange(m) * period, "phase": table.phase,
-                          "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
-                          "n_valid": m, "gait": gait.as_array().astype(np.float64)}
-                for g, i in enumerate(rows.tolist()):
-                    strides[i] = StrideTrace({
-                        **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
-                        "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]})
+            common = {"t": np.arange(m) * period, "phase": table.phase,
+                      "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
+                      "n_valid": m, "gait": gait.as_array().astype(np.float64)} \
+                if strides is not None else {}
+            for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
+                self._full_strides(rec, rows[lo:lo + OBS_CHUNK], m, ref, ref_speed, gait,
+                                   common, obs64, poincare, strides)
         self._privileged(obs64, x)
         obs = np.clip(np.nan_to_num(obs64, nan=0.0, posinf=0.0, neginf=0.0), self._low,
                       self._high).astype(np.float32)
@@ -452,6 +442,38 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
             if strides is not None:
                 strides[i] = st
         return obs, poincare, strides
+
+    def _full_strides(self, rec: BatchStride, rows: np.ndarray, m: int, ref: np.ndarray,
+                      ref_speed: np.ndarray, gait: Gait, common: dict, obs64: np.ndarray,
+                      poincare: np.ndarray, strides: np.ndarray | None) -> None:
+        """Observations, Poincare samples and traces of the sub-envs ``rows``, which played
+        ``gait`` for its whole stride of m samples (clock ``ref``, ``ref_speed``)."""
+        period = self.sim_params.trace_period
+        sl = self.obs_slices
+        cols = slice(int(rows[0]), int(rows[-1]) + 1) \
+            if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
+        samples = rec.samples[:m, :, cols]  # (m, 4, G)
+        errors = np.concatenate([rec.start_errors[None, :, cols], samples[:, 0:2]])
+        angle = ref + errors
+        hip_speed = np.diff(angle, axis=0) / period
+        o = np.zeros((len(rows), obs64.shape[1]))
+        for j, chan in enumerate((angle[:-1] - ref[:-1], hip_speed - ref_speed,
+                                  samples[:, 2:4])):  # RMS over the stride, (m, 2, G) each
+            o[:, 2 * j:2 * j + 2] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
+        o[:, sl["motor_energy"]] = rec.energy[rows, None]
+        p = np.empty((len(rows), 4))
+        p[:, 0:2] = (angle[-1] - (ref[-2] + ref_speed[-1] * period)).T
+        p[:, 2:4] = (hip_speed[-1] - ref_speed[-1]).T
+        o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
+        o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
+        o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+        obs64[rows] = o
+        poincare[rows] = np.nan_to_num(p)
+        if strides is not None:
+            for g, i in enumerate(rows.tolist()):
+                strides[i] = StrideTrace({
+                    **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
+                    "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]})
 
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""

@@ -1,12 +1,18 @@
-"""N robots in one pymunk Space, their forces in numpy: the simulator of the vector env.
+"""N robots in one pymunk Space, their forces computed for all at once: the vector env's
+simulator.
 
-pymunk integrates; numpy computes the forces. Every substep reads the positions and velocities
-of all 3N bodies through pymunk's batch API, computes ``dynamics.leg_step`` for the 2N legs and
-``dynamics.belly_force`` for the N bodies as array operations, writes the forces back and steps
-the Space once. The arithmetic is the lean loop's (``_lean_stride.run_stride``), operation for
-operation, so each robot follows the single env's trajectory; numpy's ``arctan2`` differs from
-libm's ``atan2`` in the last bit for a few per cent of arguments, so the two agree to about
-1e-13 relative on a stable gait, not bit for bit (``tests/test_vector_env.py``).
+pymunk integrates; the forces are computed outside it. Every substep reads the positions and
+velocities of all 3N bodies (``_body_block.py``), computes ``dynamics.leg_step`` for the 2N legs
+and ``dynamics.belly_force`` for the N bodies, writes the forces back and steps the Space once.
+The arithmetic is the lean loop's (``_lean_stride.run_stride``), operation for operation, in
+one of two substeps:
+
+- ``_substeps_c``: the compiled kernel ``_substep.c`` (``_substep_kernel.py`` builds and loads
+  it), a loop over robots with libm's ``atan2``, so each robot follows the single env's
+  trajectory bit for bit;
+- ``_substeps``: numpy over arrays of robots, the fallback where no C compiler works; numpy's
+  ``arctan2`` differs from libm's ``atan2`` in the last bit for a few per cent of arguments,
+  so it agrees to about 1e-12 relative on a stable gait (``tests/test_vector_env.py``).
 
 A stride is one clock period per robot, so robots whose gaits have different periods finish at
 different substeps. A finished (or fallen) robot's state is saved when it finishes; it keeps
@@ -144,6 +150,21 @@ def group_by_gait(gaits: Sequence[Gait | None]) -> dict[Gait | None, np.ndarray]
     return {g: np.array(r) for g, r in groups.items()}
 
 
+def check_kernel_shapes(arrays: dict[str, np.ndarray], n: int, n_max: int, every: int,
+                        n_gaits: int, n_seg: int) -> None:
+    """The shapes ``_substep.c`` indexes by (it has no bounds checks of its own)."""
+    legs = (2, n)
+    want = {"ref_a": (n_max, 2, n_gaits), "ref_s": (n_max, 2, n_gaits),
+            "ends": (n, n_seg), "belly_lo": (n, n_seg), "belly_hi": (n, n_seg),
+            "laws": (n, n_seg, N_LAW), "samples": (n_max // every, 4, n), "saved": (3, n, 4),
+            "landed": (2 * n,), "pv": (3 * n, 4), "force": (3 * n, 2),
+            **{k: legs for k in _LEG_FIELDS}}
+    for k, v in arrays.items():
+        shape = want.get(k, (n,))
+        if v.shape != shape:
+            raise ValueError(f"substep kernel: {k} must have shape {shape}, got {v.shape}")
+
+
 @dataclass
 class BatchStride:
     """One stride of N robots (arrays over robots unless noted)."""
@@ -244,7 +265,10 @@ class VectorSim:
             length = np.sqrt(rx * rx + ry * ry)
             ux = rx / length
             uy = ry / length
-            phi = np.arctan2(-rx, -ry)
+            # libm's atan2, as the single env (numpy's arctan2 differs in the last bit)
+            phi = np.array([math.atan2(a, b) for a, b in zip((-rx).ravel().tolist(),
+                                                             (-ry).ravel().tolist(),
+                                                             strict=True)]).reshape(rx.shape)
             speed = (uy * wx - ux * wy) / length
         start = np.empty((2, self.n))
         last_speed = np.empty((2, self.n))
@@ -318,8 +342,8 @@ class VectorSim:
                 "fall_height": self.FALL_HEIGHT, "clearance": TOUCHDOWN_CLEARANCE}
 
     def _substeps_c(self, n_sub, n_max, ref_a, ref_s, gidx, samples, every, r):
-        """The substep loop with the compiled kernel (``_substep.c``): the same per-robot
-        arithmetic as ``_substeps``, and pymunk steps the Space between its calls."""
+        """The substep loop with the compiled kernel (``_substep.c``): the lean loop's
+        arithmetic per robot, and pymunk steps the Space between its calls."""
         n = self.n
         dt = self.params.dt
         block, tracks = self.block, self.tracks
@@ -343,7 +367,9 @@ class VectorSim:
         arrays.update(self.leg)
         scalars = self.constants(r) | {"n": n, "every": every, "n_gaits": ref_a.shape[2],
                                        "n_seg": tracks.capacity, "n_active": n}
-        batch = self.kernel.batch(scalars, arrays, {"pv": block.pv, "force": block.force})
+        bodies = {"pv": block.pv, "force": block.force}
+        check_kernel_shapes(arrays | bodies, n, n_max, every, ref_a.shape[2], tracks.capacity)
+        batch = self.kernel.batch(scalars, arrays, bodies)
         substep, read, write_force, step = self.kernel.substep, block.read, block.write_force, \
             block.step
         set_pv = block.mode == "batch"  # a copy of pymunk's state: touchdowns go through pymunk

@@ -74,12 +74,21 @@ def test_update_refuses_features_of_another_k():
         clf.update(stride, f)
 
 
-def labels_of(kw, wrapper_kw, batched, steps, actions):
+def labels_of(kw, wrapper_kw, batched, steps, actions, calls=None):
     env = VectorTerrainLabelObservation(gym.make_vec(
         "rhex_gym:BipedRHex-v1", num_envs=8, vectorization_mode="vector_entry_point",
         max_episode_steps=40, **kw), **wrapper_kw)
     if not batched:
         env._features = lambda rows, traces: {}
+    if calls is not None:  # count the strides whose Eq. 9 came with their features
+        update = env.classifiers[0].__class__.update
+
+        def counted(self, stride, features=None):
+            calls.append(features is not None and features.scores is not None)
+            return update(self, stride, features)
+
+        for c in env.classifiers:
+            c.update = counted.__get__(c)
     obs, _ = env.reset(seed=3)
     out = [obs]
     for k in range(steps):
@@ -98,7 +107,10 @@ def test_vector_labels_are_the_same_with_batched_features(wrapper_kw):
         return plan[k // 4]
 
     kw = {"track": "mixed"}
-    a, hist_a = labels_of(kw, wrapper_kw, True, 24, actions)
+    calls: list[bool] = []
+    a, hist_a = labels_of(kw, wrapper_kw, True, 24, actions, calls)
+    if wrapper_kw.get("mode") != "dynamic":  # static: most strides scored in a batch
+        assert sum(calls) > len(calls) / 2, (sum(calls), len(calls))
     b, hist_b = labels_of(kw, wrapper_kw, False, 24, actions)
     assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b, strict=True))
     for ca, cb in zip(hist_a, hist_b, strict=True):  # every StrideLabel field, NaN equal

@@ -1,10 +1,17 @@
 """The compiled substep's build, cache and fallback (its physics: tests/test_vector_env.py)."""
 
+import os
+import shlex
+import shutil
+
 import numpy as np
 import pytest
 
 from rhex_gym import _substep_kernel
 from rhex_gym.vector_env import BipedRHexVectorEnv
+
+needs_cc = pytest.mark.skipif(
+    shutil.which(shlex.split(os.environ.get("CC") or "cc")[0]) is None, reason="no C compiler")
 
 
 @pytest.fixture
@@ -18,6 +25,7 @@ def fresh_kernel(monkeypatch, tmp_path):
     _substep_kernel._warn_once.cache_clear()
 
 
+@needs_cc
 def test_the_kernel_is_built_once_per_source(fresh_kernel):
     source = _substep_kernel.SOURCE.read_text()
     first = _substep_kernel.build(source, fresh_kernel)
@@ -41,6 +49,7 @@ def test_without_a_compiler_auto_falls_back_to_numpy_and_c_raises(fresh_kernel, 
     assert np.isfinite(obs).all()
 
 
+@needs_cc
 def test_a_compiler_error_is_reported(fresh_kernel):
     with pytest.raises(RuntimeError, match="failed on _substep.c"):
         _substep_kernel.build("this is not C", fresh_kernel)
@@ -55,12 +64,37 @@ def test_bad_substep_names_the_field(monkeypatch):
         BipedRHexVectorEnv(num_envs=2)
     monkeypatch.setenv(_substep_kernel.ENV_VAR, "numpy")
     assert BipedRHexVectorEnv(num_envs=2).substep == "numpy"
-    assert BipedRHexVectorEnv(num_envs=2, substep="c").substep == "c"  # the argument wins
 
 
+@needs_cc
+def test_the_argument_wins_over_the_environment_variable(monkeypatch):
+    monkeypatch.setenv(_substep_kernel.ENV_VAR, "numpy")
+    assert BipedRHexVectorEnv(num_envs=2, substep="c").substep == "c"
+
+
+@needs_cc
 def test_the_kernel_checks_the_arrays_it_is_given():
+    from rhex_gym.vector_sim import check_kernel_shapes
+
     kernel = _substep_kernel.load("c")
     with pytest.raises(TypeError, match="energy must be contiguous float64.*float32"):
         kernel.pointer("energy", np.zeros(4, np.float32))
     with pytest.raises(TypeError, match="hx must be contiguous"):
         kernel.pointer("hx", np.zeros((2, 4))[:, ::2])
+    with pytest.raises(ValueError, match=r"fields missing \['a', 'a1', 'active'"):
+        kernel.batch({}, {}, {})
+    env = BipedRHexVectorEnv(num_envs=2)
+    env.reset(seed=0)
+    vsim = env.vsim
+    with pytest.raises(TypeError, match="td must be an array of int64_t, got float64"):
+        scalars = {k: 0 for k, v in kernel.ffi.typeof("rhex_batch").fields
+                   if v.type.kind == "primitive"}
+        dtypes = {"double *": float, "int64_t *": np.int64, "uint8_t *": bool}
+        arrays = {k: np.zeros(1, dtypes[v.type.cname])
+                  for k, v in kernel.ffi.typeof("rhex_batch").fields
+                  if v.type.kind == "pointer" and k not in ("pv", "force")}
+        kernel.batch({k: v for k, v in scalars.items() if not k.endswith("_stride")},
+                     {**arrays, "td": np.zeros((2, 2))},
+                     {"pv": vsim.block.pv, "force": vsim.block.force})
+    with pytest.raises(ValueError, match=r"inc must have shape \(2, 2\), got \(2, 3\)"):
+        check_kernel_shapes({"inc": np.zeros((2, 3), bool)}, 2, 10, 1, 1, 1)

@@ -1,6 +1,9 @@
 """The native vector env against the single env (same physics), and Gymnasium's contract."""
 
 import math
+import os
+import shlex
+import shutil
 
 import gymnasium as gym
 import numpy as np
@@ -16,7 +19,10 @@ ENV_ID = "rhex_gym:BipedRHex-v1"
 # The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward),
 # on the numpy substep; the compiled substep agrees exactly.
 TOL = 1e-9
-SUBSTEPS = ("c", "numpy")
+# the compiled substep needs a C compiler ($CC, else cc); .ci/run's machine has one
+HAS_CC = shutil.which(shlex.split(os.environ.get("CC") or "cc")[0]) is not None
+SUBSTEPS = (pytest.param("c", marks=pytest.mark.skipif(not HAS_CC, reason="no C compiler")),
+            "numpy")
 
 
 def agrees(worst: float, substep: str) -> bool:
@@ -53,8 +59,9 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
     """Step a vector env and n single envs with the same seeds and actions; return the worst
     relative difference of state, reward and info values, how many episodes ended and how
     many of those by termination."""
+    exact = substep == "c"  # bit for bit: states, rewards, info, observations and traces
     venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, substep=substep,
-                    **kw)
+                    traces=exact, **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
     sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
@@ -77,6 +84,7 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
                 for key in INFO_COMPARED:
                     assert vi["_" + key][i], key
                     a, b = np.asarray(info[key], float), np.asarray(vi[key][i], float)
+                    assert not exact or np.array_equal(a, b, equal_nan=True), (key, a, b)
                     assert np.array_equal(np.isinf(a), np.isinf(b)), key
                     fin = np.isfinite(a)
                     worst = max(worst, float(np.max(np.abs(a[fin] - b[fin])
@@ -90,6 +98,11 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
             terminated += te
             vs = np.concatenate([vstate[0, i], vstate[1, i], vstate[2, i]])
             ss = state_of(e)
+            if exact:
+                assert np.array_equal(vs, ss, equal_nan=True) and r == float(vrew[i]), (k, i)
+                assert np.array_equal(vobs[i], o), (k, i)
+                if not pending[i] and not (autoreset == "same_step" and (te or tr)):
+                    assert info["stride"] == vinfo["stride"][i], (k, i)
             worst = max(worst, float(np.max(np.abs(vs - ss) / np.maximum(np.abs(ss), 1.0))))
             worst = max(worst, abs(r - float(vrew[i])) / max(1.0, abs(r)))
             # observations are float32: equal up to one float32 rounding
@@ -157,6 +170,28 @@ def test_falls_terminate_as_in_the_single_env(substep):
     worst, ended, terminated = compare({"track": "table1", "robot": weak}, 3, 8, 0,
                                        discrete_switching(3), substep=substep)
     assert terminated >= 3 and agrees(worst, substep), worst
+
+
+@pytest.mark.parametrize("substep", SUBSTEPS)
+def test_every_branch_of_the_substep_follows_the_single_env(substep):
+    """The lean loop's test track (tests/test_lean_substep.py): slips, granular yield, the
+    belly on soil and mud's suction all happen, and the vector env still follows."""
+    from tests.test_lean_substep import TRACK
+
+    fields = ("length", "stiffness", "damping", "friction", "bearing", "hardening",
+              "drag_hardening", "viscosity")
+    segs = [{k: getattr(g, k) for k in fields if getattr(g, k) is not None}
+            for g in TRACK.segments]
+    venv = make_vec(3, track=segs, substep=substep)
+    venv.reset(seed=4)
+    seen = {"slip_fraction": 0.0, "belly_fraction": 0.0, "max_footprint_depth": 0.0}
+    for k in range(40):
+        *_, info = venv.step(discrete_switching(3, 4)(k))
+        for key in seen:
+            seen[key] = max(seen[key], float(np.max(info[key])))
+    assert all(v > 0.0 for v in seen.values()), seen
+    worst, *_ = compare({"track": segs}, 3, 40, 4, discrete_switching(3, 4), substep=substep)
+    assert agrees(worst, substep), worst
 
 
 @pytest.mark.parametrize("substep", SUBSTEPS)

@@ -156,7 +156,9 @@ def marker_distances(marker: np.ndarray, table: np.ndarray) -> np.ndarray:
 
 def marker_distances_batch(markers: np.ndarray, table: np.ndarray) -> np.ndarray:
     """``marker_distances`` of each of ``markers`` (G, k, 4) against ``table`` (M, k, 4), bit
-    for bit: (G, M). Channels first inside, so that each call runs along the k bins."""
+    for bit: (G, M). The squares are summed from (G, M, 4, k) views, so that each call runs
+    along the k bins and the sum of the bins is a contiguous reduction, as in
+    ``marker_distances``."""
     markers, table = np.asarray(markers, np.float64), np.asarray(table, np.float64)
     if markers.ndim != 3 or table.ndim != 3 or markers.shape[2] != 4 or table.shape[2] != 4:
         raise ValueError(f"marker_distances_batch: need (G, k, 4) markers and an (M, k, 4) "

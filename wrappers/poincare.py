@@ -51,7 +51,7 @@ def poincare_from_errors_batch(errors: np.ndarray, window: int = DEFAULT_WINDOW)
     """``poincare_from_errors`` of each stride of errors (M, c, n), bit for bit: (M, c). The
     window's samples are added one by one, in order, as numpy reduces the rows of one stride."""
     w = min(window, errors.shape[2])
-    total = errors[:, :, -w].copy()
+    total = errors[:, :, -w] + 0.0  # numpy's reduction starts from +0.0 (a -0.0 sum too)
     for j in range(1 - w, 0):
         total += errors[:, :, j]
     return total / w
