@@ -26,12 +26,17 @@ class StrideTrace(Mapping):
 
     Not a dict on purpose: Gymnasium's vector envs stack dict-valued info arrays, which fails
     for strides of different gaits (different lengths); a Mapping is kept as one object per env.
+
+    ``block``: None, or ``(StrideBlock, g)`` when the trace is column g of arrays shared by the
+    vector env's strides of one gait, for consumers that read many strides at once
+    (``wrappers.features``). It is not pickled.
     """
 
-    __slots__ = ("_data",)
+    __slots__ = ("_data", "block")
 
-    def __init__(self, data: dict):
+    def __init__(self, data: dict, block: tuple[StrideBlock, int] | None = None):
         self._data = dict(data)
+        self.block = block
 
     def __getitem__(self, key):
         return self._data[key]
@@ -57,6 +62,19 @@ class StrideTrace(Mapping):
 
     def __setstate__(self, state):
         self._data = state
+        self.block = None
+
+
+@dataclass(frozen=True)
+class StrideBlock:
+    """The channels of G strides of one gait side by side: ``hip_angle``, ``hip_speed``
+    (n, 2, G) [rad, rad/s], and the clock's ``ref_angle``, ``ref_speed`` (n, 2) they share;
+    ``StrideTrace.block`` names its column."""
+
+    hip_angle: np.ndarray
+    hip_speed: np.ndarray
+    ref_angle: np.ndarray
+    ref_speed: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from .env import BipedRHexEnv, draw_track, proprio_observation
 from .gait import Gait
 from .marker_tables import MarkerSimulation
 from .params import GRAVITY
-from .sim import BipedSim, SimState, StrideTrace, check_stiffness, stride_trace
+from .sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
 from .track import Track, resolve_track
 from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
 
@@ -470,10 +470,11 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
         obs64[rows] = o
         poincare[rows] = np.nan_to_num(p)
         if strides is not None:
+            block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
             for g, i in enumerate(rows.tolist()):
                 strides[i] = StrideTrace({
                     **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
-                    "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]})
+                    "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]}, (block, g))
 
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
+from rhex_gym.sim import StrideBlock, StrideTrace
 from wrappers.classifier import TerrainClassifier
 from wrappers.features import batch_features
 from wrappers.markers import _pairwise, marker_distances, resample_bins, stride_errors
@@ -28,25 +29,31 @@ def test_pairwise_is_numpys_summation_order():
         assert np.array_equal(got, want), n
 
 
-def random_strides(rng, m, n_strides, shared_clock=True):
+def random_strides(rng, m, n_strides, shared_clock=True, blocks=False):
+    """Strides as the vector env gives them: views into (m + 1, 2, G) arrays; with ``blocks``,
+    ``StrideTrace``s that name their column of a ``StrideBlock``."""
     scale = 10.0 ** rng.uniform(-3, 0)
-    block = rng.normal(size=(m + 1, 2, n_strides)) * scale  # as the vector env's views
+    angle = rng.normal(size=(m + 1, 2, n_strides)) * scale
+    speed = rng.normal(size=(m, 2, n_strides)) * scale
     ref_a, ref_s = rng.normal(size=(m, 2)), rng.normal(size=(m, 2))
+    block = StrideBlock(angle[:-1], speed, ref_a, ref_s)
     out = []
     for g in range(n_strides):
-        out.append({"hip_angle": block[:-1, :, g],
-                    "ref_angle": ref_a if shared_clock else rng.normal(size=(m, 2)),
-                    "hip_speed": rng.normal(size=(m, 2)) * scale, "ref_speed": ref_s})
+        data = {"hip_angle": angle[:-1, :, g],
+                "ref_angle": ref_a if shared_clock or blocks else rng.normal(size=(m, 2)),
+                "hip_speed": speed[:, :, g], "ref_speed": ref_s}
+        out.append(StrideTrace(data, (block, g)) if blocks else data)
     return out
 
 
 @pytest.mark.parametrize("m", [20, 99, 100, 150, 600, 601, 1300])
 def test_batch_features_equal_the_per_stride_functions(m):
     rng = np.random.default_rng(m)
-    for trial in range(4):
-        strides = random_strides(rng, m, 40, shared_clock=trial % 2 == 0)
-        if trial == 3:  # a NaN sample: the noise estimate and the bins see it alike
-            strides[5]["hip_angle"] = strides[5]["hip_angle"].copy()
+    for trial in range(6):
+        strides = random_strides(rng, m, 70, shared_clock=trial % 2 == 0, blocks=trial >= 4)
+        if trial == 5:  # a subset of a block's columns, not in order
+            strides = [strides[i] for i in (3, 0, 1, 2, 9, *range(20, 70))]
+        if trial in (3, 5):  # a NaN sample: the noise estimate and the bins see it alike
             strides[5]["hip_angle"][7, 1] = math.nan
         entries = rng.normal(size=(6, 100, 4))
         for s, f in zip(strides, batch_features(strides, 100, 20, entries), strict=True):

@@ -46,34 +46,34 @@ def _bins(n: int, k: int, tail: tuple[int, ...] = ()) -> tuple[np.ndarray, np.nd
 
 
 def resample_bins_batch(x: np.ndarray, k: int) -> np.ndarray:
-    """``resample_bins`` of each stride of x (M, c, n) (stride g: x[g].T), bit for bit:
+    """``resample_bins`` of each stride of x (n, c, M) (stride g: x[:, :, g]), bit for bit:
     (M, k, c).
 
     Each bin's sum is numpy's own reduction order (``_pairwise``), done for all strides and all
-    bins of one width at once: a few calls, where ``np.add.reduceat`` loops over bins. The
-    samples are the last axis, so that every call runs along a long contiguous axis."""
-    m, c, n = x.shape
+    bins of one width at once: a few calls over whole rows of samples, where
+    ``np.add.reduceat`` loops over bins and columns."""
+    n, c, m = x.shape
     if k < 1 or n < 1:
         raise ValueError(f"resample_bins: need k >= 1 and at least one sample, got k={k}, n={n}")
     x = np.asarray(x, np.float64)
     if n < k:
-        x = np.repeat(x, -(-k // n), axis=2)
-        n = x.shape[2]
+        x = np.repeat(x, -(-k // n), axis=0)
+        n = len(x)
     edges, counts = _bins(n, k, (c,))
-    sums = np.empty((m, c, k))
     if n % k == 0:  # bins of one width: each term is a strided view, no gather
         w = n // k
-        view = x.reshape(m, c, k, w)
-        rest = [view[..., j] for j in range(1, w)]
-        sums[:] = view[..., 0] + _pairwise(rest) if rest else view[..., 0]
+        view = x.reshape(k, w, c, m)
+        rest = [view[:, j] for j in range(1, w)]
+        sums = view[:, 0] + _pairwise(rest) if rest else view[:, 0].copy()
     else:
+        sums = np.empty((k, c, m))
         widths = counts[:, 0].astype(np.int64)
         for w in np.unique(widths).tolist():
             rows = np.flatnonzero(widths == w)
             first = edges[rows]
-            rest = [x[:, :, first + j] for j in range(1, w)]
-            sums[:, :, rows] = x[:, :, first] + _pairwise(rest) if rest else x[:, :, first]
-    return np.divide(sums.transpose(0, 2, 1), counts, out=np.empty((m, k, c)))
+            rest = [x[first + j] for j in range(1, w)]
+            sums[rows] = x[first] + _pairwise(rest) if rest else x[first]
+    return np.divide(sums.transpose(2, 0, 1), counts, out=np.empty((m, k, c)))
 
 
 def _pairwise(parts: list[np.ndarray]) -> np.ndarray:
@@ -112,16 +112,27 @@ def stride_errors(stride: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def stride_errors_batch(strides: list[Mapping[str, np.ndarray]]) -> np.ndarray:
-    """``stride_errors`` of strides with as many samples each, channels first: (M, 4, n)
-    (stride g's errors are out[g].T)."""
-    out = np.empty((len(strides), 4, len(strides[0]["hip_angle"])))
+    """``stride_errors`` of strides with as many samples each, side by side: (n, 4, M)
+    (stride g's errors are out[:, :, g])."""
+    out = np.empty((len(strides[0]["hip_angle"]), 4, len(strides)))
     for cols, key, ref in ((slice(0, 2), "hip_angle", "ref_angle"),
                            (slice(2, 4), "hip_speed", "ref_speed")):
-        part = np.stack([s[key].T for s in strides])
+        part = np.stack([s[key] for s in strides], axis=2)
         if all(s[ref] is strides[0][ref] for s in strides):  # one clock: one reference
-            np.subtract(part, strides[0][ref].T, out=out[:, cols])
+            np.subtract(part, strides[0][ref][:, :, None], out=out[:, cols])
         else:
-            np.subtract(part, np.stack([s[ref].T for s in strides]), out=out[:, cols])
+            np.subtract(part, np.stack([s[ref] for s in strides], axis=2), out=out[:, cols])
+    return out
+
+
+def block_errors(block, columns: np.ndarray | slice) -> np.ndarray:
+    """``stride_errors_batch`` of the strides ``columns`` of a ``StrideTrace.block`` (its
+    ``hip_angle``, ``hip_speed`` (n, 2, G) and ``ref_angle``, ``ref_speed`` (n, 2)): the same
+    subtractions, with no copy of the strides first."""
+    angle, speed = block.hip_angle[:, :, columns], block.hip_speed[:, :, columns]
+    out = np.empty((angle.shape[0], 4, angle.shape[2]))
+    np.subtract(angle, block.ref_angle[:, :, None], out=out[:, 0:2])
+    np.subtract(speed, block.ref_speed[:, :, None], out=out[:, 2:4])
     return out
 
 

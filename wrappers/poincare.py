@@ -48,13 +48,13 @@ def poincare_from_errors(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np
 
 
 def poincare_from_errors_batch(errors: np.ndarray, window: int = DEFAULT_WINDOW) -> np.ndarray:
-    """``poincare_from_errors`` of each stride of errors (M, c, n), bit for bit: (M, c). The
+    """``poincare_from_errors`` of each stride of errors (n, c, M), bit for bit: (M, c). The
     window's samples are added one by one, in order, as numpy reduces the rows of one stride."""
-    w = min(window, errors.shape[2])
-    total = errors[:, :, -w] + 0.0  # numpy's reduction starts from +0.0 (a -0.0 sum too)
+    w = min(window, len(errors))
+    total = errors[-w] + 0.0  # numpy's reduction starts from +0.0 (a -0.0 sum too)
     for j in range(1 - w, 0):
-        total += errors[:, :, j]
-    return total / w
+        total += errors[j]
+    return (total / w).T
 
 
 def estimate_sensor_noise(stride: Mapping[str, np.ndarray]) -> float:
@@ -93,20 +93,20 @@ def noise_from_errors(errors: np.ndarray) -> float:
 
 
 def noise_from_errors_batch(errors: np.ndarray) -> np.ndarray:
-    """``noise_from_errors`` of each stride of errors (M, c, n), bit for bit: (M,)."""
-    m, c, n = errors.shape
+    """``noise_from_errors`` of each stride of errors (n, c, M), bit for bit: (M,). The third
+    differences run down the samples of every leg and stride at once; each stride's median is
+    then the element at index legs (n - 3) // 2 of its legs' differences, as there."""
+    n, c, m = errors.shape
     if n < 4:
         raise ValueError(f"noise_from_errors: a third difference needs at least 4 samples, got "
                          f"{n}")
     legs = min(2, c)
-    f = errors[:, :legs].reshape(m, legs * n)  # a view where each stride's block is one
+    f = errors[:, :legs]
     f3 = np.multiply(f, 3.0)
-    d3 = np.subtract(f[:, 3:], f3[:, 2:-1])
-    d3 += f3[:, 1:-2]
-    d3 -= f[:, :-3]
-    flat = np.abs(d3, out=d3)
-    for leg in range(1, legs):
-        flat[:, leg * n - 3:leg * n] = math.nan
+    d3 = np.subtract(f[3:], f3[2:-1])
+    d3 += f3[1:-2]
+    d3 -= f[:-3]
+    flat = np.abs(d3, out=d3).transpose(2, 1, 0).reshape(m, legs * (n - 3))
     half = legs * (n - 3) // 2
     flat.partition(half, axis=1)
     return 1.4826 * flat[:, half] / math.sqrt(20.0)
