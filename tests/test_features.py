@@ -11,6 +11,7 @@ from rhex_gym.sim import StrideBlock, StrideTrace
 from wrappers.classifier import TerrainClassifier
 from wrappers.features import batch_features
 from wrappers.markers import _pairwise, marker_distances, resample_bins, stride_errors
+from wrappers.matchers import distance_margin
 from wrappers.observation import DEFAULT_TABLE
 from wrappers.poincare import noise_from_errors, poincare_from_errors
 from wrappers.table import MarkerTable
@@ -63,7 +64,12 @@ def test_batch_features_equal_the_per_stride_functions(m):
             assert np.array_equal(f.sample, poincare_from_errors(e, 20), equal_nan=True)
             sigma = noise_from_errors(e)
             assert f.sigma == sigma or (math.isnan(sigma) and math.isnan(f.sigma))
-            assert np.array_equal(f.scores, marker_distances(marker, entries), equal_nan=True)
+            scores = marker_distances(marker, entries)
+            assert np.array_equal(f.scores, scores, equal_nan=True)
+            order = np.argsort(scores, kind="stable")
+            assert np.array_equal(f.order, order)
+            margin = distance_margin(scores, order)
+            assert f.margin == margin or (math.isnan(margin) and math.isnan(f.margin))
 
 
 def test_batch_features_refuse_strides_of_different_lengths():

@@ -233,13 +233,14 @@ class TerrainClassifier:
         if matcher is not None:
             if features is not None and features.scores is not None and \
                     features.entries is markers and marker is features.marker:
-                scores = features.scores  # Eq. 9, computed with the other strides
+                # Eq. 9, its order and margin, computed with the other strides
+                scores, order, margin = features.scores, features.order, features.margin
             else:
                 scores = matcher.scores(marker)
-            order = np.argsort(scores, kind="stable")  # order[0] is argmin's first best
+                order = np.argsort(scores, kind="stable")  # order[0] is argmin's first best
+                margin = matcher.margin(scores, order)
             j = int(order[0])
             label = self.table.entries[idx[j]].terrain_id
-            margin = matcher.margin(scores, order)
             best = float(scores[j])
             if matcher.name != "template":
                 eq9 = np.linalg.norm(markers - marker[None], axis=2).sum(1)

@@ -21,7 +21,6 @@ every noisy stride a transient.
 from __future__ import annotations
 
 import math
-import statistics
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -112,6 +111,15 @@ def noise_from_errors_batch(errors: np.ndarray) -> np.ndarray:
     return 1.4826 * flat[:, half] / math.sqrt(20.0)
 
 
+def _median(values) -> float:
+    """``statistics.median``, the same arithmetic without its overhead."""
+    data = sorted(values)
+    n = len(data)
+    if n % 2:
+        return data[n // 2]
+    return (data[n // 2 - 1] + data[n // 2]) / 2
+
+
 def noise_floor_of_d(sigma: float, window: int, period: float) -> float:
     """Standard deviation of d = ||p_i - p_(i-1)|| caused by angle noise sigma alone.
 
@@ -167,7 +175,7 @@ class SteadyDetector:
         period_s = sample_period(stride) if period_s is None else period_s
         p = poincare_from_errors(errors, self.window) if sample is None else sample
         self._sigmas.append(noise_from_errors(errors) if sigma is None else sigma)
-        sigma = float(statistics.median(self._sigmas))
+        sigma = float(_median(self._sigmas))
         threshold = max(self.base_threshold,
                         self.z * noise_floor_of_d(sigma, self.window, period_s))
         # d_n = ||p_i - p_(i-n)|| for n = 1 .. max_period (as far back as this walk goes);
