@@ -21,7 +21,8 @@
 #define TWO_PI (2.0 * PI)
 
 typedef struct {
-    /* constants, as VectorSim._substeps computes them */
+    /* constants, as VectorSim.constants computes them from RobotParams, in SI units (s, m,
+     * kg, N, N m, rad); e.g. dt [s], m_dt = foot mass / dt [kg/s], ts stall torque [N m] */
     double dt, mu, nkp, nk, nmu, l0, kd, ts, ts2, ts_wnl, wnl, rloss, m_dt, a, a1, dtg, mg;
     double belly, kb, cb, mub, mb_dt, fall_height, clearance;
     int64_t n, every, n_gaits, n_seg;
