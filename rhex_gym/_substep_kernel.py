@@ -157,4 +157,4 @@ def load(substep: str | None) -> SubstepKernel | None:
 @functools.cache
 def _warn_once(reason: str) -> None:
     warnings.warn(f"rhex_gym: no compiled substep ({reason}); the vector env uses its numpy "
-                  "substep, about 3x slower", RuntimeWarning, stacklevel=3)
+                  "substep, 3-9x slower", RuntimeWarning, stacklevel=3)

@@ -1,4 +1,5 @@
-"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, numpy forces.
+"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, their forces
+from a compiled (or numpy) substep.
 
 ``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 returns it. See :class:`BipedRHexVectorEnv`.
@@ -54,7 +55,7 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
 
     ``substep``: "c" is the compiled substep, built with the machine's C compiler on first use
     and cached (``_substep_kernel.py``); it raises if no compiler works. "numpy" is the array
-    substep, about 3x slower. "auto" takes "c", else "numpy" with one warning.
+    substep, 3-9x slower. "auto" takes "c", else "numpy" with one warning.
     ``self.substep`` says which one runs.
 
     ``gym.make_vec`` passes the registration's ``max_episode_steps`` (1000 strides); the label

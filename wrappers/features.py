@@ -51,8 +51,8 @@ class StrideFeatures:
 def batch_features(strides: Sequence[Mapping[str, np.ndarray]], k: int,
                    window: int = DEFAULT_WINDOW, entries: np.ndarray | None = None,
                    key: tuple | None = None) -> list[StrideFeatures]:
-    """``StrideFeatures`` of strides with as many samples each (K = ``k`` marker bins), with
-    the Eq. 9 scores against ``entries`` when given (and ``key``, their gait's, if one).
+    """``StrideFeatures`` of strides with the same number of samples, with ``k`` marker bins,
+    and the Eq. 9 scores against ``entries`` when given (and ``key``, their gait's, if one).
 
     Strides that are columns of one ``StrideTrace.block`` (the vector env's traces of one
     gait) are read from that block; others are first copied side by side."""
