@@ -170,10 +170,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         if labs:
             self._terrain[rows] = label_rows(labs, self.terrain_ids, self.terrain_space,
                                              [self.clocks[i] for i in rows.tolist()])
-            for key, field in (("label", "held_label"), ("stride_label", "label"),
-                               ("steady", "steady"), ("d", "d"), ("margin", "margin"),
-                               ("estimate", "estimate"), ("unknown", "unknown"),
-                               ("extrapolated", "extrapolated")):
+            for key in LABEL_INFO:  # StrideLabel's fields, two of them renamed
+                field = {"label": "held_label", "stride_label": "label"}.get(key, key)
                 out[key][rows] = [getattr(lab, field) for lab in labs]
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
