@@ -35,19 +35,10 @@ import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, write_json_atomic  # noqa: E402
 
 
-def rhex_rate(strides: int, seed: int, plain_api: bool = False) -> tuple[float, float]:
-    """(simulated s per wall s at step(), us per substep)."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:15000").unwrapped
+def rhex_rate(strides: int, seed: int, engine: str = "kernel") -> tuple[float, float]:
+    """(simulated s per wall s at step(), us per substep) of the single env on ``engine``."""
+    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:15000", engine=engine).unwrapped
     env.reset(seed=seed)
-    if plain_api:  # time the reference substep through the same env machinery
-        sim = env.sim
-        gait = env.gait_for(env.default_action)
-        t0 = time.perf_counter()
-        for _ in range(strides):
-            sim.run_stride(gait, plain_api=True)
-        wall = time.perf_counter() - t0
-        n_sub = strides * sim.clock_table(gait).n_substeps
-        return strides * gait.period / wall, wall / n_sub * 1e6
     t0 = time.perf_counter()
     sim_time = 0.0
     for _ in range(strides):

@@ -57,7 +57,7 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
               "unflagged_non_finite_state": 0, "diverged": 0,
               "terminated": 0, "truncated": 0, "batches": 0}
     errors: list[str] = []
-    substeps: set[str] = set()  # which substep ran ("c" or "numpy")
+    engines: set[str] = set()  # which engine ran ("kernel" or "reference")
     while counts["episodes"] < episodes:
         mode = "continuous" if counts["batches"] % 2 else "discrete"
         tracks = [random_track_spec(rng) for _ in range(num_envs)]
@@ -65,7 +65,7 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
         try:
             env = BipedRHexVectorEnv(num_envs=num_envs, tracks=tracks, action_mode=mode,
                                      max_episode_steps=max_steps)
-            substeps.add(env.substep)
+            engines.add(env.engine)
             obs, _ = env.reset(seed=int(rng.integers(2**31)))
             env.action_space.seed(int(rng.integers(2**31)))
             target = counts["episodes"] + 2 * num_envs  # about two episodes per sub-env
@@ -87,7 +87,7 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
             counts["exceptions"] += 1
             errors.append(f"{type(e).__name__}: {e}")
             counts["episodes"] += num_envs
-    return {**counts, "substep": sorted(substeps), "errors": errors[:10]}
+    return {**counts, "engine": sorted(engines), "errors": errors[:10]}
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -12,11 +12,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from . import kernel
 from . import observation as obs_spec
 from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
 from .grounds import TRAIN_TRACK_SEEDS, track_from_seed
-from .marker_tables import MarkerSimulation
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .track import Track, resolve_track
@@ -108,7 +108,7 @@ def proprio_observation(shape: tuple[int, ...], sl: dict[str, slice], stride,
     return obs
 
 
-class BipedRHexEnv(MarkerSimulation, gym.Env):
+class BipedRHexEnv(gym.Env):
     """
     ## Description
 
@@ -199,7 +199,13 @@ class BipedRHexEnv(MarkerSimulation, gym.Env):
     | stall_time | float | 10.0 | ... over this much simulated time [s] (0: never) |
     | robot | RobotParams | default | robot parameters |
     | sim | SimParams | default | substep dt and trace rate |
+    | engine | str or None | None | "kernel", "reference" or "auto" (None: $RHEX_GYM_ENGINE) |
     | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
+
+    ``engine``: "kernel" runs the compiled stride kernel (built at install) and raises if it
+    is not there; "reference" the readable reference loop (``reference_loop.py``), about 60x
+    slower; "auto" (the default) the kernel, else the reference loop with one warning. Both
+    give the same trajectories bit for bit; ``env.unwrapped.engine`` says which runs.
 
     Track presets: table1, mixed, random (all grounds of ``grounds.py``, a new track at each
     reset), random-table1, rigid, uniform:K; shipped tracks: off_table
@@ -236,7 +242,7 @@ class BipedRHexEnv(MarkerSimulation, gym.Env):
                  idle_power: float = 5.0, reset_noise_scale: float = 0.005,
                  stall_distance: float = 0.05, stall_time: float = 10.0,
                  robot: RobotParams | None = None, sim: SimParams | None = None,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, engine: str | None = None):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -267,6 +273,9 @@ class BipedRHexEnv(MarkerSimulation, gym.Env):
         self.robot = robot or RobotParams()
         self.sim_params = sim or SimParams()
         self.render_mode = render_mode
+        # "kernel" (compiled, ``_stride.c``) or "reference" (``reference_loop.py``): which
+        # runs the physics; the same trajectories bit for bit (``kernel.py``)
+        self.engine = "reference" if kernel.choose(engine) is None else "kernel"
 
         fields = obs_spec.proprio_fields(self.robot)
         if self.privileged:
@@ -345,7 +354,7 @@ class BipedRHexEnv(MarkerSimulation, gym.Env):
         self.track, self.track_seed = draw_track(self._track_spec, self.np_random, options)
         gait = self.gait_library[self.default_action][1]
         self.sim = BipedSim(self.robot, self.sim_params, self.track, gait, rng=self.np_random,
-                            noise_scale=self.reset_noise_scale)
+                            noise_scale=self.reset_noise_scale, engine=self.engine)
         self._x_start = self.sim.body_x()
         self._last = None
         self._progress = [(0.0, self._x_start)]  # (sim time [s], x [m]) at each stride end
@@ -471,9 +480,7 @@ class BipedRHexEnv(MarkerSimulation, gym.Env):
         """human: draws now (and ``step`` shows the frames of the stride as it runs);
         rgb_array: the current state (H, W, 3); rgb_array_list: every frame since the last
         call, 25 per simulated second, so a video of them at ``metadata["render_fps"]`` plays
-        at true speed (about 0.7 MB a frame: call it every step). Frames come from inside a
-        stride only where the lean substep runs (not on a pymunk build whose body layout it
-        does not recognise: then one frame per stride)."""
+        at true speed (about 0.7 MB a frame: call it every step)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to "
                             "gym.make")

@@ -79,31 +79,6 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % TWO_PI - math.pi
 
 
-@dataclass(frozen=True)
-class ClockTable:
-    """The reference of both tripods over one stride (no clock drift: the clock is an integer
-    substep counter, docs/design_notes.md, pitfalls).
-
-    Substep i integrates [i dt, (i + 1) dt] with forces evaluated at the end of it, so
-    ``angle[j][i]`` (wrapped to [-pi, pi)) is leg j's reference angle at t = (i + 1) dt and
-    ``speed[j][i]`` its reference speed over the substep (the clock switches phase on substep
-    boundaries, so this is one phase's rate). ``record[i]`` is True where (i + 1) dt is a trace
-    sample time. For traces:
-    ``sample_angle`` (2, n_samples + 1), the continuous reference at the sample times
-    t_k = k T, k = 0 .. n_samples (the last is the next clock reset), and ``phase`` (n_samples,)
-    the clock phase at t_k.
-    """
-
-    n_substeps: int
-    angle: tuple[tuple[float, ...], tuple[float, ...]]
-    speed: tuple[tuple[float, ...], tuple[float, ...]]
-    record: tuple[bool, ...]
-    sample_angle: np.ndarray
-    phase: np.ndarray
-    rows: tuple[tuple[int, float, float, float, float, bool], ...] = ()  # per substep:
-    # (i, angle_1, angle_2, speed_1, speed_2, record), what the hot loop iterates over
-
-
 def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
                shift: int) -> tuple[np.ndarray, np.ndarray]:
     """Continuous reference angle of the tripod delayed by ``shift`` substeps at substep times
@@ -126,8 +101,17 @@ def _reference(k: np.ndarray, n: int, n_stance: int, dt: float, gait: Gait,
 
 @dataclass(frozen=True)
 class ClockArrays:
-    """The arrays of a ``ClockTable`` (what the vector env needs): ``angle``, ``speed``
-    (n_substeps, 2), ``sample_angle`` (2, n_samples + 1), ``phase`` (n_samples,)."""
+    """The reference of both tripods over one stride (no clock drift: the clock is an integer
+    substep counter, docs/design_notes.md, pitfalls).
+
+    Substep i integrates [i dt, (i + 1) dt] with forces evaluated at the end of it, so
+    ``angle[i, j]`` (wrapped to [-pi, pi)) is leg j's reference angle at t = (i + 1) dt and
+    ``speed[i, j]`` its reference speed over the substep (the clock switches phase on substep
+    boundaries, so this is one phase's rate); both (n_substeps, 2). For traces:
+    ``sample_angle`` (2, n_samples + 1), the continuous reference at the sample times
+    t_k = k T, k = 0 .. n_samples (the last is the next clock reset), and ``phase``
+    (n_samples,) the clock phase at t_k.
+    """
 
     n_substeps: int
     angle: np.ndarray
@@ -155,17 +139,3 @@ def clock_arrays(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockAr
         samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
     return ClockArrays(n, np.stack(angles, axis=1), np.stack(speeds, axis=1),
                        np.stack(samples), ks[:-1] / n)
-
-
-def build_clock_table(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockTable:
-    """``clock_arrays`` as the tuples the single env's hot loop iterates over."""
-    c = clock_arrays(gait, dt, substeps_per_sample)
-    every, n = substeps_per_sample, c.n_substeps
-    angle = (tuple(c.angle[:, 0].tolist()), tuple(c.angle[:, 1].tolist()))
-    speed = (tuple(c.speed[:, 0].tolist()), tuple(c.speed[:, 1].tolist()))
-    record = tuple(bool((i + 1) % every == 0) for i in range(n))
-    return ClockTable(
-        n_substeps=n, angle=angle, speed=speed, record=record,
-        sample_angle=c.sample_angle, phase=c.phase,
-        rows=tuple(zip(range(n), angle[0], angle[1], speed[0], speed[1], record, strict=True)),
-    )

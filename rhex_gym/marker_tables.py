@@ -121,8 +121,8 @@ def simulate_marker(gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
                     ) -> tuple[np.ndarray, np.ndarray] | None:
     """``build_entry`` for a clock given as (t_c [s], duty, phi_s [rad], phi_0 [rad]): (mean
     marker, steady markers), the mean of the last strides when there is no period-1 steady
-    state, or None when the gait falls, diverges or stalls on ``ground``. What the envs'
-    ``simulate_marker`` runs for the terrain-label wrapper (``wrappers.clock_entries``). The
+    state, or None when the gait falls, diverges or stalls on ``ground``. What the
+    terrain-label wrapper runs with the env's robot and sim (``wrappers.clock_entries``). The
     clock is clipped to ``GAIT_BOUNDS`` (a table's gait key is rounded to 1e-5, which can
     step over a bound such as offset pi/2)."""
     values = [min(max(float(x), lo), hi)
@@ -133,17 +133,6 @@ def simulate_marker(gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
         return None
     except Aperiodic as a:
         return a.mean, a.samples
-
-
-class MarkerSimulation:
-    """Mixin of the envs (``self.robot``, ``self.sim_params``): table entries for any clock,
-    for the terrain-label wrapper (``wrappers.clock_entries``)."""
-
-    provides_marker_simulation = True
-
-    def simulate_marker(self, gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16):
-        """``simulate_marker`` with this env's robot and simulation parameters."""
-        return simulate_marker(gait, ground, k, n_steady, self.robot, self.sim_params)
 
 
 def _job(args):

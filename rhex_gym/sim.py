@@ -1,23 +1,22 @@
 """The Biped RHex as a pymunk space (paper Section III, Fig. 3), stepped one stride at a time.
 
-Only this module and ``_lean_stride.py`` import pymunk. A fresh Space is built for every
-episode; bodies are added in a fixed order (body, foot 1, foot 2).
+``BipedSim`` is one robot: ``stride_sim.StrideSim`` with N = 1, so the single env and the vector
+env run the same code (the stride kernel, or the reference loop). A fresh Space is built for
+every episode; bodies are added in a fixed order (body, foot 1, foot 2).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import pymunk
 
-from ._lean_stride import BodyViews, StrideLog, run_stride, run_stride_compliant, run_stride_plain
-from .dynamics import FootContact, hip_kinematics, max_stable_stiffness
-from .gait import ClockTable, Gait, build_clock_table, wrap_angle
-from .params import GRAVITY, RobotParams, SimParams
+from .dynamics import FootContact, max_stable_stiffness
+from .gait import ClockArrays, Gait
+from .params import RobotParams, SimParams
+from .stride_sim import StrideSim, foot_contact
 from .track import Track
 
 
@@ -77,15 +76,6 @@ class StrideBlock:
     ref_speed: np.ndarray
 
 
-@dataclass(frozen=True)
-class _Part:
-    """A part of a stride's clock table, for the lean loop: its rows, and the substep index
-    after the last (the loop's n_done when it runs through)."""
-
-    rows: tuple
-    n_substeps: int
-
-
 @dataclass
 class SimState:
     """Plain copy of the mechanical state: positions [m] and velocities [m/s] of body and feet."""
@@ -95,12 +85,26 @@ class SimState:
 
 
 @dataclass
+class StrideLog:
+    """What one stride of one robot gives besides the new pymunk state."""
+
+    samples: np.ndarray  # (n_valid, 4): (e1, e2, tau1, tau2) at each trace sample time
+    energy: float  # motor electrical energy, max(P, 0) integrated [J]
+    n_done: int  # substeps completed
+    fell: bool
+    diverged: bool
+    min_foot_height: float  # deepest foot position in contact (sink) [m]; inf: no contact
+    slip_substeps: int
+    belly_substeps: int = 0  # substeps with the belly on penetrable ground
+
+
+@dataclass
 class StrideRecord:
     """One stride's outcome, as the environment needs it."""
 
     log: StrideLog
     gait: Gait
-    table: ClockTable
+    table: ClockArrays
     x_start: float
     x_end: float
     touchdowns: tuple[int, int]  # per leg, in this stride
@@ -128,7 +132,7 @@ def nominal_speed(gait: Gait, robot: RobotParams) -> float:
     return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
 
 
-def stride_trace(table: ClockTable, samples: np.ndarray, start_errors, gait: Gait,
+def stride_trace(table: ClockArrays, samples: np.ndarray, start_errors, gait: Gait,
                  period: float) -> StrideTrace:
     """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
 
@@ -166,7 +170,7 @@ def stride_trace(table: ClockTable, samples: np.ndarray, start_errors, gait: Gai
     })
 
 
-def initial_state(gait: Gait, table: ClockTable, robot: RobotParams, x0: float, rng,
+def initial_state(gait: Gait, table: ClockArrays, robot: RobotParams, x0: float, rng,
                   noise_scale: float) -> tuple[tuple[float, ...], list[tuple[float, ...]]]:
     """A favourable start: legs on their clock references at the reset, body moving at the
     gait's nominal speed, feet at rest length or on the surface, whichever is higher.
@@ -189,154 +193,94 @@ def initial_state(gait: Gait, table: ClockTable, robot: RobotParams, x0: float, 
 
 
 class BipedSim:
-    """The robot on a track. ``run_stride(gait)`` integrates one clock period."""
+    """The robot on a track. ``run_stride(gait)`` integrates one clock period.
 
-    FALL_HEIGHT = 0.05  # body height [m] below which the robot has fallen (l0 = 0.15 m)
+    ``body``, ``feet``: its pymunk bodies (state may be set through them between strides);
+    ``engine``: as ``StrideSim`` ("auto", "kernel", "reference").
+    """
+
+    FALL_HEIGHT = StrideSim.FALL_HEIGHT
 
     def __init__(self, robot: RobotParams, sim: SimParams, track: Track, gait: Gait,
                  rng: np.random.Generator | None = None, noise_scale: float = 0.0,
-                 start_x: float = 0.3):
-        self.robot, self.params, self.track = robot, sim, track
-        check_stiffness(track, robot, sim)
-        self.space = pymunk.Space()
-        self.space.gravity = (0.0, -GRAVITY)
-        inf = float("inf")
-        self.body = pymunk.Body(robot.body_mass, inf)  # pitch locked
-        self.feet = (pymunk.Body(robot.foot_mass, inf), pymunk.Body(robot.foot_mass, inf))
-        self.space.add(self.body, *self.feet)
-        self.contacts = (FootContact(), FootContact())
-        self._tables: dict[Gait, ClockTable] = {}
-        self._place(gait, start_x, rng, noise_scale)
-        self.views = BodyViews((self.body, *self.feet))
-        self.time = 0.0  # [s], whole strides
+                 start_x: float = 0.3, engine: str | None = None):
+        self.robot, self.params = robot, sim
+        self.batch = StrideSim(1, robot, sim, engine)
+        self.batch.reset_robot(0, track, gait, rng, noise_scale, start_x)
+        self._track = track
+        self.space = self.batch.space
+        self.body, *feet = self.batch.bodies
+        self.feet = tuple(feet)
         self.energy = 0.0  # [J], since reset
 
-    # -- set-up ---------------------------------------------------------------------------
-    def _place(self, gait: Gait, x0: float, rng, noise_scale: float) -> None:
-        body, feet = initial_state(gait, self.clock_table(gait), self.robot, x0, rng,
-                                   noise_scale)
-        self.body.position, self.body.velocity = body[0:2], body[2:4]
-        for foot, f in zip(self.feet, feet, strict=True):
-            foot.position, foot.velocity = f[0:2], f[2:4]
+    @property
+    def engine(self) -> str:
+        return self.batch.engine
 
-    def clock_table(self, gait: Gait) -> ClockTable:
-        table = self._tables.get(gait)
-        if table is None:
-            if len(self._tables) > 256:
-                self._tables.clear()
-            table = build_clock_table(gait, self.params.dt, self.params.substeps_per_sample)
-            self._tables[gait] = table
-        return table
+    @property
+    def track(self) -> Track:
+        return self._track
 
-    def _ground_at(self, x: float) -> tuple[float, float, float, float, float, float, float]:
-        return self.track.segment_at(x).contact_law()
+    @track.setter
+    def track(self, track: Track) -> None:
+        """A new track from now on (a foot keeps its foothold's ground until it lifts off)."""
+        self._track = track
+        self.batch.set_track(0, track)
 
-    def _belly_on_soil(self, x: float) -> bool:
-        return self.track.penetrable_near(x, self.robot.belly_half_length)
+    @property
+    def time(self) -> float:
+        """Simulated time since reset [s], whole strides (less after a fall)."""
+        return float(self.batch.time[0])
+
+    @property
+    def contacts(self) -> tuple[FootContact, FootContact]:
+        """Each foot's contact state (copies)."""
+        leg = self.batch.leg
+        return foot_contact(leg, 0, 0), foot_contact(leg, 1, 0)
+
+    @property
+    def next_frame(self) -> int:
+        return getattr(self.batch, "next_frame", 0)
+
+    def clock_table(self, gait: Gait) -> ClockArrays:
+        return self.batch.clock_table(gait)
 
     # -- read-outs --------------------------------------------------------------------------
     def state(self) -> SimState:
-        b = self.body
-        body = np.array([b.position.x, b.position.y, b.velocity.x, b.velocity.y])
-        feet = np.array([[f.position.x, f.position.y, f.velocity.x, f.velocity.y]
-                         for f in self.feet])
-        return SimState(body, feet)
+        s = self.batch.state()[:, 0]
+        return SimState(s[0].copy(), s[1:].copy())
 
     def body_x(self) -> float:
         return self.body.position.x
 
     # -- stepping -------------------------------------------------------------------------------
-    def run_stride(self, gait: Gait, plain_api: bool = False, frame_every: int = 0,
-                   on_frame=None, first_frame: int = 0) -> StrideRecord:
+    def run_stride(self, gait: Gait, frame_every: int = 0, on_frame=None,
+                   first_frame: int = 0) -> StrideRecord:
         """One clock period of ``gait``. ``frame_every`` > 0: call ``on_frame()`` after
         substep ``first_frame`` (default ``frame_every``) and every ``frame_every`` substeps
         after it (rendering at a fixed rate across strides), with a bit-identical result;
         ``self.next_frame`` is then the substep of the next stride that gets the next frame."""
-        table = self.clock_table(gait)
-        td0 = (self.contacts[0].touchdowns, self.contacts[1].touchdowns)
-        x0 = self.body_x()
-        bodies = (self.body, *self.feet)
-        e0 = tuple(self.reset_sample(gait)[:2])
-        args = (self.contacts, table, self.robot, self.params.dt, self._ground_at,
-                self.FALL_HEIGHT, self._belly_on_soil)
-        if plain_api:
-            log = run_stride_plain(bodies, self.space, *args)
-        elif frame_every > 0 and self.views.ok:
-            log = self._run_in_parts(bodies, table, args, frame_every, on_frame,
-                                     first_frame or frame_every)
-        else:
-            lean = run_stride_compliant if self._compliant_now() else run_stride
-            log = lean(bodies, self.space, self.views, *args)
-        self.time += log.n_done * self.params.dt
+        b = self.batch.run_stride([gait], frame_every, on_frame, first_frame)
+        n_done = int(b.n_done[0])
+        log = StrideLog(b.samples[:n_done // self.params.substeps_per_sample, :, 0],
+                        float(b.energy[0]), n_done, bool(b.fell[0]), bool(b.diverged[0]),
+                        float(b.min_foot_height[0]), int(b.slip_substeps[0]),
+                        int(b.belly_substeps[0]))
         self.energy += log.energy
-        end = [self.body.position, self.body.velocity] + \
-            [v for f in self.feet for v in (f.position, f.velocity)]
-        if not all(math.isfinite(c) for v in end for c in v):
-            log.diverged = True
-        x1 = end[0].x if math.isfinite(end[0].x) else x0
-        td = (self.contacts[0].touchdowns - td0[0], self.contacts[1].touchdowns - td0[1])
-        return StrideRecord(log, gait, table, x0, x1, td, e0)
-
-    def _run_in_parts(self, bodies, table: ClockTable, args, every: int, on_frame,
-                      first: int) -> StrideLog:
-        """The lean stride in parts ending at substeps first, first + every, ... (then the
-        rest), ``on_frame()`` after each but the rest: the same arithmetic in the same order,
-        so the same result as in one part."""
-        n = table.n_substeps
-        ends = list(range(first, n + 1, every))
-        self.next_frame = (ends[-1] + every - n) if ends else first - n
-        if not ends or ends[-1] < n:
-            ends.append(n)
-        samples, energy_sum, min_fy, slips, bellies = [], 0.0, math.inf, 0, 0
-        log, a = None, 0
-        for b in ends:
-            part = _Part(table.rows[a:b], b)
-            lean = run_stride_compliant if self._compliant_now() else run_stride
-            log = lean(bodies, self.space, self.views, args[0], part, *args[2:], energy_sum)
-            samples += log.samples
-            energy_sum = log.energy_sum
-            min_fy = min(min_fy, log.min_foot_height)
-            slips += log.slip_substeps
-            bellies += log.belly_substeps
-            if log.fell or log.diverged:
-                break
-            if on_frame is not None and (b - first) % every == 0 and b >= first:
-                on_frame()
-            a = b
-        return StrideLog(samples, log.energy, log.n_done, log.fell, log.diverged, min_fy, slips,
-                         bellies, energy_sum)
-
-    def _compliant_now(self) -> bool:
-        """Eq. 7 ground only, under the feet too (a foot keeps its footprint's ground until it
-        lifts off, even if ``track`` was replaced): the loop without soil and slip applies."""
-        return self.track.compliant_only and all(
-            c.bearing == math.inf and c.friction == math.inf and c.footprint == 0.0
-            and not (c.slipping or c.yielding) for c in self.contacts)
+        return StrideRecord(log, gait, self.clock_table(gait), float(b.x_start[0]),
+                            float(b.x_end[0]), (int(b.touchdowns[0, 0]), int(b.touchdowns[1, 0])),
+                            (float(b.start_errors[0, 0]), float(b.start_errors[1, 0])))
 
     # -- traces -----------------------------------------------------------------------------
     def reset_sample(self, gait: Gait) -> np.ndarray:
         """Poincare sample now (at a clock reset): (e_1, e_2, de_1, de_2) [rad, rad, rad/s,
         rad/s]: angle errors against the clock reference at phase 0 of ``gait``, speed errors
         against the reference rate just before the reset, as in ``poincare_sample``."""
-        table = self.clock_table(gait)
-        b = self.body
-        out = np.zeros(4)
-        for j, foot in enumerate(self.feet):
-            r = foot.position - b.position
-            w = foot.velocity - b.velocity
-            try:
-                _, _, _, phi, speed = hip_kinematics(r.x, r.y, w.x, w.y)
-            except ZeroDivisionError:
-                return np.full(4, np.nan)
-            out[j] = wrap_angle(phi - float(table.sample_angle[j, 0]))
-            out[2 + j] = speed - table.speed[j][-1]
-        return out
+        return self.batch.reset_samples([gait])[0]
 
     def stride_trace(self, rec: StrideRecord) -> StrideTrace:
         """info["stride"] of ``rec`` (see ``stride_trace``)."""
-        samples = np.fromiter(itertools.chain.from_iterable(rec.log.samples), np.float64,
-                              4 * len(rec.log.samples)).reshape(-1, 4)
-        return stride_trace(rec.table, samples, rec.start_errors, rec.gait,
+        return stride_trace(rec.table, rec.log.samples, rec.start_errors, rec.gait,
                             self.params.trace_period)
 
     @staticmethod
@@ -348,13 +292,3 @@ class BipedSim:
                                        * (stride["t"][1] - stride["t"][0]))
         de_end = stride["hip_speed"][-1] - stride["ref_speed"][-1]
         return np.concatenate([e_end, de_end])
-
-    # -- pickling: the body views hold C pointers; rebuild them ----------------------------
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        del state["views"]
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self.views = BodyViews((self.body, *self.feet))

@@ -1,5 +1,5 @@
-"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, their forces
-from a compiled (or numpy) substep.
+"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, one call of the
+stride kernel per stride.
 
 ``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 returns it. See :class:`BipedRHexVectorEnv`.
@@ -18,31 +18,27 @@ from gymnasium.vector.utils import batch_space
 
 from .env import BipedRHexEnv, draw_track, proprio_observation
 from .gait import Gait
-from .marker_tables import MarkerSimulation
 from .params import GRAVITY
 from .sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
+from .stride_sim import BatchStride, StrideSim, group_by_gait
 from .track import Track, resolve_track
-from .vector_sim import TERRAIN_FIELDS, BatchStride, VectorSim, group_by_gait
+from .track_arrays import TERRAIN_FIELDS
 
 OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (about 2 MB)
 
 
-class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
+class BipedRHexVectorEnv(VectorEnv):
     """
     ``num_envs`` BipedRHex-v1 robots stepped together: the same physics, spaces, reward and
     episode end as :class:`rhex_gym.env.BipedRHexEnv` (see its reference), for the same seeds
-    the same trajectories, and one pymunk Space whose forces are computed for all robots at
-    once (``vector_sim.py``): by a compiled substep (``_substep.c``, bit-identical to the single
-    env), or, where no C compiler works, in numpy (to about 1e-12 relative on a stable gait;
-    numpy's ``arctan2`` is not libm's ``atan2`` in the last bit). One exception to both: a
-    stride the single env ends as diverged on a division by zero goes on in floating point
-    here, and ends with ``diverged`` set when its state is no longer finite.
+    the same trajectories bit for bit, and one pymunk Space for all robots, stepped by the
+    same stride kernel as the single env (``stride_sim.py``).
 
     ## Arguments
 
     ``num_envs`` and every argument of the single env (``track``, ``action_mode``, ``gaits``,
     ``privileged``, ``privileged_preview``, the reward weights, ``reset_noise_scale``,
-    ``stall_distance``, ``stall_time``, ``robot``, ``sim``), plus:
+    ``stall_distance``, ``stall_time``, ``robot``, ``sim``, ``engine``), plus:
 
     | Parameter | Default | Description |
     |---|---|---|
@@ -51,12 +47,8 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     | traces | False | each sub-env's ``StrideTrace`` in ``info["stride"]`` |
     | render_mode | None | "rgb_array": ``render()`` gives one frame per sub-env |
     | tracks | None | one track spec per sub-env (instead of ``track`` for all) |
-    | substep | None | "c", "numpy" or "auto" (None: ``$RHEX_GYM_SUBSTEP``, else "auto") |
 
-    ``substep``: "c" is the compiled substep, built with the machine's C compiler on first use
-    and cached (``_substep_kernel.py``); it raises if no compiler works. "numpy" is the array
-    substep, 3-9x slower. "auto" takes "c", else "numpy" with one warning.
-    ``self.substep`` says which one runs.
+    ``self.engine`` says which engine runs ("kernel" or "reference", as the single env).
 
     ``gym.make_vec`` passes the registration's ``max_episode_steps`` (1000 strides); the label
     wrapper turns ``traces`` on.
@@ -94,7 +86,7 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  traces: bool = False, render_mode: str | None = None,
-                 tracks: list | None = None, substep: str | None = None, **kwargs: Any):
+                 tracks: list | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
                 num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
@@ -150,8 +142,8 @@ class BipedRHexVectorEnv(MarkerSimulation, VectorEnv):
         self.robot, self.sim_params = t.robot, t.sim_params
         self.gait_names = t.gait_names
         self.obs_slices = t.obs_slices
-        self.vsim = VectorSim(n, t.robot, t.sim_params, substep)
-        self.substep = "numpy" if self.vsim.kernel is None else "c"
+        self.vsim = StrideSim(n, t.robot, t.sim_params, t.engine)
+        self.engine = self.vsim.engine
         self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.tracks: list[Track | None] = [None] * n
         self.track_seeds = np.full(n, -1, np.int64)

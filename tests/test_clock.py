@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from rhex_gym.gait import Gait, build_clock_table, clock_reference
+from rhex_gym.gait import Gait, clock_arrays, clock_reference
 from rhex_gym.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous, library
 from rhex_gym.motor import electrical_power, hip_torque, torque_limits
 from rhex_gym.params import RobotParams
@@ -12,30 +12,30 @@ from rhex_gym.params import RobotParams
 @pytest.mark.parametrize("gait", list(GAIT_LIBRARY.values()))
 def test_table_matches_clock_and_tripods_half_period_apart(gait):
     dt = 0.0005
-    table = build_clock_table(gait, dt, 2)
+    table = clock_arrays(gait, dt, 2)
     n = table.n_substeps
     assert n * dt == pytest.approx(gait.period, abs=2 * dt)
     # substep i holds the reference angle at (i + 1) dt and the speed over [i dt, (i + 1) dt]
     for i in (0, 17, n // 3, n - 1):
         ref, _ = clock_reference((i + 1) * dt, gait)
         _, speed = clock_reference((i + 0.5) * dt, gait)
-        assert math.remainder(table.angle[0][i] - ref, 2 * math.pi) == pytest.approx(0, abs=1e-9)
-        assert table.speed[0][i] == pytest.approx(speed)
+        assert math.remainder(table.angle[i, 0] - ref, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+        assert table.speed[i, 0] == pytest.approx(speed)
         ref2, _ = clock_reference((i + 1) * dt + n * dt / 2, gait)  # second tripod: t_c/2 later
         _, speed2 = clock_reference((i + 0.5) * dt + n * dt / 2, gait)
-        assert table.speed[1][i] == pytest.approx(speed2)
-        assert math.remainder(table.angle[1][i] - ref2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+        assert table.speed[i, 1] == pytest.approx(speed2)
+        assert math.remainder(table.angle[i, 1] - ref2, 2 * math.pi) == pytest.approx(0, abs=1e-9)
     # the substep ending at the phase switch still runs at the stance rate, the next one not
     n_stance = round(gait.stance_time / dt)
-    assert table.speed[0][n_stance - 1] == pytest.approx(gait.stance_rate, rel=0.01)
-    assert table.speed[0][n_stance] == pytest.approx(gait.recirculation_rate, rel=0.01)
+    assert table.speed[n_stance - 1, 0] == pytest.approx(gait.stance_rate, rel=0.01)
+    assert table.speed[n_stance, 0] == pytest.approx(gait.recirculation_rate, rel=0.01)
     # one revolution per stride, continuous and increasing at the sample times
     for leg in range(2):
         turn = table.sample_angle[leg, -1] - table.sample_angle[leg, 0]
         assert turn == pytest.approx(2 * math.pi)
         assert np.all(np.diff(table.sample_angle[leg]) > 0)
     assert table.sample_angle[0, 0] == pytest.approx(gait.offset - gait.sweep / 2)
-    assert sum(table.record) == n // 2
+    assert table.sample_angle.shape == (2, n // 2 + 1)  # a trace sample every 2 substeps
 
 
 def test_clock_rates():

@@ -16,7 +16,7 @@ from tests.synthetic import make_stride, shape, walk
 from tests.test_classifier import LEVELS, STIFFNESS, synthetic_table
 from wrappers import TerrainLabelObservation
 from wrappers.classifier import TerrainClassifier
-from wrappers.clock_entries import ClockEntries, clock_entries_for
+from wrappers.clock_entries import ClockEntries, clock_entries_for, marker_simulation
 from wrappers.markers import stride_marker
 from wrappers.table import MarkerTable, gait_key
 from wrappers.vector_observation import VectorTerrainLabelObservation
@@ -113,7 +113,7 @@ def test_clock_entries_for_checks_the_env_and_the_table():
     with pytest.raises(ValueError, match="simulate_clocks must be"):
         clock_entries_for(env, grounds_table(), "yes")
     with pytest.raises(ValueError, match="'grounds'"):
-        ClockEntries(env.simulate_marker, synthetic_table())
+        ClockEntries(marker_simulation(env), synthetic_table())
 
 
 def test_box_gaits_is_a_latin_hypercube_of_the_continuous_box():

@@ -173,7 +173,7 @@ def test_vec_env_api_with_a_wrapped_native_env():
         np.testing.assert_allclose(obs[:, -1], obs[:, :-1].sum(1), rtol=1e-5)
     # a diverged robot is terminated (not truncated) and reset alone
     vsim = inner.unwrapped.vsim
-    vsim.block.pv[vsim.n + 1, 1] = np.nan  # robot 1's first foot
+    vsim.bodies[vsim.n + 1].position = (0.3, np.nan)  # robot 1's first foot
     obs, rew, done, infos = env.step(np.array([1, 1]))
     assert done.tolist() == [False, True] and infos[1]["diverged"] is True
     assert [d["TimeLimit.truncated"] for d in infos] == [False, False]

@@ -1,9 +1,6 @@
 """The native vector env against the single env (same physics), and Gymnasium's contract."""
 
 import math
-import os
-import shlex
-import shutil
 
 import gymnasium as gym
 import numpy as np
@@ -16,18 +13,6 @@ from rhex_gym.grounds import GROUNDS, ground_segment
 from rhex_gym.vector_env import BipedRHexVectorEnv
 
 ENV_ID = "rhex_gym:BipedRHex-v1"
-# The float64 state and rewards agree to this, relative to max(|value|, 1) (m, m/s, reward),
-# on the numpy substep; the compiled substep agrees exactly.
-TOL = 1e-9
-# the compiled substep needs a C compiler ($CC, else cc); .ci/run's machine has one
-HAS_CC = shutil.which(shlex.split(os.environ.get("CC") or "cc")[0]) is not None
-SUBSTEPS = (pytest.param("c", marks=pytest.mark.skipif(not HAS_CC, reason="no C compiler")),
-            "numpy")
-
-
-def agrees(worst: float, substep: str) -> bool:
-    """The compiled substep is bit-identical to the single env; the numpy one within TOL."""
-    return worst == 0.0 if substep == "c" else worst < TOL
 INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
                  "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
                  "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
@@ -55,12 +40,13 @@ def state_of(single):
 
 
 def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000,
-            substep="c"):
-    """Step a vector env and n single envs with the same seeds and actions; return the worst
-    relative difference of state, reward and info values, how many episodes ended and how
-    many of those by termination."""
-    exact = substep == "c"  # bit for bit: states, rewards, info, observations and traces
-    venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, substep=substep,
+            engine="kernel"):
+    """Step a vector env (on ``engine``) and n single envs (on the kernel) with the same seeds
+    and actions; they must agree bit for bit (states, rewards, info, observations, traces).
+    Returns the worst relative difference of state, reward and info values (0), how many
+    episodes ended and how many of those by termination."""
+    exact = True
+    venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, engine=engine,
                     traces=exact, **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
@@ -131,58 +117,55 @@ def continuous_random(n, seed=0):
     return lambda k: plan[k // 2]
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
-def test_vector_env_follows_the_single_env_on_table1_for_100_strides(substep):
-    worst, *_ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3), substep=substep)
-    assert agrees(worst, substep), worst
+def test_vector_env_follows_the_single_env_on_table1_for_100_strides():
+    worst, *_ = compare({"track": "table1"}, 3, 100, 11, discrete_switching(3))
+    assert worst == 0.0, worst
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
-@pytest.mark.parametrize("track", ["mixed", "random"])
-def test_vector_env_follows_the_single_env_with_gait_switches(track, substep):
-    worst, *_ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4, 30,
-                        5, discrete_switching(4, 1), substep=substep)
-    assert agrees(worst, substep), worst
+@pytest.mark.parametrize("track, engine", [("mixed", "kernel"), ("random", "kernel"),
+                                           ("mixed", "reference")])
+def test_vector_env_follows_the_single_env_with_gait_switches(track, engine):
+    """N robots in one Space, on the kernel or on the N-robot reference loop, against the
+    single env: bit for bit."""
+    worst, *_ = compare({"track": track, "privileged": True, "privileged_preview": 0.6}, 4,
+                        30 if engine == "kernel" else 12, 5, discrete_switching(4, 1),
+                        engine=engine)
+    assert worst == 0.0, worst
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
-def test_vector_env_follows_the_single_env_with_continuous_actions(substep):
+def test_vector_env_follows_the_single_env_with_continuous_actions():
     worst, *_ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
-                        continuous_random(4), substep=substep)
-    assert agrees(worst, substep), worst
+                        continuous_random(4))
+    assert worst == 0.0, worst
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
 @pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
-def test_autoreset_matches_single_envs_reset_at_the_end(autoreset, substep):
+def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
     worst, ended, _ = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,
-                              continuous_random(4, 2), autoreset=autoreset, max_steps=8,
-                              substep=substep)
+                              continuous_random(4, 2), autoreset=autoreset, max_steps=8)
     assert ended >= 8
-    assert agrees(worst, substep), worst
+    assert worst == 0.0, worst
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
-def test_falls_terminate_as_in_the_single_env(substep):
+def test_falls_terminate_as_in_the_single_env():
     from rhex_gym.params import RobotParams
 
     weak = RobotParams(stall_torque=0.4)  # hips too weak to hold the body up: it falls
     worst, ended, terminated = compare({"track": "table1", "robot": weak}, 3, 8, 0,
-                                       discrete_switching(3), substep=substep)
-    assert terminated >= 3 and agrees(worst, substep), worst
+                                       discrete_switching(3))
+    assert terminated >= 3 and worst == 0.0, worst
 
 
-@pytest.mark.parametrize("substep", SUBSTEPS)
-def test_every_branch_of_the_substep_follows_the_single_env(substep):
-    """The lean loop's test track (tests/test_lean_substep.py): slips, granular yield, the
-    belly on soil and mud's suction all happen, and the vector env still follows."""
-    from tests.test_lean_substep import TRACK
+def test_every_branch_of_the_substep_follows_the_single_env():
+    """The kernel's test track (tests/test_kernel.py): slips, granular yield, the belly on
+    soil and mud's suction all happen, and the vector env still follows."""
+    from tests.test_kernel import TRACK
 
     fields = ("length", "stiffness", "damping", "friction", "bearing", "hardening",
               "drag_hardening", "viscosity")
     segs = [{k: getattr(g, k) for k in fields if getattr(g, k) is not None}
             for g in TRACK.segments]
-    venv = make_vec(3, track=segs, substep=substep)
+    venv = make_vec(3, track=segs)
     venv.reset(seed=4)
     seen = {"slip_fraction": 0.0, "belly_fraction": 0.0, "max_footprint_depth": 0.0}
     for k in range(40):
@@ -190,23 +173,8 @@ def test_every_branch_of_the_substep_follows_the_single_env(substep):
         for key in seen:
             seen[key] = max(seen[key], float(np.max(info[key])))
     assert all(v > 0.0 for v in seen.values()), seen
-    worst, *_ = compare({"track": segs}, 3, 40, 4, discrete_switching(3, 4), substep=substep)
-    assert agrees(worst, substep), worst
-
-
-@pytest.mark.parametrize("substep", SUBSTEPS)
-def test_pymunks_batch_api_gives_the_same_trajectories(monkeypatch, substep):
-    """Where the contiguous body layout is not recognised, pymunk's batch API carries the
-    state: touchdowns then set the foot's velocity through pymunk."""
-    import functools
-
-    from rhex_gym import vector_sim
-
-    monkeypatch.setattr(vector_sim, "BodyBlock", functools.partial(vector_sim.BodyBlock,
-                                                                   mode="batch"))
-    assert make_vec(1).unwrapped.vsim.block.mode == "batch"
-    worst, *_ = compare({"track": "mixed"}, 3, 12, 7, discrete_switching(3, 2), substep=substep)
-    assert agrees(worst, substep), worst
+    worst, *_ = compare({"track": segs}, 3, 40, 4, discrete_switching(3, 4))
+    assert worst == 0.0, worst
 
 
 def test_make_vec_gives_the_native_env_with_its_metadata():
@@ -264,7 +232,7 @@ def test_a_diverged_sub_env_is_flagged_and_reset_alone():
     env = make_vec(3, track="table1")
     env.reset(seed=0)
     vsim = env.unwrapped.vsim
-    vsim.block.pv[vsim.n + 1, 1] = math.nan  # robot 1's first foot
+    vsim.bodies[vsim.n + 1].position = (0.3, math.nan)  # robot 1's first foot
     before = vsim.state()
     _, rew, term, _, info = env.step(np.array([1, 1, 1]))
     assert term.tolist() == [False, True, False]

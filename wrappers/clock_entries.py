@@ -8,8 +8,9 @@ and the clock's phase switch move across the marker's bins), and a model of the 
 the box from 256 clocks labels only half of the held-out strides right
 (``experiments/gait_model_study.py``). So the table is completed the paper's way, by
 experiment: for a clock without entries, the env simulates that clock on each of the
-table's grounds (``env.simulate_marker``, the same procedure that built the table,
-``rhex_gym.marker_tables``) and the entries join the table.
+table's grounds with the env's robot and simulation parameters (``marker_simulation``:
+``rhex_gym.marker_tables.simulate_marker``, the same procedure that built the table) and the
+entries join the table. The env itself knows nothing of markers.
 
 It happens on the clock's first steady stride (only a steady stride gets a label) that
 follows a stride of the same clock (Eq. 3 then compared two samples of that clock's return
@@ -21,6 +22,7 @@ own table; the vector wrapper's sub-envs share one).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -31,7 +33,8 @@ from .table import MarkerTable, TableEntry
 class ClockEntries:
     """``__call__(gait_key)`` -> the new entries of that clock, one per ground of ``table``
     on which the clock neither falls nor stalls; [] for a clock it has done before.
-    ``simulate`` is the env's ``simulate_marker(gait, ground, k, n_steady)``; the grounds are
+    ``simulate(gait, ground, k, n_steady)`` gives (mean marker, steady markers) or None
+    (``marker_simulation``); the grounds are
     the table's ``metadata["grounds"]`` (name -> segment properties, written by ``rhex-gym
     build-table``). ``clocks`` and ``seconds`` count the work done."""
 
@@ -74,21 +77,41 @@ class ClockEntries:
         return out
 
 
+def marker_simulation(base):
+    """How to simulate a clock's table entries for the robot of env ``base``: its own
+    ``simulate_marker(gait, ground, k, n_steady)`` if it has one; for a rhex_gym env (its
+    ``robot`` and ``sim_params``), ``rhex_gym.marker_tables.simulate_marker`` with them;
+    else None. Table building lives with the simulator, so it is imported only here."""
+    own = getattr(base, "simulate_marker", None)
+    if callable(own):
+        return own
+    robot, sim = getattr(base, "robot", None), getattr(base, "sim_params", None)
+    if robot is None or sim is None:
+        return None
+    from rhex_gym.marker_tables import simulate_marker
+    from rhex_gym.params import RobotParams, SimParams
+
+    if not (isinstance(robot, RobotParams) and isinstance(sim, SimParams)):
+        return None
+    return functools.partial(simulate_marker, robot=robot, sim=sim)
+
+
 def clock_entries_for(base, table: MarkerTable, simulate_clocks: bool | None
                       ) -> ClockEntries | None:
     """The wrappers' ``simulate_clocks`` argument: None (default) completes the table when
-    the env can simulate (``provides_marker_simulation``) and the table names its grounds;
+    the env's robot can be simulated (``marker_simulation``) and the table names its grounds;
     True requires both; False never completes."""
     if simulate_clocks is not None and not isinstance(simulate_clocks, bool):
         raise ValueError(f"simulate_clocks must be None, True or False, got {simulate_clocks!r}")
     if simulate_clocks is False:
         return None
-    can = bool(getattr(base, "provides_marker_simulation", False))
+    simulate = marker_simulation(base)
     named = isinstance(table.metadata.get("grounds"), dict) and bool(table.metadata["grounds"])
-    if simulate_clocks and not can:
-        raise ValueError(f"simulate_clocks=True needs an env with simulate_marker "
-                         f"(provides_marker_simulation); {type(base).__name__} has none")
+    if simulate_clocks and simulate is None:
+        raise ValueError(f"simulate_clocks=True needs a rhex_gym env (its robot and sim_params) "
+                         f"or an env with simulate_marker(gait, ground, k, n_steady); "
+                         f"{type(base).__name__} has neither")
     if simulate_clocks and not named:
         raise ValueError("simulate_clocks=True needs a table whose metadata names its grounds "
                          "(built with `rhex-gym build-table`)")
-    return ClockEntries(base.simulate_marker, table) if can and named else None
+    return ClockEntries(simulate, table) if simulate is not None and named else None

@@ -220,8 +220,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             clock (``wrappers.clock_entries``, 0.1-0.2 s per ground, once per clock and
             wrapper), so that every steady stride of a clock held for two strides is
             labelled.
-            None (default): when the env can (``simulate_marker``); True: required; False:
-            never (such strides get no label, with a warning). The new entries join the
+            None (default): when the env's robot can be simulated
+            (``clock_entries.marker_simulation``); True: required; False: never (such
+            strides get no label, with a warning). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
 
     Example:

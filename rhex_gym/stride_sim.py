@@ -1,0 +1,408 @@
+"""N robots in one pymunk Space, stepped one stride at a time: the simulator of both envs (the
+single env is N = 1).
+
+pymunk integrates; the forces come from the stride kernel (``_stride.c``, all substeps of a
+stride in compiled code) or from the readable reference loop (``reference_loop.py``), which
+do the same arithmetic in the same order (``kernel.py`` chooses). Each robot has its own
+parameters (``RobotParams``), track and gait.
+
+A stride is one clock period per robot, so robots whose gaits have different periods finish at
+different substeps. A finished (or fallen) robot's state is saved when it finishes; it keeps
+being integrated, untouched by anyone else (no shapes: robots never interact), and its saved
+state is written back when the last robot finishes. Those idle substeps are not simulated time.
+
+Bodies are added in the order: N bodies, N first feet, N second feet.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from . import kernel, reference_loop
+from .dynamics import TOUCHDOWN_CLEARANCE, FootContact
+from .gait import ClockArrays, Gait, clock_arrays
+from .params import GRAVITY, RobotParams, SimParams
+from .track import Track
+from .track_arrays import TrackArrays
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+INF = math.inf
+# Contact state per leg, (2, N) arrays: FootContact's fields and defaults.
+LEG_DEFAULTS = {"inc": False, "hx": 0.0, "kg": 0.0, "mug": 0.0, "muc": INF, "fb": INF,
+                "kh": 0.0, "kx": 0.0, "vis": 0.0, "h": 0.0, "yd": False, "sl": False,
+                "sw": True, "td": 0}
+# FootContact's name of each leg field
+CONTACT_NAMES = {"inc": "in_contact", "hx": "hold_x", "kg": "stiffness", "mug": "damping",
+                 "muc": "friction", "fb": "bearing", "kh": "hardening", "kx": "drag_hardening",
+                 "vis": "viscosity", "h": "footprint", "yd": "yielding", "sl": "slipping",
+                 "sw": "swung", "td": "touchdowns"}
+ROBOT_FIELDS = ("mu", "nkp", "nk", "l0", "kd", "ts", "ts2", "ts_wnl", "wnl", "rloss", "m_dt",
+                "a", "a1", "dtg", "mg", "belly", "kb", "cb", "mub", "mb_dt")
+
+
+def robot_constants(r: RobotParams, dt: float) -> tuple[float, ...]:
+    """The kernel's per-robot constants (``ROBOT_FIELDS``), computed as the reference computes
+    them (``(-kp) * e`` is what ``-kp * e`` computes)."""
+    m, mu, ts = r.foot_mass, r.leg_damping, r.stall_torque
+    values = {"mu": mu, "nkp": -r.hip_kp, "nk": -r.leg_stiffness, "l0": r.leg_rest_length,
+              "kd": r.hip_kd, "ts": ts, "ts2": 2.0 * ts, "ts_wnl": ts / r.no_load_speed,
+              "wnl": r.no_load_speed, "rloss": r.winding_loss_coefficient, "m_dt": m / dt,
+              "a": mu * dt / m, "a1": 1.0 + mu * dt / m, "dtg": dt * GRAVITY, "mg": m * GRAVITY,
+              "belly": r.belly_height, "kb": r.belly_stiffness, "cb": r.belly_damping,
+              "mub": r.belly_friction, "mb_dt": r.body_mass / dt}
+    return tuple(values[k] for k in ROBOT_FIELDS)
+
+
+def group_by_gait(gaits: Sequence[Gait | None]) -> dict[Gait | None, np.ndarray]:
+    """Robot indices per distinct gait, in order of first appearance."""
+    groups: dict[Gait | None, list[int]] = {}
+    for i, g in enumerate(gaits):
+        groups.setdefault(g, []).append(i)
+    return {g: np.array(r) for g, r in groups.items()}
+
+
+@dataclass
+class StridePlan:
+    """What the substeps of one stride read: the clocks ``ref_a``, ``ref_s`` (n_max, 2, G)
+    [rad, rad/s] of the G distinct gaits, robot r playing column ``gidx[r]`` for ``n_sub[r]``
+    substeps; and where they write the trace samples, ``samples`` (n_max / every, 4, N)."""
+
+    ref_a: np.ndarray
+    ref_s: np.ndarray
+    gidx: np.ndarray
+    n_sub: np.ndarray
+    samples: np.ndarray
+    every: int
+
+
+@dataclass
+class BatchStride:
+    """One stride of N robots (arrays over robots unless noted)."""
+
+    n_done: np.ndarray  # substeps simulated (< n_substeps after a fall or a divergence)
+    n_substeps: np.ndarray  # the stride's clock period in substeps
+    energy: np.ndarray  # motor electrical energy [J]
+    fell: np.ndarray
+    min_foot_height: np.ndarray  # [m]; inf: no foot in contact
+    slip_substeps: np.ndarray
+    belly_substeps: np.ndarray
+    samples: np.ndarray  # (n_samples_max, 4, N): (e_1, e_2, tau_1, tau_2) per trace sample
+    x_start: np.ndarray  # [m]
+    x_end: np.ndarray
+    touchdowns: np.ndarray  # (2, N) in this stride
+    start_errors: np.ndarray  # (2, N) hip angle errors at the starting reset [rad]
+    diverged: np.ndarray  # a division by zero, or a non-finite state at the end
+
+
+def foot_contact(leg: dict[str, np.ndarray], j: int, r: int) -> FootContact:
+    """Leg j of robot r's contact state from the (2, N) arrays ``leg``, as a FootContact."""
+    c = FootContact()
+    for k, name in CONTACT_NAMES.items():
+        v = leg[k][j, r]
+        setattr(c, name, bool(v) if v.dtype == bool else (int(v) if k == "td" else float(v)))
+    return c
+
+
+def check_robot(robot: object, where: str = "robot") -> RobotParams:
+    if not isinstance(robot, RobotParams):
+        raise TypeError(f"{where} must be a rhex_gym.params.RobotParams, got "
+                        f"{type(robot).__name__}")
+    return robot
+
+
+class StrideSim:
+    """``n`` robots (``robot``: one ``RobotParams`` for all, or one per robot), each on its own
+    track; ``run_stride(gaits)`` integrates one clock period of each robot's gait.
+
+    ``engine``: "auto", "kernel" or "reference" (``kernel.py``); ``self.engine`` says which
+    runs.
+    """
+
+    FALL_HEIGHT = 0.05  # body height [m] below which a robot has fallen (l0 = 0.15 m)
+    OUTPUTS = {"active": bool, "fell": bool, "diverged": bool, "n_done": np.int64,
+               "slips": np.int64, "bellies": np.int64, "energy": np.float64,
+               "min_fy": np.float64}
+
+    def __init__(self, n: int, robot: RobotParams | Sequence[RobotParams], sim: SimParams,
+                 engine: str | None = None):
+        robots = list(robot) if isinstance(robot, (list, tuple)) else [robot] * n
+        if len(robots) != n:
+            raise ValueError(f"robot: one RobotParams for all or one per robot ({n}), got "
+                             f"{len(robots)}")
+        for i, r in enumerate(robots):
+            check_robot(r, f"robot[{i}]")
+        self.n, self.params = n, sim
+        self.module = kernel.choose(engine)
+        self.engine = "reference" if self.module is None else "kernel"
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, -GRAVITY)
+        inf = float("inf")
+        self.bodies = [pymunk.Body(r.body_mass, inf) for r in robots]  # pitch locked
+        self.bodies += [pymunk.Body(r.foot_mass, inf) for _ in range(2) for r in robots]
+        self.space.add(*self.bodies)
+        self.robots = robots
+        self.constants = np.array([robot_constants(r, sim.dt) for r in robots])
+        self.tracks = TrackArrays(n, [r.belly_half_length for r in robots])
+        self.leg = {k: np.full((2, n), v, type(v) if not isinstance(v, int) or isinstance(
+            v, bool) else np.int64) for k, v in LEG_DEFAULTS.items()}
+        self.out = {k: np.zeros(n, t) for k, t in self.OUTPUTS.items()}
+        self.saved = np.zeros((3, n, 4))  # each robot's state at its stride's end
+        self.time = np.zeros(n)  # [s] simulated since each robot's reset
+        self._tables: dict[Gait, ClockArrays] = {}
+        self._batch = None
+        self._connect()
+
+    # -- the kernel's struct --------------------------------------------------------------
+    def _connect(self) -> None:
+        """The kernel's struct, on the arrays that live as long as the sim (None: reference)."""
+        if self.module is None:
+            self._batch = None
+            return
+        m = self.module
+        batch = m.ffi.new("rhex_batch *")
+        self._body_ptrs = kernel.body_pointers(m, self.bodies)
+        space, step = kernel.space_handles(m, self.space)
+        self._robot_ptr = m.ffi.cast("const rhex_robot *",
+                                     self.constants.__array_interface__["data"][0])
+        kernel.set_fields(m, batch, {
+            "dt": self.params.dt, "fall_height": self.FALL_HEIGHT,
+            "clearance": TOUCHDOWN_CLEARANCE, "n": self.n, "every": 1, "n_gaits": 1,
+            "n_seg": 1, "robot": self._robot_ptr, "body": self._body_ptrs, "space": space,
+            "space_step": step, "saved": self.saved, "n_active": 0, **self.leg, **self.out})
+        self._given = {"dt", "fall_height", "clearance", "n", "every", "n_gaits", "n_seg",
+                       "robot", "body", "space", "space_step", "saved", "n_active", *self.leg,
+                       *self.out}
+        self._batch = batch
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for k in ("_batch", "_body_ptrs", "_robot_ptr", "module"):
+            state.pop(k, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.module = kernel.choose(self.engine)
+        self._connect()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def set_robot(self, i: int, robot: RobotParams) -> None:
+        """Robot i's parameters (its body masses too)."""
+        self.robots[i] = r = check_robot(robot)
+        self.constants[i] = robot_constants(r, self.params.dt)
+        n = self.n
+        self.bodies[i].mass = r.body_mass
+        self.bodies[n + i].mass = self.bodies[2 * n + i].mass = r.foot_mass
+        track = self.tracks.tracks[i]
+        self.tracks.reach[i] = r.belly_half_length
+        self.tracks.tracks[i] = None
+        if track is not None:
+            self.tracks.set(i, track)
+
+    def set_track(self, i: int, track: Track) -> None:
+        """Robot i's track, from now on (a foot keeps its foothold's ground until it lifts)."""
+        self.tracks.set(i, track)
+
+    def reset_robot(self, i: int, track: Track, gait: Gait, rng, noise_scale: float,
+                    start_x: float = 0.3) -> None:
+        """Robot i on ``track`` at a fresh start (``initial_state``), contacts cleared."""
+        from .sim import check_stiffness, initial_state
+
+        robot = self.robots[i]
+        check_stiffness(track, robot, self.params)
+        self.tracks.set(i, track)
+        body, feet = initial_state(gait, self.clock_table(gait), robot, start_x, rng,
+                                   noise_scale)
+        for k, s in enumerate((body, *feet)):
+            b = self.bodies[k * self.n + i]
+            b.position, b.velocity, b.force = s[0:2], s[2:4], (0.0, 0.0)
+        for name, v in LEG_DEFAULTS.items():
+            self.leg[name][:, i] = v
+        self.time[i] = 0.0
+
+    def clock_table(self, gait: Gait) -> ClockArrays:
+        """The clock of ``gait`` (``gait.clock_arrays``), cached (at most 1024 gaits, about
+        70 MB; continuous actions bring a new gait per sub-env and stride)."""
+        table = self._tables.get(gait)
+        if table is None:
+            if len(self._tables) >= 1024:
+                self._tables.clear()
+            table = clock_arrays(gait, self.params.dt, self.params.substeps_per_sample)
+            self._tables[gait] = table
+        return table
+
+    # -- read-outs ------------------------------------------------------------------------
+    def body_x(self, i: int) -> float:
+        """Body x of robot i [m]."""
+        return self.bodies[i].position.x
+
+    def state(self) -> np.ndarray:
+        """(3, N, 4): (x, y, vx, vy) [m, m/s] of bodies, first feet, second feet (a copy)."""
+        out = np.empty((3, self.n, 4))
+        if self._batch is not None:
+            self.module.lib.rhex_read_state(self._batch, kernel.pointer(self.module, "state",
+                                                                        out))
+        else:
+            for k, b in enumerate(self.bodies):
+                out.reshape(-1, 4)[k] = (*b.position, *b.velocity)
+        return out
+
+    def reset_samples(self, gaits: Sequence[Gait], s: np.ndarray | None = None) -> np.ndarray:
+        """(N, 4) Poincare samples now (at a clock reset): (e_1, e_2, de_1, de_2) [rad, rad,
+        rad/s, rad/s], angle errors against the clock reference at phase 0 of each robot's
+        gait, speed errors against the reference rate just before the reset (NaN for a leg of
+        zero length). ``s``: the state, if already read."""
+        s = self.state() if s is None else s
+        rx = s[1:, :, 0] - s[0, :, 0]
+        ry = s[1:, :, 1] - s[0, :, 1]
+        wx = s[1:, :, 2] - s[0, :, 2]
+        wy = s[1:, :, 3] - s[0, :, 3]
+        with np.errstate(all="ignore"):
+            length = np.sqrt(rx * rx + ry * ry)
+            ux = rx / length
+            uy = ry / length
+            # libm's atan2, as math.atan2 (numpy's arctan2 differs in the last bit)
+            phi = np.array([math.atan2(a, b) for a, b in zip((-rx).ravel().tolist(),
+                                                             (-ry).ravel().tolist(),
+                                                             strict=True)]).reshape(rx.shape)
+            speed = (uy * wx - ux * wy) / length
+        start = np.empty((2, self.n))
+        last_speed = np.empty((2, self.n))
+        for g, rows in group_by_gait(gaits).items():
+            table = self.clock_table(g)
+            start[:, rows] = table.sample_angle[:, 0:1]
+            last_speed[:, rows] = table.speed[-1][:, None]
+        out = np.empty((self.n, 4))
+        out[:, 0:2] = ((phi - start + PI) % TWO_PI - PI).T
+        out[:, 2:4] = (speed - last_speed).T
+        out[~np.isfinite(length).all(0) | (length == 0).any(0)] = np.nan
+        return out
+
+    # -- stepping -------------------------------------------------------------------------
+    def plan(self, gaits_in: Sequence[Gait | None]) -> StridePlan:
+        """The clocks of a stride (robot i plays ``gaits[i]``; None: it does not move)."""
+        n = self.n
+        idle_gait = next((g for g in gaits_in if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
+        gaits = [idle_gait if g is None else g for g in gaits_in]
+        n_sub = np.array([self.clock_table(g).n_substeps for g in gaits], np.int64)
+        n_sub[[i for i, g in enumerate(gaits_in) if g is None]] = 0
+        n_max = int(n_sub.max())
+        groups = group_by_gait(gaits)
+        gidx = np.empty(n, np.int64)
+        every = self.params.substeps_per_sample
+        samples = np.empty((n_max // every, 4, n))  # rows past a robot's n_done unused
+        if len(groups) == 1:  # one gait: its clock as it is
+            c = self.clock_table(gaits[0])
+            gidx[:] = 0
+            return StridePlan(c.angle.reshape(-1, 2, 1), c.speed.reshape(-1, 2, 1), gidx,
+                              n_sub, samples, every)
+        ref_a = np.empty((n_max, 2, len(groups)))
+        ref_s = np.empty((n_max, 2, len(groups)))
+        for col, (gait, rows) in enumerate(groups.items()):
+            gidx[rows] = col
+            c = self.clock_table(gait)
+            k = min(len(c.angle), n_max)
+            ref_a[:k, :, col] = c.angle[:k]
+            ref_s[:k, :, col] = c.speed[:k]
+            if 0 < k < n_max:  # past its stride a robot waits: any finite clock will do
+                ref_a[k:, :, col] = c.angle[k - 1]
+                ref_s[k:, :, col] = c.speed[k - 1]
+        return StridePlan(ref_a, ref_s, gidx, n_sub, samples, every)
+
+    def run_stride(self, gaits: Sequence[Gait | None], frame_every: int = 0, on_frame=None,
+                   first_frame: int = 0) -> BatchStride:
+        """One clock period of each robot's gait (None: robot i does not move, 0 substeps).
+
+        ``frame_every`` > 0: call ``on_frame()`` after substep ``first_frame`` (default
+        ``frame_every``) and every ``frame_every`` substeps after it while a robot is still in
+        its stride (rendering at a fixed rate across strides), with a bit-identical result;
+        ``self.next_frame`` is then the substep of the next stride that gets the next frame.
+        """
+        plan = self.plan(gaits)
+        start_err = self._start_errors(gaits)
+        x0 = self.state()[0, :, 0].copy()
+        td0 = self.leg["td"].copy()
+        out = self.out
+        out["active"][:] = True
+        for k in ("fell", "diverged", "slips", "bellies", "energy"):
+            out[k][:] = 0
+        out["n_done"][:] = plan.n_sub
+        out["min_fy"][:] = INF
+        n_max = int(plan.n_sub.max())
+        if self._batch is not None:
+            t = self.tracks
+            kernel.set_fields(self.module, self._batch, {
+                "every": plan.every, "n_gaits": plan.ref_a.shape[2], "n_seg": t.capacity,
+                "ref_a": plan.ref_a, "ref_s": plan.ref_s, "gidx": plan.gidx,
+                "n_sub": plan.n_sub, "ends": t.ends, "laws": t.laws, "belly_lo": t.belly_lo,
+                "belly_hi": t.belly_hi, "last": t.last, "samples": plan.samples,
+                "n_active": self.n})
+            self._check_shapes(plan, n_max)
+            run = self._run_kernel
+        else:
+            run = self._run_reference
+        if frame_every > 0:
+            self._run_in_parts(run, plan, n_max, frame_every, on_frame,
+                               first_frame or frame_every)
+        else:
+            run(plan, 0, n_max + 1)
+        end = self.saved
+        diverged = out["diverged"] | ~np.isfinite(end).all(axis=(0, 2))
+        n_done = out["n_done"].copy()
+        self.time += n_done * self.params.dt
+        x1 = np.where(np.isfinite(end[0, :, 0]), end[0, :, 0], x0)
+        return BatchStride(n_done, plan.n_sub, out["energy"] * self.params.dt,
+                           out["fell"].copy(), out["min_fy"].copy(), out["slips"].copy(),
+                           out["bellies"].copy(), plan.samples, x0, x1.copy(),
+                           self.leg["td"] - td0, start_err, diverged)
+
+    def _start_errors(self, gaits: Sequence[Gait | None]) -> np.ndarray:
+        """(2, N) hip angle errors at the starting reset (an idle robot: any gait's clock)."""
+        some = next((g for g in gaits if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
+        return self.reset_samples([some if g is None else g for g in gaits])[:, 0:2].T.copy()
+
+    def _run_kernel(self, plan: StridePlan, i0: int, i1: int) -> int:
+        return self.module.lib.rhex_run(self._batch, i0, i1)
+
+    def _run_reference(self, plan: StridePlan, i0: int, i1: int) -> int:
+        return reference_loop.run(self, plan, i0, i1)
+
+    def _check_shapes(self, plan: StridePlan, n_max: int) -> None:
+        """The shapes the kernel indexes by (it has no bounds checks of its own)."""
+        n, g, s = self.n, plan.ref_a.shape[2], self.tracks.capacity
+        want = {"ref_a": (plan.ref_a, (plan.ref_a.shape[0], 2, g)),
+                "ref_s": (plan.ref_s, plan.ref_a.shape), "ends": (self.tracks.ends, (n, s)),
+                "laws": (self.tracks.laws, (n, s, 7)), "belly_lo": (self.tracks.belly_lo, (n, s)),
+                "belly_hi": (self.tracks.belly_hi, (n, s)), "last": (self.tracks.last, (n,)),
+                "samples": (plan.samples, (n_max // plan.every, 4, n)),
+                "gidx": (plan.gidx, (n,)), "n_sub": (plan.n_sub, (n,)),
+                "constants": (self.constants, (n, len(ROBOT_FIELDS)))}
+        for k, (arr, shape) in want.items():
+            if arr.shape != shape or not arr.flags.c_contiguous:
+                raise ValueError(f"stride kernel: {k} must be C-contiguous of shape {shape}, "
+                                 f"got {arr.shape}")
+        if plan.ref_a.shape[0] < n_max or not 0 <= int(plan.gidx.min()) <= \
+                int(plan.gidx.max()) < g:
+            raise ValueError("stride kernel: the clocks do not cover every robot's stride")
+
+    def _run_in_parts(self, run, plan: StridePlan, n_max: int, every: int, on_frame,
+                      first: int) -> None:
+        """The stride in parts ending at substeps first, first + every, ... (then the rest),
+        ``on_frame()`` after each but the rest: the same arithmetic in the same order, so the
+        same result as in one part."""
+        ends = list(range(first, n_max + 1, every))
+        self.next_frame = (ends[-1] + every - n_max) if ends else first - n_max
+        a = 0
+        for b in ends:
+            if run(plan, a, b) < b:  # every robot's stride ended
+                return
+            if on_frame is not None:
+                on_frame()
+            a = b
+        run(plan, a, n_max + 1)
