@@ -32,11 +32,11 @@ def _steps_for(n: int) -> int:
 
 
 def vector_rate(n: int, track: str, seed: int, steps: int | None = None,
-                start_at: float | None = None, substep: str | None = None) -> float:
-    """Simulated robot-seconds per wall-second of the vector env (one process; ``substep``:
-    the vector env's argument, None its default)."""
+                start_at: float | None = None, engine: str | None = None) -> float:
+    """Simulated robot-seconds per wall-second of the vector env (one process; ``engine``:
+    the env's argument, None its default)."""
     env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                       substep=substep, **track_kwargs(track, n))
+                       engine=engine, **track_kwargs(track, n))
     env.reset(seed=seed)
     act = np.full(n, DEFAULT_ACTION)
     env.step(act)  # warm-up: clock tables, caches
@@ -199,24 +199,25 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
 
     med = statistics.median
     probe = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point")
-    out: dict = {"substep": probe.unwrapped.substep, "rates": {}}
+    out: dict = {"engine": probe.unwrapped.engine, "rates": {}}
     probe.close()
-    numpy_sizes = (128, 512)  # the numpy substep beside it, for the speed-up
+    reference_sizes = (1, 8)  # the reference loop beside it, for the kernel's speed-up
     for track in ("table1", "mixed"):
         rates = {n: [] for n in sizes}
-        numpy_rates = {n: [] for n in numpy_sizes}
+        reference_rates = {n: [] for n in reference_sizes}
         single, sync, asyn = [], [], []
         for r in range(runs):  # interleaved: machine noise hits every N alike
             for n in sizes:
                 rates[n].append(vector_rate(n, track, seed + r))
-            for n in numpy_sizes:
-                numpy_rates[n].append(vector_rate(n, track, seed + r, substep="numpy"))
+            for n in reference_sizes:
+                reference_rates[n].append(vector_rate(n, track, seed + r, steps=1,
+                                                      engine="reference"))
             single.append(single_rate(track, seed + r))
             sync.append(gym_vector_rate("sync", 8, track, seed + r))
             asyn.append(gym_vector_rate("async", 8, track, seed + r))
         out["rates"][track] = {
             "vector_env": {str(n): med(v) for n, v in rates.items()},
-            "vector_env_numpy_substep": {str(n): med(v) for n, v in numpy_rates.items()},
+            "vector_env_reference_loop": {str(n): med(v) for n, v in reference_rates.items()},
             "single_env": med(single), "sync_vector_env_8": med(sync),
             "async_vector_env_8": med(asyn)}
     best = max(sizes, key=lambda n: out["rates"]["mixed"]["vector_env"][str(n)])

@@ -4,14 +4,14 @@
         [--vector-runs 3] [--no-vector] [--no-ppo]
 
 Measures the whole stride at ``env.step()`` (substeps, observation and ``info``), the median
-of several runs; the lean substep against the plain-API reference substep (same physics,
-bit-identical results) in the same run; and Gymnasium's BipedalWalker-v3 when Box2D is
-installed (``pip install box2d``), also in the same run.
+of several runs; the stride kernel against the reference loop (same physics, bit-identical
+results) in the same run; and Gymnasium's BipedalWalker-v3 when Box2D is installed
+(``pip install box2d``), also in the same run.
 
 The native vector env (``experiments/_vector_bench.py``), in the same run: simulated
 robot-seconds per wall-second for N = 1, 8, 32, 128 and 512 on Table I and on the mixed track
 (sub-env i on the mixed track rotated by i segments, so that all its grounds are underfoot from
-the first stride), with the compiled substep and, at N = 128 and 512, the numpy one, beside
+the first stride), on the stride kernel and, at N = 1 and 8, the reference loop, beside
 the single env and Gymnasium's Sync/AsyncVectorEnv of 8 single envs on the same tracks; two
 processes of the vector env at once; the label wrapper's share of a
 labelled step; resident memory over 10^6 robot-substeps; PPO training strides/s of
@@ -138,26 +138,26 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--runs, --strides and --vector-runs must be >= 1, got {args.runs}, "
                 f"{args.strides}, {args.vector_runs}")
 
-    lean, plain, walker, ratio = [], [], [], []
+    fast, ref, walker, ratio = [], [], [], []  # kernel, reference loop
     for r in range(args.runs):  # interleaved, so that machine noise hits all alike
-        lean.append(rhex_rate(args.strides, args.seed + r))
-        plain.append(rhex_rate(max(5, args.strides // 10), args.seed + r, plain_api=True))
+        fast.append(rhex_rate(args.strides, args.seed + r))
+        ref.append(rhex_rate(max(5, args.strides // 20), args.seed + r, engine="reference"))
         w = walker_rate(args.strides * 30, args.seed + r)
         if w is not None:  # (a failed make can succeed on a second try: pair run by run)
             walker.append(w)
-            ratio.append(lean[-1][0] / w)
+            ratio.append(fast[-1][0] / w)
     med = statistics.median
     clf = classifier_costs(args.seed)
     out = {
         **clf,
-        "rhex_realtime_factor": med(x for x, _ in lean),
-        "rhex_us_per_substep_at_step": med(u for _, u in lean),
+        "rhex_realtime_factor": med(x for x, _ in fast),
+        "rhex_us_per_substep_at_step": med(u for _, u in fast),
         # the classifier's cost in env substeps of the same run: robust to the machine's speed
-        "classifier_update_in_env_substeps": clf["classifier_update_us"] / med(u for _, u in lean),
-        "plain_api_us_per_substep": med(u for _, u in plain),
-        "plain_api_realtime_factor": med(x for x, _ in plain),
-        "lean_speedup_over_plain_api": med(p[1] / lo[1] for lo, p in zip(lean, plain,
-                                                                        strict=True)),
+        "classifier_update_in_env_substeps": clf["classifier_update_us"] / med(u for _, u in fast),
+        "reference_us_per_substep_at_step": med(u for _, u in ref),
+        "reference_realtime_factor": med(x for x, _ in ref),
+        "kernel_speedup_over_reference": med(p[1] / k[1] for k, p in zip(fast, ref,
+                                                                          strict=True)),
         "bipedal_walker_realtime_factor": med(walker) if walker else None,
         # per run, both measured within seconds of each other: robust to the machine's drift
         "rhex_over_bipedal_walker": med(ratio) if ratio else None,
@@ -171,9 +171,9 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"BipedRHex-v1, one env, whole step(): {out['rhex_realtime_factor']:.0f}x real time "
           f"({out['rhex_us_per_substep_at_step']:.2f} us per 0.5 ms substep), "
           f"median of {args.runs} runs")
-    print(f"plain-API reference substep: {out['plain_api_us_per_substep']:.1f} us "
-          f"({out['plain_api_realtime_factor']:.0f}x); lean is "
-          f"{out['lean_speedup_over_plain_api']:.1f}x faster")
+    print(f"the same on the reference loop: {out['reference_us_per_substep_at_step']:.1f} us "
+          f"({out['reference_realtime_factor']:.0f}x); the kernel is "
+          f"{out['kernel_speedup_over_reference']:.0f}x faster")
     print(f"classifier: {clf['classifier_update_us']:.0f} us per stride (static, Eq. 9; the "
           f"time of {out['classifier_update_in_env_substeps']:.1f} env substeps in this run; "
           f"unknown=True adds {100 * clf['unknown_test_extra_fraction']:.0f}%); "
@@ -198,13 +198,13 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def print_vector(vec: dict, runs: int) -> None:
-    print(f"native vector env ({vec['substep']} substep), robot-s simulated per wall-s "
+    print(f"native vector env ({vec['engine']}), robot-s simulated per wall-s "
           f"(median of {runs}):")
     for track, r in vec["rates"].items():
         cells = ", ".join(f"N={n}: {v:.0f}" for n, v in r["vector_env"].items())
-        numpy_cells = ", ".join(f"N={n}: {v:.0f}"
-                                for n, v in r["vector_env_numpy_substep"].items())
-        print(f"  {track}: {cells}; numpy substep {numpy_cells}; single env "
+        ref_cells = ", ".join(f"N={n}: {v:.0f}"
+                              for n, v in r["vector_env_reference_loop"].items())
+        print(f"  {track}: {cells}; reference loop {ref_cells}; single env "
               f"{r['single_env']:.0f}, SyncVectorEnv(8) {r['sync_vector_env_8']:.0f}, "
               f"AsyncVectorEnv(8) {r['async_vector_env_8']:.0f}")
     two = vec["two_processes_mixed"]

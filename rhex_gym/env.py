@@ -428,7 +428,7 @@ class BipedRHexEnv(gym.Env):
             "slip_fraction": log.slip_substeps / max(1, log.n_done),
             "fell": bool(log.fell),
             "stalled": bool(stalled),
-            "max_footprint_depth": -min(c.footprint for c in self.sim.contacts),
+            "max_footprint_depth": self.sim.footprint_depth(),
             "belly_fraction": log.belly_substeps / max(1, log.n_done),
             "body_height": float(self.sim.body.position.y),
             "diverged": bool(diverged),

@@ -81,21 +81,29 @@ def space_handles(module, space: pymunk.Space):
 def pointer(module, name: str, arr: np.ndarray):
     """A typed pointer to ``arr``'s data (C-contiguous float64, int64 or bool); the caller
     keeps ``arr`` alive."""
-    if arr.dtype not in _CTYPES or not arr.flags.c_contiguous:
+    ctype = _CTYPES.get(arr.dtype)
+    if ctype is None or not arr.flags.c_contiguous:
         raise TypeError(f"stride kernel: {name} must be a C-contiguous array of float64, int64 "
                         f"or bool, got {arr.dtype} with strides {arr.strides}")
-    return module.ffi.cast(_CTYPES[arr.dtype], arr.__array_interface__["data"][0])
+    return module.ffi.from_buffer(ctype[:-2] + "[]", arr, require_writable=False)
+
+
+@functools.cache
+def field_types(module) -> dict[str, str]:
+    """The C type of each field of the kernel's struct, without ``const``."""
+    return {k: f.type.cname.replace("const ", "")
+            for k, f in module.ffi.typeof("rhex_batch").fields}
 
 
 def set_fields(module, batch, values: dict) -> None:
     """Fields of the kernel's struct: numbers, arrays (checked against the field's C type) and
     cffi pointers, by name."""
-    fields = dict(module.ffi.typeof("rhex_batch").fields)
+    types = field_types(module)
     for k, v in values.items():
-        if k not in fields:
+        want = types.get(k)
+        if want is None:
             raise ValueError(f"stride kernel: no field {k!r}")
         if isinstance(v, np.ndarray):
-            want = fields[k].type.cname.replace("const ", "")
             if _CTYPES.get(v.dtype) != want:
                 raise TypeError(f"stride kernel: {k} must be an array of {want[:-2]}, got "
                                 f"{v.dtype}")
@@ -105,7 +113,7 @@ def set_fields(module, batch, values: dict) -> None:
 
 def missing_fields(module, given: set[str]) -> list[str]:
     """The struct's fields not in ``given``."""
-    return sorted(set(dict(module.ffi.typeof("rhex_batch").fields)) - given)
+    return sorted(set(field_types(module)) - given)
 
 
 @functools.cache

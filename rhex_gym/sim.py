@@ -253,6 +253,10 @@ class BipedSim:
     def body_x(self) -> float:
         return self.body.position.x
 
+    def footprint_depth(self) -> float:
+        """Depth of the deeper footprint in the ground now [m] (0: none)."""
+        return -float(self.batch.leg["h"][:, 0].min())
+
     # -- stepping -------------------------------------------------------------------------------
     def run_stride(self, gait: Gait, frame_every: int = 0, on_frame=None,
                    first_frame: int = 0) -> StrideRecord:

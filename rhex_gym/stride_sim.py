@@ -24,15 +24,14 @@ import numpy as np
 import pymunk
 
 from . import kernel, reference_loop
-from .dynamics import TOUCHDOWN_CLEARANCE, FootContact
-from .gait import ClockArrays, Gait, clock_arrays
+from .dynamics import TOUCHDOWN_CLEARANCE, FootContact, hip_kinematics
+from .gait import ClockArrays, Gait, clock_arrays, wrap_angle
 from .params import GRAVITY, RobotParams, SimParams
 from .track import Track
 from .track_arrays import TrackArrays
 
-PI = math.pi
-TWO_PI = 2.0 * math.pi
 INF = math.inf
+IDLE_GAIT = Gait(0.6, 0.6, 0.9, 0.0)  # the clock an idle robot "plays" (0 substeps of it)
 # Contact state per leg, (2, N) arrays: FootContact's fields and defaults.
 LEG_DEFAULTS = {"inc": False, "hx": 0.0, "kg": 0.0, "mug": 0.0, "muc": INF, "fb": INF,
                 "kh": 0.0, "kx": 0.0, "vis": 0.0, "h": 0.0, "yd": False, "sl": False,
@@ -256,39 +255,32 @@ class StrideSim:
     def reset_samples(self, gaits: Sequence[Gait], s: np.ndarray | None = None) -> np.ndarray:
         """(N, 4) Poincare samples now (at a clock reset): (e_1, e_2, de_1, de_2) [rad, rad,
         rad/s, rad/s], angle errors against the clock reference at phase 0 of each robot's
-        gait, speed errors against the reference rate just before the reset (NaN for a leg of
-        zero length). ``s``: the state, if already read."""
-        s = self.state() if s is None else s
-        rx = s[1:, :, 0] - s[0, :, 0]
-        ry = s[1:, :, 1] - s[0, :, 1]
-        wx = s[1:, :, 2] - s[0, :, 2]
-        wy = s[1:, :, 3] - s[0, :, 3]
-        with np.errstate(all="ignore"):
-            length = np.sqrt(rx * rx + ry * ry)
-            ux = rx / length
-            uy = ry / length
-            # libm's atan2, as math.atan2 (numpy's arctan2 differs in the last bit)
-            phi = np.array([math.atan2(a, b) for a, b in zip((-rx).ravel().tolist(),
-                                                             (-ry).ravel().tolist(),
-                                                             strict=True)]).reshape(rx.shape)
-            speed = (uy * wx - ux * wy) / length
-        start = np.empty((2, self.n))
-        last_speed = np.empty((2, self.n))
-        for g, rows in group_by_gait(gaits).items():
-            table = self.clock_table(g)
-            start[:, rows] = table.sample_angle[:, 0:1]
-            last_speed[:, rows] = table.speed[-1][:, None]
+        gait, speed errors against the reference rate just before the reset (a row of NaN for
+        a leg of zero length). ``s``: the state, if already read."""
+        s = (self.state() if s is None else s).tolist()
         out = np.empty((self.n, 4))
-        out[:, 0:2] = ((phi - start + PI) % TWO_PI - PI).T
-        out[:, 2:4] = (speed - last_speed).T
-        out[~np.isfinite(length).all(0) | (length == 0).any(0)] = np.nan
+        refs: dict[Gait, tuple] = {}
+        for r, g in enumerate(gaits):
+            ref = refs.get(g)
+            if ref is None:
+                t = self.clock_table(g)
+                ref = refs[g] = (*t.sample_angle[:, 0].tolist(), *t.speed[-1].tolist())
+            bx, by, bvx, bvy = s[0][r]
+            try:
+                for j in range(2):
+                    fx, fy, fvx, fvy = s[1 + j][r]
+                    _, _, _, phi, speed = hip_kinematics(fx - bx, fy - by, fvx - bvx, fvy - bvy)
+                    out[r, j] = wrap_angle(phi - ref[j])
+                    out[r, 2 + j] = speed - ref[2 + j]
+            except ZeroDivisionError:
+                out[r] = np.nan
         return out
 
     # -- stepping -------------------------------------------------------------------------
     def plan(self, gaits_in: Sequence[Gait | None]) -> StridePlan:
         """The clocks of a stride (robot i plays ``gaits[i]``; None: it does not move)."""
         n = self.n
-        idle_gait = next((g for g in gaits_in if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
+        idle_gait = next((g for g in gaits_in if g is not None), IDLE_GAIT)
         gaits = [idle_gait if g is None else g for g in gaits_in]
         n_sub = np.array([self.clock_table(g).n_substeps for g in gaits], np.int64)
         n_sub[[i for i, g in enumerate(gaits_in) if g is None]] = 0
@@ -325,8 +317,9 @@ class StrideSim:
         ``self.next_frame`` is then the substep of the next stride that gets the next frame.
         """
         plan = self.plan(gaits)
-        start_err = self._start_errors(gaits)
-        x0 = self.state()[0, :, 0].copy()
+        s = self.state()
+        start_err = self._start_errors(gaits, s)
+        x0 = s[0, :, 0].copy()
         td0 = self.leg["td"].copy()
         out = self.out
         out["active"][:] = True
@@ -362,10 +355,10 @@ class StrideSim:
                            out["bellies"].copy(), plan.samples, x0, x1.copy(),
                            self.leg["td"] - td0, start_err, diverged)
 
-    def _start_errors(self, gaits: Sequence[Gait | None]) -> np.ndarray:
+    def _start_errors(self, gaits: Sequence[Gait | None], s: np.ndarray) -> np.ndarray:
         """(2, N) hip angle errors at the starting reset (an idle robot: any gait's clock)."""
-        some = next((g for g in gaits if g is not None), Gait(0.6, 0.6, 0.9, 0.0))
-        return self.reset_samples([some if g is None else g for g in gaits])[:, 0:2].T.copy()
+        some = next((g for g in gaits if g is not None), IDLE_GAIT)
+        return self.reset_samples([some if g is None else g for g in gaits], s)[:, 0:2].T.copy()
 
     def _run_kernel(self, plan: StridePlan, i0: int, i1: int) -> int:
         return self.module.lib.rhex_run(self._batch, i0, i1)
