@@ -19,6 +19,7 @@ from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, librar
 from .grounds import TRAIN_TRACK_SEEDS, track_from_seed
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
+from .stride_sim import check_robot
 from .track import Track, resolve_track
 
 # info at step and at reset: (key, type or shape, unit, meaning); the docstring's tables and
@@ -270,7 +271,9 @@ class BipedRHexEnv(gym.Env):
         self.reset_noise_scale = float(reset_noise_scale)
         self.stall_distance = float(stall_distance)
         self.stall_time = float(stall_time)
-        self.robot = robot or RobotParams()
+        self.robot = RobotParams() if robot is None else check_robot(robot)
+        if sim is not None and not isinstance(sim, SimParams):
+            raise TypeError(f"sim must be a rhex_gym.params.SimParams, got {type(sim).__name__}")
         self.sim_params = sim or SimParams()
         self.render_mode = render_mode
         # "kernel" (compiled, ``_stride.c``) or "reference" (``reference_loop.py``): which
