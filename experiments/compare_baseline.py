@@ -63,7 +63,13 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"run {r + 1}: " + ", ".join(f"{k} {this[k] / base[k]:.1f}x" for k in FIGURES),
               flush=True)
     med = statistics.median
-    out = {"runs": runs, "baseline": str(a.baseline), "summary": {
+    def commit(tree: Path) -> str:
+        done = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, check=False)
+        return done.stdout.strip() or "unknown"
+
+    out = {"runs": runs, "baseline_commit": commit(a.baseline), "this_commit": commit(ROOT),
+           "summary": {
         k: {"baseline": med(x["baseline"][k] for x in runs),
             "this": med(x["this"][k] for x in runs),
             "ratio": med(x["this"][k] / x["baseline"][k] for x in runs)} for k in FIGURES}}

@@ -1,7 +1,9 @@
 """The forces of one leg and its foot for one substep: the readable reference.
 
-Everything here is plain Python on floats; no pymunk. ``_lean_stride.py`` inlines exactly the
-same arithmetic for speed, and ``tests/test_lean_substep.py`` pins the two bit for bit.
+Everything here is plain Python on floats; no pymunk. ``reference_loop.py`` runs it over the
+substeps of a stride; the stride kernel ``_stride.c`` does exactly the same arithmetic in
+compiled code, and ``tests/test_kernel.py`` pins the two bit for bit. A change here goes into
+``_stride.c`` too, in the same order of operations.
 
 Integration (docs/design_notes.md, pitfalls): pymunk moves positions with the old velocity first
 (p' = p + v dt) and then velocities with the forces we set (v' = v + (g + F / m) dt). Forces are

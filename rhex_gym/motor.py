@@ -1,6 +1,6 @@
 """Hip actuation: PD on the Buehler clock, clipped to a geared DC motor's torque-speed envelope.
 
-``dynamics.leg_step`` calls these; ``_lean_stride.py`` inlines the same arithmetic.
+``dynamics.leg_step`` calls these; the stride kernel ``_stride.c`` inlines the same arithmetic.
 """
 
 from __future__ import annotations

@@ -45,13 +45,12 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
     and actions; they must agree bit for bit (states, rewards, info, observations, traces).
     Returns the worst relative difference of state, reward and info values (0), how many
     episodes ended and how many of those by termination."""
-    exact = True
     venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, engine=engine,
-                    traces=exact, **kw)
+                    traces=True, **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
     sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
-    np.testing.assert_allclose(vobs, sobs, rtol=1e-6, atol=1e-6)
+    assert np.array_equal(vobs, sobs)
     worst, ended, terminated = 0.0, 0, 0
     pending = np.zeros(n, bool)
     for k in range(strides):
@@ -70,29 +69,26 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
                 for key in INFO_COMPARED:
                     assert vi["_" + key][i], key
                     a, b = np.asarray(info[key], float), np.asarray(vi[key][i], float)
-                    assert not exact or np.array_equal(a, b, equal_nan=True), (key, a, b)
+                    assert np.array_equal(a, b, equal_nan=True), (key, a, b)
                     assert np.array_equal(np.isinf(a), np.isinf(b)), key
                     fin = np.isfinite(a)
                     worst = max(worst, float(np.max(np.abs(a[fin] - b[fin])
                                                     / np.maximum(np.abs(a[fin]), 1.0),
                                                     initial=0.0)))
                 if autoreset == "same_step" and (te or tr):
-                    np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-6, atol=1e-6)
+                    assert np.array_equal(vinfo["final_obs"][i], o)
                     o, _ = e.reset()
             assert (te, tr) == (bool(vterm[i]), bool(vtrunc[i])), (k, i)
             ended += te or tr
             terminated += te
             vs = np.concatenate([vstate[0, i], vstate[1, i], vstate[2, i]])
             ss = state_of(e)
-            if exact:
-                assert np.array_equal(vs, ss, equal_nan=True) and r == float(vrew[i]), (k, i)
-                assert np.array_equal(vobs[i], o), (k, i)
-                if not pending[i] and not (autoreset == "same_step" and (te or tr)):
-                    assert info["stride"] == vinfo["stride"][i], (k, i)
+            assert np.array_equal(vs, ss, equal_nan=True) and r == float(vrew[i]), (k, i)
+            assert np.array_equal(vobs[i], o), (k, i)
+            if not pending[i] and not (autoreset == "same_step" and (te or tr)):
+                assert info["stride"] == vinfo["stride"][i], (k, i)
             worst = max(worst, float(np.max(np.abs(vs - ss) / np.maximum(np.abs(ss), 1.0))))
             worst = max(worst, abs(r - float(vrew[i])) / max(1.0, abs(r)))
-            # observations are float32: equal up to one float32 rounding
-            np.testing.assert_allclose(vobs[i], o, rtol=2e-7, atol=1e-6)
         pending = (vterm | vtrunc) if autoreset == "next_step" else np.zeros(n, bool)
     venv.close()
     return worst, ended, terminated
