@@ -91,7 +91,7 @@ def classify(walked: dict, table: MarkerTable | None, mode: str, matcher: str,
     clf.finish()
     wall = time.perf_counter() - t0
     hist = clf.history
-    labels = np.array([h.label for h in hist])
+    labels = np.array([h.stride_label for h in hist])
     held = np.array([h.held_label for h in hist])
     steady = np.array([h.steady for h in hist])
     truth = walked["names"]  # a stride is correct when its label names the true ground

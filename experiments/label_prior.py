@@ -105,7 +105,7 @@ def play(track, seed: int, policy, with_label: bool) -> dict:
         _, r, term, trunc, info = env.step(policy(x, label) if with_label else policy(x))
         ret, n, x = ret + r, n + 1, info["x"]
         if with_label:
-            label = int(info["terrain_label"]["label"])
+            label = int(info["terrain_label"]["held_label"])
         if term or trunc:
             return {"return": ret, "strides": n, "x": x, "stalled": bool(info["stalled"]),
                     "fell": bool(info["fell"])}

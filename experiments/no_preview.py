@@ -76,7 +76,7 @@ def play(track, dt: float, seed: int, policy, with_label: bool) -> dict:
         row = [round(x, 4), action]
         if with_label:
             lab = info["terrain_label"]
-            label = name(lab["label"]) if lab["label"] >= 0 else None
+            label = name(lab["held_label"]) if lab["held_label"] >= 0 else None
             row += [label, name(lab["stride_label"]) if lab["stride_label"] >= 0 else None,
                     bool(lab["steady"])]
         trace.append(row)

@@ -51,8 +51,9 @@ def round_trip() -> list[dict]:
             path = Path(tmp) / f"{track}.csv"
             write_log(log, path)
             labs = classify_env_log(read_log(path), table)
-            same = sum(a.label == o["stride_label"] and a.steady == o["steady"]
-                       and a.held_label == o["label"] for a, o in zip(labs, online, strict=True))
+            same = sum(a.stride_label == o["stride_label"] and a.steady == o["steady"]
+                       and a.held_label == o["held_label"]
+                       for a, o in zip(labs, online, strict=True))
             rows.append({"track": track, "gait": gait, "strides": len(online), "same": same})
             print(f"round trip {track}: {same} of {len(online)} strides labelled as online")
     return rows
@@ -131,7 +132,7 @@ def synthetic(per_ground: int) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0].replace("``", ""))
     p.add_argument("--out", type=Path, default=ROOT / "results" / "offline_logs.json")
     p.add_argument("--seeds", type=int, default=6, help="env logs per Table I ground")
     p.add_argument("--strides", type=int, default=24, help="strides per env log")

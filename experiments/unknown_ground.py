@@ -53,8 +53,8 @@ def classify(walked: dict, table: MarkerTable, seed: int, noise: float) -> dict:
     labs = [clf.update(add_sensor_noise(tr, noise, rng) if noise > 0 else tr)
             for tr in walked["traces"]]
     out["steady"] = np.array([h.steady for h in labs])
-    out["unknown"] = np.array([h.label == UNKNOWN for h in labs])
-    out["label_k"] = np.array([name2k.get(h.label, math.nan) for h in labs])
+    out["unknown"] = np.array([h.stride_label == UNKNOWN for h in labs])
+    out["label_k"] = np.array([name2k.get(h.stride_label, math.nan) for h in labs])
     out["extrapolated"] = np.array([h.extrapolated for h in labs])
     out["estimate"] = np.array([h.estimate for h in labs])
     out["table_distance"] = np.array([h.table_distance for h in labs])

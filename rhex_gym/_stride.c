@@ -241,7 +241,8 @@ static int belly_on_soil(const rhex_batch *b, int64_t r, double x) {
 }
 
 /* Robot r's stride ends at substep i: its state saved, its forces zeroed; it leaves the
- * active set (it goes on falling freely until rhex_run restores it). */
+ * active set (it goes on falling freely until StrideSim puts it back, through pymunk's API,
+ * which also updates the body's transform: its position as pymunk reads it). */
 static void end_stride(rhex_batch *b, int64_t r, int64_t i) {
     const int64_t n = b->n;
     b->n_done[r] = i;
@@ -317,23 +318,13 @@ static void robot_substep(rhex_batch *b, int64_t r, int64_t i) {
 
 /* Substeps i0 <= i < i1 of the stride: every active robot's forces, then one step of the
  * Space. Returns the substep at which it stopped: i1, or the substep at which the last robot's
- * stride ended; then the robots that ended earlier are put back to their saved state. */
+ * stride ended (the robots that ended earlier are then still to be put back). */
 int64_t rhex_run(rhex_batch *b, int64_t i0, int64_t i1) {
     const int64_t n = b->n;
     for (int64_t i = i0; i < i1; i++) {
         for (int64_t r = 0; r < n; r++)
             if (b->active[r]) robot_substep(b, r, i);
-        if (b->n_active == 0) {
-            for (int64_t r = 0; r < n; r++) {
-                if (b->n_done[r] == i) continue; /* not stepped since it was saved */
-                for (int64_t k = 0; k < 3; k++) {
-                    double *dst = b->body[k * n + r];
-                    const double *src = b->saved + (k * n + r) * 4;
-                    for (int c = 0; c < 4; c++) dst[c] = src[c];
-                }
-            }
-            return i;
-        }
+        if (b->n_active == 0) return i;
         b->space_step(b->space, b->dt);
     }
     return i1;

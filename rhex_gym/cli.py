@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 from .gaits import GAIT_LIBRARY
@@ -22,15 +23,44 @@ from .grounds import GROUNDS
 from .results_io import write_json_atomic
 
 
+class Parser(argparse.ArgumentParser):
+    """Every error one line (``prog: error: what to fix``), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def track_spec(value: str) -> str:
+    """``--track``: checked now (a preset, a shipped track, uniform:K or a TOML file that
+    parses), passed on as given."""
+    from .track import resolve_track
+
+    try:
+        resolve_track(value)
+    except (ValueError, OSError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return value
+
+
+def seed_value(value: str) -> int:
+    try:
+        seed = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {value!r}") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {seed}")
+    return seed
+
+
 def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
                   gait: str = "default") -> None:
-    p.add_argument("--track", default=track,
+    p.add_argument("--track", default=track, type=track_spec,
                    help="track: a preset (table1, mixed, random, ...), a shipped track "
                         "(off_table), uniform:K or FILE.toml")
     p.add_argument("--gait", default=gait, choices=sorted(GAIT_LIBRARY),
                    help="library gait to walk with")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the reset (and of the track, if random)")
+    p.add_argument("--seed", type=seed_value, default=0,
+                   help="seed of the reset (and of the track, if random), >= 0")
     p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
 
 
@@ -73,10 +103,14 @@ def run_build_table(p: argparse.ArgumentParser, a: argparse.Namespace):
     return table
 
 
+def description(doc: str) -> str:
+    """A docstring's first line for ``--help``, without reStructuredText's double backticks."""
+    return doc.split("\n")[0].replace("``", "")
+
+
 def main(argv: list[str] | None = None) -> int:
     fmt = argparse.ArgumentDefaultsHelpFormatter
-    p = argparse.ArgumentParser(prog="rhex-gym", description=__doc__.split("\n")[0],
-                                formatter_class=fmt)
+    p = Parser(prog="rhex-gym", description=description(__doc__), formatter_class=fmt)
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("walk", help="walk a track with a fixed gait", formatter_class=fmt)
     add_walk_args(w)
@@ -94,6 +128,17 @@ def main(argv: list[str] | None = None) -> int:
     lw.add_argument("--out", type=Path, required=True, help="the log (.csv or .npz)")
     lw.add_argument("--strides", type=int, default=None, help="stop after this many strides")
     a = p.parse_args(argv)
+    try:
+        return run(p, b, a)
+    except (ValueError, TypeError, OSError) as e:  # a user's input the commands refused
+        command = {"build-table": b}.get(a.command, p)
+        print(f"{command.prog if command is b else 'rhex-gym ' + a.command}: error: {e}",
+              file=sys.stderr)
+        return 2
+
+
+def run(p: argparse.ArgumentParser, b: argparse.ArgumentParser, a: argparse.Namespace) -> int:
+    """The chosen command."""
     if a.command == "log-walk":
         from wrappers.logs import write_log
 
@@ -121,6 +166,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides, {out['steady']} "
               f"steady, {out['correct']} labelled with the true ground"
               + (f" ({100 * share:.1f}%)" if share is not None else ""))
+        if out["grounds_not_in_table"]:
+            print(f"the table ({a.table or 'grounds'}) has no entry for the true ground(s) "
+                  f"{', '.join(out['grounds_not_in_table'])}: no label can name them. "
+                  "TerrainLabelObservation(env, unknown=True) names a stride whose marker "
+                  "lies outside the table 'unknown' instead of the nearest entry.")
     else:
         run_build_table(b, a)
         return 0

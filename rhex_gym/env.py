@@ -16,7 +16,7 @@ from . import kernel
 from . import observation as obs_spec
 from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
-from .grounds import TRAIN_TRACK_SEEDS, track_from_seed
+from .grounds import TRAIN_TRACK_SEEDS, ground_name, track_from_seed
 from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .stride_sim import check_robot
@@ -25,19 +25,24 @@ from .track import Track, resolve_track
 # info at step and at reset: (key, type or shape, unit, meaning); the docstring's tables and
 # tests/test_env.py's check of the real keys both come from these.
 STEP_INFO = (
-    ("stride", "StrideTrace", "-", "the stride's trace at 1 kHz: t [s], phase, and per leg "
-     "(n, 2) hip_angle [rad], hip_speed [rad/s], ref_angle, ref_speed, torque [N m]; "
-     "end_angle, n_valid, gait (``sim.stride_trace``)"),
+    ("stride", "StrideTrace", "-", "the stride's trace at 1 kHz: t (n,) [s], phase (n,) [-, "
+     "fraction of the clock period in [0, 1)], and per leg (n, 2) hip_angle [rad], hip_speed "
+     "[rad/s], ref_angle [rad], ref_speed [rad/s], torque [N m]; end_angle (2,) [rad], the "
+     "hip angles at the reset ending the stride; n_valid (int), the samples simulated (n but "
+     "after a fall); gait (4,) [s, -, rad, rad] (``sim.stride_trace``)"),
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the reset ending the stride "
      "(``POINCARE_COMPONENTS``)"),
     ("terrain", "dict", "N/m, N s/m, -, N, N/m, N/m, N s/m", "true segment under the body "
      "(evaluation only), as the contact law uses it: stiffness, damping, friction (inf: never "
      "slips; 0 on penetrable ground without one), bearing (inf: firm), hardening, "
      "drag_hardening, viscosity"),
+    ("ground", "str", "-", "name of that ground in the library (``grounds.GROUNDS``: k30000 ... "
+     "k5000, sand, mud, ice), or 'custom' (``grounds.ground_name``; evaluation only)"),
     ("x", "float", "m", "body x at the stride's end"),
     ("gait", "dict", "-, s, -, rad, rad", "index (-1: continuous action), period, duty, "
      "sweep, offset"),
     ("forward_speed", "float", "m/s", "progress over the stride's duration"),
+    ("sim_time", "float", "s", "the stride's duration: one clock period, less after a fall"),
     ("energy", "float", "J", "electrical energy of both motors"),
     ("energy_total", "float", "J", "energy plus the idle power over the stride"),
     ("cost_of_transport", "float", "-", "energy_total / (M g dx); inf without progress"),
@@ -56,6 +61,7 @@ STEP_INFO = (
 RESET_INFO = (
     ("x", "float", "m", "body x at the start"),
     ("terrain", "dict", "as at step", "true segment under the body"),
+    ("ground", "str", "-", "its library name, or 'custom' (as at step)"),
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the starting reset"),
     ("track_length", "float", "m", "where the track ends (truncation)"),
     ("track_seed", "int", "-", "the random preset's track seed (``grounds.track_from_seed``; "
@@ -330,6 +336,9 @@ class BipedRHexEnv(gym.Env):
     def _terrain(self, x: float) -> dict[str, float]:
         return self.track.segment_at(x).ground_info()
 
+    def _ground(self, x: float) -> str:
+        return ground_name(self.track.segment_at(x))
+
     def _write_ground(self, obs: np.ndarray, x: float, suffix: str) -> None:
         """The privileged fields (``suffix`` "" or "_ahead") for the true ground at x [m]."""
         values = obs_spec.privileged_values(self.track.segment_at(x))
@@ -364,6 +373,7 @@ class BipedRHexEnv(gym.Env):
         poincare = self.sim.reset_sample(gait)
         obs = self._observation(None, {}, poincare, gait)
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
+                "ground": self._ground(self._x_start),
                 "poincare": poincare, "track_length": self.track.length,
                 "track_seed": self.track_seed}
         self._frame_gait = gait
@@ -414,18 +424,20 @@ class BipedRHexEnv(gym.Env):
             "stride": stride,
             "poincare": np.nan_to_num(poincare),
             "terrain": self._terrain(x if math.isfinite(x) else 0.0),
+            "ground": self._ground(x if math.isfinite(x) else 0.0),
             "x": x,
             "gait": {"index": int(action) if self.action_mode == "discrete" else -1,
                      "period": gait.period, "duty": gait.duty, "sweep": gait.sweep,
                      "offset": gait.offset},
             "forward_speed": dx / duration if duration > 0 else 0.0,
+            "sim_time": duration,
             "energy": log.energy,
             "energy_total": log.energy + self.idle_power * duration,
             "cost_of_transport": (log.energy + self.idle_power * duration) / (weight * dx)
             if dx > 1e-9 else math.inf,
             "reward_forward": reward_forward,
             "reward_energy": reward_energy,
-            "touchdowns": rec.touchdowns,
+            "touchdowns": np.array(rec.touchdowns, np.int64),
             "max_sink": max(0.0, -log.min_foot_height) if math.isfinite(
                 log.min_foot_height) else 0.0,
             "slip_fraction": log.slip_substeps / max(1, log.n_done),

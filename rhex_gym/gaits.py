@@ -86,10 +86,21 @@ def gait_from_continuous(action: np.ndarray) -> Gait:
     return Gait(*values)
 
 
-def continuous_from_gait(gait: Gait) -> np.ndarray:
-    """The continuous action (float32, in [-1, 1]^4) that plays ``gait``: the inverse of
-    ``gait_from_continuous`` (to float32 rounding). A clock outside CONTINUOUS_RANGES raises
-    ValueError naming the field."""
+def continuous_from_gait(gait: Gait | str) -> np.ndarray:
+    """The continuous action (float32, in [-1, 1]^4) that plays ``gait`` (a ``Gait`` or the
+    name of a library gait): the inverse of ``gait_from_continuous`` (to float32 rounding). A
+    clock outside CONTINUOUS_RANGES raises ValueError naming the field.
+
+    >>> [round(float(a), 3) for a in continuous_from_gait("default")]
+    [-0.333, -0.5, -0.333, 0.0]
+    """
+    if isinstance(gait, str):
+        if gait not in GAIT_LIBRARY:
+            raise ValueError(f"unknown gait name {gait!r}; library gaits: {list(GAIT_LIBRARY)}")
+        gait = GAIT_LIBRARY[gait]
+    if not isinstance(gait, Gait):
+        raise TypeError(f"continuous_from_gait: expected a Gait or a library gait's name, got "
+                        f"{type(gait).__name__}")
     out = []
     values = (gait.period, gait.duty, gait.sweep, gait.offset)  # Python floats, not float32
     for value, (name, lo, hi, unit) in zip(values, CONTINUOUS_RANGES, strict=True):

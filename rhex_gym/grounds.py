@@ -42,11 +42,19 @@ is slow, not fatal (``experiments/granular_sweep.py`` measures which gait swims 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from .track import RANDOM_SEGMENT_COUNT, RANDOM_SEGMENT_LENGTH, TABLE1_STIFFNESS, Segment, Track
+from .track import (
+    GROUND_INFO_FIELDS,
+    RANDOM_SEGMENT_COUNT,
+    RANDOM_SEGMENT_LENGTH,
+    TABLE1_STIFFNESS,
+    Segment,
+    Track,
+)
 
 # Sand: RFT for loosely packed poppy seeds (Li, Zhang and Goldman 2013, Table S2), per foot.
 FOOT_AREA = 16e-4  # A [m^2] per virtual leg (three feet of about 5 cm^2)
@@ -82,17 +90,44 @@ MIXED_SHORTEST = min(length for _, length in MIXED_SEQUENCE)  # [m], the mixed t
 
 
 def ground_segment(name: str, length: float) -> Segment:
+    """A segment of ``length`` [m] of the library ground ``name`` (a key of ``GROUNDS``).
+
+    >>> ground_segment("ice", 8.0).friction
+    0.15
+    """
     if name not in GROUNDS:
         raise ValueError(f"unknown ground {name!r}; known: {list(GROUNDS)}")
     return Segment(length=length, **GROUNDS[name])
 
 
-def ground_name(segment: Segment) -> str:
-    """The library name of a segment's ground, or 'custom'."""
+def _law(ground: Segment | Mapping[str, Any]) -> tuple[float, ...]:
+    if isinstance(ground, Segment):
+        return ground.contact_law()
+    if not isinstance(ground, Mapping):
+        raise TypeError(f"ground_name: expected a Segment or a mapping of its ground fields "
+                        f"(info['terrain']), got {type(ground).__name__}")
+    missing = [k for k in GROUND_INFO_FIELDS if k not in ground]
+    if missing:
+        raise ValueError(f"ground_name: the mapping lacks {missing}; it needs "
+                         f"{list(GROUND_INFO_FIELDS)} (info['terrain'])")
+    return tuple(float(ground[k]) for k in GROUND_INFO_FIELDS)
+
+
+def ground_name(ground: Segment | Mapping[str, Any]) -> str:
+    """The library name of a ground (a key of ``GROUNDS``), or 'custom'.
+
+    ``ground``: a ``Segment``, or the env's ``info["terrain"]`` (the fields as the contact law
+    uses them, ``Segment.ground_info``). Two grounds with the same contact law have the same
+    name (a friction of inf is a foothold that never slips).
+
+    >>> ground_name({"stiffness": 30000.0, "damping": 100.0, "friction": math.inf,
+    ...              "bearing": math.inf, "hardening": 0.0, "drag_hardening": 0.0,
+    ...              "viscosity": 0.0})
+    'k30000'
+    """
+    law = _law(ground)
     for name, props in GROUNDS.items():
-        if all(getattr(segment, k) == v for k, v in props.items()) and \
-                (segment.bearing is None) == ("bearing" not in props) and \
-                (segment.friction is None) == ("friction" not in props):
+        if Segment(1.0, **props).contact_law() == law:
             return name
     return "custom"
 

@@ -153,7 +153,20 @@ def choose(engine: str | None):
     return None
 
 
+def _caller_level() -> int:
+    """The stack level of the first frame outside rhex_gym and gymnasium (the user's call)."""
+    import sys
+
+    import gymnasium
+
+    inside = (str(Path(__file__).parent), str(Path(gymnasium.__file__).parent))
+    level, frame = 1, sys._getframe(1)
+    while frame is not None and frame.f_code.co_filename.startswith(inside):
+        level, frame = level + 1, frame.f_back
+    return level
+
+
 @functools.cache
 def _warn_once(reason: str) -> None:
     warnings.warn(f"rhex_gym: no stride kernel ({reason}); running the reference loop, about "
-                  "60x slower", RuntimeWarning, stacklevel=4)
+                  "60x slower", RuntimeWarning, stacklevel=_caller_level())

@@ -13,13 +13,13 @@ and the ``StridePlan``), so the two can be swapped between strides.
 from __future__ import annotations
 
 from .dynamics import belly_force, leg_step
+from .leg_state import foot_contact, store_contact
 
 
 def run(sim, plan, i0: int, i1: int) -> int:
     """Substeps i0 <= i < i1 of the stride of ``sim`` (a ``StrideSim``); returns the substep at
-    which the last robot's stride ended, or i1 (as ``rhex_run`` in ``_stride.c``)."""
-    from .stride_sim import CONTACT_NAMES, foot_contact
-
+    which the last robot's stride ended, or i1 (as ``rhex_run`` in ``_stride.c``). The robots
+    that ended earlier are then still to be put back (``StrideSim.run_stride``)."""
     n, dt, every = sim.n, sim.params.dt, plan.every
     out, leg, saved, bodies = sim.out, sim.leg, sim.saved, sim.bodies
     active = out["active"]
@@ -86,19 +86,11 @@ def run(sim, plan, i0: int, i1: int) -> int:
                 if (i + 1) % every == 0:
                     plan.samples[(i + 1) // every - 1, :, r] = (o1.angle_error, o2.angle_error,
                                                                 o1.torque, o2.torque)
-            if not active.any():  # the robots that ended earlier: back to their saved state
-                for r in range(n):
-                    if out["n_done"][r] != i:
-                        for k in range(3):
-                            b = bodies[k * n + r]
-                            b.position, b.velocity = tuple(saved[k, r, 0:2]), \
-                                tuple(saved[k, r, 2:4])
+            if not active.any():  # StrideSim puts back the robots that ended earlier
                 return i
             sim.space.step(dt)
         return i1
     finally:
         for j in range(2):
             for r in range(n):
-                c = contacts[j][r]
-                for k, name in CONTACT_NAMES.items():
-                    leg[k][j, r] = getattr(c, name)
+                store_contact(leg, j, r, contacts[j][r])

@@ -7,16 +7,16 @@ every episode; bodies are added in a fixed order (body, foot 1, foot 2).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamics import FootContact, max_stable_stiffness
+from .dynamics import FootContact
 from .gait import ClockArrays, Gait
+from .leg_state import foot_contact
 from .params import RobotParams, SimParams
-from .stride_sim import StrideSim, foot_contact
+from .stride_sim import StrideSim, check_stiffness, initial_state, nominal_speed  # noqa: F401
 from .track import Track
 
 
@@ -111,27 +111,6 @@ class StrideRecord:
     start_errors: tuple[float, float] = (0.0, 0.0)  # hip angle errors at the starting reset
 
 
-def check_stiffness(track: Track, robot: RobotParams, sim: SimParams) -> None:
-    """Raise ValueError for a segment too stiff to integrate at this substep."""
-    for i, seg in enumerate(track.segments):
-        limit = max_stable_stiffness(seg.damping, robot, sim.dt)
-        if seg.stiffness > limit:
-            raise ValueError(f"segment {i}: field 'stiffness' = {seg.stiffness!r} N/m exceeds "
-                             f"{limit:.4g} N/m, the stable limit at dt = {sim.dt} s with damping "
-                             f"{seg.damping} N s/m; raise the damping or lower the substep")
-        # suction on a rising foot is explicit: c dt / M_f < 1, with a factor 2 of margin
-        visc_limit = 0.5 * robot.foot_mass / sim.dt
-        if seg.viscosity > visc_limit:
-            raise ValueError(f"segment {i}: field 'viscosity' = {seg.viscosity!r} N s/m exceeds "
-                             f"{visc_limit:.4g} N s/m, the stable limit at dt = {sim.dt} s; "
-                             "lower the viscosity or the substep")
-
-
-def nominal_speed(gait: Gait, robot: RobotParams) -> float:
-    """Rough forward speed [m/s]: two stances per period, each of chord 2 l0 sin(phi_s / 2)."""
-    return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
-
-
 def stride_trace(table: ClockArrays, samples: np.ndarray, start_errors, gait: Gait,
                  period: float) -> StrideTrace:
     """info["stride"]: the stride's proprioceptive channels at the trace rate 1 / T.
@@ -168,28 +147,6 @@ def stride_trace(table: ClockArrays, samples: np.ndarray, start_errors, gait: Ga
         "n_valid": n_valid,
         "gait": gait.as_array().astype(np.float64),
     })
-
-
-def initial_state(gait: Gait, table: ClockArrays, robot: RobotParams, x0: float, rng,
-                  noise_scale: float) -> tuple[tuple[float, ...], list[tuple[float, ...]]]:
-    """A favourable start: legs on their clock references at the reset, body moving at the
-    gait's nominal speed, feet at rest length or on the surface, whichever is higher.
-
-    Returns (x, y, vx, vy) of the body and of each foot [m, m/s]; draws two uniforms from
-    ``rng`` when ``noise_scale`` > 0 (body height [m], speed [m/s]).
-    """
-    y0 = robot.leg_rest_length * math.cos(0.5 * gait.sweep) * 0.97
-    vx0 = nominal_speed(gait, robot)
-    if rng is not None and noise_scale > 0:
-        y0 += noise_scale * float(rng.uniform(-1, 1))
-        vx0 += noise_scale * float(rng.uniform(-1, 1))
-    feet = []
-    for j in range(2):
-        phi = float(table.sample_angle[j, 0])
-        fx = x0 - robot.leg_rest_length * math.sin(phi)
-        fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
-        feet.append((fx, fy, 0.0 if fy == 0.0 else vx0, 0.0))
-    return (x0, y0, vx0, 0.0), feet
 
 
 class BipedSim:

@@ -24,23 +24,18 @@ import numpy as np
 import pymunk
 
 from . import kernel, reference_loop
-from .dynamics import TOUCHDOWN_CLEARANCE, FootContact, hip_kinematics
+from .dynamics import TOUCHDOWN_CLEARANCE, hip_kinematics, max_stable_stiffness
 from .gait import ClockArrays, Gait, clock_arrays, wrap_angle
+from .leg_state import LEG_DEFAULTS, new_legs
 from .params import GRAVITY, RobotParams, SimParams
 from .track import Track
 from .track_arrays import TrackArrays
 
 INF = math.inf
 IDLE_GAIT = Gait(0.6, 0.6, 0.9, 0.0)  # the clock an idle robot "plays" (0 substeps of it)
-# Contact state per leg, (2, N) arrays: FootContact's fields and defaults.
-LEG_DEFAULTS = {"inc": False, "hx": 0.0, "kg": 0.0, "mug": 0.0, "muc": INF, "fb": INF,
-                "kh": 0.0, "kx": 0.0, "vis": 0.0, "h": 0.0, "yd": False, "sl": False,
-                "sw": True, "td": 0}
-# FootContact's name of each leg field
-CONTACT_NAMES = {"inc": "in_contact", "hx": "hold_x", "kg": "stiffness", "mug": "damping",
-                 "muc": "friction", "fb": "bearing", "kh": "hardening", "kx": "drag_hardening",
-                 "vis": "viscosity", "h": "footprint", "yd": "yielding", "sl": "slipping",
-                 "sw": "swung", "td": "touchdowns"}
+# the kernel's struct fields set for each stride (the others when the sim is made)
+PER_STRIDE = ("ref_a", "ref_s", "gidx", "n_sub", "samples", "ends", "laws", "belly_lo",
+              "belly_hi", "last")
 ROBOT_FIELDS = ("mu", "nkp", "nk", "l0", "kd", "ts", "ts2", "ts_wnl", "wnl", "rloss", "m_dt",
                 "a", "a1", "dtg", "mg", "belly", "kb", "cb", "mub", "mb_dt")
 
@@ -99,13 +94,47 @@ class BatchStride:
     diverged: np.ndarray  # a division by zero, or a non-finite state at the end
 
 
-def foot_contact(leg: dict[str, np.ndarray], j: int, r: int) -> FootContact:
-    """Leg j of robot r's contact state from the (2, N) arrays ``leg``, as a FootContact."""
-    c = FootContact()
-    for k, name in CONTACT_NAMES.items():
-        v = leg[k][j, r]
-        setattr(c, name, bool(v) if v.dtype == bool else (int(v) if k == "td" else float(v)))
-    return c
+def check_stiffness(track: Track, robot: RobotParams, sim: SimParams) -> None:
+    """Raise ValueError for a segment too stiff to integrate at this substep."""
+    for i, seg in enumerate(track.segments):
+        limit = max_stable_stiffness(seg.damping, robot, sim.dt)
+        if seg.stiffness > limit:
+            raise ValueError(f"segment {i}: field 'stiffness' = {seg.stiffness!r} N/m exceeds "
+                             f"{limit:.4g} N/m, the stable limit at dt = {sim.dt} s with damping "
+                             f"{seg.damping} N s/m; raise the damping or lower the substep")
+        # suction on a rising foot is explicit: c dt / M_f < 1, with a factor 2 of margin
+        visc_limit = 0.5 * robot.foot_mass / sim.dt
+        if seg.viscosity > visc_limit:
+            raise ValueError(f"segment {i}: field 'viscosity' = {seg.viscosity!r} N s/m exceeds "
+                             f"{visc_limit:.4g} N s/m, the stable limit at dt = {sim.dt} s; "
+                             "lower the viscosity or the substep")
+
+
+def nominal_speed(gait: Gait, robot: RobotParams) -> float:
+    """Rough forward speed [m/s]: two stances per period, each of chord 2 l0 sin(phi_s / 2)."""
+    return 4.0 * robot.leg_rest_length * math.sin(0.5 * gait.sweep) / gait.period
+
+
+def initial_state(gait: Gait, table: ClockArrays, robot: RobotParams, x0: float, rng,
+                  noise_scale: float) -> tuple[tuple[float, ...], list[tuple[float, ...]]]:
+    """A favourable start: legs on their clock references at the reset, body moving at the
+    gait's nominal speed, feet at rest length or on the surface, whichever is higher.
+
+    Returns (x, y, vx, vy) of the body and of each foot [m, m/s]; draws two uniforms from
+    ``rng`` when ``noise_scale`` > 0 (body height [m], speed [m/s]).
+    """
+    y0 = robot.leg_rest_length * math.cos(0.5 * gait.sweep) * 0.97
+    vx0 = nominal_speed(gait, robot)
+    if rng is not None and noise_scale > 0:
+        y0 += noise_scale * float(rng.uniform(-1, 1))
+        vx0 += noise_scale * float(rng.uniform(-1, 1))
+    feet = []
+    for j in range(2):
+        phi = float(table.sample_angle[j, 0])
+        fx = x0 - robot.leg_rest_length * math.sin(phi)
+        fy = max(0.0, y0 - robot.leg_rest_length * math.cos(phi))
+        feet.append((fx, fy, 0.0 if fy == 0.0 else vx0, 0.0))
+    return (x0, y0, vx0, 0.0), feet
 
 
 def check_robot(robot: object, where: str = "robot") -> RobotParams:
@@ -130,13 +159,16 @@ class StrideSim:
 
     def __init__(self, n: int, robot: RobotParams | Sequence[RobotParams], sim: SimParams,
                  engine: str | None = None):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"StrideSim: n must be an int >= 1, got {n!r}")
         robots = list(robot) if isinstance(robot, (list, tuple)) else [robot] * n
         if len(robots) != n:
             raise ValueError(f"robot: one RobotParams for all or one per robot ({n}), got "
                              f"{len(robots)}")
         for i, r in enumerate(robots):
             check_robot(r, f"robot[{i}]")
-        self.n, self.params = n, sim
+        self.n, self.params = int(n), sim
+        self.requested_engine = engine  # what was asked for, chosen again when unpickled
         self.module = kernel.choose(engine)
         self.engine = "reference" if self.module is None else "kernel"
         self.space = pymunk.Space()
@@ -148,8 +180,7 @@ class StrideSim:
         self.robots = robots
         self.constants = np.array([robot_constants(r, sim.dt) for r in robots])
         self.tracks = TrackArrays(n, [r.belly_half_length for r in robots])
-        self.leg = {k: np.full((2, n), v, type(v) if not isinstance(v, int) or isinstance(
-            v, bool) else np.int64) for k, v in LEG_DEFAULTS.items()}
+        self.leg = new_legs(n)
         self.out = {k: np.zeros(n, t) for k, t in self.OUTPUTS.items()}
         self.saved = np.zeros((3, n, 4))  # each robot's state at its stride's end
         self.time = np.zeros(n)  # [s] simulated since each robot's reset
@@ -164,6 +195,10 @@ class StrideSim:
             self._batch = None
             return
         m = self.module
+        layout = [name for name, _ in m.ffi.typeof("rhex_robot").fields]
+        if layout != list(ROBOT_FIELDS):  # pragma: no cover - _stride.c and this file disagree
+            raise RuntimeError(f"stride kernel: rhex_robot's fields {layout} are not "
+                               f"ROBOT_FIELDS {list(ROBOT_FIELDS)}")
         batch = m.ffi.new("rhex_batch *")
         self._body_ptrs = kernel.body_pointers(m, self.bodies)
         space, step = kernel.space_handles(m, self.space)
@@ -174,9 +209,11 @@ class StrideSim:
             "clearance": TOUCHDOWN_CLEARANCE, "n": self.n, "every": 1, "n_gaits": 1,
             "n_seg": 1, "robot": self._robot_ptr, "body": self._body_ptrs, "space": space,
             "space_step": step, "saved": self.saved, "n_active": 0, **self.leg, **self.out})
-        self._given = {"dt", "fall_height", "clearance", "n", "every", "n_gaits", "n_seg",
-                       "robot", "body", "space", "space_step", "saved", "n_active", *self.leg,
-                       *self.out}
+        missing = kernel.missing_fields(m, {
+            "dt", "fall_height", "clearance", "n", "every", "n_gaits", "n_seg", "robot", "body",
+            "space", "space_step", "saved", "n_active", *self.leg, *self.out, *PER_STRIDE})
+        if missing:  # pragma: no cover - _stride.c and this file disagree
+            raise RuntimeError(f"stride kernel: fields never set: {missing}")
         self._batch = batch
 
     def __getstate__(self):
@@ -187,12 +224,19 @@ class StrideSim:
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self.module = kernel.choose(self.engine)
+        self.module = kernel.choose(self.requested_engine)
+        self.engine = "reference" if self.module is None else "kernel"
         self._connect()
 
     # -- set-up ---------------------------------------------------------------------------
+    def _index(self, i: int) -> int:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
+            raise IndexError(f"robot index must be an int in [0, {self.n}), got {i!r}")
+        return int(i)
+
     def set_robot(self, i: int, robot: RobotParams) -> None:
         """Robot i's parameters (its body masses too)."""
+        i = self._index(i)
         self.robots[i] = r = check_robot(robot)
         self.constants[i] = robot_constants(r, self.params.dt)
         n = self.n
@@ -206,13 +250,12 @@ class StrideSim:
 
     def set_track(self, i: int, track: Track) -> None:
         """Robot i's track, from now on (a foot keeps its foothold's ground until it lifts)."""
-        self.tracks.set(i, track)
+        self.tracks.set(self._index(i), track)
 
     def reset_robot(self, i: int, track: Track, gait: Gait, rng, noise_scale: float,
                     start_x: float = 0.3) -> None:
         """Robot i on ``track`` at a fresh start (``initial_state``), contacts cleared."""
-        from .sim import check_stiffness, initial_state
-
+        i = self._index(i)
         robot = self.robots[i]
         check_stiffness(track, robot, self.params)
         self.tracks.set(i, track)
@@ -329,22 +372,20 @@ class StrideSim:
         out["min_fy"][:] = INF
         n_max = int(plan.n_sub.max())
         if self._batch is not None:
-            t = self.tracks
             kernel.set_fields(self.module, self._batch, {
-                "every": plan.every, "n_gaits": plan.ref_a.shape[2], "n_seg": t.capacity,
-                "ref_a": plan.ref_a, "ref_s": plan.ref_s, "gidx": plan.gidx,
-                "n_sub": plan.n_sub, "ends": t.ends, "laws": t.laws, "belly_lo": t.belly_lo,
-                "belly_hi": t.belly_hi, "last": t.last, "samples": plan.samples,
-                "n_active": self.n})
+                "every": plan.every, "n_gaits": plan.ref_a.shape[2], "ref_a": plan.ref_a,
+                "ref_s": plan.ref_s, "gidx": plan.gidx, "n_sub": plan.n_sub,
+                "samples": plan.samples, "n_active": self.n})
             self._check_shapes(plan, n_max)
             run = self._run_kernel
         else:
             run = self._run_reference
         if frame_every > 0:
-            self._run_in_parts(run, plan, n_max, frame_every, on_frame,
-                               first_frame or frame_every)
+            last = self._run_in_parts(run, plan, n_max, frame_every, on_frame,
+                                      first_frame or frame_every)
         else:
-            run(plan, 0, n_max + 1)
+            last = run(plan, 0, n_max + 1)
+        self._put_back(last)
         end = self.saved
         diverged = out["diverged"] | ~np.isfinite(end).all(axis=(0, 2))
         n_done = out["n_done"].copy()
@@ -355,12 +396,26 @@ class StrideSim:
                            out["bellies"].copy(), plan.samples, x0, x1.copy(),
                            self.leg["td"] - td0, start_err, diverged)
 
+    def _put_back(self, last: int) -> None:
+        """The robots whose stride ended before substep ``last`` (integrated since, untouched):
+        back to their saved end state, through pymunk's API (which also updates each body's
+        transform, from which pymunk reads its position)."""
+        n = self.n
+        for r in np.flatnonzero(self.out["n_done"] != last).tolist():
+            for k in range(3):
+                b, s = self.bodies[k * n + r], self.saved[k, r].tolist()
+                b.position, b.velocity = s[0:2], s[2:4]
+
     def _start_errors(self, gaits: Sequence[Gait | None], s: np.ndarray) -> np.ndarray:
         """(2, N) hip angle errors at the starting reset (an idle robot: any gait's clock)."""
         some = next((g for g in gaits if g is not None), IDLE_GAIT)
         return self.reset_samples([some if g is None else g for g in gaits], s)[:, 0:2].T.copy()
 
     def _run_kernel(self, plan: StridePlan, i0: int, i1: int) -> int:
+        t = self.tracks  # again: an on_frame callback may have given a robot a new track
+        kernel.set_fields(self.module, self._batch, {
+            "n_seg": t.capacity, "ends": t.ends, "laws": t.laws, "belly_lo": t.belly_lo,
+            "belly_hi": t.belly_hi, "last": t.last})
         return self.module.lib.rhex_run(self._batch, i0, i1)
 
     def _run_reference(self, plan: StridePlan, i0: int, i1: int) -> int:
@@ -385,7 +440,7 @@ class StrideSim:
             raise ValueError("stride kernel: the clocks do not cover every robot's stride")
 
     def _run_in_parts(self, run, plan: StridePlan, n_max: int, every: int, on_frame,
-                      first: int) -> None:
+                      first: int) -> int:
         """The stride in parts ending at substeps first, first + every, ... (then the rest),
         ``on_frame()`` after each but the rest: the same arithmetic in the same order, so the
         same result as in one part."""
@@ -393,9 +448,10 @@ class StrideSim:
         self.next_frame = (ends[-1] + every - n_max) if ends else first - n_max
         a = 0
         for b in ends:
-            if run(plan, a, b) < b:  # every robot's stride ended
-                return
+            stop = run(plan, a, b)
+            if stop < b:  # every robot's stride ended
+                return stop
             if on_frame is not None:
                 on_frame()
             a = b
-        run(plan, a, n_max + 1)
+        return run(plan, a, n_max + 1)

@@ -4,7 +4,12 @@ A segment carries the ground of paper Eq. 7 (stiffness k_g, damping mu_g) and, o
 Coulomb friction coefficient (absent: the foothold never slips, as in the paper).
 
 Tracks load from TOML (docs/design_notes.md), from Python lists of dicts or Segments, or from a
-preset name: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K N/m), ``"rigid"`` (100 m
+preset name. A segment may name a ground of the library (``grounds.GROUNDS``) instead of
+giving its fields: ``{"ground": "sand", "length": 10.0}`` (TOML: ``ground = "sand"``), with
+any field given beside it overriding the library's; a bare name (``"ice"``) or
+``"name:length"`` (``"sand:12.5"``) in a list is such a segment (``NAMED_SEGMENT_LENGTH``
+metres by default). The presets: ``"table1"`` (paper Table I), ``"uniform:K"`` (100 m at K
+N/m), ``"rigid"`` (100 m
 of near-rigid ground), ``"mixed"`` (every ground of ``grounds.py``), ``"random"`` (all grounds)
 and ``"random-table1"``
 (drawn at each reset from the env's RNG, see :func:`random_track`).
@@ -31,6 +36,10 @@ RIGID_DAMPING = 500.0  # [N s/m]
 
 TABLE1_STIFFNESS = (30000.0, 15000.0, 10000.0, 8000.0, 5000.0)  # [N/m], paper Table I
 TABLE1_SEGMENT_LENGTH = 10.0  # [m]
+NAMED_SEGMENT_LENGTH = 10.0  # [m], a segment that names a ground and gives no length
+# info["terrain"]'s keys: the ground's fields as the contact law uses them (Segment.ground_info)
+GROUND_INFO_FIELDS = ("stiffness", "damping", "friction", "bearing", "hardening",
+                      "drag_hardening", "viscosity")
 
 # Ranges of the "random" preset (documented in the README and the env docstring).
 RANDOM_SEGMENT_COUNT = (3, 8)  # inclusive
@@ -78,8 +87,7 @@ class Segment:
         """The ground as ``info["terrain"]`` gives it: numbers only, the values the contact law
         uses (``contact_law``): friction inf where a foothold never slips (firm ground without
         ``friction``), 0 on penetrable ground without it; bearing inf on firm ground."""
-        return dict(zip(("stiffness", "damping", "friction", "bearing", "hardening",
-                         "drag_hardening", "viscosity"), self.contact_law(), strict=True))
+        return dict(zip(GROUND_INFO_FIELDS, self.contact_law(), strict=True))
 
     def contact_law(self) -> tuple[float, float, float, float, float, float, float]:
         """(k_g, mu_g, mu_c, F_b, k_z, k_x, c) for the substep: inf for 'never' (no slip, no
@@ -106,18 +114,43 @@ def _number(index: int, name: str, value: Any) -> float:
     return value
 
 
-def make_segment(index: int, spec: Segment | Mapping[str, Any]) -> Segment:
+def named_ground(index: int, spec: str | Mapping[str, Any]) -> dict[str, Any]:
+    """The fields of a segment that names a library ground: ``"name"``, ``"name:length"`` or
+    ``{"ground": name, ...}`` (fields given beside the name override the library's)."""
+    from .grounds import GROUNDS
+
+    if isinstance(spec, str):
+        name, _, length = spec.partition(":")
+        spec = {"ground": name} if not length else {"ground": name, "length": length}
+        if length:
+            try:
+                spec["length"] = float(length)
+            except ValueError:
+                raise ValueError(f"segment {index}: {':'.join((name, length))!r}: the length "
+                                 f"after ':' must be a number in m, got {length!r}") from None
+    name = spec["ground"]
+    if name not in GROUNDS:
+        raise ValueError(f"segment {index}: field 'ground' = {name!r} is not a ground of the "
+                         f"library; known: {list(GROUNDS)}")
+    given = {k: v for k, v in spec.items() if k != "ground"}
+    return {"length": NAMED_SEGMENT_LENGTH, **GROUNDS[name], **given}
+
+
+def make_segment(index: int, spec: Segment | Mapping[str, Any] | str) -> Segment:
     """Validate one segment spec; errors name the segment index, the field and the value."""
     if isinstance(spec, Segment):
         spec = {f: getattr(spec, f) for f in _FIELDS}
+    if isinstance(spec, str) or (isinstance(spec, Mapping) and "ground" in spec):
+        spec = named_ground(index, spec)
     if not isinstance(spec, Mapping):
-        raise ValueError(f"segment {index}: expected a table/dict of fields, got {spec!r}")
+        raise ValueError(f"segment {index}: expected a table/dict of fields or a ground name, "
+                         f"got {spec!r}")
     unknown = sorted(set(spec) - set(_FIELDS))
     if unknown:
         hint = ("; 'flow_friction' was replaced in BipedRHex-v1 by 'drag_hardening' (k_x, N/m)"
                 if "flow_friction" in unknown else "")
         raise ValueError(f"segment {index}: unknown field(s) {unknown}; known: "
-                         f"{list(_FIELDS)}{hint}")
+                         f"{list(_FIELDS)} or 'ground' (a library ground's name){hint}")
     for name in _REQUIRED:
         if name not in spec:
             raise ValueError(f"segment {index}: missing required field '{name}'")
@@ -175,7 +208,10 @@ class Track:
         return all(s.bearing is None and s.friction is None for s in self.segments)
 
     def penetrable_near(self, x: float, reach: float) -> bool:
-        """True when penetrable ground lies within ``reach`` [m] of x [m] (the belly's span)."""
+        """True when penetrable ground lies within ``reach`` [m] of x [m] (the belly's span);
+        False for a non-finite x (a diverged body)."""
+        if not math.isfinite(x):
+            return False
         last = len(self.segments) - 1  # the first ground extends before 0, the last beyond
         return any(s.penetrable and (i == 0 or lo - reach < x) and (i == last or x < hi + reach)
                    for i, (s, lo, hi) in enumerate(zip(self.segments, self.starts, self.ends,

@@ -7,13 +7,13 @@ import math
 
 import numpy as np
 
+from .grounds import ground_name
 from .observation import privileged_values
-from .track import Track
+from .track import GROUND_INFO_FIELDS, Track
 
 INF = math.inf
 N_LAW = 7  # (k_g, mu_g, mu_c, F_b, k_z, k_x, c), Segment.contact_law()
-TERRAIN_FIELDS = ("stiffness", "damping", "friction", "bearing", "hardening", "drag_hardening",
-                  "viscosity")  # Segment.ground_info()
+TERRAIN_FIELDS = GROUND_INFO_FIELDS  # Segment.ground_info()
 
 
 class TrackArrays:
@@ -21,7 +21,8 @@ class TrackArrays:
 
     ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
     ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (N, S, 7) its
-    ``TERRAIN_FIELDS`` (``Segment.ground_info``), ``belly_lo``/``belly_hi``
+    ``TERRAIN_FIELDS`` (``Segment.ground_info``), ``names`` (N, S) its library name
+    (``grounds.ground_name``), ``belly_lo``/``belly_hi``
     (N, S) the open intervals of body x over which the belly is over penetrable ground
     (``Track.penetrable_near``; padding never contains x).
     """
@@ -42,6 +43,7 @@ class TrackArrays:
         self.laws = np.zeros((n, s, N_LAW))
         self.ground = np.zeros((n, s, 4))
         self.fields = np.full((n, s, len(TERRAIN_FIELDS)), np.nan)
+        self.names = np.full((n, s), "custom", object)  # grounds.ground_name of each
         self.length = np.zeros(n)
         self.belly_lo = np.full((n, s), INF)
         self.belly_hi = np.full((n, s), -INF)
@@ -74,6 +76,7 @@ class TrackArrays:
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
             self.fields[i, k] = list(seg.ground_info().values())
+            self.names[i, k] = ground_name(seg)
             self.ground[i, k] = privileged_values(seg)
             if seg.penetrable:
                 reach = float(self.reach[i])
@@ -86,7 +89,7 @@ class TrackArrays:
         return np.minimum(idx, self.last[rows])
 
     def at(self, table: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-        """Rows of ``table`` (one of ``laws``, ``ground``, ``fields``) of the segment under x
+        """Rows of ``table`` (``laws``, ``ground``, ``fields`` or ``names``) of the segment under x
         [m] of each robot of ``rows`` (None: every robot); a non-finite x reads the first
         segment."""
         rows = np.arange(self.n) if rows is None else rows

@@ -73,11 +73,12 @@ class BipedRHexVectorEnv(VectorEnv):
     ``cost_of_transport``, ``reward_forward``, ``reward_energy``, ``touchdowns`` (N, 2),
     ``max_sink``, ``slip_fraction``, ``fell``, ``stalled``, ``max_footprint_depth``,
     ``belly_fraction``, ``body_height``, ``diverged``, ``poincare`` (N, 4); ``gait`` and
-    ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions);
+    ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions); ``ground``
+    an object array of the grounds' library names;
     ``sim_time`` (N,) [s], the
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
-    ``track_seed``, ``terrain``; ``reset(options={"track_seeds": [...]})`` gives sub-env i
-    the track seed ``track_seeds[i]`` (None: drawn from the training range). ``stride``
+    ``track_seed``, ``terrain``, ``ground``; ``reset(options={"track_seeds": [...]})`` gives
+    sub-env i the track seed ``track_seeds[i]`` (None: drawn from the training range). ``stride``
     (object array of ``StrideTrace``) only with ``traces=True``.
     A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
     on its own; the others are untouched.
@@ -222,7 +223,8 @@ class BipedRHexVectorEnv(VectorEnv):
                 "track_length": np.array([t.length for t in self.tracks]),
                 "_track_length": mask.copy(), "track_seed": self.track_seeds.copy(),
                 "_track_seed": mask.copy(), "terrain": self._terrain_info(x),
-                "_terrain": mask.copy()}
+                "_terrain": mask.copy(), "ground": self._ground_names(x),
+                "_ground": mask.copy()}
         return obs, info
 
     # -- observation ----------------------------------------------------------------------
@@ -238,6 +240,10 @@ class BipedRHexVectorEnv(VectorEnv):
         obs = proprio_observation(self.single_observation_space.shape, self.obs_slices, stride,
                                   energy, poincare, gait)
         return self._finish_obs(obs, i, x)
+
+    def _ground_names(self, x: np.ndarray) -> np.ndarray:
+        """The library name of the ground under each body (object array of str)."""
+        return self.vsim.tracks.at(self.vsim.tracks.names, x).copy()
 
     def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The true segment under each body (``Segment.ground_info``)."""
@@ -387,6 +393,8 @@ class BipedRHexVectorEnv(VectorEnv):
         info["_gait"] = stepping.copy()
         info["terrain"] = self._terrain_info(x)
         info["_terrain"] = stepping.copy()
+        info["ground"] = self._ground_names(x)
+        info["_ground"] = stepping.copy()
         if strides is not None:
             info["stride"], info["_stride"] = strides, stepping.copy()
         return obs, rewards, terminated, truncated, info

@@ -67,7 +67,8 @@ def classify_walk(track: str, gait: str | None, seed: int, table: str | None = N
     continuous ``action`` (4 numbers in [-1, 1], ``action_mode="continuous"``) held for the
     whole walk. Per stride the true ground (``grounds.ground_name`` of the segment under the
     body at the stride's start) and the label; the share of steady strides labelled with the
-    true ground's name, the steady strides with no label, and the seconds the wrapper spent
+    true ground's name, the steady strides with no label, the true grounds the table has no
+    entry for (no label can name them), and the seconds the wrapper spent
     simulating table entries for the clock (``wrappers.clock_entries``)."""
     import numpy as np
 
@@ -100,6 +101,8 @@ def classify_walk(track: str, gait: str | None, seed: int, table: str | None = N
             "steady": len(steady), "correct": right,
             "correct_fraction": right / len(steady) if steady else None,
             "steady_without_label": sum(s["label"] == "" for s in steady),
+            "grounds_not_in_table": sorted({s["truth"] for s in strides}
+                                           - set(env.terrain_names)),
             "ended": "terminated" if term else "truncated",
             "clocks_simulated": clocks.clocks if clocks else 0,
             "simulation_seconds": clocks.seconds if clocks else 0.0, "per_stride": strides}

@@ -38,12 +38,12 @@ def test_static_classification_of_piecewise_walk(matcher):
     out = [clf.update(s) for s in strides]
     want = [LEVELS.index(lv) for lv in truth]
     steady = [o.steady for o in out]
-    assert all(o.label == w for o, w in zip(out, want, strict=True) if o.steady)
+    assert all(o.stride_label == w for o, w in zip(out, want, strict=True) if o.steady)
     assert sum(steady) >= 28
-    filled = gap_fill([o.label for o in out], steady)
+    filled = gap_fill([o.stride_label for o in out], steady)
     assert list(filled[1:]) == want[1:]  # stride 0 has no predecessor: always a transient
     assert all(0 <= o.margin <= 1 for o in out)
-    assert out[5].held_label == out[5].label  # steady: held = current
+    assert out[5].held_label == out[5].stride_label  # steady: held = current
 
 
 def test_held_label_during_transient_is_the_previous_steady_one():
@@ -69,7 +69,7 @@ def test_dynamic_mode_builds_one_entry_per_ground():
     out = [clf.update(s) for s in strides]
     clf.finish()
     assert len(clf.table) == 4
-    labels = np.array([h.label for h in clf.history])
+    labels = np.array([h.stride_label for h in clf.history])
     steady = np.array([o.steady for o in out])
     truth = np.array(truth)
     for lv in set(truth.tolist()):  # each ground got one label, distinct from the others
@@ -83,7 +83,8 @@ def test_dynamic_mode_recognises_a_ground_seen_before():
     out = [clf.update(s) for s in strides]
     clf.finish()
     assert len(clf.table) == 2
-    assert out[30].label == out[6].label and out[42].label == out[18].label
+    assert out[30].stride_label == out[6].stride_label
+    assert out[42].stride_label == out[18].stride_label
 
 
 def test_gait_switch_is_not_a_new_terrain():
@@ -107,10 +108,10 @@ def test_static_mode_matches_only_entries_of_the_gait_in_use():
     table.add(TableEntry(m, tuple(gait_b), 7, "other-gait", 1000.0))
     clf = TerrainClassifier(table, mode="static")
     strides, _ = walk([2.0], 5)
-    assert {clf.update(s).label for s in strides[2:]} == {2}
+    assert {clf.update(s).stride_label for s in strides[2:]} == {2}
     clf.reset()
     strides_b, _ = walk([2.0], 5, gait=gait_b)
-    assert {clf.update(s).label for s in strides_b[2:]} == {7}
+    assert {clf.update(s).stride_label for s in strides_b[2:]} == {7}
 
 
 def test_learned_matcher_beats_template_when_noise_hides_in_speed():
@@ -151,4 +152,4 @@ def test_period_2_ground_is_matched_by_its_mean_over_the_cycle():
     assert not any(paper.update(s).steady for s in strides)
     clf = TerrainClassifier(table, detector=SteadyDetector(max_period=2))
     out = [clf.update(s) for s in strides]
-    assert all(o.steady and o.label == 2 for o in out[2:])
+    assert all(o.steady and o.stride_label == 2 for o in out[2:])

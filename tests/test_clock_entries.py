@@ -69,7 +69,7 @@ def test_a_clock_with_no_entry_is_simulated_once_for_all_classifiers_and_warns()
     with pytest.warns(RuntimeWarning, match="every ground"):
         for _ in range(3):  # three sub-envs' classifiers on one table
             clf = TerrainClassifier(table, complete_gait=complete)
-            assert all(clf.update(s).label == -1 for s in strides)
+            assert all(clf.update(s).stride_label == -1 for s in strides)
     assert len(sim.calls) == 1 and complete.clocks == 1
 
 
@@ -80,9 +80,9 @@ def test_classifier_completes_a_clock_once_at_its_first_steady_stride():
     strides, truth = walk([1.0, 2.0], 8, gait=OTHER)
     out = [clf.update(s) for s in strides]
     first = next(i for i, o in enumerate(out) if o.steady)
-    assert all(o.label == -1 for o in out[:first])  # nothing simulated before steady state
+    assert all(o.stride_label == -1 for o in out[:first])  # nothing simulated before steady state
     assert len(sim.calls) == 4 and len(table) == n_table + 3  # once, not per stride
-    steady = [(o.label, t) for o, t in zip(out, truth, strict=True) if o.steady]
+    steady = [(o.stride_label, t) for o, t in zip(out, truth, strict=True) if o.steady]
     assert steady and all(lab == LEVELS.index(t) for lab, t in steady)
 
 
@@ -90,7 +90,7 @@ def test_classifier_never_completes_a_clock_that_changes_every_stride():
     table, sim = grounds_table(), FakeSimulation()
     clf = TerrainClassifier(table, complete_gait=ClockEntries(sim, table))
     out = [clf.update(make_stride(shape(1.0), OTHER + [0.01 * i, 0, 0, 0])) for i in range(6)]
-    assert out[-1].steady and out[-1].label == -1  # steady by Eq. 3, but on no clock's cycle
+    assert out[-1].steady and out[-1].stride_label == -1  # steady by Eq. 3, but on no clock's cycle
     assert sim.calls == []
 
 
@@ -186,7 +186,7 @@ def test_vector_wrapper_simulates_a_shared_clock_once():
         *_, info = env.step(a)
         lab = info["terrain_label"]
         names += [env.terrain_names[env.terrain_ids.index(int(x))]
-                  for x, s in zip(lab["label"], lab["steady"], strict=True) if s]
+                  for x, s in zip(lab["held_label"], lab["steady"], strict=True) if s]
     assert env.clock_entries.clocks == 1
     assert len(names) >= 9 and set(names) == {"k15000"}
     assert env.clock_entries.seconds > 0

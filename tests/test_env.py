@@ -331,7 +331,7 @@ def test_every_info_key_is_documented_with_a_unit():
         assert f"| {key} |" in doc and unit
     from rhex_gym.sim import StrideTrace
 
-    kinds = {"float": float, "bool": bool, "dict": dict, "StrideTrace": StrideTrace}
+    kinds = {"float": float, "bool": bool, "dict": dict, "str": str, "StrideTrace": StrideTrace}
     for key, kind, _, _ in STEP_INFO:  # the documented type or shape is the real one
         value = info[key]
         if kind in kinds:
@@ -339,6 +339,7 @@ def test_every_info_key_is_documented_with_a_unit():
         else:
             shape = tuple(int(d) for d in kind.split(")")[0].strip("(").split(",") if d)
             assert np.shape(value) == shape, (key, kind, np.shape(value))
+    assert info["touchdowns"].dtype == np.int64
     # the observation table keeps its rows together in help()
     rows = [line for line in doc.splitlines() if line.startswith("| ")]
     assert any(line.startswith("| 0-1 | hip_angle_error_rms") for line in rows)
@@ -370,3 +371,34 @@ def test_random_tracks_come_from_training_seeds_and_held_out_seeds_cannot_meet_t
         BipedRHexEnv(track="table1").reset(seed=0, options={"track_seed": 5})
     with pytest.raises(ValueError, match="held-out track index"):
         heldout_track_seed(-1)
+
+
+def test_every_info_key_of_the_wrappers_and_the_vector_env_is_documented():
+    """Each key of info (reset and step) is named in the docstring of what adds it: the vector
+    env's, and the label wrappers' (``info["terrain_label"]``, each of its keys)."""
+    import inspect
+
+    from rhex_gym.vector_env import BipedRHexVectorEnv
+    from wrappers import TerrainLabelObservation
+    from wrappers.vector_observation import VectorTerrainLabelObservation
+
+    venv = BipedRHexVectorEnv(num_envs=2, track="mixed")
+    doc = inspect.getdoc(BipedRHexVectorEnv)
+    _, reset_info = venv.reset(seed=0)
+    *_, step_info = venv.step(np.array([1, 1]))
+    for key in [*reset_info, *step_info]:
+        if not key.startswith("_"):
+            assert f"``{key}``" in doc, key
+    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="mixed"))
+    wrapped.reset(seed=0)
+    *_, info = wrapped.step(1)
+    doc = inspect.getdoc(TerrainLabelObservation)
+    assert "``info[\"terrain_label\"]``" in doc
+    for key in info["terrain_label"]:
+        assert f"``{key}``" in doc, key
+    vwrapped = VectorTerrainLabelObservation(BipedRHexVectorEnv(num_envs=2, track="mixed"))
+    vwrapped.reset(seed=0)
+    *_, info = vwrapped.step(np.array([1, 1]))
+    doc = inspect.getdoc(VectorTerrainLabelObservation)
+    for key in info["terrain_label"]:
+        assert f"``{key}``" in doc, key

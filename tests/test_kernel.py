@@ -181,6 +181,49 @@ def test_robots_of_one_batch_may_differ(engine):
     assert len(set(batch.time.tolist())) == 3  # three clock periods
 
 
+def test_robots_that_end_early_are_put_back_as_pymunk_reads_them():
+    """Strides of different periods: the robots that end first wait, and are put back to
+    their end state; pymunk's own read-out (body.position) agrees with the kernel's, and a
+    pickled batch continues identically."""
+    gaits = [GAIT_LIBRARY[g] for g in ("default", "long", "fast")]
+    sims = [StrideSim(3, RobotParams(), SimParams(), e) for e in ("kernel", "reference")]
+    for s in sims:
+        for i, g in enumerate(gaits):
+            s.reset_robot(i, TRACK, g, None, 0.0)
+    for _ in range(3):
+        for s in sims:
+            s.run_stride(gaits)
+    for s in sims:
+        public = np.array([(*b.position, *b.velocity) for b in s.bodies]).reshape(3, 3, 4)
+        assert np.array_equal(public, s.state())
+        assert [s.body_x(i) for i in range(3)] == s.state()[0, :, 0].tolist()
+    assert np.array_equal(sims[0].state(), sims[1].state())
+    copy = pickle.loads(pickle.dumps(sims[0]))
+    assert copy.engine == "kernel"
+    for _ in range(3):
+        a, b = sims[0].run_stride(gaits), copy.run_stride(gaits)
+        assert np.array_equal(a.energy, b.energy) and np.array_equal(a.n_done, b.n_done)
+        for i, n_done in enumerate(a.n_done.tolist()):  # rows past n_done are not written
+            k = n_done // SimParams().substeps_per_sample
+            assert np.array_equal(a.samples[:k, :, i], b.samples[:k, :, i])
+    assert np.array_equal(sims[0].state(), copy.state())
+
+
+def test_a_diverged_body_over_sand_is_the_same_in_both():
+    """A non-finite body x over penetrable ground: no belly contact in either."""
+    sand = Track([{"length": 50.0, "stiffness": 30000.0, "bearing": 0.41, "hardening": 406.4,
+                   "drag_hardening": 49.6}])
+    sims = pair(track=sand)
+    for s in sims:
+        s.run_stride(GAIT_LIBRARY["default"])
+        s.body.position = (s.body.position.x, 0.06)  # below the belly's height
+        s.body.velocity = (math.inf, 0.0)
+    a, b = (s.run_stride(GAIT_LIBRARY["default"]) for s in sims)
+    assert a.log.diverged and b.log.diverged
+    same_stride(a, b)
+    same_state(*sims)
+
+
 def test_set_robot_changes_masses_and_constants():
     sim = StrideSim(2, RobotParams(), SimParams())
     heavy = RobotParams(body_mass=3.0, foot_mass=0.06)
@@ -189,6 +232,8 @@ def test_set_robot_changes_masses_and_constants():
     assert sim.robots[1] is heavy and sim.constants[1, -1] == 3.0 / SimParams().dt
     with pytest.raises(TypeError, match="RobotParams"):
         sim.set_robot(0, {"body_mass": 3.0})
+    with pytest.raises(IndexError, match=r"robot index must be an int in \[0, 2\), got -1"):
+        sim.set_robot(-1, heavy)
     with pytest.raises(ValueError, match="one per robot"):
         StrideSim(2, [RobotParams()], SimParams())
     with pytest.raises(ValueError, match=r"RobotParams.body_mass must be .* got -1"):

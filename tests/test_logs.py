@@ -193,8 +193,8 @@ def test_env_logs_give_the_wrappers_labels(tmp_path):
         write_log(log, tmp_path / "walk.csv")
         labs = classify_env_log(read_log(tmp_path / "walk.csv"), table)
         assert len(labs) == len(online) == 70
-        assert [(a.label, a.steady, a.held_label) for a in labs] == \
-            [(o["stride_label"], o["steady"], o["label"]) for o in online]
+        assert [(a.stride_label, a.steady, a.held_label) for a in labs] == \
+            [(o["stride_label"], o["steady"], o["held_label"]) for o in online]
         assert sum(a.steady for a in labs) > 40
 
 

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 )
 
 import rhex_gym  # noqa: E402, F401
-from wrappers.sb3_vec_env import DEFAULT_INFO_KEYS, SB3VecEnv  # noqa: E402
+from wrappers.sb3_vec_env import SB3VecEnv  # noqa: E402
 
 ENV_ID = "rhex_gym:BipedRHex-v1"
 # 1.5 m of firm ground and 5 strides at most: episodes end within the 8 steps compared.
@@ -104,8 +104,8 @@ def test_matches_dummy_vec_env_of_single_envs(case):
                                            i2[i]["terminal_observation"], rtol=1e-6, atol=1e-6)
                 np.testing.assert_allclose(ours.reset_infos[i]["x"], ref.reset_infos[i]["x"],
                                            rtol=1e-9)
-            assert set(i1[i]) == {*DEFAULT_INFO_KEYS, "TimeLimit.truncated"} | (
-                {"terminal_observation"} if d2[i] else set())
+            # every key of the single env's info (but its trace), as SB3's DummyVecEnv gives
+            assert set(i1[i]) == set(i2[i]) - {"stride"}, set(i1[i]) ^ set(i2[i])
             for key in ("x", "forward_speed", "cost_of_transport"):
                 np.testing.assert_allclose(i1[i][key], i2[i][key], rtol=1e-9, atol=1e-12)
             for key in ("fell", "stalled", "diverged"):

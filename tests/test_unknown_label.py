@@ -44,14 +44,14 @@ def off_chain(level: float) -> np.ndarray:
 def test_a_ground_of_the_table_is_not_unknown(level):
     lab = last_label(level)
     assert not lab.unknown and not lab.extrapolated
-    assert lab.label == lab.held_label == [0.0, 1.0, 2.0, 3.0].index(level)
+    assert lab.stride_label == lab.held_label == [0.0, 1.0, 2.0, 3.0].index(level)
 
 
 def test_a_ground_between_two_entries_is_covered_and_interpolated():
     lab = last_label(1.5)
     assert lab.distance > lab.unknown_limit  # far from every entry...
     assert lab.table_distance < lab.unknown_limit  # ...but on the segment between two
-    assert not lab.unknown and not lab.extrapolated and lab.label in (1, 2)
+    assert not lab.unknown and not lab.extrapolated and lab.stride_label in (1, 2)
     assert lab.estimate == pytest.approx(math.sqrt(15000.0 * 8000.0))
 
 
@@ -59,19 +59,19 @@ def test_a_ground_between_two_entries_is_covered_and_interpolated():
 def test_a_ground_beyond_the_end_entries_is_unknown_and_extrapolated(level):
     lab = last_label(level)
     assert lab.unknown and lab.extrapolated
-    assert lab.label == lab.held_label == UNKNOWN
+    assert lab.stride_label == lab.held_label == UNKNOWN
     # clipped at the table's end
     assert lab.estimate == pytest.approx(30000.0 if level < 0 else 5000.0)
 
 
 def test_a_ground_off_the_chain_is_unknown_but_not_extrapolated():
     lab = last_label(off_chain(1.5))
-    assert lab.unknown and not lab.extrapolated and lab.label == UNKNOWN
+    assert lab.unknown and not lab.extrapolated and lab.stride_label == UNKNOWN
 
 
 def test_default_keeps_the_labels_and_skips_the_test():
     lab = last_label(6.0, unknown=False)  # the unknown test is opt-in (it costs time)
-    assert not lab.unknown and lab.label == lab.held_label == 3  # the nearest entry, as before
+    assert not lab.unknown and lab.stride_label == lab.held_label == 3  # the nearest entry
     assert last_label(6.0, unknown=True).unknown
 
 
@@ -143,7 +143,7 @@ def test_vector_wrapper_unknown_slot():
     for _ in range(8):
         obs, *_, info = env.step(np.zeros(2, np.int64))
     lab = info["terrain_label"]
-    assert lab["steady"].all() and lab["unknown"].all() and (lab["label"] == UNKNOWN).all()
+    assert lab["steady"].all() and lab["unknown"].all() and (lab["held_label"] == UNKNOWN).all()
     assert (obs[:, -(env.n_labels + 6):-6].argmax(axis=1) == env.n_labels - 1).all()
 
 
@@ -188,7 +188,7 @@ def test_unknown_under_sensor_noise():
         steady = [o for o in out if o.steady]
         assert len(steady) >= 30, level
         assert all(o.unknown_limit < 30.0 for o in steady)
-        assert all((o.label == UNKNOWN) == o.unknown for o in steady)
+        assert all((o.stride_label == UNKNOWN) == o.unknown for o in steady)
         if want:  # table distance about 46: 20 sd beyond the limit
             assert all(o.unknown for o in steady), level
         else:  # a 3 sd margin: about 0.13% of a known ground's strides are unknown

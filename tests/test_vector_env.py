@@ -16,7 +16,7 @@ ENV_ID = "rhex_gym:BipedRHex-v1"
 INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
                  "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
                  "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
-                 "diverged", "poincare")
+                 "diverged", "poincare", "sim_time")
 
 
 def make_vec(n, **kw):

@@ -35,9 +35,10 @@ def test_vector_labels_equal_single_env_labels(mode, autoreset):
                 o, _ = e.reset()
             else:
                 o, _, te, tr, info = e.step(act[i])
-                assert vinfo["terrain_label"]["label"][i] == info["terrain_label"]["label"]
+                held = info["terrain_label"]["held_label"]
+                assert vinfo["terrain_label"]["held_label"][i] == held
                 assert vinfo["terrain_label"]["steady"][i] == info["terrain_label"]["steady"]
-                labels += info["terrain_label"]["label"] >= 0
+                labels += info["terrain_label"]["held_label"] >= 0
                 if autoreset == "same_step" and (te or tr):
                     np.testing.assert_allclose(vinfo["final_obs"][i], o, rtol=1e-5, atol=1e-5)
                     o, _ = e.reset()

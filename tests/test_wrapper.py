@@ -177,7 +177,7 @@ def test_label_age_counts_strides_since_the_label_changed():
     held, ages = [], []
     for _ in range(10):
         obs, *_, info = env.step(0)
-        held.append(info["terrain_label"]["label"])
+        held.append(info["terrain_label"]["held_label"])
         ages.append(obs[-2])
     for k in range(1, 10):  # the age restarts where the held label changes, else grows
         assert ages[k] == (0.0 if held[k] != held[k - 1] else min(ages[k - 1] + 1, MAX_AGE))

@@ -74,8 +74,10 @@ class StrideLabel:
     steady: bool
     d: float  # Eq. 3
     threshold: float
-    label: int  # terrain id of the best entry; -1: none yet (empty table or collecting)
-    held_label: int  # causal: label of the last steady stride (what the robot believes now)
+    stride_label: int  # this stride's label: the terrain id of its best entry; -1: none
+    # (empty table, a stride on no clock's cycle, or a dynamic run being collected)
+    held_label: int  # the label held: that of the last steady stride (what the robot believes
+    # now, and what the wrapper's one-hot shows)
     margin: float
     estimate: float  # stiffness estimate [N/m], nan if unknown
     distance: float  # best score (Eq. 9 distance for the template matcher)
@@ -85,6 +87,11 @@ class StrideLabel:
     extrapolated: bool = False  # the stiffness estimate is clipped at the end of its entries
     table_distance: float = math.nan  # Eq. 9 distance to the table's chain (``coverage``)
     unknown_limit: float = math.nan  # the table distance beyond which a steady stride is unknown
+
+    @property
+    def label(self) -> int:
+        """``stride_label`` (its name before 0.8, kept as an alias)."""
+        return self.stride_label
 
 
 @dataclass
@@ -97,6 +104,27 @@ class _Run:
 
 
 class TerrainClassifier:
+    """The dynamic-coupling classifier: ``update(stride)`` -> ``StrideLabel``, one stride at a
+    time (``stride``: a mapping with the channels of ``info["stride"]``); ``reset()`` at a new
+    walk; ``history`` the labels so far. See the module docstring for the method.
+
+    Args:
+        table: the marker table (static mode: required, at least one entry; dynamic mode:
+            where to start, None for empty).
+        mode: ``"static"`` (paper Section IV) or ``"dynamic"`` (Section V, learns new grounds).
+        matcher: ``"template"`` (Eq. 9) or ``"learned"`` (LDA on the same markers).
+        k: marker samples per stride (default: the table's; must match it).
+        detector: the steady-state test (default ``poincare.SteadyDetector()``).
+        novelty_rel, novelty_z: dynamic mode's novelty threshold (relative to the entry's
+            size; standard deviations of the entries' spread), also the unknown test's.
+        min_run: dynamic mode, steady strides a run needs to become an entry.
+        max_terrains: dynamic mode, at most this many grounds (None: no limit).
+        unknown: static mode, flag steady strides outside the table (``StrideLabel.unknown``,
+            label ``UNKNOWN``).
+        complete_gait: static mode, ``clock -> [TableEntry]`` for a clock the table lacks
+            (``clock_entries.ClockEntries``).
+    """
+
     def __init__(self, table: MarkerTable | None = None, mode: str = "static",
                  matcher: str = "template", k: int | None = None,
                  detector: SteadyDetector | None = None,
@@ -334,7 +362,7 @@ class TerrainClassifier:
     def _replace_label(self, run: _Run, label: int, held: int) -> None:
         for i in run.strides:
             if i < len(self.history):
-                self.history[i].label = label
+                self.history[i].stride_label = label
                 if self.history[i].held_label == run.terrain_id:
                     self.history[i].held_label = held
         if self._held == run.terrain_id:

@@ -169,6 +169,11 @@ def resolve_table(base, table, mode: str) -> MarkerTable:
     return MarkerTable.load(path, expect=expect)
 
 
+# info["terrain_label"]: these fields of classifier.StrideLabel, under their names (and "name")
+LABEL_INFO = ("held_label", "steady", "d", "margin", "estimate", "stride_label", "unknown",
+              "extrapolated")
+
+
 class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     """Appends the terrain label of the dynamic-coupling classifier to the observation.
 
@@ -189,9 +194,21 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
       for steady state), so a policy reading it needs to know how fresh it is.
 
     It reads nothing else: not the true terrain, not the simulator. ``info["terrain_label"]``
-    carries the classifier's full answer for the stride, with ``name``, the held label's
-    ground name ("" before the first steady stride); ``terrain_names`` names the one-hot
-    slots. State is cleared on reset. In dynamic
+    is the classifier's answer for the stride (``classifier.StrideLabel``'s names):
+
+    - ``held_label``: the terrain id held, the label of the last steady stride (-1 before the
+      first); the one-hot shows it;
+    - ``stride_label``: this stride's own label, the terrain id of its best entry (-1: none,
+      e.g. a stride on no clock's cycle);
+    - ``name``: the held label's ground name ("" before the first steady stride; "unknown"
+      with ``unknown=True``);
+    - ``steady`` (Eq. 3 inside the ball), ``d`` (Eq. 3), ``margin`` (in [0, 1]),
+      ``estimate`` (stiffness [N/m], nan if unknown);
+    - ``unknown``: the stride was steady and its marker lay outside the table
+      (``unknown=True`` only);
+    - ``extrapolated``: the stiffness estimate is clipped at the end of its entries.
+
+    ``terrain_names`` names the one-hot slots. State is cleared on reset. In dynamic
     mode each episode starts with an empty table (paper Section V: slot k is the k-th ground
     met in this walk), unless ``dynamic_memory=True`` keeps what was learned across episodes
     (then slot meanings differ between the envs of a vector env).
@@ -315,9 +332,6 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         held = self.terrain_ids.index(lab.held_label) if lab.held_label in self.terrain_ids \
             else None
         self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
-        info["terrain_label"] = {"label": lab.held_label, "steady": lab.steady, "d": lab.d,
-                                 "margin": lab.margin, "estimate": lab.estimate,
-                                 "stride_label": lab.label, "unknown": lab.unknown,
-                                 "extrapolated": lab.extrapolated,
-                                 "name": "" if held is None else self.terrain_names[held]}
+        info["terrain_label"] = {k: getattr(lab, k) for k in LABEL_INFO}
+        info["terrain_label"]["name"] = "" if held is None else self.terrain_names[held]
         return self.observation(obs), reward, terminated, truncated, info

@@ -19,7 +19,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-DEFAULT_INFO_KEYS = ("x", "forward_speed", "cost_of_transport", "fell", "stalled", "diverged")
+# Batched info keys that never go into infos[i]: the vector env's own bookkeeping (SB3 gets the
+# end of an episode as "terminal_observation"); "stride" (the trace, large) only when asked for.
+SKIPPED_INFO_KEYS = ("final_obs", "final_info", "stride")
 
 
 class SB3VecEnv(VecEnv):
@@ -36,12 +38,17 @@ class SB3VecEnv(VecEnv):
       ``NEXT_STEP`` autoreset; every wrapper of ``venv`` must honour ``reset_mask`` (stateless
       ``VectorObservationWrapper``s do). ``SAME_STEP`` venvs: the last observation and info
       are ``info["final_obs"]`` and ``info["final_info"]``.
-    - ``infos[i]`` holds, of ``venv``'s batched info, the entries named in ``info_keys``
-      (default ``DEFAULT_INFO_KEYS``) where their ``_key`` mask is set: Python scalars for
-      1-D arrays, row copies otherwise, dicts for nested dicts (``"gait"``, ``"terrain"``).
-    - ``reset()`` takes SB3's ``seed()`` / ``set_options()``: seeds s, s+1, ... are passed as
-      the int s (the venv seeds sub-env i with s + i), other lists as lists; the options must
-      be one dict for all sub-envs (a Gymnasium vector env takes one).
+    - ``infos[i]`` holds, of ``venv``'s batched info, every entry where its ``_key`` mask is
+      set (``info_keys=None``, the default; but ``SKIPPED_INFO_KEYS``), or those named in
+      ``info_keys``: Python scalars for 1-D arrays, row copies otherwise, dicts for nested
+      dicts (``"gait"``, ``"terrain"``, ``"terrain_label"``). A name in ``info_keys`` that is
+      not a key of the env's info at the first reset or step raises ``KeyError`` naming it.
+    - Seeding follows SB3's ``VecEnv`` convention: ``reset()`` is unseeded (each sub-env
+      draws fresh entropy) unless ``seed(s)`` was called before it, as SB3's ``DummyVecEnv``;
+      then sub-env i is reset with seed s + i, the same as a single env reset with that seed.
+      Seeds s, s+1, ... are passed as the int s (the venv seeds sub-env i with s + i), other
+      lists as lists. ``set_options()`` must give one dict for all sub-envs (a Gymnasium
+      vector env takes one).
     - ``get_attr`` / ``set_attr`` / ``env_method`` act on the first level of ``venv``'s
       wrapper chain (outermost first, ``venv.unwrapped`` last) that has the attribute: one
       object shared by all sub-envs, so the returned lists repeat one value per index and
@@ -61,7 +68,10 @@ class SB3VecEnv(VecEnv):
                 f"SB3VecEnv needs venv.metadata['autoreset_mode'] to be one of "
                 f"{[m.value for m in AutoresetMode]}, got {mode!r}") from None
         self.autoreset_mode = mode
-        self.info_keys = tuple(DEFAULT_INFO_KEYS if info_keys is None else info_keys)
+        self.info_keys = None if info_keys is None else tuple(info_keys)
+        self._keys_checked = self.info_keys is None
+        self._keys_seen: set[str] = set()
+        self._steps_seen = 0
         self._actions: np.ndarray | None = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
 
@@ -81,6 +91,7 @@ class SB3VecEnv(VecEnv):
             raise RuntimeError("SB3VecEnv.step_wait() called without step_async()")
         actions, self._actions = self._actions, None
         obs, rewards, terminated, truncated, info = self.venv.step(actions)
+        self._steps_seen += 1
         terminated = np.asarray(terminated, bool)
         truncated = np.asarray(truncated, bool)
         dones = terminated | truncated
@@ -126,10 +137,25 @@ class SB3VecEnv(VecEnv):
                              "sub-envs; set_options() got different ones")
         return dict(first)
 
+    def _check_keys(self, info: dict[str, Any]) -> None:
+        """After the first reset and step: every name of ``info_keys`` was a key of the info."""
+        self._keys_seen |= set(info)
+        if self._steps_seen >= 1:
+            missing = [k for k in self.info_keys if k not in self._keys_seen]
+            if missing:
+                keys = sorted(k for k in self._keys_seen if not k.startswith("_"))
+                raise KeyError(f"SB3VecEnv: info_keys {missing} are not keys of the env's "
+                               f"info; its keys: {keys}")
+            self._keys_checked = True
+
     def _unbatch(self, info: dict[str, Any], rows: np.ndarray | None = None) -> list[dict]:
-        """``info_keys`` entries of a batched info, one dict per sub-env (only ``rows``)."""
+        """The chosen entries of a batched info, one dict per sub-env (only ``rows``)."""
+        if not self._keys_checked:
+            self._check_keys(info)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for key in self.info_keys:
+        keys = self.info_keys if self.info_keys is not None else [
+            k for k in info if not k.startswith("_") and k not in SKIPPED_INFO_KEYS]
+        for key in keys:
             if key not in info:
                 continue
             mask = info.get("_" + key)
@@ -233,4 +259,4 @@ def _equal(a: Any, b: Any) -> bool:
         return False
 
 
-__all__ = ["DEFAULT_INFO_KEYS", "SB3VecEnv"]
+__all__ = ["SKIPPED_INFO_KEYS", "SB3VecEnv"]

@@ -20,6 +20,7 @@ from .clock_entries import clock_entries_for
 from .features import StrideFeatures, batch_features
 from .observation import (
     DEFAULT_MAX_TERRAINS,
+    LABEL_INFO,
     LabelClock,
     check_label_args,
     empty_label,
@@ -31,9 +32,6 @@ from .observation import (
 )
 from .table import MarkerTable, gait_key
 
-LABEL_INFO = ("label", "steady", "d", "margin", "estimate", "stride_label", "unknown",
-              "extrapolated")
-
 
 class VectorTerrainLabelObservation(VectorWrapper):
     """Appends each sub-env's terrain label to its observation (flat ``Box``).
@@ -43,8 +41,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
     the observation is always flat.
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
-    ``info["terrain_label"]``: a dict of arrays ``label``, ``steady``, ``d``, ``margin``,
-    ``estimate``, ``stride_label``, ``unknown``, ``extrapolated`` (with the mask
+    ``info["terrain_label"]``: a dict of arrays ``held_label``, ``steady``, ``d``, ``margin``,
+    ``estimate``, ``stride_label``, ``unknown``, ``extrapolated``, each as the single
+    wrapper's key of that name (``TerrainLabelObservation``), with the mask
     ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
     In static mode the sub-envs share one table and its fitted matchers.
 
@@ -157,7 +156,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         if not same_step:
             self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
-        out.update({k: np.full(n, -1, np.int64) for k in ("label", "stride_label")})
+        out.update({k: np.full(n, -1, np.int64) for k in ("held_label", "stride_label")})
         out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
         traces = info.get("stride")
         rows = np.flatnonzero(strode)
@@ -170,9 +169,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         if labs:
             self._terrain[rows] = label_rows(labs, self.terrain_ids, self.terrain_space,
                                              [self.clocks[i] for i in rows.tolist()])
-            for key in LABEL_INFO:  # StrideLabel's fields, two of them renamed
-                field = {"label": "held_label", "stride_label": "label"}.get(key, key)
-                out[key][rows] = [getattr(lab, field) for lab in labs]
+            for key in LABEL_INFO:  # StrideLabel's fields
+                out[key][rows] = [getattr(lab, key) for lab in labs]
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
         if ended.any():  # SAME_STEP: label the final observations, then start afresh

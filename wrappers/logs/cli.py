@@ -119,10 +119,10 @@ def classify_one(path: str, table, period: float | None, fmt: LogFormat | None =
     assert isinstance(table, MarkerTable)
     labs = classify_env_log(log, table)
     names = {i: table.terrain_name(i) for i in table.terrain_ids}
-    steady = [lab for lab in labs if lab.steady and lab.label in names]
-    votes = [names[lab.label] for lab in steady]
+    steady = [lab for lab in labs if lab.steady and lab.stride_label in names]
+    votes = [names[lab.stride_label] for lab in steady]
     log_label = max(set(votes), key=votes.count) if votes else ""
-    return {"source": path, "labels": [names.get(lab.label, "") for lab in labs],
+    return {"source": path, "labels": [names.get(lab.stride_label, "") for lab in labs],
             "steady": [lab.steady for lab in labs], "log_label": log_label,
             "agreement": votes.count(log_label) / len(votes) if votes else None,
             "stiffness_estimate": [None if math.isnan(lab.estimate) else lab.estimate
@@ -162,7 +162,7 @@ def plot_log(path: str, result: dict, out: Path, fmt: LogFormat | None = None) -
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="rhex-logs", description=" ".join(
-        __doc__.split("\n\n")[0].split()))
+        __doc__.split("\n\n")[0].replace("``", "").split()))
     sub = p.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build", help="a table from labelled logs")
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
