@@ -15,7 +15,7 @@ entries join the table. The env itself knows nothing of markers.
 It happens on the clock's first steady stride (only a steady stride gets a label) that
 follows a stride of the same clock (Eq. 3 then compared two samples of that clock's return
 map), so a stochastic policy whose clock changes every stride never pays for it (nor gets
-a label: strides on no clock's cycle are not labelled). It costs 0.1-0.2 s per ground
+a label: strides on no clock's cycle are not labelled). It costs about 0.02 s per ground
 (``experiments/continuous_clocks.py``), once per clock and wrapper (each wrapper loads its
 own table; the vector wrapper's sub-envs share one).
 """

@@ -234,7 +234,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         simulate_clocks: static mode. A clock the table lacks (a continuous action, or a
             library gait a table was not built for) gets its entries simulated by the env on
             the table's grounds at its first steady stride that follows a stride of the same
-            clock (``wrappers.clock_entries``, 0.1-0.2 s per ground, once per clock and
+            clock (``wrappers.clock_entries``, about 0.02 s per ground, once per clock and
             wrapper), so that every steady stride of a clock held for two strides is
             labelled.
             None (default): when the env's robot can be simulated
