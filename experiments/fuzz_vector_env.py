@@ -5,7 +5,9 @@
 
 Each batch is one vector env whose sub-envs have their own random track (firm, slippery,
 granular and viscoplastic segments, every field drawn over its valid range, viscosity up to
-the substep's limit) and play random discrete or continuous actions; episodes are cut at
+the substep's limit) and play random discrete or continuous actions; every other batch has
+robots that vary (``robot_variation``: each default field's range widened by a random factor
+up to 1.5, the tracks cut to the limits of its lightest foot); episodes are cut at
 ``--max-steps`` strides. Counts episodes, exceptions (there must be none), non-finite
 observations or rewards (none), non-finite states not flagged in ``info["diverged"]``
 (none), divergences and terminations.
@@ -23,7 +25,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.track import RIGID_STIFFNESS  # noqa: E402
+from rhex_gym.dynamics import max_stable_stiffness  # noqa: E402
+from rhex_gym.params import RobotParams  # noqa: E402
+from rhex_gym.track import DEFAULT_GROUND_DAMPING, RIGID_STIFFNESS  # noqa: E402
+from rhex_gym.variation import DEFAULT_VARIATION, stiffest_case  # noqa: E402
 from rhex_gym.vector_env import BipedRHexVectorEnv  # noqa: E402
 
 
@@ -47,8 +52,30 @@ def random_segment(rng: np.random.Generator) -> dict:
     return seg
 
 
-def random_track_spec(rng: np.random.Generator) -> list[dict]:
-    return [random_segment(rng) for _ in range(int(rng.integers(1, 6)))]
+def random_variation(rng: np.random.Generator, batch: int) -> dict | None:
+    """Every other batch: the default ranges, each widened about 1 by a factor in [1, 1.5]."""
+    if batch % 2:
+        return None
+    out = {}
+    for name, (lo, hi) in DEFAULT_VARIATION.items():
+        w = float(rng.uniform(1.0, 1.5))
+        out[name] = (1.0 - w * (1.0 - lo), 1.0 + w * (hi - 1.0))
+    return out
+
+
+def within_limits(seg: dict, robot: RobotParams, dt: float = 0.0005) -> dict:
+    """``seg`` with its stiffness and viscosity cut to 99% of the stable limits for ``robot``
+    (``sim.check_stiffness``): the limits of the lightest foot a variation can draw."""
+    out = dict(seg)
+    limit = max_stable_stiffness(out.get("damping", DEFAULT_GROUND_DAMPING), robot, dt)
+    out["stiffness"] = min(out["stiffness"], 0.99 * limit)
+    if "viscosity" in out:
+        out["viscosity"] = min(out["viscosity"], 0.99 * 0.5 * robot.foot_mass / dt)
+    return out
+
+
+def random_track_spec(rng: np.random.Generator, robot: RobotParams) -> list[dict]:
+    return [within_limits(random_segment(rng), robot) for _ in range(int(rng.integers(1, 6)))]
 
 
 def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
@@ -60,11 +87,13 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
     engines: set[str] = set()  # which engine ran ("kernel" or "reference")
     while counts["episodes"] < episodes:
         mode = "continuous" if counts["batches"] % 2 else "discrete"
-        tracks = [random_track_spec(rng) for _ in range(num_envs)]
+        variation = random_variation(rng, counts["batches"])
+        worst = stiffest_case(RobotParams(), variation or {})
+        tracks = [random_track_spec(rng, worst) for _ in range(num_envs)]
         counts["batches"] += 1
         try:
             env = BipedRHexVectorEnv(num_envs=num_envs, tracks=tracks, action_mode=mode,
-                                     max_episode_steps=max_steps)
+                                     max_episode_steps=max_steps, robot_variation=variation)
             engines.add(env.engine)
             obs, _ = env.reset(seed=int(rng.integers(2**31)))
             env.action_space.seed(int(rng.integers(2**31)))

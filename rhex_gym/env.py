@@ -21,6 +21,14 @@ from .params import GRAVITY, RobotParams, SimParams
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .stride_sim import check_robot
 from .track import Track, resolve_track
+from .variation import (
+    check_variation,
+    draw_robot,
+    fixed_values,
+    robot_info,
+    stiffest_case,
+    upper_robot,
+)
 
 # info at step and at reset: (key, type or shape, unit, meaning); the docstring's tables and
 # tests/test_env.py's check of the real keys both come from these.
@@ -57,6 +65,8 @@ STEP_INFO = (
     ("belly_fraction", "float", "-", "substeps with the belly on penetrable ground"),
     ("body_height", "float", "m", "body height at the stride's end"),
     ("diverged", "bool", "-", "the state became non-finite (terminated; observation zeros)"),
+    ("robot", "dict", "SI (RobotParams' units)", "the robot's parameters in force this episode, "
+     "under RobotParams' field names (``robot_variation``, ``options['robot']``)"),
 )
 RESET_INFO = (
     ("x", "float", "m", "body x at the start"),
@@ -66,6 +76,7 @@ RESET_INFO = (
     ("track_length", "float", "m", "where the track ends (truncation)"),
     ("track_seed", "int", "-", "the random preset's track seed (``grounds.track_from_seed``; "
      "-1: a fixed track)"),
+    ("robot", "dict", "as at step", "the robot's parameters in force this episode"),
 )
 
 
@@ -204,10 +215,19 @@ class BipedRHexEnv(gym.Env):
     | reset_noise_scale | float | 0.005 | initial-state noise [m, m/s] |
     | stall_distance | float | 0.05 | a stall: less progress than this [m] ... |
     | stall_time | float | 10.0 | ... over this much simulated time [s] (0: never) |
-    | robot | RobotParams | default | robot parameters |
+    | robot | RobotParams | default | the nominal robot's parameters |
+    | robot_variation | None, str, dict | None | per-episode ranges of robot parameters (below) |
     | sim | SimParams | default | substep dt and trace rate |
     | engine | str or None | None | "kernel", "reference" or "auto" (None: $RHEX_GYM_ENGINE) |
     | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
+
+    ``robot_variation`` (domain randomisation): a mapping of ``RobotParams`` field -> (lo, hi)
+    factors of the nominal ``robot``'s value, drawn uniformly at each reset from ``np_random``
+    (``rhex_gym/variation.py``); ``"default"`` is ``variation.DEFAULT_VARIATION`` (body and
+    foot mass, leg stiffness and damping +-20%; stall torque and no-load speed +-15%, with
+    the reason of each). ``reset(options={"robot": {"body_mass": 3.0}})`` fixes fields for
+    that episode (with or without variation). ``info["robot"]`` gives the values in force.
+    None (the default): one robot, nothing drawn.
 
     ``engine``: "kernel" runs the compiled stride kernel (built at install) and raises if it
     is not there; "reference" the readable reference loop (``reference_loop.py``), about 60x
@@ -249,7 +269,8 @@ class BipedRHexEnv(gym.Env):
                  idle_power: float = 5.0, reset_noise_scale: float = 0.005,
                  stall_distance: float = 0.05, stall_time: float = 10.0,
                  robot: RobotParams | None = None, sim: SimParams | None = None,
-                 render_mode: str | None = None, engine: str | None = None):
+                 render_mode: str | None = None, engine: str | None = None,
+                 robot_variation: Any = None):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -278,6 +299,7 @@ class BipedRHexEnv(gym.Env):
         self.stall_distance = float(stall_distance)
         self.stall_time = float(stall_time)
         self.robot = RobotParams() if robot is None else check_robot(robot)
+        self.robot_variation = check_variation(robot_variation)
         if sim is not None and not isinstance(sim, SimParams):
             raise TypeError(f"sim must be a rhex_gym.params.SimParams, got {type(sim).__name__}")
         self.sim_params = sim or SimParams()
@@ -286,7 +308,7 @@ class BipedRHexEnv(gym.Env):
         # runs the physics; the same trajectories bit for bit (``kernel.py``)
         self.engine = "reference" if kernel.choose(engine) is None else "kernel"
 
-        fields = obs_spec.proprio_fields(self.robot)
+        fields = obs_spec.proprio_fields(upper_robot(self.robot, self.robot_variation))
         if self.privileged:
             fields = fields + obs_spec.PRIVILEGED_FIELDS
         if self.privileged_preview > 0.0:
@@ -301,7 +323,8 @@ class BipedRHexEnv(gym.Env):
             self.action_space = spaces.Box(-1.0, 1.0, (len(CONTINUOUS_RANGES),), np.float32)
 
         if isinstance(self._track_spec, Track):
-            check_stiffness(self._track_spec, self.robot, self.sim_params)
+            check_stiffness(self._track_spec, stiffest_case(self.robot, self.robot_variation),
+                            self.sim_params)
         self.track: Track | None = None
         self.sim: BipedSim | None = None
         self._renderer = None
@@ -365,7 +388,10 @@ class BipedRHexEnv(gym.Env):
         super().reset(seed=seed)
         self.track, self.track_seed = draw_track(self._track_spec, self.np_random, options)
         gait = self.gait_library[self.default_action][1]
-        self.sim = BipedSim(self.robot, self.sim_params, self.track, gait, rng=self.np_random,
+        fixed = fixed_values(options["robot"], self.robot) if options and "robot" in options \
+            else None
+        robot = draw_robot(self.robot, self.robot_variation, self.np_random, fixed)
+        self.sim = BipedSim(robot, self.sim_params, self.track, gait, rng=self.np_random,
                             noise_scale=self.reset_noise_scale, engine=self.engine)
         self._x_start = self.sim.body_x()
         self._last = None
@@ -375,7 +401,7 @@ class BipedRHexEnv(gym.Env):
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
                 "ground": self._ground(self._x_start),
                 "poincare": poincare, "track_length": self.track.length,
-                "track_seed": self.track_seed}
+                "track_seed": self.track_seed, "robot": robot_info(robot)}
         self._frame_gait = gait
         if self.render_mode == "human":
             self.render()
@@ -406,7 +432,7 @@ class BipedRHexEnv(gym.Env):
         poincare = self.sim.poincare_sample(stride)
         dx = rec.x_end - rec.x_start
         duration = log.n_done * self.sim_params.dt
-        weight = self.robot.total_mass * GRAVITY
+        weight = self.sim.robot.total_mass * GRAVITY
         if diverged or not math.isfinite(dx):
             dx, reward_forward, reward_energy = 0.0, 0.0, 0.0
         else:
@@ -447,6 +473,7 @@ class BipedRHexEnv(gym.Env):
             "belly_fraction": log.belly_substeps / max(1, log.n_done),
             "body_height": float(self.sim.body.position.y),
             "diverged": bool(diverged),
+            "robot": robot_info(self.sim.robot),
         }
         return obs, float(reward), terminated, truncated, info
 

@@ -23,6 +23,7 @@ from .sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, 
 from .stride_sim import BatchStride, StrideSim, group_by_gait
 from .track import Track, resolve_track
 from .track_arrays import TERRAIN_FIELDS
+from .variation import draw_robot, fixed_values, robot_info, stiffest_case
 
 OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (about 2 MB)
 
@@ -38,7 +39,8 @@ class BipedRHexVectorEnv(VectorEnv):
 
     ``num_envs`` and every argument of the single env (``track``, ``action_mode``, ``gaits``,
     ``privileged``, ``privileged_preview``, the reward weights, ``reset_noise_scale``,
-    ``stall_distance``, ``stall_time``, ``robot``, ``sim``, ``engine``), plus:
+    ``stall_distance``, ``stall_time``, ``robot``, ``robot_variation``, ``sim``, ``engine``),
+    plus:
 
     | Parameter | Default | Description |
     |---|---|---|
@@ -74,7 +76,10 @@ class BipedRHexVectorEnv(VectorEnv):
     ``max_sink``, ``slip_fraction``, ``fell``, ``stalled``, ``max_footprint_depth``,
     ``belly_fraction``, ``body_height``, ``diverged``, ``poincare`` (N, 4); ``gait`` and
     ``terrain`` as dicts of arrays (``gait["index"]``: -1 for continuous actions); ``ground``
-    an object array of the grounds' library names;
+    an object array of the grounds' library names; ``robot`` a dict of arrays, each sub-env's
+    parameters in force (``robot_variation`` draws them per sub-env and episode from the
+    sub-env's generator; ``reset(options={"robot": {...}})`` fixes fields for every sub-env
+    reset, or a list of one mapping or None per sub-env);
     ``sim_time`` (N,) [s], the
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
     ``track_seed``, ``terrain``, ``ground``; ``reset(options={"track_seeds": [...]})`` gives
@@ -124,7 +129,8 @@ class BipedRHexVectorEnv(VectorEnv):
                 try:
                     resolved = resolve_track(spec)
                     if isinstance(resolved, Track):
-                        check_stiffness(resolved, t.robot, t.sim_params)
+                        check_stiffness(resolved, stiffest_case(t.robot, t.robot_variation),
+                                        t.sim_params)
                 except ValueError as e:
                     raise ValueError(f"tracks[{i}]: {e}") from None
                 self._specs.append(resolved)
@@ -187,21 +193,39 @@ class BipedRHexVectorEnv(VectorEnv):
         if track_seeds is not None and len(track_seeds) != n:
             raise ValueError(f"options['track_seeds'] must give one track seed (or None) per "
                              f"sub-env, {n}, got {len(track_seeds)}")
+        fixed = self._fixed_robots((options or {}).get("robot"))
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            self._reset_one(int(i), None if track_seeds is None else track_seeds[i])
+            self._reset_one(int(i), None if track_seeds is None else track_seeds[i], fixed[i])
         self._started = True
         obs, info = self._reset_obs_info(mask)
         self._obs = obs
         return obs.copy(), info
 
-    def _reset_one(self, i: int, track_seed: int | None = None) -> None:
+    def _fixed_robots(self, spec) -> list[dict | None]:
+        """``options["robot"]``: one mapping of RobotParams fields for every sub-env reset, or a
+        list of one mapping (or None) per sub-env."""
+        n, nominal = self.num_envs, self.template.robot
+        if spec is None:
+            return [None] * n
+        if isinstance(spec, (list, tuple)):
+            if len(spec) != n:
+                raise ValueError(f"options['robot']: a list needs one mapping (or None) per "
+                                 f"sub-env, {n}, got {len(spec)}")
+            return [None if s is None else fixed_values(s, nominal) for s in spec]
+        return [fixed_values(spec, nominal)] * n
+
+    def _reset_one(self, i: int, track_seed: int | None = None,
+                   fixed: dict | None = None) -> None:
         t = self.template
         rng = self._rngs[i]
         track, self.track_seeds[i] = draw_track(self._specs[i], rng, {"track_seed": track_seed}
                                                 if track_seed is not None else None)
         self.tracks[i] = track
+        robot = draw_robot(t.robot, t.robot_variation, rng, fixed)
+        if robot != self.vsim.robots[i]:
+            self.vsim.set_robot(i, robot)
         gait = t.gait_library[t.default_action][1]
         self._gaits[i] = gait
         self.vsim.reset_robot(i, track, gait, rng, t.reset_noise_scale)
@@ -224,7 +248,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 "_track_length": mask.copy(), "track_seed": self.track_seeds.copy(),
                 "_track_seed": mask.copy(), "terrain": self._terrain_info(x),
                 "_terrain": mask.copy(), "ground": self._ground_names(x),
-                "_ground": mask.copy()}
+                "_ground": mask.copy(), "robot": self._robot_info(), "_robot": mask.copy()}
         return obs, info
 
     # -- observation ----------------------------------------------------------------------
@@ -240,6 +264,11 @@ class BipedRHexVectorEnv(VectorEnv):
         obs = proprio_observation(self.single_observation_space.shape, self.obs_slices, stride,
                                   energy, poincare, gait)
         return self._finish_obs(obs, i, x)
+
+    def _robot_info(self) -> dict[str, np.ndarray]:
+        """Each sub-env's robot parameters in force, (N,) per RobotParams field."""
+        rows = [robot_info(r) for r in self.vsim.robots]
+        return {k: np.array([row[k] for row in rows]) for k in rows[0]}
 
     def _ground_names(self, x: np.ndarray) -> np.ndarray:
         """The library name of the ground under each body (object array of str)."""
@@ -343,7 +372,7 @@ class BipedRHexVectorEnv(VectorEnv):
         t = self.template
         dt = self.sim_params.dt
         duration = rec.n_done * dt
-        weight = self.robot.total_mass * GRAVITY
+        weight = np.array([r.total_mass for r in self.vsim.robots]) * GRAVITY
         dx = rec.x_end - rec.x_start
         bad = rec.diverged | ~np.isfinite(dx)
         dx = np.where(bad, 0.0, dx)
@@ -395,6 +424,8 @@ class BipedRHexVectorEnv(VectorEnv):
         info["_terrain"] = stepping.copy()
         info["ground"] = self._ground_names(x)
         info["_ground"] = stepping.copy()
+        info["robot"] = self._robot_info()
+        info["_robot"] = stepping.copy()
         if strides is not None:
             info["stride"], info["_stride"] = strides, stepping.copy()
         return obs, rewards, terminated, truncated, info

@@ -1,0 +1,114 @@
+"""Robots that vary (``rhex_gym/variation.py``): the draws reach the physics, seeding repeats
+them, fixed values work, bad ranges are refused by name, and without variation nothing is
+drawn."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rhex_gym  # noqa: F401
+from rhex_gym.params import RobotParams
+from rhex_gym.variation import DEFAULT_VARIATION, check_variation, draw_robot
+
+ENV_ID = "rhex_gym:BipedRHex-v1"
+
+
+def walk(env, seed, strides=12, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [obs]
+    for k in range(strides):
+        obs, rew, term, trunc, _ = env.step(k % 9)
+        out += [obs, rew]
+        if term or trunc:
+            break
+    return out, info
+
+
+def same(a, b) -> bool:
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_the_drawn_robot_is_the_one_simulated():
+    # no start noise: the variation's draws come first from the same generator
+    env = gym.make(ENV_ID, track="mixed", robot_variation="default", reset_noise_scale=0.0)
+    drawn, info = walk(env, 5)
+    robot = env.unwrapped.sim.robot
+    assert info["robot"] == dataclasses.asdict(robot) and robot != RobotParams()
+    assert env.unwrapped.sim.body.mass == robot.body_mass
+    assert [f.mass for f in env.unwrapped.sim.feet] == [robot.foot_mass] * 2
+    # the same walk with those values fixed (no variation) is the same, bit for bit
+    plain = gym.make(ENV_ID, track="mixed", reset_noise_scale=0.0)
+    fixed, _ = walk(plain, 5, options={"robot": info["robot"]})
+    assert same(drawn, fixed)
+    nominal, _ = walk(plain, 5)
+    assert not same(drawn, nominal)
+
+
+def test_seeding_repeats_the_draws_and_each_reset_draws_anew():
+    env = gym.make(ENV_ID, robot_variation="default")
+    a = env.reset(seed=3)[1]["robot"]
+    b = env.reset()[1]["robot"]
+    assert env.reset(seed=3)[1]["robot"] == a and a != b
+    for k, (lo, hi) in DEFAULT_VARIATION.items():
+        assert lo * getattr(RobotParams(), k) <= a[k] <= hi * getattr(RobotParams(), k)
+    assert a["hip_kp"] == RobotParams().hip_kp  # not varied
+    *_, info = env.step(1)
+    assert info["robot"] == env.unwrapped.sim.batch.robots[0].__dict__
+
+
+def test_without_variation_nothing_is_drawn():
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    assert draw_robot(RobotParams(), {}, rng) is not None
+    assert rng.bit_generator.state == state
+    plain, _ = walk(gym.make(ENV_ID, track="random"), 2)
+    off, _ = walk(gym.make(ENV_ID, track="random", robot_variation=None), 2)
+    assert same(plain, off)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"body_mass": (1.2, 0.8)}, r"robot_variation\['body_mass'\]: needs finite factors"),
+    ({"body_mass": (-0.1, 1.2)}, r"0 < lo <= hi, got \(-0.1, 1.2\)"),
+    ({"leg_stiffness": (0.8, float("inf"))}, r"robot_variation\['leg_stiffness'\]"),
+    ({"mass": (0.8, 1.2)}, r"'mass' is not a RobotParams field"),
+    ({"body_mass": 1.2}, r"must be a pair \(lo, hi\)"),
+    ("wide", r"must be None, 'default' or a mapping"),
+])
+def test_bad_ranges_are_refused_by_name(spec, message):
+    with pytest.raises(ValueError, match=message):
+        check_variation(spec)
+    with pytest.raises(ValueError, match=message):
+        gym.make(ENV_ID, robot_variation=spec)
+
+
+def test_bad_fixed_values_are_refused_by_name():
+    env = gym.make(ENV_ID)
+    with pytest.raises(ValueError, match="RobotParams.body_mass must be a positive"):
+        env.reset(options={"robot": {"body_mass": -1.0}})
+    with pytest.raises(ValueError, match=r"\['mass'\] are not RobotParams fields"):
+        env.reset(options={"robot": {"mass": 3.0}})
+
+
+def test_vector_env_draws_per_sub_env_as_the_single_env():
+    n = 3
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                        track="mixed", robot_variation="default")
+    singles = [gym.make(ENV_ID, track="mixed", robot_variation="default") for _ in range(n)]
+    obs, info = venv.reset(seed=11)
+    for i, s in enumerate(singles):
+        o, sinfo = s.reset(seed=11 + i)
+        assert np.array_equal(obs[i], o)
+        assert all(info["robot"][k][i] == v for k, v in sinfo["robot"].items())
+    for k in range(15):
+        act = np.array([(k + i) % 9 for i in range(n)])
+        obs, rew, term, trunc, info = venv.step(act)
+        for i, s in enumerate(singles):
+            o, r, te, tr, sinfo = s.step(int(act[i]))
+            assert np.array_equal(obs[i], o) and r == rew[i] and (te, tr) == (term[i], trunc[i])
+            if te or tr:
+                s.reset()  # NEXT_STEP: the vector env resets it on the next step
+    _, info = venv.reset(options={"robot": [{"body_mass": 3.0}, None, {"stall_torque": 5.0}]})
+    assert info["robot"]["body_mass"][0] == 3.0 and info["robot"]["stall_torque"][2] == 5.0
+    assert venv.unwrapped.vsim.bodies[0].mass == 3.0
