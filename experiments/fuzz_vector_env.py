@@ -7,7 +7,8 @@ Each batch is one vector env whose sub-envs have their own random track (firm, s
 granular and viscoplastic segments, every field drawn over its valid range, viscosity up to
 the substep's limit) and play random discrete or continuous actions; every other batch has
 robots that vary (``robot_variation``: each default field's range widened by a random factor
-up to 1.5, the tracks cut to the limits of its lightest foot); episodes are cut at
+up to 1.5, the tracks cut to the limits of its lightest foot), two in three a random sensor
+model (``sensor``); episodes are cut at
 ``--max-steps`` strides. Counts episodes, exceptions (there must be none), non-finite
 observations or rewards (none), non-finite states not flagged in ``info["diverged"]``
 (none), divergences and terminations.
@@ -74,6 +75,16 @@ def within_limits(seg: dict, robot: RobotParams, dt: float = 0.0005) -> dict:
     return out
 
 
+def random_sensor(rng: np.random.Generator, batch: int) -> dict | None:
+    """Two batches in three: a sensor model, each field drawn up to 4x its default."""
+    if batch % 3 == 0:
+        return None
+    return {"angle_noise": float(rng.uniform(0.0, 2e-3)),
+            "speed_noise": float(rng.uniform(0.0, 1.0)),
+            "counts_per_rev": int(rng.choice([0, 4096, 16384, 65536])),
+            "offset": float(rng.uniform(0.0, 0.04))}
+
+
 def random_track_spec(rng: np.random.Generator, robot: RobotParams) -> list[dict]:
     return [within_limits(random_segment(rng), robot) for _ in range(int(rng.integers(1, 6)))]
 
@@ -93,7 +104,8 @@ def fuzz(episodes: int, num_envs: int, seed: int, max_steps: int = 8) -> dict:
         counts["batches"] += 1
         try:
             env = BipedRHexVectorEnv(num_envs=num_envs, tracks=tracks, action_mode=mode,
-                                     max_episode_steps=max_steps, robot_variation=variation)
+                                     max_episode_steps=max_steps, robot_variation=variation,
+                                     sensor=random_sensor(rng, counts["batches"]))
             engines.add(env.engine)
             obs, _ = env.reset(seed=int(rng.integers(2**31)))
             env.action_space.seed(int(rng.integers(2**31)))

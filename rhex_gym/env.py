@@ -18,6 +18,7 @@ from .gait import Gait
 from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
 from .grounds import TRAIN_TRACK_SEEDS, ground_name, track_from_seed
 from .params import GRAVITY, RobotParams, SimParams
+from .sensors import check_sensor, draw_offsets, measure_reset, measured_trace
 from .sim import BipedSim, StrideRecord, check_stiffness
 from .stride_sim import check_robot
 from .track import Track, resolve_track
@@ -67,6 +68,11 @@ STEP_INFO = (
     ("diverged", "bool", "-", "the state became non-finite (terminated; observation zeros)"),
     ("robot", "dict", "SI (RobotParams' units)", "the robot's parameters in force this episode, "
      "under RobotParams' field names (``robot_variation``, ``options['robot']``)"),
+)
+# with a sensor model only
+SENSOR_INFO = (
+    ("stride_true", "StrideTrace", "as stride", "the stride's true trace (``stride`` is then "
+     "what the encoders measured; for evaluation)"),
 )
 RESET_INFO = (
     ("x", "float", "m", "body x at the start"),
@@ -217,6 +223,7 @@ class BipedRHexEnv(gym.Env):
     | stall_time | float | 10.0 | ... over this much simulated time [s] (0: never) |
     | robot | RobotParams | default | the nominal robot's parameters |
     | robot_variation | None, str, dict | None | per-episode ranges of robot parameters (below) |
+    | sensor | None, str, dict | None | the hip encoders' model (below; None: perfect) |
     | sim | SimParams | default | substep dt and trace rate |
     | engine | str or None | None | "kernel", "reference" or "auto" (None: $RHEX_GYM_ENGINE) |
     | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
@@ -228,6 +235,14 @@ class BipedRHexEnv(gym.Env):
     the reason of each). ``reset(options={"robot": {"body_mass": 3.0}})`` fixes fields for
     that episode (with or without variation). ``info["robot"]`` gives the values in force.
     None (the default): one robot, nothing drawn.
+
+    ``sensor``: what the hip encoders measure (``rhex_gym/sensors.py``): white noise, counts
+    per revolution, a per-episode zero offset of each hip; ``"default"`` is
+    ``sensors.DEFAULT_SENSOR`` (14-bit encoder, 0.5 mrad noise, +-0.01 rad offset, with the
+    reason of each), or a ``SensorModel`` or a mapping of its fields. It changes the
+    observation, the Poincare sample and ``info["stride"]`` (the classifier's input), never
+    the physics; ``info["stride_true"]`` then holds the true trace. None (the default):
+    perfect sensors, nothing drawn.
 
     ``engine``: "kernel" runs the compiled stride kernel (built at install) and raises if it
     is not there; "reference" the readable reference loop (``reference_loop.py``), about 60x
@@ -270,7 +285,7 @@ class BipedRHexEnv(gym.Env):
                  stall_distance: float = 0.05, stall_time: float = 10.0,
                  robot: RobotParams | None = None, sim: SimParams | None = None,
                  render_mode: str | None = None, engine: str | None = None,
-                 robot_variation: Any = None):
+                 robot_variation: Any = None, sensor: Any = None):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -300,6 +315,8 @@ class BipedRHexEnv(gym.Env):
         self.stall_time = float(stall_time)
         self.robot = RobotParams() if robot is None else check_robot(robot)
         self.robot_variation = check_variation(robot_variation)
+        self.sensor = check_sensor(sensor)
+        self._offsets = np.zeros(2)  # each hip's zero offset this episode [rad]
         if sim is not None and not isinstance(sim, SimParams):
             raise TypeError(f"sim must be a rhex_gym.params.SimParams, got {type(sim).__name__}")
         self.sim_params = sim or SimParams()
@@ -396,7 +413,12 @@ class BipedRHexEnv(gym.Env):
         self._x_start = self.sim.body_x()
         self._last = None
         self._progress = [(0.0, self._x_start)]  # (sim time [s], x [m]) at each stride end
+        self._offsets = draw_offsets(self.sensor, self.np_random)
         poincare = self.sim.reset_sample(gait)
+        if self.sensor is not None:
+            poincare = measure_reset(self.sensor, poincare,
+                                     self.sim.clock_table(gait).sample_angle[:, 0],
+                                     self._offsets, self.np_random)
         obs = self._observation(None, {}, poincare, gait)
         info = {"x": self._x_start, "terrain": self._terrain(self._x_start),
                 "ground": self._ground(self._x_start),
@@ -428,7 +450,10 @@ class BipedRHexEnv(gym.Env):
         self._last = rec
         log = rec.log
         diverged = log.diverged
-        stride = self.sim.stride_trace(rec)
+        stride = true_stride = self.sim.stride_trace(rec)
+        if self.sensor is not None:
+            stride = measured_trace(self.sensor, true_stride, self.sim_params.trace_period,
+                                    self._offsets, self.np_random)
         poincare = self.sim.poincare_sample(stride)
         dx = rec.x_end - rec.x_start
         duration = log.n_done * self.sim_params.dt
@@ -475,6 +500,8 @@ class BipedRHexEnv(gym.Env):
             "diverged": bool(diverged),
             "robot": robot_info(self.sim.robot),
         }
+        if self.sensor is not None:
+            info["stride_true"] = true_stride
         return obs, float(reward), terminated, truncated, info
 
     def _stalled(self, x: float) -> bool:
@@ -552,5 +579,5 @@ class BipedRHexEnv(gym.Env):
 BipedRHexEnv.__doc__ = BipedRHexEnv.__doc__.replace(
     "OBS_TABLE", obs_spec.markdown_table(obs_spec.proprio_fields(RobotParams())).replace(
         "\n", "\n    ")).replace(
-    "STEP_INFO_TABLE", info_table(STEP_INFO)).replace(
+    "STEP_INFO_TABLE", info_table(STEP_INFO + SENSOR_INFO)).replace(
     "RESET_INFO_TABLE", info_table(RESET_INFO))

@@ -19,6 +19,7 @@ from gymnasium.vector.utils import batch_space
 from .env import BipedRHexEnv, draw_track, proprio_observation
 from .gait import Gait
 from .params import GRAVITY
+from .sensors import draw_offsets, measure, measure_reset, measured_trace
 from .sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
 from .stride_sim import BatchStride, StrideSim, group_by_gait
 from .track import Track, resolve_track
@@ -84,7 +85,9 @@ class BipedRHexVectorEnv(VectorEnv):
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
     ``track_seed``, ``terrain``, ``ground``; ``reset(options={"track_seeds": [...]})`` gives
     sub-env i the track seed ``track_seeds[i]`` (None: drawn from the training range). ``stride``
-    (object array of ``StrideTrace``) only with ``traces=True``.
+    (object array of ``StrideTrace``) only with ``traces=True``; with a ``sensor`` model it is
+    what the encoders measured, and ``stride_true`` the true traces (also with
+    ``traces=True``).
     A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
     on its own; the others are untouched.
     """
@@ -163,6 +166,8 @@ class BipedRHexVectorEnv(VectorEnv):
         self._high = t.observation_space.high.astype(np.float64)
         self._renderer = None
         self.last_stride: BatchStride | None = None
+        self.sensor = t.sensor
+        self._offsets = np.zeros((n, 2))  # each sub-env's hip zero offsets this episode [rad]
 
     # -- reset ----------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -229,6 +234,7 @@ class BipedRHexVectorEnv(VectorEnv):
         gait = t.gait_library[t.default_action][1]
         self._gaits[i] = gait
         self.vsim.reset_robot(i, track, gait, rng, t.reset_noise_scale)
+        self._offsets[i] = draw_offsets(t.sensor, rng)
         self._progress[i] = [(0.0, self.vsim.body_x(i))]
         self._steps[i] = 0
         self._needs_reset[i] = False
@@ -240,6 +246,11 @@ class BipedRHexVectorEnv(VectorEnv):
         obs = getattr(self, "_obs", np.zeros((n, *self.single_observation_space.shape),
                                              np.float32)).copy()
         rows = np.flatnonzero(mask)
+        if self.sensor is not None:
+            for i in rows.tolist():
+                ref0 = self.vsim.clock_table(self._gaits[i]).sample_angle[:, 0]
+                poincare[i] = measure_reset(self.sensor, poincare[i], ref0, self._offsets[i],
+                                            self._rngs[i])
         x = state[0, :, 0]
         for i in rows:
             obs[i] = self._observation_one(i, None, poincare[i], self._gaits[i], x[i])
@@ -389,7 +400,7 @@ class BipedRHexVectorEnv(VectorEnv):
         truncated = stepping & ~terminated & ((x >= length) | stalled)
         if self.max_episode_steps is not None:
             truncated |= stepping & (self._steps + 1 >= self.max_episode_steps)
-        obs, poincare, strides = self._stride_observations(rec, stepping, gaits)
+        obs, poincare, strides, true_strides = self._stride_observations(rec, stepping, gaits)
         sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
                         0.0)
         e_total = rec.energy + t.idle_power * duration
@@ -428,6 +439,8 @@ class BipedRHexVectorEnv(VectorEnv):
         info["_robot"] = stepping.copy()
         if strides is not None:
             info["stride"], info["_stride"] = strides, stepping.copy()
+        if true_strides is not None:
+            info["stride_true"], info["_stride_true"] = true_strides, stepping.copy()
         return obs, rewards, terminated, truncated, info
 
     def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits):
@@ -440,6 +453,7 @@ class BipedRHexVectorEnv(VectorEnv):
         obs64 = self._obs.astype(np.float64)
         poincare = np.zeros((n, 4))
         strides = np.full(n, None, object) if self.traces else None
+        true_strides = np.full(n, None, object) if self.traces and self.sensor else None
         x = rec.x_end
         short = []
         for gait, rows in group_by_gait([g if s else None for g, s in zip(
@@ -459,35 +473,51 @@ class BipedRHexVectorEnv(VectorEnv):
                 if strides is not None else {}
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
                 self._full_strides(rec, rows[lo:lo + OBS_CHUNK], m, ref, ref_speed, gait,
-                                   common, obs64, poincare, strides)
+                                   common, obs64, poincare, strides, true_strides)
         self._privileged(obs64, x)
         obs = np.clip(np.nan_to_num(obs64, nan=0.0, posinf=0.0, neginf=0.0), self._low,
                       self._high).astype(np.float32)
         for i in short:
             n_valid = int(rec.n_done[i]) // every
-            st = stride_trace(self.vsim.clock_table(gaits[i]), rec.samples[:n_valid, :, i],
-                              rec.start_errors[:, i], gaits[i], period)
+            st = true_st = stride_trace(self.vsim.clock_table(gaits[i]),
+                                        rec.samples[:n_valid, :, i], rec.start_errors[:, i],
+                                        gaits[i], period)
+            if self.sensor is not None:
+                st = measured_trace(self.sensor, true_st, period, self._offsets[i],
+                                    self._rngs[i])
+                if true_strides is not None:
+                    true_strides[i] = true_st
             p = BipedSim.poincare_sample(st)
             poincare[i] = np.nan_to_num(p)
             obs[i] = 0.0 if rec.diverged[i] else self._observation_one(
                 i, st, p, gaits[i], float(x[i]), float(rec.energy[i]))
             if strides is not None:
                 strides[i] = st
-        return obs, poincare, strides
+        return obs, poincare, strides, true_strides
 
     def _full_strides(self, rec: BatchStride, rows: np.ndarray, m: int, ref: np.ndarray,
                       ref_speed: np.ndarray, gait: Gait, common: dict, obs64: np.ndarray,
-                      poincare: np.ndarray, strides: np.ndarray | None) -> None:
+                      poincare: np.ndarray, strides: np.ndarray | None,
+                      true_strides: np.ndarray | None = None) -> None:
         """Observations, Poincare samples and traces of the sub-envs ``rows``, which played
-        ``gait`` for its whole stride of m samples (clock ``ref``, ``ref_speed``)."""
+        ``gait`` for its whole stride of m samples (clock ``ref``, ``ref_speed``); with a
+        sensor model, of what each sub-env's encoders measured (``sensors.measure``, with its
+        generator, as the single env)."""
         period = self.sim_params.trace_period
         sl = self.obs_slices
         cols = slice(int(rows[0]), int(rows[-1]) + 1) \
             if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
         samples = rec.samples[:m, :, cols]  # (m, 4, G)
         errors = np.concatenate([rec.start_errors[None, :, cols], samples[:, 0:2]])
-        angle = ref + errors
-        hip_speed = np.diff(angle, axis=0) / period
+        true_angle = angle = ref + errors
+        if self.sensor is None:
+            hip_speed = np.diff(angle, axis=0) / period
+        else:
+            angle = np.empty_like(true_angle)
+            hip_speed = np.empty((m, 2, len(rows)))
+            for g, i in enumerate(rows.tolist()):
+                angle[:, :, g], hip_speed[:, :, g] = measure(
+                    self.sensor, true_angle[:, :, g], period, self._offsets[i], self._rngs[i])
         o = np.zeros((len(rows), obs64.shape[1]))
         for j, chan in enumerate((angle[:-1] - ref[:-1], hip_speed - ref_speed,
                                   samples[:, 2:4])):  # RMS over the stride, (m, 2, G) each
@@ -507,6 +537,13 @@ class BipedRHexVectorEnv(VectorEnv):
                 strides[i] = StrideTrace({
                     **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
                     "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]}, (block, g))
+        if true_strides is not None:
+            true_speed = np.diff(true_angle, axis=0) / period
+            for g, i in enumerate(rows.tolist()):
+                true_strides[i] = StrideTrace({
+                    **common, "hip_angle": true_angle[:-1, :, g],
+                    "hip_speed": true_speed[:, :, g], "torque": samples[:, 2:4, g],
+                    "end_angle": true_angle[-1, :, g]})
 
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""

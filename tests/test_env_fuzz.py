@@ -28,15 +28,18 @@ segment = st.one_of(firm, penetrable)
 
 @settings(max_examples=24, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(segments=st.lists(segment, min_size=1, max_size=5),
-       continuous=st.booleans(), varied=st.booleans(), seed=st.integers(0, 2**16),
+       continuous=st.booleans(), varied=st.booleans(), noisy=st.booleans(),
+       seed=st.integers(0, 2**16),
        actions=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
                         min_size=1, max_size=6))
-def test_random_tracks_and_actions_stay_finite(segments, continuous, varied, seed, actions):
+def test_random_tracks_and_actions_stay_finite(segments, continuous, varied, noisy, seed,
+                                               actions):
     if varied:  # the lightest foot of the default variation: the grounds it integrates well
         worst = stiffest_case(RobotParams(), DEFAULT_VARIATION)
         segments = [within_limits(s, worst) for s in segments]
     env = BipedRHexEnv(track=segments, action_mode="continuous" if continuous else "discrete",
-                       robot_variation="default" if varied else None)
+                       robot_variation="default" if varied else None,
+                       sensor="default" if noisy else None)
     obs, _ = env.reset(seed=seed)
     assert np.all(np.isfinite(obs))
     for a in actions:

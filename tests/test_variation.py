@@ -112,3 +112,60 @@ def test_vector_env_draws_per_sub_env_as_the_single_env():
     _, info = venv.reset(options={"robot": [{"body_mass": 3.0}, None, {"stall_torque": 5.0}]})
     assert info["robot"]["body_mass"][0] == 3.0 and info["robot"]["stall_torque"][2] == 5.0
     assert venv.unwrapped.vsim.bodies[0].mass == 3.0
+
+
+def test_sensor_model_changes_what_is_measured_never_the_physics():
+    from rhex_gym.sensors import DEFAULT_SENSOR
+
+    plain = gym.make(ENV_ID, track="mixed")
+    noisy = gym.make(ENV_ID, track="mixed", sensor="default")
+    plain.reset(seed=2)
+    noisy.reset(seed=2)
+    for k in range(10):
+        _, r1, *_, a = plain.step(k % 9)
+        _, r2, *_, b = noisy.step(k % 9)
+        assert r1 == r2 and a["x"] == b["x"]  # the same physics
+        assert b["stride_true"] == a["stride"]  # the true trace is the noise-free env's
+        err = b["stride"]["hip_angle"] - a["stride"]["hip_angle"]
+        count = DEFAULT_SENSOR.count
+        assert np.allclose(np.round(b["stride"]["hip_angle"] / count) * count,
+                           b["stride"]["hip_angle"], rtol=0, atol=1e-12)  # whole counts
+        assert np.abs(err).max() < DEFAULT_SENSOR.offset + 6 * DEFAULT_SENSOR.angle_noise + count
+        assert np.allclose(np.diff(np.concatenate([b["stride"]["hip_angle"],
+                                                   b["stride"]["end_angle"][None]]), axis=0)
+                           / 0.001, b["stride"]["hip_speed"])  # speed: encoder differences
+    assert "stride_true" not in a
+    offsets = [noisy.reset(seed=s)[1] and noisy.unwrapped._offsets.copy() for s in (4, 4, 5)]
+    assert np.array_equal(offsets[0], offsets[1]) and not np.array_equal(offsets[0], offsets[2])
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"angle_noise": -1.0}, r"SensorModel.angle_noise must be a finite number >= 0, got -1.0"),
+    ({"counts_per_rev": 10.5}, r"SensorModel.counts_per_rev must be a whole number"),
+    ({"noise": 0.1}, r"\['noise'\] are not SensorModel fields"),
+    ("loud", "sensor: must be None, 'default'"),
+])
+def test_bad_sensor_models_are_refused_by_name(spec, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make(ENV_ID, sensor=spec)
+
+
+def test_vector_env_measures_as_the_single_env():
+    n = 3
+    kw = {"track": "mixed", "sensor": "default", "robot_variation": "default"}
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                        traces=True, **kw)
+    singles = [gym.make(ENV_ID, **kw) for _ in range(n)]
+    obs, _ = venv.reset(seed=21)
+    for i, s in enumerate(singles):
+        assert np.array_equal(obs[i], s.reset(seed=21 + i)[0])
+    for k in range(12):
+        act = np.array([(2 * k + i) % 9 for i in range(n)])
+        obs, rew, term, trunc, info = venv.step(act)
+        for i, s in enumerate(singles):
+            o, r, te, tr, sinfo = s.step(int(act[i]))
+            assert np.array_equal(obs[i], o) and r == rew[i]
+            assert info["stride"][i] == sinfo["stride"]
+            assert info["stride_true"][i] == sinfo["stride_true"]
+            if te or tr:
+                s.reset()
