@@ -4,11 +4,14 @@
     rhex-gym classify [--track mixed] [--gait slow] [--table grounds] [--seed 0] [--json OUT]
     rhex-gym build-table --out FILE.npz [--stiffness K ...] [--grounds sand mud ...] ...
     rhex-gym log-walk --out FILE.csv [--track table1] [--gait default] [--seed 0]
+    rhex-gym calibrate --out FILE.npz [--robot FIELD=VALUE ...] [--sensor default] ...
 
 ``walk``: one episode with a fixed gait, per segment. ``classify``: the same walk under the
 terrain-label wrapper, each stride's label against the true ground. ``build-table``: a
 marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` argument.
 ``log-walk``: a walk as a joint log (``walk_logs.py``), the file format of ``rhex-logs``.
+``calibrate``: a marker table for one robot from its own walks on known grounds
+(``calibration.py``), and what it cost in strides.
 """
 
 from __future__ import annotations
@@ -103,6 +106,41 @@ def run_build_table(p: argparse.ArgumentParser, a: argparse.Namespace):
     return table
 
 
+def robot_value(text: str) -> tuple[str, float]:
+    """``--robot FIELD=VALUE``: a RobotParams field and its value."""
+    from .variation import ROBOT_FIELDS
+
+    name, sep, value = text.partition("=")
+    if not sep or name not in ROBOT_FIELDS:
+        raise argparse.ArgumentTypeError(f"must be FIELD=VALUE with FIELD one of "
+                                         f"{list(ROBOT_FIELDS)}, got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}: the value must be a number, got "
+                                         f"{value!r}") from None
+
+
+def run_calibrate(a: argparse.Namespace) -> dict:
+    """Calibrate, save and report the table and its cost."""
+    import dataclasses
+
+    from .calibration import calibrate
+    from .params import RobotParams
+
+    robot = dataclasses.replace(RobotParams(), **dict(a.robot))
+    grounds = {name: GROUNDS[name] for name in a.grounds}
+    sensor = None if a.sensor == "none" else a.sensor
+    table, cost = calibrate(grounds, a.gaits, robot, a.strides, sensor, seed=a.seed)
+    table.save(a.out)
+    print(f"wrote {a.out}: {table}; calibration cost {cost['strides']} strides "
+          f"({a.strides} steady strides per entry, {len(cost['per_entry'])} entries tried)")
+    if cost["no_entry"]:
+        print("no entry (falls, or no steady stride): " + ", ".join(cost["no_entry"]))
+    return {"table": str(a.out), "strides_walked": cost["strides"],
+            "per_entry": cost["per_entry"], "no_entry": cost["no_entry"]}
+
+
 def description(doc: str) -> str:
     """A docstring's first line for ``--help``, without reStructuredText's double backticks."""
     return doc.split("\n")[0].replace("``", "")
@@ -127,19 +165,39 @@ def main(argv: list[str] | None = None) -> int:
     add_walk_args(lw)
     lw.add_argument("--out", type=Path, required=True, help="the log (.csv or .npz)")
     lw.add_argument("--strides", type=int, default=None, help="stop after this many strides")
+    cal = sub.add_parser("calibrate", help="a marker table for one robot, from its own walks",
+                         formatter_class=fmt)
+    cal.add_argument("--out", type=Path, required=True, help="write the table here (.npz)")
+    cal.add_argument("--robot", type=robot_value, nargs="*", default=[],
+                     metavar="FIELD=VALUE", help="the robot: RobotParams fields that differ "
+                     "from the nominal robot, e.g. body_mass=3.0 leg_stiffness=4800")
+    cal.add_argument("--sensor", default="default", choices=["default", "none"],
+                     help="the hip encoders' model of the walks (sensors.DEFAULT_SENSOR)")
+    cal.add_argument("--strides", type=int, default=8,
+                     help="steady strides averaged per entry (after the transient)")
+    cal.add_argument("--grounds", nargs="+", default=list(GROUNDS), choices=list(GROUNDS),
+                     help="the known grounds walked")
+    cal.add_argument("--gaits", nargs="+", default=["slow"], choices=list(GAIT_LIBRARY),
+                     help="library gaits to calibrate")
+    cal.add_argument("--seed", type=seed_value, default=0, help="seed of the walks, >= 0")
+    cal.add_argument("--json", type=Path, default=None, help="write the cost here (JSON)")
     a = p.parse_args(argv)
+    parser = {"walk": w, "classify": c, "build-table": b, "log-walk": lw,
+              "calibrate": cal}[a.command]
     try:
-        return run(p, b, a)
+        return run(parser, a)
     except (ValueError, TypeError, OSError) as e:  # a user's input the commands refused
-        command = {"build-table": b}.get(a.command, p)
-        print(f"{command.prog if command is b else 'rhex-gym ' + a.command}: error: {e}",
-              file=sys.stderr)
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
         return 2
 
 
-def run(p: argparse.ArgumentParser, b: argparse.ArgumentParser, a: argparse.Namespace) -> int:
-    """The chosen command."""
-    if a.command == "log-walk":
+def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
+    """The chosen command (``p``: its parser, for errors)."""
+    if a.command == "calibrate":
+        if a.strides < 1:
+            p.error(f"--strides must be >= 1, got {a.strides}")
+        out = run_calibrate(a)
+    elif a.command == "log-walk":
         from wrappers.logs import write_log
 
         from .walk_logs import walk_log
@@ -172,7 +230,7 @@ def run(p: argparse.ArgumentParser, b: argparse.ArgumentParser, a: argparse.Name
                   "TerrainLabelObservation(env, unknown=True) names a stride whose marker "
                   "lies outside the table 'unknown' instead of the nearest entry.")
     else:
-        run_build_table(b, a)
+        run_build_table(p, a)
         return 0
     if a.json:
         write_json_atomic(a.json, out)

@@ -61,23 +61,27 @@ def print_walk(out: dict) -> None:
     print(f"mean speed {sum(speeds) / len(speeds):.3f} m/s")
 
 
-def classify_walk(track: str, gait: str | None, seed: int, table: str | None = None,
-                  action=None, simulate_clocks: bool | None = None) -> dict:
+def classify_walk(track: str, gait: str | None, seed: int, table=None,
+                  action=None, simulate_clocks: bool | None = None,
+                  env_kwargs: dict | None = None) -> dict:
     """One walk under ``TerrainLabelObservation``: with library ``gait``, or with the
     continuous ``action`` (4 numbers in [-1, 1], ``action_mode="continuous"``) held for the
     whole walk. Per stride the true ground (``grounds.ground_name`` of the segment under the
     body at the stride's start) and the label; the share of steady strides labelled with the
     true ground's name, the steady strides with no label, the true grounds the table has no
     entry for (no label can name them), and the seconds the wrapper spent
-    simulating table entries for the clock (``wrappers.clock_entries``)."""
+    simulating table entries for the clock (``wrappers.clock_entries``). ``table``: a name,
+    a path (checked against the env's robot) or a ``MarkerTable`` (used as it is);
+    ``env_kwargs``: more arguments of the env (``robot``, ``sensor``, ...)."""
     import numpy as np
 
     from wrappers import TerrainLabelObservation
 
+    kw = env_kwargs or {}
     if action is None:
-        base, act = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait]), 0
+        base, act = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait], **kw), 0
     else:
-        base = gym.make("rhex_gym:BipedRHex-v1", track=track, action_mode="continuous")
+        base = gym.make("rhex_gym:BipedRHex-v1", track=track, action_mode="continuous", **kw)
         act = np.asarray(action, dtype=np.float32)
     env = TerrainLabelObservation(base, table=table, simulate_clocks=simulate_clocks)
     env.reset(seed=seed)

@@ -1,0 +1,96 @@
+"""A marker table calibrated for one robot, from its own walks on known grounds (paper
+Section IV-A: the static table is built by walking the robot on each ground).
+
+For each (gait, ground) the robot walks a long stretch of that ground from a fresh start; the
+operator knows the ground, nothing else comes from the simulator: the entry is the mean of
+the first ``strides`` steady markers of the stride traces the robot measured
+(``info["stride"]``, with the env's sensor model), steady by the classifier's own test
+(``poincare.SteadyDetector``, three steady strides running before the first kept, as
+``marker_tables.build_entry``). The cost is the strides walked, transients included. A gait
+that falls on a ground, or has no steady stride within ``max_strides``, gets no entry there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from wrappers.markers import DEFAULT_K, stride_marker
+from wrappers.poincare import SteadyDetector
+from wrappers.table import MarkerTable, TableEntry
+
+from .env import BipedRHexEnv
+from .marker_tables import resolve_gait, table_metadata
+from .params import RobotParams, SimParams
+
+CALIBRATION_LENGTH = 1000.0  # [m] of each ground: never reached in max_strides
+
+
+def calibration_entry(gait: str, ground: dict, robot: RobotParams, strides: int,
+                      sensor: Any = None, k: int = DEFAULT_K, seed: int = 0,
+                      max_strides: int = 200, sim: SimParams | None = None
+                      ) -> tuple[np.ndarray | None, int]:
+    """(steady markers (strides, k, 4) or None, strides walked) of one gait on one ground."""
+    env = BipedRHexEnv(track=[{"length": CALIBRATION_LENGTH, **ground}], gaits=[gait],
+                       robot=robot, sensor=sensor, sim=sim, stall_time=0.0)
+    env.reset(seed=seed)
+    detector = SteadyDetector()
+    run, markers = 0, []
+    for walked in range(1, max_strides + 1):
+        *_, term, trunc, info = env.step(0)
+        if term or info["diverged"]:
+            return None, walked
+        steady = detector.update(info["stride"]).steady
+        run = run + 1 if steady else 0
+        if run > 3:
+            markers.append(stride_marker(info["stride"], k))
+            if len(markers) == strides:
+                return np.array(markers), walked
+    return None, max_strides
+
+
+def calibrate(grounds: dict[str, dict], gaits: list[str], robot: RobotParams | None = None,
+              strides: int = 16, sensor: Any = None, k: int = DEFAULT_K, seed: int = 0,
+              max_strides: int = 200, sim: SimParams | None = None
+              ) -> tuple[MarkerTable, dict]:
+    """A table for ``robot`` (default: the nominal one) from its calibration walks: one entry
+    per (gait, ground) of the mean of ``strides`` steady measured markers. Returns (table,
+    cost): cost["strides"] the strides walked in all, ``per_entry`` each entry's, and
+    ``no_entry`` the pairs that got none. ``grounds``: name -> segment fields
+    (``grounds.GROUNDS`` style); ``gaits``: library names."""
+    if strides < 1 or max_strides < strides + 4:
+        raise ValueError(f"calibrate: strides must be >= 1 and max_strides >= strides + 4, got "
+                         f"{strides} and {max_strides}")
+    robot, sim = robot or RobotParams(), sim or SimParams()
+    meta = table_metadata(robot, sim, k)
+    names = list(grounds)
+    table = MarkerTable(k, meta)
+    cost: dict[str, Any] = {"strides": 0, "per_entry": {}, "no_entry": []}
+    for gait in gaits:
+        for name in names:
+            samples, walked = calibration_entry(gait, grounds[name], robot, strides, sensor, k,
+                                                seed, max_strides, sim)
+            cost["strides"] += walked
+            cost["per_entry"][f"{gait} on {name}"] = walked
+            if samples is None:
+                cost["no_entry"].append(f"{gait} on {name}")
+                continue
+            table.add(TableEntry(samples.mean(axis=0), tuple(resolve_gait(gait).as_array()
+                                                                .astype(float)),
+                                 names.index(name), name,
+                                 float(grounds[name]["stiffness"]), samples))
+    table.metadata.update({"gaits": list(gaits), "grounds": grounds, "box_gaits": 0,
+                           "no_entry": cost["no_entry"], "aperiodic": [],
+                           "calibration": {"strides_per_entry": strides,
+                                           "strides_walked": cost["strides"],
+                                           "sensor": _sensor_meta(sensor), "seed": seed}})
+    return table, cost
+
+
+def _sensor_meta(sensor: Any) -> dict | None:
+    from .sensors import check_sensor
+
+    model = check_sensor(sensor)
+    return None if model is None else dataclasses.asdict(model)

@@ -1,0 +1,61 @@
+"""Calibration for a new robot (``rhex_gym/calibration.py``): a table from the robot's own
+measured walks on known grounds, its cost in strides, and that it labels that robot's strides
+where the nominal table fails."""
+
+import json
+
+import pytest
+
+from rhex_gym.calibration import calibrate
+from rhex_gym.grounds import GROUNDS
+from rhex_gym.params import RobotParams
+from rhex_gym.walks import classify_walk
+from wrappers.observation import DEFAULT_TABLE
+from wrappers.table import MarkerTable, TableError
+
+SHIFTED = RobotParams(body_mass=3.0, leg_stiffness=4800.0, stall_torque=5.1)
+TABLE1 = {k: GROUNDS[k] for k in ("k30000", "k15000", "k10000", "k8000", "k5000")}
+
+
+def test_a_calibrated_table_labels_the_shifted_robot_where_the_nominal_one_fails():
+    table, cost = calibrate(TABLE1, ["slow"], SHIFTED, strides=4, sensor="default", seed=1)
+    assert len(table) == 5 and not cost["no_entry"]
+    assert cost["strides"] == sum(cost["per_entry"].values()) >= 5 * (4 + 4)
+    assert all(e.samples.shape[0] == 4 for e in table.entries)
+    assert table.metadata["robot"]["body_mass"] == 3.0
+    assert table.metadata["calibration"]["strides_walked"] == cost["strides"]
+    kw = {"robot": SHIFTED, "sensor": "default"}
+    nominal = classify_walk("table1", "slow", 0, MarkerTable.load(DEFAULT_TABLE), env_kwargs=kw)
+    mine = classify_walk("table1", "slow", 0, table, env_kwargs=kw)
+    assert mine["correct"] == mine["steady"] > 100
+    assert nominal["correct"] < 0.95 * nominal["steady"]
+
+
+def test_a_table_for_another_robot_is_refused_by_path(tmp_path):
+    import gymnasium as gym
+
+    from wrappers import TerrainLabelObservation
+
+    table, _ = calibrate({"k30000": GROUNDS["k30000"]}, ["slow"], SHIFTED, strides=2)
+    table.save(tmp_path / "t.npz")
+    with pytest.raises(TableError, match="robot"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), table=tmp_path / "t.npz")
+    TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", robot=SHIFTED),
+                            table=tmp_path / "t.npz")  # the robot it was made for
+
+
+def test_calibrate_command(tmp_path, capsys):
+    from rhex_gym.cli import main
+
+    assert main(["calibrate", "--out", str(tmp_path / "t.npz"), "--robot", "body_mass=3.0",
+                 "--grounds", "k30000", "sand", "--strides", "2", "--json",
+                 str(tmp_path / "c.json")]) == 0
+    assert "calibration cost" in capsys.readouterr().out
+    cost = json.loads((tmp_path / "c.json").read_text())
+    assert cost["strides_walked"] == sum(cost["per_entry"].values())
+    assert MarkerTable.load(tmp_path / "t.npz").metadata["robot"]["body_mass"] == 3.0
+    assert main(["calibrate", "--out", str(tmp_path / "x.npz"), "--robot",
+                 "body_mass=-1"]) == 2
+    assert "RobotParams.body_mass must be a positive" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="strides must be >= 1"):
+        calibrate(TABLE1, ["slow"], strides=0)
