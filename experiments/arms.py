@@ -34,10 +34,12 @@ def check_arm(arm: str) -> None:
         raise ValueError(f"arm must be one of {list(ARMS)}, got {arm!r}")
 
 
-def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", **env_kwargs):
+def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", label_table=None,
+                 **env_kwargs):
     """The arm's observation over the native vector env (``num_envs`` sub-envs): the same
     observation as ``make_env``'s, sub-env by sub-env. ``track=None`` with ``tracks=[...]``
-    (one per sub-env) in ``env_kwargs``."""
+    (one per sub-env) in ``env_kwargs``; ``label_table``: the label arm's table (None: the
+    shipped one)."""
     from wrappers.vector_history import VectorHistoryObservation
     from wrappers.vector_observation import VectorTerrainLabelObservation
 
@@ -50,7 +52,7 @@ def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", **env_kw
     if arm == "history":
         env = VectorHistoryObservation(env, HISTORY)
     elif arm == "label":
-        env = VectorTerrainLabelObservation(env, mode="static")
+        env = VectorTerrainLabelObservation(env, mode="static", table=label_table)
     elif arm == "label-dynamic":
         env = VectorTerrainLabelObservation(env, mode="dynamic")
     return env

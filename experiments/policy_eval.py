@@ -127,19 +127,24 @@ class LearnedPolicy:
 
 
 def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
-         max_strides: int | None = None) -> list[list[dict]]:
+         max_strides: int | None = None, reset_options: dict | None = None,
+         **env_kwargs) -> list[list[dict]]:
     """Every policy plays every track once (``arm``'s observation; episodes truncated after
     ``max_strides``, None: the registration's 1000); track j is reset with seed + j for every
-    policy. Returns, per policy, per track: return, distance [m], strides, energy / (M g) [m],
-    cost of transport (energy / (M g distance)), fell, stalled, and the set name."""
+    policy. ``reset_options``: of the first reset (e.g. ``{"robot": {...}}``, the robot of
+    every episode); ``env_kwargs``: of ``make_vec_arm`` (``label_table``, ``sensor``, ...).
+    Returns, per policy, per track: return, distance [m], strides, energy / (M g) [m], cost of
+    transport (energy / (M g distance)), fell, stalled, and the set name."""
     n_tracks = len(tracks)
     n = len(policies) * n_tracks
     extra = {} if max_strides is None else {"max_episode_steps": max_strides}
     env = make_vec_arm(arm, n, track=None, tracks=[t for _ in policies for _, t in tracks],
-                       **extra)
-    weight = env.unwrapped.robot.total_mass * GRAVITY
+                       **extra, **env_kwargs)
     # paired: track j starts from the same reset noise (seed + j) for every policy
-    obs, info = env.reset(seed=[seed + j for _ in policies for j in range(n_tracks)])
+    obs, info = env.reset(seed=[seed + j for _ in policies for j in range(n_tracks)],
+                          options=reset_options)
+    weight = \
+        np.array([r.total_mass for r in env.unwrapped.vsim.robots]) * GRAVITY
     x0 = np.asarray(info["x"], float).copy()
     x = x0.copy()
     ret, energy = np.zeros(n), np.zeros(n)
@@ -175,8 +180,8 @@ def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
         for i, (where, _) in zip(range(b.start, b.stop), tracks, strict=True):
             rows.append({"set": where, "return": float(ret[i]), "distance": float(dist[i]),
                          "strides": int(strides[i]),
-                         "energy_per_weight": float(energy[i] / weight),
-                         "cost_of_transport": float(energy[i] / (weight * dist[i]))
+                         "energy_per_weight": float(energy[i] / weight[i]),
+                         "cost_of_transport": float(energy[i] / (weight[i] * dist[i]))
                          if dist[i] > 0 else math.inf,
                          "fell": bool(fell[i]), "stalled": bool(stalled[i])})
         out.append(rows)
