@@ -3,7 +3,7 @@ table recalibrated for each robot.
 
     python experiments/shift_eval.py [--runs results/rl_long/models] [--tracks 10]
         [--robots 3] [--shifts 0.5 1.0 1.5] [--noise none default double] [--seed 0]
-        [--out results/shift]
+        [--arms proprio label label-dynamic oracle] [--out results/shift]
 
 The policies (``--runs``: trained on the nominal robot with perfect sensors, 5 seeds per arm)
 are not retrained. Robots at shift size s: ``--robots`` drawn from ``variation.
@@ -74,6 +74,7 @@ def returns(episodes: list[dict]) -> float:
 
 
 def evaluate_robot(robot: RobotParams, sensor, runs: dict, tracks: list, seed: int) -> dict:
+    """(``runs``: arm -> run folders, the arms to play.)"""
     """Every run and baseline on one robot: policy name -> per-run mean returns."""
     from experiments.train_sb3 import load_batch_policy
 
@@ -81,7 +82,7 @@ def evaluate_robot(robot: RobotParams, sensor, runs: dict, tracks: list, seed: i
     table, cost = calibrate(GROUNDS, list(GAIT_LIBRARY), robot, CALIBRATION_STRIDES, sensor,
                             seed=seed + 1)
     out: dict = {"calibration_strides": cost["strides"], "no_entry": cost["no_entry"]}
-    for arm in ARMS:
+    for arm in runs:
         acts = [LearnedPolicy(load_batch_policy(d)) for d in runs[arm]]
         tables = {"label": None, "label, recalibrated": table} if arm == "label" else {arm: None}
         for name, t in tables.items():
@@ -116,9 +117,9 @@ def summarise(rows: list[dict]) -> dict:
                 mean, half = interval(list(per_run))
                 cell[name] = {"mean": mean, "ci95_half_width": half,
                               "per_run": [float(x) for x in per_run]}
-            base = cell["proprio"]["per_run"]
+            base = cell["proprio"]["per_run"] if "proprio" in cell else None
             for name, c in cell.items():  # paired by seed: the same robots and tracks
-                if not name.startswith("baseline") and name != "proprio":
+                if base is not None and not name.startswith("baseline") and name != "proprio":
                     m, h = interval([a - b for a, b in zip(c["per_run"], base, strict=True)])
                     c["minus_proprio"] = {"mean": m, "ci95_half_width": h}
             out[f"{level}/{s:g}"] = cell
@@ -184,9 +185,10 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--noise", nargs="+", default=["none", "default", "double"],
                    choices=list(NOISE), help="sensor levels (other than none: at shift 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the robots and the resets")
+    p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS, help="arms to play")
     p.add_argument("--out", type=Path, default=Path("results/shift"), help="output folder")
     a = p.parse_args(argv)
-    runs = {arm: sorted(a.runs.glob(f"{arm}-s*")) for arm in ARMS}
+    runs = {arm: sorted(a.runs.glob(f"{arm}-s*")) for arm in a.arms}
     missing = [arm for arm, r in runs.items() if not r]
     if missing:
         p.error(f"--runs: {a.runs} has no runs of {missing}")

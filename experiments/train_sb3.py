@@ -206,11 +206,14 @@ def load_policy(run_dir: Path):
     return lambda obs: int(batch(obs[None])[0])
 
 
-def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 1):
+def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 1,
+                   env_kwargs: dict | None = None):
     """The SB3 VecEnv of an arm: ``vec_env`` "native" (the native vector env; with ``procs``
     > 1, that many worker processes of n_envs / procs sub-envs each, stepped at once) or "sb3"
     (SB3's ``make_vec_env`` of single envs, DummyVecEnv). The sub-envs, their seeds and so the
-    trajectories are the same for any ``procs``."""
+    trajectories are the same for any ``procs``. ``env_kwargs``: more env arguments
+    (``robot_variation``, ``sensor``)."""
+    kw = env_kwargs or {}
     if vec_env == "native":
         from wrappers.sb3_vec_env import SB3VecEnv
 
@@ -221,9 +224,10 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
 
             if n_envs % procs:
                 raise ValueError(f"n_envs = {n_envs} must be a multiple of procs = {procs}")
-            inner = ProcessVectorEnv([partial(make_vec_arm, arm, n_envs // procs)] * procs)
+            inner = ProcessVectorEnv([partial(make_vec_arm, arm, n_envs // procs, **kw)]
+                                     * procs)
         else:
-            inner = make_vec_arm(arm, n_envs)
+            inner = make_vec_arm(arm, n_envs, **kw)
         from stable_baselines3.common.vec_env import VecMonitor
 
         venv = VecMonitor(SB3VecEnv(inner))  # episode returns and lengths for the logs
@@ -232,17 +236,18 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
     if vec_env == "sb3":
         from stable_baselines3.common.env_util import make_vec_env
 
-        return make_vec_env(lambda: make_env(arm), n_envs=n_envs, seed=seed)
+        return make_vec_env(lambda: make_env(arm, **kw), n_envs=n_envs, seed=seed)
     raise ValueError(f"vec_env must be 'native' or 'sb3', got {vec_env!r}")
 
 
 def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
           checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
           ppo_kwargs: dict | None = None, stop_after: int | None = None,
-          vec_env: str = "native", procs: int = 1) -> dict:
+          vec_env: str = "native", procs: int = 1, env_kwargs: dict | None = None) -> dict:
     """Train (or resume) one run; returns the run summary. ``checkpoint_every`` [timesteps]:
     None for every 4 rollouts. ``stop_after``: stop early once that many timesteps are done,
-    as if killed (for the resume test)."""
+    as if killed (for the resume test). ``env_kwargs``: ``robot_variation``, ``sensor``
+    (recorded in the config as ``env``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -261,6 +266,8 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
               "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
               "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
               "ppo": ppo, "machine": machine()}
+    if env_kwargs:
+        config["env"] = dict(env_kwargs)
     rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be a multiple of the "
@@ -272,14 +279,14 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
         old = json.loads(cfg_path.read_text())
         before = old.get("obs_shape")
         for key in ("arm", "seed", "n_envs", "vec_env", "ppo", "checkpoint_every",
-                    "normalize_observations"):
-            if old.get(key, "sb3" if key == "vec_env" else None) != config[key]:
-                raise ValueError(f"--resume: {key} = {config[key]!r} differs from the run's "
+                    "normalize_observations", "env"):
+            if old.get(key, "sb3" if key == "vec_env" else None) != config.get(key):
+                raise ValueError(f"--resume: {key} = {config.get(key)!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
         check_run(out, old)
         if "gait_params" not in old:  # recorded before clocks were: do not vouch for them now
             del config["gait_params"]
-    raw = make_train_env(arm, n_envs, seed, vec_env, procs)
+    raw = make_train_env(arm, n_envs, seed, vec_env, procs, env_kwargs)
     config["obs_shape"] = list(raw.observation_space.shape)
     if before is not None and before != config["obs_shape"]:
         raw.close()
@@ -363,6 +370,10 @@ def main(argv: list[str] | None = None) -> dict:
                         "2-core machine); results do not depend on it")
     p.add_argument("--sb3-make-vec-env", action="store_true",
                    help="SB3's make_vec_env of single envs instead of the native vector env")
+    p.add_argument("--robot-variation", choices=["default"], default=None,
+                   help="train on robots that vary (variation.DEFAULT_VARIATION)")
+    p.add_argument("--sensor", choices=["default"], default=None,
+                   help="train on the default hip-encoder model (sensors.DEFAULT_SENSOR)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -375,7 +386,9 @@ def main(argv: list[str] | None = None) -> dict:
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
               not a.no_progress, ppo_kwargs={"n_steps": a.n_steps, "batch_size": a.batch_size,
                                          "gamma": a.gamma},
-              vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs)
+              vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs,
+              env_kwargs={k: v for k, v in (("robot_variation", a.robot_variation),
+                                            ("sensor", a.sensor)) if v is not None})
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s
