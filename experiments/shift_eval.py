@@ -126,7 +126,15 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
-def plot(summary: dict, path: Path) -> None:
+def trained_on(env: dict | None) -> str:
+    """How the runs were trained, for the figure's title."""
+    if not env:
+        return "on the nominal robot with perfect sensors"
+    return "on robots that vary" * bool(env.get("robot_variation")) + \
+        (" with the default sensor model" if env.get("sensor") else " with perfect sensors")
+
+
+def plot(summary: dict, path: Path, trained: str = trained_on(None)) -> None:
     """Left: return against the shift size, perfect sensors. Right: against the sensor level,
     at shift 1 (the default range). One line per arm (95% band over seeds), baselines dashed."""
     import matplotlib
@@ -159,7 +167,7 @@ def plot(summary: dict, path: Path) -> None:
         ax.set_title(title)
     axes[0].set_ylabel("return per held-out track (mean of robots, 5 seeds)")
     axes[1].legend(fontsize=7, loc="lower left")
-    fig.suptitle("Policies trained on the nominal robot with perfect sensors, elsewhere")
+    fig.suptitle(f"Policies trained {trained}, elsewhere")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -169,7 +177,7 @@ def refresh(path: Path) -> dict:
     out = json.loads(path.read_text())
     out["summary"] = summarise(out["rows"])
     write_json_atomic(path, out)
-    plot(out["summary"], path.with_suffix(".png"))
+    plot(out["summary"], path.with_suffix(".png"), trained_on(out.get("trained_env")))
     return out
 
 
@@ -210,12 +218,14 @@ def main(argv: list[str] | None = None) -> dict:
                 f"{k} {np.mean(v):.2f}" for k, v in res.items()), flush=True)
     summary = summarise(rows)
     a.out.mkdir(parents=True, exist_ok=True)
+    trained_env = json.loads((runs[a.arms[0]][0] / "config.json").read_text()).get("env")
     out = {"runs": {arm: [d.name for d in r] for arm, r in runs.items()}, "tracks": a.tracks,
+           "trained_env": trained_env,
            "robots_per_shift": a.robots, "shifts": a.shifts, "seed": a.seed,
            "calibration_strides_per_entry": CALIBRATION_STRIDES, "rows": rows,
            "summary": summary, "machine": machine()}
     write_json_atomic(a.out / "shift_eval.json", out)
-    plot(summary, a.out / "shift_eval.png")
+    plot(summary, a.out / "shift_eval.png", trained_on(trained_env))
     print(json.dumps({k: {n: round(v["mean"], 2) for n, v in c.items()}
                       for k, c in summary.items()}, indent=1))
     return out
