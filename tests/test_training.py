@@ -127,3 +127,16 @@ def test_load_policy_refuses_a_run_trained_with_another_preview(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps(config))
     with pytest.raises(ValueError, match="privileged_preview = 0.3 m"):
         load_policy(tmp_path)
+
+
+def test_training_envs_take_robot_variation_and_sensor():
+    from experiments.train_sb3 import make_train_env
+
+    venv = make_train_env("proprio", 2, 0, "native", 1,
+                          {"robot_variation": "default", "sensor": "default"})
+    venv.reset()
+    inner = venv.venv.venv.unwrapped  # VecMonitor -> SB3VecEnv -> the vector env
+    assert inner.template.robot_variation and inner.sensor is not None
+    masses = [r.body_mass for r in inner.vsim.robots]
+    assert len(set(masses)) == 2  # each sub-env its own robot
+    venv.close()
