@@ -37,8 +37,10 @@ STEP_INFO = (
     ("stride", "StrideTrace", "-", "the stride's trace at 1 kHz: t (n,) [s], phase (n,) [-, "
      "fraction of the clock period in [0, 1)], and per leg (n, 2) hip_angle [rad], hip_speed "
      "[rad/s], ref_angle [rad], ref_speed [rad/s], torque [N m]; end_angle (2,) [rad], the "
-     "hip angles at the reset ending the stride; n_valid (int), the samples simulated (n but "
-     "after a fall); gait (4,) [s, -, rad, rad] (``sim.stride_trace``)"),
+     "hip angles at the reset ending the stride (angles are continuous: 0 is the leg straight "
+     "down, growing by 2 pi per revolution as the clock's reference does); n_valid (int), "
+     "the samples simulated (n but after a fall); gait (4,) [s, -, rad, rad] "
+     "(``sim.stride_trace``)"),
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the reset ending the stride "
      "(``POINCARE_COMPONENTS``)"),
     ("terrain", "dict", "N/m, N s/m, -, N, N/m, N/m, N s/m", "true segment under the body "
