@@ -131,8 +131,9 @@ def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
          **env_kwargs) -> list[list[dict]]:
     """Every policy plays every track once (``arm``'s observation; episodes truncated after
     ``max_strides``, None: the registration's 1000); track j is reset with seed + j for every
-    policy. ``reset_options``: of the first reset (e.g. ``{"robot": {...}}``, the robot of
-    every episode); ``env_kwargs``: of ``make_vec_arm`` (``label_table``, ``sensor``, ...).
+    policy. ``reset_options``: of the first reset (e.g. ``{"robot": {...}}``: the robot of
+    every episode played, and of the autoresets after it); ``env_kwargs``: of
+    ``make_vec_arm`` (``label_table``, ``sensor``, ...).
     Returns, per policy, per track: return, distance [m], strides, energy / (M g) [m], cost of
     transport (energy / (M g distance)), fell, stalled, and the set name."""
     n_tracks = len(tracks)

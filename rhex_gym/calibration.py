@@ -8,6 +8,8 @@ the first ``strides`` steady markers of the stride traces the robot measured
 (``poincare.SteadyDetector``, three steady strides running before the first kept, as
 ``marker_tables.build_entry``). The cost is the strides walked, transients included. A gait
 that falls on a ground, or has no steady stride within ``max_strides``, gets no entry there.
+Every walk of one calibration starts from the same seed, so its entries share one draw of
+the hips' zero offsets (a real robot's offsets are fixed too; an episode of the env draws anew).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from wrappers.poincare import SteadyDetector
 from wrappers.table import MarkerTable, TableEntry
 
 from .env import BipedRHexEnv
+from .grounds import GROUNDS
 from .marker_tables import resolve_gait, table_metadata
 from .params import RobotParams, SimParams
 
@@ -49,6 +52,16 @@ def calibration_entry(gait: str, ground: dict, robot: RobotParams, strides: int,
             if len(markers) == strides:
                 return np.array(markers), walked
     return None, max_strides
+
+
+def terrain_id(name: str, names: list[str]) -> int:
+    """A ground's terrain id: its place in ``grounds.GROUNDS`` for a library ground (the
+    shipped tables' ids, so that a label policy's one-hot slots mean the same grounds), after
+    them in ``names``' order for another."""
+    library = list(GROUNDS)
+    if name in library:
+        return library.index(name)
+    return len(library) + [n for n in names if n not in library].index(name)
 
 
 def calibrate(grounds: dict[str, dict], gaits: list[str], robot: RobotParams | None = None,
@@ -79,7 +92,7 @@ def calibrate(grounds: dict[str, dict], gaits: list[str], robot: RobotParams | N
                 continue
             table.add(TableEntry(samples.mean(axis=0), tuple(resolve_gait(gait).as_array()
                                                                 .astype(float)),
-                                 names.index(name), name,
+                                 terrain_id(name, names), name,
                                  float(grounds[name]["stiffness"]), samples))
     table.metadata.update({"gaits": list(gaits), "grounds": grounds, "box_gaits": 0,
                            "no_entry": cost["no_entry"], "aperiodic": [],

@@ -80,7 +80,8 @@ class BipedRHexVectorEnv(VectorEnv):
     an object array of the grounds' library names; ``robot`` a dict of arrays, each sub-env's
     parameters in force (``robot_variation`` draws them per sub-env and episode from the
     sub-env's generator; ``reset(options={"robot": {...}})`` fixes fields for every sub-env
-    reset, or a list of one mapping or None per sub-env);
+    reset, or a list of one mapping or None per sub-env, and they stay fixed through that
+    sub-env's autoresets until a ``reset()`` resets it again);
     ``sim_time`` (N,) [s], the
     simulated time of the stride. Reset info: ``x``, ``poincare``, ``track_length``,
     ``track_seed``, ``terrain``, ``ground``; ``reset(options={"track_seeds": [...]})`` gives
@@ -167,6 +168,7 @@ class BipedRHexVectorEnv(VectorEnv):
         self._renderer = None
         self.last_stride: BatchStride | None = None
         self.sensor = t.sensor
+        self._fixed: list[dict | None] = [None] * n  # options["robot"] of each sub-env
         self._offsets = np.zeros((n, 2))  # each sub-env's hip zero offsets this episode [rad]
 
     # -- reset ----------------------------------------------------------------------------
@@ -202,7 +204,8 @@ class BipedRHexVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or not self._started:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            self._reset_one(int(i), None if track_seeds is None else track_seeds[i], fixed[i])
+            self._fixed[i] = fixed[i]  # kept for this sub-env's autoresets
+            self._reset_one(int(i), None if track_seeds is None else track_seeds[i])
         self._started = True
         obs, info = self._reset_obs_info(mask)
         self._obs = obs
@@ -221,14 +224,13 @@ class BipedRHexVectorEnv(VectorEnv):
             return [None if s is None else fixed_values(s, nominal) for s in spec]
         return [fixed_values(spec, nominal)] * n
 
-    def _reset_one(self, i: int, track_seed: int | None = None,
-                   fixed: dict | None = None) -> None:
+    def _reset_one(self, i: int, track_seed: int | None = None) -> None:
         t = self.template
         rng = self._rngs[i]
         track, self.track_seeds[i] = draw_track(self._specs[i], rng, {"track_seed": track_seed}
                                                 if track_seed is not None else None)
         self.tracks[i] = track
-        robot = draw_robot(t.robot, t.robot_variation, rng, fixed)
+        robot = draw_robot(t.robot, t.robot_variation, rng, self._fixed[i])
         if robot != self.vsim.robots[i]:
             self.vsim.set_robot(i, robot)
         gait = t.gait_library[t.default_action][1]

@@ -31,6 +31,15 @@ def test_a_calibrated_table_labels_the_shifted_robot_where_the_nominal_one_fails
     assert nominal["correct"] < 0.95 * nominal["steady"]
 
 
+def test_terrain_ids_are_the_shipped_tables_whatever_the_grounds_given():
+    shipped = MarkerTable.load(DEFAULT_TABLE)
+    ids = {shipped.terrain_name(i): i for i in shipped.terrain_ids}
+    table, _ = calibrate({"ice": GROUNDS["ice"], "k8000": GROUNDS["k8000"],
+                          "custom": {"stiffness": 12000.0}}, ["slow"], strides=2)
+    assert {e.name: e.terrain_id for e in table.entries} == {
+        "ice": ids["ice"], "k8000": ids["k8000"], "custom": len(GROUNDS)}
+
+
 def test_a_table_for_another_robot_is_refused_by_path(tmp_path):
     import gymnasium as gym
 

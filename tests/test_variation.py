@@ -61,11 +61,12 @@ def test_seeding_repeats_the_draws_and_each_reset_draws_anew():
 def test_without_variation_nothing_is_drawn():
     rng = np.random.default_rng(0)
     state = rng.bit_generator.state
-    assert draw_robot(RobotParams(), {}, rng) is not None
+    nominal = RobotParams()
+    assert draw_robot(nominal, {}, rng) is nominal  # the nominal robot itself
     assert rng.bit_generator.state == state
-    plain, _ = walk(gym.make(ENV_ID, track="random"), 2)
-    off, _ = walk(gym.make(ENV_ID, track="random", robot_variation=None), 2)
-    assert same(plain, off)
+    env = gym.make(ENV_ID, track="random")
+    env.reset(seed=0)
+    assert env.unwrapped.sim.robot is env.unwrapped.robot
 
 
 @pytest.mark.parametrize("spec, message", [
@@ -91,27 +92,50 @@ def test_bad_fixed_values_are_refused_by_name():
         env.reset(options={"robot": {"mass": 3.0}})
 
 
+def follow(venv, singles, strides: int, plan) -> int:
+    """Step ``venv`` and its single envs alike (NEXT_STEP: a sub-env that ended resets on the
+    next step, its single env then too); every observation, reward and robot must be equal.
+    Returns how many episodes ended."""
+    pending = np.zeros(len(singles), bool)
+    ended = 0
+    for k in range(strides):
+        act = plan(k)
+        obs, rew, term, trunc, info = venv.step(act)
+        for i, s in enumerate(singles):
+            if pending[i]:
+                o, sinfo = s.reset()
+                assert np.array_equal(obs[i], o) and rew[i] == 0.0, (k, i)
+            else:
+                o, r, te, tr, sinfo = s.step(int(act[i]))
+                assert np.array_equal(obs[i], o) and r == rew[i], (k, i)
+                assert (te, tr) == (term[i], trunc[i])
+                if "stride_true" in sinfo:
+                    assert info["stride"][i] == sinfo["stride"]
+                    assert info["stride_true"][i] == sinfo["stride_true"]
+            assert all(info["robot"][key][i] == v for key, v in sinfo["robot"].items())
+        pending = term | trunc
+        ended += int(pending.sum())
+    return ended
+
+
 def test_vector_env_draws_per_sub_env_as_the_single_env():
     n = 3
-    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                        track="mixed", robot_variation="default")
-    singles = [gym.make(ENV_ID, track="mixed", robot_variation="default") for _ in range(n)]
+    kw = {"track": "mixed", "robot_variation": "default", "max_episode_steps": 5}
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(ENV_ID, **kw) for _ in range(n)]
     obs, info = venv.reset(seed=11)
     for i, s in enumerate(singles):
         o, sinfo = s.reset(seed=11 + i)
         assert np.array_equal(obs[i], o)
         assert all(info["robot"][k][i] == v for k, v in sinfo["robot"].items())
-    for k in range(15):
-        act = np.array([(k + i) % 9 for i in range(n)])
-        obs, rew, term, trunc, info = venv.step(act)
-        for i, s in enumerate(singles):
-            o, r, te, tr, sinfo = s.step(int(act[i]))
-            assert np.array_equal(obs[i], o) and r == rew[i] and (te, tr) == (term[i], trunc[i])
-            if te or tr:
-                s.reset()  # NEXT_STEP: the vector env resets it on the next step
+    assert follow(venv, singles, 16, lambda k: np.array([(k + i) % 9 for i in range(n)])) >= 6
     _, info = venv.reset(options={"robot": [{"body_mass": 3.0}, None, {"stall_torque": 5.0}]})
     assert info["robot"]["body_mass"][0] == 3.0 and info["robot"]["stall_torque"][2] == 5.0
     assert venv.unwrapped.vsim.bodies[0].mass == 3.0
+    for _ in range(7):  # past an autoreset (5 strides an episode): the fixed values stay
+        *_, info = venv.step(np.array([1, 1, 1]))
+    assert info["_robot"][0] and info["robot"]["body_mass"][0] == 3.0
+    assert info["robot"]["stall_torque"][2] == 5.0
 
 
 def test_sensor_model_changes_what_is_measured_never_the_physics():
@@ -151,21 +175,17 @@ def test_bad_sensor_models_are_refused_by_name(spec, message):
 
 
 def test_vector_env_measures_as_the_single_env():
+    """With a sensor model, through episode ends (truncations and falls)."""
     n = 3
-    kw = {"track": "mixed", "sensor": "default", "robot_variation": "default"}
-    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                        traces=True, **kw)
-    singles = [gym.make(ENV_ID, **kw) for _ in range(n)]
-    obs, _ = venv.reset(seed=21)
-    for i, s in enumerate(singles):
-        assert np.array_equal(obs[i], s.reset(seed=21 + i)[0])
-    for k in range(12):
-        act = np.array([(2 * k + i) % 9 for i in range(n)])
-        obs, rew, term, trunc, info = venv.step(act)
+    weak = RobotParams(stall_torque=0.6)  # some of its gaits fall
+    for robot, steps in ((None, 5), (weak, 1000)):
+        kw = {"track": "mixed", "sensor": "default", "robot_variation": "default",
+              "max_episode_steps": steps, "robot": robot}
+        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                            traces=True, **kw)
+        singles = [gym.make(ENV_ID, **kw) for _ in range(n)]
+        obs, _ = venv.reset(seed=21)
         for i, s in enumerate(singles):
-            o, r, te, tr, sinfo = s.step(int(act[i]))
-            assert np.array_equal(obs[i], o) and r == rew[i]
-            assert info["stride"][i] == sinfo["stride"]
-            assert info["stride_true"][i] == sinfo["stride_true"]
-            if te or tr:
-                s.reset()
+            assert np.array_equal(obs[i], s.reset(seed=21 + i)[0])
+        assert follow(venv, singles, 14, lambda k: np.array([(2 * k + i) % 9
+                                                             for i in range(n)])) >= 3
