@@ -144,8 +144,7 @@ def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
     # paired: track j starts from the same reset noise (seed + j) for every policy
     obs, info = env.reset(seed=[seed + j for _ in policies for j in range(n_tracks)],
                           options=reset_options)
-    weight = \
-        np.array([r.total_mass for r in env.unwrapped.vsim.robots]) * GRAVITY
+    weight = np.array([r.total_mass for r in env.unwrapped.vsim.robots]) * GRAVITY
     x0 = np.asarray(info["x"], float).copy()
     x = x0.copy()
     ret, energy = np.zeros(n), np.zeros(n)

@@ -74,8 +74,8 @@ def returns(episodes: list[dict]) -> float:
 
 
 def evaluate_robot(robot: RobotParams, sensor, runs: dict, tracks: list, seed: int) -> dict:
-    """(``runs``: arm -> run folders, the arms to play.)"""
-    """Every run and baseline on one robot: policy name -> per-run mean returns."""
+    """Every run (``runs``: arm -> run folders, the arms to play) and baseline on one robot:
+    policy name -> per-run mean returns."""
     from experiments.train_sb3 import load_batch_policy
 
     kw = {"reset_options": {"robot": robot_info(robot)}, "sensor": sensor}

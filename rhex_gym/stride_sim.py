@@ -242,11 +242,7 @@ class StrideSim:
         n = self.n
         self.bodies[i].mass = r.body_mass
         self.bodies[n + i].mass = self.bodies[2 * n + i].mass = r.foot_mass
-        track = self.tracks.tracks[i]
-        self.tracks.reach[i] = r.belly_half_length
-        self.tracks.tracks[i] = None
-        if track is not None:
-            self.tracks.set(i, track)
+        self.tracks.set_reach(i, r.belly_half_length)
 
     def set_track(self, i: int, track: Track) -> None:
         """Robot i's track, from now on (a foot keeps its foothold's ground until it lifts)."""

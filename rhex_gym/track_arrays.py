@@ -52,11 +52,17 @@ class TrackArrays:
                 if t is not None:
                     self._fill(i, t)
 
-    def set(self, i: int, track: Track, reach: float | None = None) -> None:
-        """Robot i's track (and its belly half-length ``reach`` [m], None: unchanged)."""
-        if reach is not None and reach != self.reach[i]:
-            self.reach[i] = reach
-            self.tracks[i] = None
+    def set_reach(self, i: int, reach: float) -> None:
+        """Robot i's belly half-length [m]; its track's belly intervals again."""
+        if reach == self.reach[i]:
+            return
+        self.reach[i] = reach
+        track, self.tracks[i] = self.tracks[i], None
+        if track is not None:
+            self.set(i, track)
+
+    def set(self, i: int, track: Track) -> None:
+        """Robot i's track."""
         if self.tracks[i] is track:
             return
         self.tracks[i] = track
