@@ -14,8 +14,12 @@ angles, their references and the phase channel): there the test agrees with the 
 Eq. 3 detector (the wrapper's) on 99.3% of strides, and on 96.9-98.8% with the others (four
 walks, ``experiments/offline_logs.py``, ``results/offline_logs.json``).
 
-The per-log label is the table's label of the log's mean steady marker (of all its strides
-when none is steady), with the fraction of steady strides whose own label agrees.
+Short logs that start from rest have few steady strides, or none, so every stride counts,
+weighted by how near it is to steady (``stride_weights``): 1 inside the steady ball, and
+(threshold / d)^2 beyond. The per-log label is, for a probabilistic table (``learned``,
+``mlp``), the ground of the largest weighted sum of the strides' log posteriors (a product
+of probabilities); for ``template``, the label of the log's weighted mean marker. The
+agreement is the weighted share of strides whose own label is the log's.
 """
 
 from __future__ import annotations
@@ -47,15 +51,30 @@ class LogLabels:
     margins: list[float]
     log_label: str
     log_margin: float
-    agreement: float  # fraction of the steady strides labelled log_label (nan: none steady)
+    agreement: float  # weighted share of the strides labelled log_label
     period: float  # [s]
-    period_source: str
+    period_source: str  # "phase", "given", "estimated" or "consensus"
     truth: list[str | None] | None = None  # per-stride ground from the log's own labels
+    weights: list[float] | None = None  # each stride's weight in the log's label
 
     def as_dict(self) -> dict:
         out = dict(self.__dict__)
         out["d"] = [None if not math.isfinite(v) else v for v in self.d]
         out["agreement"] = None if math.isnan(self.agreement) else self.agreement
+        out["segments"] = self.segments()
+        return out
+
+    def segments(self) -> list[dict]:
+        """Runs of consecutive strides with the same label: ground, from and to [s], strides
+        (a log that crosses several grounds gets one per ground it crossed)."""
+        out: list[dict] = []
+        for i, lab in enumerate(self.labels):
+            if out and out[-1]["ground"] == lab:
+                out[-1]["to"] = self.starts[i + 1]
+                out[-1]["strides"] += 1
+            else:
+                out.append({"ground": lab, "from": self.starts[i], "to": self.starts[i + 1],
+                            "strides": 1})
         return out
 
 
@@ -98,8 +117,18 @@ def steady_flags(log: JointLog, strides: LogStrides, z: float = DEFAULT_Z
     return d, d < threshold, threshold
 
 
+def stride_weights(d: np.ndarray, threshold: float) -> np.ndarray:
+    """(S,) each stride's weight in [0, 1] (module docstring): 1 inside the steady ball,
+    (threshold / d)^2 beyond; 0 for the first stride, which has no previous one to show it
+    near the limit cycle (a log from rest starts off it); all ones for a single stride."""
+    d = np.asarray(d, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        w = np.where(d < threshold, 1.0, (threshold / d) ** 2)
+    return w if w.sum() > 0 else np.ones_like(w)
+
+
 def strides_of(log: JointLog, k: int, period: float | None, derivatives: bool,
-               align_channel: int, cache: dict | None = None
+               align_channel: int | None, cache: dict | None = None
                ) -> tuple[LogStrides, np.ndarray, np.ndarray, float]:
     """``log_strides`` and ``steady_flags`` of a log; ``cache`` (a dict) keeps them per log
     and settings, for a cross-validation that strides every log once."""
@@ -114,70 +143,71 @@ def strides_of(log: JointLog, k: int, period: float | None, derivatives: bool,
 
 
 def classify_log(log: JointLog, table: LogTable, period: float | None = None,
-                 cache: dict | None = None) -> LogLabels:
-    """Per-stride labels, steady flags and the per-log label of one log against ``table``."""
+                 cache: dict | None = None, period_source: str | None = None) -> LogLabels:
+    """Per-stride labels, steady flags and the per-log label of one log against ``table``
+    (``period_source``: what to report the period as, when the caller chose it)."""
     table.check_log(log.names, log.source)
     st, d, steady, threshold = strides_of(log, table.k, period, table.derivatives,
                                           table.align_channel, cache)
-    scores = [table.scores(m) for m in st.markers]
-    labels = [table.labels[int(np.argmin(s))] for s in scores]
-    use = steady if steady.any() else np.ones(len(st), bool)
-    log_scores = table.scores(st.markers[use].mean(axis=0))
+    scores = table.scores_many(st.markers)
+    labels = [table.labels[int(i)] for i in np.argmin(scores, axis=1)]
+    w = stride_weights(d, threshold)
+    if table.probabilistic:
+        log_scores = (w[:, None] * scores).sum(axis=0)
+    else:
+        log_scores = table.scores((w[:, None, None] * st.markers).sum(axis=0) / w.sum())
     log_label = table.labels[int(np.argmin(log_scores))]
-    agree = [lab == log_label for lab, s in zip(labels, steady, strict=True) if s]
+    agree = float(np.sum(w * [lab == log_label for lab in labels]) / w.sum())
     truth = [lab or log.label for lab in st.labels] if (log.row_labels is not None or log.label)\
         else None
     return LogLabels(log.source, [float(v) for v in st.starts], labels,
                      [bool(v) for v in steady], [float(v) for v in d], threshold,
                      [table.margin(s) for s in scores], log_label, table.margin(log_scores),
-                     float(np.mean(agree)) if agree else math.nan, st.period,
-                     st.period_source, truth)
+                     agree, st.period, period_source or st.period_source, truth,
+                     [float(v) for v in w])
+
+
+def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray
+                  ) -> list[tuple[str, np.ndarray]]:
+    """(ground, marker) of the strides a table learns from: the steady ones (every stride
+    when none is steady), less strides whose rows carry two grounds."""
+    use = steady if steady.any() else np.ones(len(st), bool)
+    out = []
+    for i in np.flatnonzero(use):
+        ground = (st.labels[i] if log.row_labels is not None else None) or log.label
+        if ground is not None:
+            out.append((ground, st.markers[i]))
+    return out
 
 
 def build_table(logs: list[JointLog], matcher: str = "template", k: int = DEFAULT_LOG_K,
                 derivatives: bool = False, period: float | None = None,
-                align_channel: int = 0, cache: dict | None = None) -> LogTable:
-    """A table from labelled logs: each ground's entry is made of the steady strides of its
-    logs (all of a log's strides when none is steady); strides whose rows carry two grounds
-    are left out."""
+                align_channel: int | None = 0, cache: dict | None = None,
+                periods: dict | None = None) -> LogTable:
+    """A table from labelled logs (``table_strides``). ``periods``: a period [s] per log
+    (``id(log)``), as ``stride_logs`` chose them, else ``period`` for all."""
     if not logs:
         raise LogError("build_table: no logs")
     names = logs[0].names
     by_label: dict[str, list[np.ndarray]] = {}
-    for log in logs:
+    groups: dict[str, list[int]] = {}
+    for n, log in enumerate(logs):
         if log.names != names:
             raise LogError(f"{log.source}: channels {list(log.names)} differ from "
                            f"{logs[0].source}'s {list(names)}")
         if log.label is None and log.row_labels is None:
             raise LogError(f"{log.source}: no ground label (a 'label' column, a '# label:' "
                            "header, or a folder named after the ground)")
-        st, _, steady, _ = strides_of(log, k, period, derivatives, align_channel, cache)
-        use = steady if steady.any() else np.ones(len(st), bool)
-        for i in np.flatnonzero(use):
-            ground = (st.labels[i] if log.row_labels is not None else None) or log.label
-            if ground is not None:
-                by_label.setdefault(ground, []).append(st.markers[i])
+        p = periods.get(id(log), period) if periods is not None else period
+        st, _, steady, _ = strides_of(log, k, p, derivatives, align_channel, cache)
+        for ground, marker in table_strides(log, st, steady):
+            by_label.setdefault(ground, []).append(marker)
+            groups.setdefault(ground, []).append(n)
+    if not by_label:
+        raise LogError("build_table: no stride of any log carries a ground label")
     labels = sorted(by_label)
     return LogTable(labels, [np.stack(by_label[g]) for g in labels], names, k, derivatives,
-                    align_channel, matcher)
-
-
-def folds_by_log(logs: list[JointLog], folds: int, seed: int = 0) -> list[list[int]]:
-    """Test-log indices of each fold: every ground's logs shuffled and dealt round the folds,
-    so that a log (all its strides) sits in exactly one fold."""
-    if folds < 2:
-        raise LogError(f"cross-validation needs folds >= 2, got {folds}")
-    rng = np.random.default_rng(seed)
-    out: list[list[int]] = [[] for _ in range(folds)]
-    grounds: dict[str, list[int]] = {}
-    for i, log in enumerate(logs):
-        grounds.setdefault(ground_of(log), []).append(i)
-    deal = 0
-    for g in sorted(grounds):
-        for i in rng.permutation(grounds[g]):
-            out[deal % folds].append(int(i))
-            deal += 1
-    return [sorted(f) for f in out if f]
+                    align_channel, matcher, [np.array(groups[g]) for g in labels])
 
 
 def ground_of(log: JointLog) -> str:
@@ -190,28 +220,3 @@ def ground_of(log: JointLog) -> str:
     return Counter(named).most_common(1)[0][0]
 
 
-def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, **table_args) -> dict:
-    """Accuracy per log and per steady stride, each fold's table built without its test logs.
-    ``table_args`` go to ``build_table``."""
-    assignment = folds_by_log(logs, folds, seed)
-    rows, stride_right, stride_n, cache = [], 0, 0, {}
-    for f, test in enumerate(assignment):
-        train = [logs[i] for i in range(len(logs)) if i not in set(test)]
-        table = build_table(train, **table_args, cache=cache)
-        for i in test:
-            res = classify_log(logs[i], table, table_args.get("period"), cache)
-            truth = ground_of(logs[i])
-            rows.append({"log": logs[i].source, "fold": f, "truth": truth,
-                         "label": res.log_label, "right": res.log_label == truth})
-            for lab, s, t in zip(res.labels, res.steady, res.truth or [], strict=False):
-                if s and t is not None:
-                    stride_n += 1
-                    stride_right += lab == t
-    grounds = sorted({r["truth"] for r in rows} | {r["label"] for r in rows})
-    confusion = {t: {p: sum(r["truth"] == t and r["label"] == p for r in rows) for p in grounds}
-                 for t in grounds}
-    return {"logs": len(rows), "folds": len(assignment),
-            "per_log_accuracy": float(np.mean([r["right"] for r in rows])),
-            "per_stride_accuracy": stride_right / stride_n if stride_n else None,
-            "steady_strides": stride_n, "confusion": confusion, "rows": rows,
-            "fold_logs": [[logs[i].source for i in f] for f in assignment]}

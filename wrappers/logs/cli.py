@@ -23,7 +23,8 @@ import sys
 from pathlib import Path
 
 from ..table import TableError
-from .classify import build_table, classify_log, cross_validate
+from .classify import build_table, classify_log
+from .crossval import cross_validate
 from .io import (
     LABEL,
     PHASE,

@@ -5,7 +5,12 @@ Channels of different units are compared in units of their spread: every channel
 by its standard deviation over all the table's markers (``scale``), then
 
 - ``template``: Eq. 9, s_g = sum_k ||m(t_k) - m_g(t_k)||_2, label argmin;
-- ``learned``: shrinkage LDA on the flattened markers (``matchers.LdaMatcher.fit_samples``).
+- ``learned``: shrinkage LDA on the flattened markers (``matchers.LdaMatcher.fit_samples``);
+- ``mlp``: a small feed-forward net on the flattened markers with calibrated probabilities
+  (``mlp.Mlp``; its temperature fitted on held-out logs, ``groups``).
+
+``learned`` and ``mlp`` score a marker by its negative log posterior (up to a constant), so
+that a log's strides add up (``probabilistic``).
 
 Saved as ``.npz`` with a JSON record of how its markers were made (K, channels, derivatives,
 alignment channel), so that a log classified against it gets the same markers.
@@ -23,9 +28,10 @@ import numpy as np
 
 from ..matchers import LdaMatcher, TemplateMatcher
 from .io import LogError
+from .mlp import Mlp
 
 LOG_TABLE_FORMAT = 1
-LOG_MATCHERS = ("template", "learned")
+LOG_MATCHERS = ("template", "learned", "mlp")
 
 
 @dataclass
@@ -37,6 +43,7 @@ class LogTable:
     derivatives: bool = False
     align_channel: int = 0
     matcher: str = "template"
+    groups: list[np.ndarray] | None = None  # per ground (S_g,): the log each marker came from
 
     def __post_init__(self) -> None:
         if self.matcher not in LOG_MATCHERS:
@@ -49,21 +56,49 @@ class LogTable:
         s = every.reshape(-1, every.shape[-1]).std(axis=0)
         self.scale = np.where(s > 0, s, 1.0)
         self.markers = np.stack([m.mean(axis=0) for m in self.samples]) / self.scale
+        if self.groups is None:  # each marker its own log
+            counts = np.cumsum([0] + [len(m) for m in self.samples])
+            self.groups = [np.arange(a, b) for a, b in zip(counts[:-1], counts[1:],
+                                                            strict=True)]
+        self.groups = [np.asarray(g, dtype=np.int64) for g in self.groups]
+        if [len(g) for g in self.groups] != [len(m) for m in self.samples]:
+            raise LogError("a log table's groups must give one log per marker of each ground")
         if self.matcher == "template":
             self._m = TemplateMatcher().fit(self.markers, [], [], 1.0)
+            return
+        x = np.concatenate([m / self.scale for m in self.samples])
+        x = x.reshape(len(x), -1)
+        y = np.concatenate([np.full(len(m), g) for g, m in enumerate(self.samples)])
+        if self.matcher == "learned":
+            self._m = LdaMatcher().fit_samples(x, y, len(self.labels))
         else:
-            x = np.concatenate([m / self.scale for m in self.samples])
-            y = np.concatenate([np.full(len(m), g) for g, m in enumerate(self.samples)])
-            self._m = LdaMatcher().fit_samples(x.reshape(len(x), -1), y, len(self.labels))
+            self._m = Mlp().fit(x, y, len(self.labels), np.concatenate(self.groups))
+
+    @property
+    def probabilistic(self) -> bool:
+        """Scores are negative log posteriors (up to a constant per marker): they add."""
+        return self.matcher != "template"
 
     def __len__(self) -> int:
         return len(self.labels)
 
     def scores(self, marker: np.ndarray) -> np.ndarray:
         """Scores of one (K, C') marker against every ground, lower is better."""
-        return self._m.scores(np.asarray(marker) / self.scale)
+        return self.scores_many(np.asarray(marker)[None])[0]
+
+    def scores_many(self, markers: np.ndarray) -> np.ndarray:
+        """(S, grounds) scores of S markers (S, K, C')."""
+        z = np.asarray(markers) / self.scale
+        if self.matcher == "mlp":
+            return -self._m.log_proba(z.reshape(len(z), -1))
+        if self.matcher == "learned":
+            flat = z.reshape(len(z), -1) / self._m.scale
+            return self._m.offsets[None] - flat @ self._m.precision_means.T
+        return np.stack([self._m.scores(m) for m in z])
 
     def margin(self, scores: np.ndarray) -> float:
+        if self.matcher == "mlp":
+            return LdaMatcher.margin(scores)
         return self._m.margin(scores)
 
     def check_log(self, names: tuple[str, ...], source: str) -> None:
@@ -78,7 +113,8 @@ class LogTable:
                 "align_channel": self.align_channel, "matcher": self.matcher}
         buf = io.BytesIO()
         np.savez(buf, meta=np.array(json.dumps(meta)),
-                 **{f"samples_{g}": s for g, s in enumerate(self.samples)})
+                 **{f"samples_{g}": s for g, s in enumerate(self.samples)},
+                 **{f"groups_{g}": s for g, s in enumerate(self.groups)})
         p = Path(path)
         tmp = p.with_name(f".{p.name}.partial")
         tmp.write_bytes(buf.getvalue())
@@ -94,6 +130,8 @@ class LogTable:
         if meta.get("kind") != "log_table" or meta.get("format") != LOG_TABLE_FORMAT:
             raise LogError(f"{path}: not a log table of format {LOG_TABLE_FORMAT} (kind "
                            f"{meta.get('kind')!r}, format {meta.get('format')!r})")
-        samples = [z[f"samples_{g}"] for g in range(len(meta["labels"]))]
+        n = len(meta["labels"])
+        samples = [z[f"samples_{g}"] for g in range(n)]
+        groups = [z[f"groups_{g}"] for g in range(n)] if f"groups_{n - 1}" in z else None
         return cls(meta["labels"], samples, tuple(meta["names"]), meta["k"],
-                   meta["derivatives"], meta["align_channel"], meta["matcher"])
+                   meta["derivatives"], meta["align_channel"], meta["matcher"], groups)

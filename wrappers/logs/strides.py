@@ -38,6 +38,10 @@ MAX_ACF_SAMPLES = 1 << 16  # longer logs are block-averaged for the autocorrelat
 SUBHARMONIC_GAIN = 0.5  # twice the period wins when it halves the unexplained variance
 
 
+class PeriodError(LogError):
+    """The gait period of a log cannot be found from its signal."""
+
+
 @dataclass
 class LogStrides:
     """The complete strides of one log."""
@@ -83,10 +87,12 @@ def periodic_part(log: JointLog, period: float | None = None) -> np.ndarray:
     [s] known, the whole number of turns per period that line rounds to (so that a log's length
     and phase do not tilt it)."""
     x = log.errors().copy()
-    for c in range(x.shape[1]):
-        if log.refs is not None and not np.isnan(log.refs[:, c]).all():
-            continue
-        turn = turns_unit(x[:, c])
+    turns = log.meta.get("_turns")  # what turns_unit found of each channel, kept on the log
+    if turns is None or len(turns) != x.shape[1]:
+        turns = log.meta["_turns"] = [
+            None if log.refs is not None and not np.isnan(log.refs[:, c]).all()
+            else turns_unit(x[:, c]) for c in range(x.shape[1])]
+    for c, turn in enumerate(turns):
         if turn is not None:
             u = np.unwrap(x[:, c], period=turn) if turn else x[:, c]
             slope = np.polyfit(log.t, u, 1)[0]
@@ -144,8 +150,8 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     highest. A peak at twice that lag wins when a Fourier series of that period explains the
     log much better (``SUBHARMONIC_GAIN``: a strong second harmonic, as a knee has, puts an
     autocorrelation peak at half the period). ``refine_period`` then fits it."""
-    x = detrend(log.t, periodic_part(log))
-    dt, x = uniform(log.t, x)
+    xt = detrend(log.t, periodic_part(log))
+    dt, x = uniform(log.t, xt)
     if len(x) > MAX_ACF_SAMPLES:  # block means: the autocorrelation only needs the shape
         f = -(-len(x) // MAX_ACF_SAMPLES)
         x = x[:len(x) // f * f].reshape(-1, f, x.shape[1]).mean(axis=1)
@@ -156,7 +162,7 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     acf = np.fft.irfft((spec * spec.conj()).real, axis=0)[:n].sum(axis=1)
     acf = acf / (n - np.arange(n))
     if acf[0] <= 0:
-        raise LogError(f"{log.source}: every channel is constant; no period to estimate")
+        raise PeriodError(f"{log.source}: every channel is constant; no period to estimate")
     acf = acf / acf[0]
     below = np.flatnonzero(acf < 0)
     lo = max(2, int(below[0]) if len(below) else 2, int(np.ceil((min_period or 0.0) / dt)))
@@ -164,14 +170,13 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     peaks = [i for i in range(lo, hi) if acf[i] > 0 and acf[i] >= acf[i - 1]
              and acf[i] > acf[i + 1]]
     if not peaks:
-        raise LogError(f"{log.source}: no periodic structure found between lags of {lo * dt:g} "
+        raise PeriodError(f"{log.source}: no periodic structure found between lags of {lo * dt:g} "
                        f"and {hi * dt:g} s; give the gait period (period=..., --period)")
     top = max(acf[i] for i in peaks)
     i = next(i for i in peaks if acf[i] >= 0.8 * top)
     a, b, c = acf[i - 1], acf[i], acf[i + 1]
     shift = 0.5 * (a - c) / (a - 2 * b + c) if a - 2 * b + c != 0 else 0.0
     period = float((i + shift) * dt)
-    xt = detrend(log.t, periodic_part(log))
     period = refine_period(log.t, xt, period)
     if 2 * period < (log.t[-1] - log.t[0]) * 2 / 3:  # room for two strides of twice that
         tb, xb = block_means(log.t, xt, period / BLOCKS_PER_PERIOD)
@@ -187,34 +192,38 @@ def estimate_period(log: JointLog, min_period: float | None = None,
 def harmonic_power(t: np.ndarray, z: np.ndarray, periods: np.ndarray,
                    harmonics: int = REFINE_HARMONICS) -> np.ndarray:
     """For each T in ``periods``: the variance of z (n, C) that a Fourier series of period T
-    (``harmonics`` harmonics and a constant) explains, by least squares (normal equations),
-    summed over channels: how well one period explains the whole log. A least-squares fit,
-    unlike a periodogram peak, is not pulled off by a log that is not a whole number of
-    periods."""
+    (``harmonics`` harmonics and a constant) explains, by least squares (normal equations,
+    all periods at once), summed over channels: how well one period explains the whole log.
+    A least-squares fit, unlike a periodogram peak, is not pulled off by a log that is not a
+    whole number of periods."""
     tt = t - t[0]
-    out = np.empty(len(periods))
-    for i, period in enumerate(periods):
-        w = 2 * np.pi * np.arange(1, harmonics + 1) / period
-        a = np.concatenate([np.ones((len(tt), 1)), np.cos(np.outer(tt, w)),
-                            np.sin(np.outer(tt, w))], axis=1)
-        ata, atz = a.T @ a, a.T @ z
-        coef = np.linalg.lstsq(ata, atz, rcond=None)[0]
-        out[i] = float(np.sum(coef * atz))
-    return out
+    w = 2 * np.pi * np.arange(1, harmonics + 1)[None, :] / np.asarray(periods)[:, None]
+    arg = w[:, None, :] * tt[None, :, None]  # (G, n, H)
+    a = np.concatenate([np.ones((len(w), len(tt), 1)), np.cos(arg), np.sin(arg)], axis=2)
+    at = a.transpose(0, 2, 1)
+    ata, atz = at @ a, at @ z
+    coef = np.linalg.pinv(ata, hermitian=True) @ atz  # lstsq's minimum-norm solution
+    return (coef * atz).sum(axis=(1, 2))
 
 
 def refine_period(t: np.ndarray, x: np.ndarray, period: float) -> float:
     """The period within REFINE_SPAN of ``period`` [s] that maximises ``harmonic_power``: the
     autocorrelation peak is good to a few percent, and an error of e per stride shifts the
     stride starts by e more every stride; the harmonic fit uses every stride of the log
-    (block means of BLOCKS_PER_PERIOD per period)."""
+    (block means of BLOCKS_PER_PERIOD per period). Three grids of 21, each spanning two steps
+    of the last about its best, then the vertex of a parabola through the best three."""
     t, x = block_means(t, x, period / BLOCKS_PER_PERIOD)
     z = standardise(x)
-    grid = period * (1.0 + np.linspace(-REFINE_SPAN, REFINE_SPAN, 201))
-    power = harmonic_power(t, z, grid)
-    i = int(np.clip(np.argmax(power), 1, len(grid) - 2))
-    fine = np.linspace(grid[i - 1], grid[i + 1], 41)
-    return float(fine[int(np.argmax(harmonic_power(t, z, fine)))])
+    lo, hi = period * (1.0 - REFINE_SPAN), period * (1.0 + REFINE_SPAN)
+    for _ in range(3):
+        grid = np.linspace(lo, hi, 21)
+        power = harmonic_power(t, z, grid)
+        i = int(np.clip(np.argmax(power), 1, len(grid) - 2))
+        lo, hi = grid[i - 1], grid[i + 1]
+    a, b, c = power[i - 1], power[i], power[i + 1]
+    curve = a - 2 * b + c
+    shift = 0.5 * (a - c) / curve if curve < 0 else 0.0
+    return float(grid[i] + shift * (grid[1] - grid[0]))
 
 
 def phase_starts(log: JointLog) -> np.ndarray:
@@ -295,8 +304,10 @@ def _stride_values(values: np.ndarray | None, t: np.ndarray, start: float, end: 
 
 
 def log_strides(log: JointLog, k: int = DEFAULT_LOG_K, period: float | None = None,
-                derivatives: bool = False, align_channel: int = 0) -> LogStrides:
-    """The log's complete strides and their markers (module docstring)."""
+                derivatives: bool = False, align_channel: int | None = 0) -> LogStrides:
+    """The log's complete strides and their markers (module docstring). ``align_channel``
+    None: without a phase channel, every log starts at its clock's phase 0 (a CPG started
+    with the log), so markers keep the lag between the clock and the legs."""
     if k < 2:
         raise LogError(f"{log.source}: k (marker bins) must be >= 2, got {k}")
     period = period if period is not None else log.period
@@ -320,7 +331,12 @@ def log_strides(log: JointLog, k: int = DEFAULT_LOG_K, period: float | None = No
         raise LogError(f"{log.source}: {np.median(per_stride):.1f} samples per stride at "
                        f"{log.rate:g} Hz; at least {MIN_SAMPLES_PER_STRIDE} are needed")
     x = periodic_part(log, float(np.median(np.diff(starts))))
-    ref = None if log.phase is not None else fundamental_peak(log, period, align_channel)
+    if log.phase is not None:
+        ref = None
+    elif align_channel is None:  # the log starts at the clock's phase 0
+        ref = float(log.t[0])
+    else:
+        ref = fundamental_peak(log, period, align_channel)
     if derivatives:
         x = np.concatenate([x, np.gradient(x, log.t, axis=0)], axis=1)
     markers = np.stack([window_marker(log.t, x, a, b, a if ref is None else ref, k)
