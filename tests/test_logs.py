@@ -170,7 +170,7 @@ def test_table_checks_channels_and_saves(tmp_path):
         m = log_strides(logs[0]).markers[0]
         assert np.allclose(back.scores(m), table.scores(m))
     other = synthetic_log(0, channels=2, rng=np.random.default_rng(0))
-    with pytest.raises(LogError, match=r"channels \['q0', 'q1'\] do not match"):
+    with pytest.raises(LogError, match=r"lacks the table's channels \['q2'\]"):
         classify_log(other, table)
     unlabelled = JointLog(logs[0].t, logs[0].channels, logs[0].names)
     with pytest.raises(LogError, match="no ground label"):

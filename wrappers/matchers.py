@@ -93,8 +93,23 @@ class TemplateMatcher:
         return distance_margin(scores, order)
 
 
+def ledoit_wolf(x: np.ndarray) -> float:
+    """The shrinkage intensity in [0, 1] towards a scaled identity of the covariance of the
+    centred rows x (N, D) that minimises the expected squared error (Ledoit and Wolf, "A
+    well-conditioned estimator for large-dimensional covariance matrices", J. Multivariate
+    Anal. 88, 2004, Lemma 3.2 and Theorem 3.1)."""
+    n, d = x.shape
+    s = x.T @ x / n
+    mu = np.trace(s) / d
+    delta2 = (np.sum(s * s) - 2 * mu * np.trace(s) + mu * mu * d) / d  # ||S - mu I||^2 / d
+    beta2 = (np.sum(np.sum(x * x, axis=1) ** 2) - n * np.sum(s * s)) / (n * n * d)
+    return float(min(1.0, max(0.0, min(beta2, delta2) / delta2))) if delta2 > 0 else 1.0
+
+
 class LdaMatcher:
-    """Shrinkage LDA; scores are negative log posteriors (equal priors) up to a constant."""
+    """Shrinkage LDA; scores are negative log posteriors (equal priors) up to a constant.
+    ``shrinkage``: a fixed intensity, or "ledoit-wolf" for the one the data call for
+    (``ledoit_wolf``)."""
 
     name = "learned"
 
@@ -128,7 +143,12 @@ class LdaMatcher:
         resid = z - self.means[y]
         cov = resid.T @ resid / max(1, len(z) - n_entries)
         d = cov.shape[0]
-        cov = (1 - self.shrinkage) * cov + self.shrinkage * np.trace(cov) / d * np.eye(d)
+        if self.shrinkage == "ledoit-wolf":
+            self.shrinkage_used = ledoit_wolf(resid)
+        else:
+            self.shrinkage_used = float(self.shrinkage)
+        lam = self.shrinkage_used
+        cov = (1 - lam) * cov + lam * np.trace(cov) / d * np.eye(d)
         self.precision_means = np.linalg.solve(cov, self.means.T).T  # (E, D)
         self.offsets = 0.5 * np.einsum("ed,ed->e", self.means, self.precision_means)
         return self

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..poincare import DEFAULT_Z
 from .io import JointLog, LogError
-from .log_table import LogTable
+from .log_table import DEFAULT_MATCHER, LogTable
 from .strides import DEFAULT_LOG_K, REFINE_HARMONICS, LogStrides, log_strides, periodic_part
 
 STEADY_REL = 0.02  # noise-free RMS change of a steady stride, in units of the channel spread
@@ -180,7 +180,7 @@ def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray
     return out
 
 
-def build_table(logs: list[JointLog], matcher: str = "template", k: int = DEFAULT_LOG_K,
+def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = DEFAULT_LOG_K,
                 derivatives: bool = False, period: float | None = None,
                 align_channel: int | None = 0, cache: dict | None = None,
                 periods: dict | None = None) -> LogTable:

@@ -1,17 +1,20 @@
 """``rhex-logs``: classify the joint logs of a periodic legged robot (installed with the
 package).
 
-    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz [--matcher template|learned] [--k 32]
-        [--derivatives] [--period S] [--align-channel 0]
+    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz [--matcher template|learned|mlp]
+        [--k 32] [--derivatives] [--period S] [--align-channel 0|start] [--strict]
     rhex-logs classify LOG... --table TABLE [--period S] [--json OUT] [--plot OUT.png]
     rhex-logs crossval LOGS_OR_FOLDERS... [--folds 5] [--seed 0] [--matcher ...] [--json OUT]
+        [--baseline] [--strict]
 
 ``build``: a table from labelled logs (a ``label`` column, a ``# label:`` header, or one
 folder per ground). ``classify``: per-stride labels, steady flags and the per-log label, as
 JSON and a plot; ``--table`` is a table made by ``build``, or, for the env's own logs
 (``rhex-gym log-walk``), a marker table of the wrapper (a shipped name such as ``grounds``
 or an ``.npz`` of ``rhex-gym build-table``). ``crossval``: accuracy per log and per stride,
-cross-validated by log. File format: ``wrappers/logs/io.py``.
+cross-validated by log, and with ``--baseline`` a raw-window net on the same folds. A log
+that cannot be used is listed with its reason and the rest go on (``--strict``: stop at the
+first). File format: ``wrappers/logs/io.py``.
 """
 
 from __future__ import annotations
@@ -22,9 +25,12 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..table import TableError
+from .baseline import DEFAULT_WINDOW
 from .classify import build_table, classify_log
-from .crossval import cross_validate
+from .crossval import CONSENSUS, LogFailure, cross_validate, failure, stride_logs
 from .io import (
     LABEL,
     PHASE,
@@ -37,8 +43,8 @@ from .io import (
     read_labelled_logs,
     read_log,
 )
-from .log_table import LOG_MATCHERS, LogTable
-from .strides import DEFAULT_LOG_K, periodic_part
+from .log_table import DEFAULT_MATCHER, LOG_MATCHERS, LogTable
+from .strides import DEFAULT_LOG_K
 
 
 def _positive(kind):
@@ -73,17 +79,65 @@ def _format(a: argparse.Namespace) -> LogFormat:
 
 
 def _marker_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--matcher", default="template", choices=LOG_MATCHERS,
-                   help="Eq. 9 template distance, or shrinkage LDA")
+    p.add_argument("--matcher", default=DEFAULT_MATCHER, choices=LOG_MATCHERS,
+                   help="Eq. 9 template distance, shrinkage LDA ('learned'), or a small "
+                        "calibrated net ('mlp')")
     p.add_argument("--k", type=_positive(int), default=DEFAULT_LOG_K, help="marker bins per "
                    "stride")
     p.add_argument("--derivatives", action="store_true",
                    help="append each channel's time derivative to the marker (Eq. 8's speeds)")
-    p.add_argument("--period", type=_positive(float), default=None,
-                   help="gait period [s] (default: the phase channel, the log's header, or "
-                        "estimated from the signal)")
-    p.add_argument("--align-channel", type=int, default=0,
-                   help="without a phase channel, strides start at this channel's peak")
+    p.add_argument("--period", type=_period, default=None, metavar="S|consensus",
+                   help="gait period [s], or 'consensus': the median of the periods estimated "
+                        "for every log, for all of them (one open-loop clock for the whole data "
+                        "set). Default: each log's phase channel, header, or its own estimate, "
+                        "the consensus where none is found")
+    p.add_argument("--align-channel", type=_align, default=0, metavar="N|start",
+                   help="without a phase channel, markers are phased from this channel's peak "
+                        "(N, from 0), or from the log's start ('start': every log starts at "
+                        "its clock's phase 0, as a CPG started with the log)")
+    p.add_argument("--strict", action="store_true",
+                   help="stop at the first log that cannot be used (default: list it, go on)")
+
+
+def _period(text: str) -> float | str:
+    return CONSENSUS if text == CONSENSUS else _positive(float)(text)
+
+
+def _align(text: str) -> int | None:
+    if text == "start":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a channel number or 'start', got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a channel number is >= 0, got {value}")
+    return value
+
+
+def _progress(stage: str, done: int, total: int) -> None:
+    """A progress bar on a terminal's standard error (nothing when it is not a terminal)."""
+    if not sys.stderr.isatty():
+        return
+    width = 30
+    filled = width * done // max(1, total)
+    end = "\n" if done >= total else ""
+    print(f"\r{stage:8s} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}", end=end,
+          file=sys.stderr, flush=True)
+
+
+def report_failures(failures: list[LogFailure], out=None) -> None:
+    """One line per log left out, after a count by reason (on standard error)."""
+    if not failures:
+        return
+    out = out or sys.stderr
+    kinds: dict[str, int] = {}
+    for f in failures:
+        kinds[f.kind] = kinds.get(f.kind, 0) + 1
+    print(f"rhex-logs: {len(failures)} logs left out (" + ", ".join(
+        f"{n} {k}" for k, n in sorted(kinds.items())) + "):", file=out)
+    for f in failures:
+        print(f"  {f.source}: {f.reason}", file=out)
 
 
 def write_json(path: Path, obj) -> None:
@@ -106,59 +160,99 @@ def load_table(spec: str):
         return MarkerTable.load(spec)
 
 
-def classify_one(path: str, table, period: float | None, fmt: LogFormat | None = None) -> dict:
+def classify_env_one(log, table) -> dict:
+    """An env log (``rhex-gym log-walk``) against a marker table of the wrapper."""
     from ..table import MarkerTable
-    from .env_logs import classify_env_log, is_env_log
+    from .env_logs import classify_env_log, is_env_log, missing_env_columns
 
-    log = read_log(path, fmt=fmt)
-    if isinstance(table, LogTable):
-        return classify_log(log, table, period).as_dict()
     if not is_env_log(log):
-        raise LogError(f"{path}: a marker table of the wrapper classifies the env's own logs "
-                       "(rhex-gym log-walk); build a table from labelled logs of this robot "
-                       "with `rhex-logs build`")
+        raise LogError(f"{log.source}: a marker table of the wrapper classifies the env's own "
+                       f"logs (rhex-gym log-walk); this log lacks {missing_env_columns(log)}. "
+                       "For another robot, build a table from its labelled logs with "
+                       "`rhex-logs build`")
     assert isinstance(table, MarkerTable)
     labs = classify_env_log(log, table)
     names = {i: table.terrain_name(i) for i in table.terrain_ids}
     steady = [lab for lab in labs if lab.steady and lab.stride_label in names]
     votes = [names[lab.stride_label] for lab in steady]
     log_label = max(set(votes), key=votes.count) if votes else ""
-    return {"source": path, "labels": [names.get(lab.stride_label, "") for lab in labs],
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(log.phase) < 0) + 1])
+    bounds = [float(log.t[i]) for i in starts] + [float(log.t[-1])]
+    labels = [names.get(lab.stride_label, "") for lab in labs]
+    return {"source": log.source, "labels": labels, "starts": bounds[:len(labels) + 1],
             "steady": [lab.steady for lab in labs], "log_label": log_label,
             "agreement": votes.count(log_label) / len(votes) if votes else None,
+            "segments": segments_of(labels, bounds),
             "stiffness_estimate": [None if math.isnan(lab.estimate) else lab.estimate
                                    for lab in labs]}
 
 
-def plot_log(path: str, result: dict, out: Path, fmt: LogFormat | None = None) -> None:
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise LogError('--plot needs matplotlib: pip install "rhex_gym[plot]"') from None
-    log = read_log(path, fmt=fmt)
-    fig, ax = plt.subplots(figsize=(9, 3.2))
-    x = periodic_part(log)
-    for c, name in enumerate(log.names):
-        ax.plot(log.t, x[:, c], lw=0.8, label=name)
-    starts = result.get("starts") or []
-    grounds = sorted(set(result["labels"]))
-    colours = {g: plt.cm.tab10(i % 10) for i, g in enumerate(grounds)}
-    for i, lab in enumerate(result["labels"][:max(0, len(starts) - 1)]):
-        ax.axvspan(starts[i], starts[i + 1], color=colours[lab],
-                   alpha=0.25 if result["steady"][i] else 0.08, lw=0)
-        ax.text(0.5 * (starts[i] + starts[i + 1]), ax.get_ylim()[1], lab, ha="center",
-                va="top", fontsize=7)
-    ax.set_xlabel("t [s]")
-    ax.set_title(f"{Path(path).name}: {result['log_label']} (shaded: strides by label, dark: "
-                 "steady)", fontsize=9)
-    ax.legend(fontsize=7, loc="lower right", ncol=min(4, len(log.names)))
-    fig.tight_layout()
-    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(out)
+def segments_of(labels: list[str], starts: list[float]) -> list[dict]:
+    """Runs of strides with the same label (``LogLabels.segments``)."""
+    out: list[dict] = []
+    for i, lab in enumerate(labels):
+        if out and out[-1]["ground"] == lab:
+            out[-1]["to"], out[-1]["strides"] = starts[i + 1], out[-1]["strides"] + 1
+        else:
+            out.append({"ground": lab, "from": starts[i], "to": starts[i + 1], "strides": 1})
+    return out
+
+
+def summary(path: str, r: dict) -> str:
+    """One line per log: its label and agreement, and the grounds it crossed when several."""
+    agree = r.get("agreement")
+    head = f"{path}: {r['log_label'] or '-'} ({sum(r['steady'])} of {len(r['steady'])} " \
+        "strides steady" + ("" if agree is None else f", agreement {agree:.2f}") + ")"
+    segs = [sg for sg in r.get("segments", []) if sg["ground"]]
+    if len({sg["ground"] for sg in segs}) <= 1:
+        return head
+    runs = [sg for sg in segs if sg["strides"] >= MIN_SEGMENT_STRIDES] or segs
+    return head + "\n" + "\n".join(
+        f"  {sg['ground']:>10s}  {sg['from']:8.2f} - {sg['to']:8.2f} s  {sg['strides']:4d} "
+        "strides" for sg in runs) + (f"\n  ({len(segs) - len(runs)} shorter runs of under "
+                                     f"{MIN_SEGMENT_STRIDES} strides not shown)"
+                                     if len(runs) < len(segs) else "")
+
+
+MIN_SEGMENT_STRIDES = 3  # runs of fewer strides are left out of the printed segments
+
+
+def classify_paths(paths: list[str], table, period: float | None, fmt: LogFormat | None,
+                   strict: bool) -> tuple[list[tuple[str, object, dict]], list[LogFailure]]:
+    """(path, log, result) for each log that could be classified, and the failures."""
+    failures: list[LogFailure] = []
+    logs = []
+    for path in paths:
+        try:
+            logs.append((path, read_log(path, fmt=fmt)))
+        except (LogError, OSError) as e:
+            if strict:
+                raise
+            failures.append(failure(e, path))
+    out = []
+    if isinstance(table, LogTable):
+        cut = stride_logs([log for _, log in logs], table.k, period, table.derivatives,
+                          table.align_channel, strict=strict)
+        failures += cut.failures
+        for path, log in logs:
+            if id(log) in cut.periods:
+                try:
+                    res = classify_log(log, table, cut.periods[id(log)],
+                                       period_source=cut.sources[id(log)])
+                    out.append((path, log, res.as_dict()))
+                except LogError as e:
+                    if strict:
+                        raise
+                    failures.append(failure(e, log.source))
+        return out, failures
+    for path, log in logs:
+        try:
+            out.append((path, log, classify_env_one(log, table)))
+        except LogError as e:
+            if strict:
+                raise
+            failures.append(failure(e, log.source))
+    return out, failures
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,60 +268,109 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("logs", nargs="+", help=".csv or .npz logs")
     c.add_argument("--table", required=True, help="a table of `rhex-logs build`, or a marker "
                    "table of the wrapper for the env's own logs")
-    c.add_argument("--period", type=_positive(float), default=None, help="gait period [s]")
+    c.add_argument("--period", type=_period, default=None, metavar="S|consensus",
+                   help="gait period [s], or 'consensus' of the logs given (see crossval)")
     c.add_argument("--json", type=Path, default=None, help="write the results here")
     c.add_argument("--plot", type=Path, default=None,
-                   help="a PNG per log (LOG's name appended when several logs)")
+                   help="a PNG per log (LOG's name appended when several logs): labels over "
+                        "time against the truth, and a stride's marker against its entry")
+    c.add_argument("--strict", action="store_true",
+                   help="stop at the first log that cannot be used (default: list it, go on)")
     _format_args(c)
     v = sub.add_parser("crossval", help="accuracy, cross-validated by log")
     v.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     v.add_argument("--folds", type=int, default=5, help="folds (logs, never strides, split)")
     v.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
     v.add_argument("--json", type=Path, default=None, help="write the results here")
+    v.add_argument("--baseline", action="store_true",
+                   help="also cross-validate a net on raw windows of each log, same folds")
+    v.add_argument("--baseline-window", type=_positive(float), default=DEFAULT_WINDOW,
+                   metavar="S", help="the baseline's window [s] from each log's start")
     _marker_args(v)
     _format_args(v)
     a = p.parse_args(argv)
     try:
         _format(a)  # checks the units before any file is read
         if a.cmd == "build":
-            if a.out.suffix != ".npz":
-                p.error(f"--out must end in .npz, got {str(a.out)!r}")
-            logs = read_labelled_logs(a.paths, _format(a))
-            table = build_table(logs, a.matcher, a.k, a.derivatives, a.period, a.align_channel)
-            table.save(a.out)
-            sizes = ", ".join(f"{g} ({len(s)})" for g, s in zip(table.labels, table.samples,
-                                                                strict=True))
-            print(f"wrote {a.out}: {len(table)} grounds (steady strides): {sizes}")
+            run_build(p, a)
         elif a.cmd == "classify":
-            table = load_table(a.table)
-            results = []
-            for path in a.logs:
-                r = classify_one(path, table, a.period, _format(a))
-                results.append(r)
-                print(f"{path}: {r['log_label'] or '-'} ({sum(r['steady'])} of "
-                      f"{len(r['steady'])} strides steady)")
-                if a.plot:
-                    out = a.plot if len(a.logs) == 1 else \
-                        a.plot.with_name(f"{a.plot.stem}-{Path(path).stem}{a.plot.suffix}")
-                    plot_log(path, r, out, _format(a))
-            if a.json:
-                write_json(a.json, results if len(results) > 1 else results[0])
+            run_classify(a)
         else:
-            logs = read_labelled_logs(a.paths, _format(a))
-            r = cross_validate(logs, a.folds, a.seed, matcher=a.matcher, k=a.k,
-                               derivatives=a.derivatives, period=a.period,
-                               align_channel=a.align_channel)
-            stride = r["per_stride_accuracy"]
-            print(f"{r['logs']} logs in {r['folds']} folds: {100 * r['per_log_accuracy']:.1f}% "
-                  f"of logs right, " + ("no steady stride" if stride is None else
-                                         f"{100 * stride:.1f}% of {r['steady_strides']} "
-                                         "steady strides"))
-            if a.json:
-                write_json(a.json, r)
+            run_crossval(a)
     except (LogError, TableError, OSError) as e:
         print(f"rhex-logs: error: {e}", file=sys.stderr)
         return 2
     return 0
+
+
+def run_build(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    if a.out.suffix != ".npz":
+        p.error(f"--out must end in .npz, got {str(a.out)!r}")
+    failures: list[LogFailure] = []
+    logs = read_labelled_logs(a.paths, _format(a), None if a.strict else failures)
+    cut = stride_logs(logs, a.k, a.period, a.derivatives, a.align_channel, strict=a.strict,
+                      progress=lambda d, n: _progress("strides", d, n))
+    report_failures(failures + cut.failures)
+    if not cut.logs:
+        raise LogError("build: no usable log")
+    table = build_table(cut.logs, a.matcher, a.k, a.derivatives, a.period, a.align_channel,
+                        periods=cut.periods)
+    table.save(a.out)
+    sizes = ", ".join(f"{g} ({len(s)})" for g, s in zip(table.labels, table.samples,
+                                                        strict=True))
+    print(f"wrote {a.out}: {len(table)} grounds from {len(cut.logs)} logs (strides): {sizes}")
+
+
+def run_classify(a: argparse.Namespace) -> None:
+    table = load_table(a.table)
+    done, failures = classify_paths(a.logs, table, a.period, _format(a), a.strict)
+    for path, log, r in done:
+        print(summary(path, r))
+        if a.plot:
+            from .plot import plot_log
+
+            out = a.plot if len(a.logs) == 1 else \
+                a.plot.with_name(f"{a.plot.stem}-{Path(path).stem}{a.plot.suffix}")
+            plot_log(log, r, out, table if isinstance(table, LogTable) else None)
+    report_failures(failures)
+    if a.json:
+        results = [r for _, _, r in done] + [{"source": f.source, "error": f.reason,
+                                               "kind": f.kind} for f in failures]
+        write_json(a.json, results if len(a.logs) > 1 else results[0])
+    if not done:
+        raise LogError("classify: no log could be classified")
+
+
+def run_crossval(a: argparse.Namespace) -> None:
+    failures: list[LogFailure] = []
+    logs = read_labelled_logs(a.paths, _format(a), None if a.strict else failures)
+    if not logs:
+        report_failures(failures)
+        raise LogError("crossval: no log could be read")
+    r = cross_validate(logs, a.folds, a.seed, strict=a.strict, failures=failures,
+                       progress=_progress, baseline=a.baseline_window if a.baseline else None,
+                       matcher=a.matcher, k=a.k, derivatives=a.derivatives, period=a.period,
+                       align_channel=a.align_channel)
+    report_failures([LogFailure(f["log"], f["reason"]) for f in r["failures"]])
+    print(f"{r['logs']} logs in {r['folds']} folds ({a.matcher}): "
+          f"{100 * r['per_log_accuracy']:.1f}% of logs right, "
+          f"{100 * r['per_stride_accuracy_all']:.1f}% of {r['strides']} strides"
+          + ("" if not r["steady_strides"] else
+             f" ({100 * r['per_stride_accuracy']:.1f}% of {r['steady_strides']} steady)"))
+    if r["lost"]:
+        print(f"{r['lost']} logs left out (above); counted as wrong: "
+              f"{100 * r['per_log_accuracy_counting_lost']:.1f}% of logs right")
+    sources = ", ".join(f"{n} {s}" for s, n in r["period_sources"].items())
+    print(f"periods: {sources}" + ("" if r["consensus_period"] is None else
+                                   f" (consensus {r['consensus_period']:.4g} s)"))
+    base = r["baseline"]
+    if base is not None:
+        print(f"baseline (a net on each log's first {base['window_s']:g} s of raw samples, "
+              f"same folds): " + ("no log long enough" if base["per_log_accuracy"] is None
+                                  else f"{100 * base['per_log_accuracy']:.1f}% of "
+                                       f"{base['logs']} logs right"))
+    if a.json:
+        write_json(a.json, r)
 
 
 if __name__ == "__main__":

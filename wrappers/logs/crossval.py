@@ -16,11 +16,28 @@ import numpy as np
 
 from .classify import build_table, classify_log, ground_of, strides_of
 from .io import JointLog, LogError
-from .strides import DEFAULT_LOG_K, PeriodError, estimate_period
+from .strides import DEFAULT_LOG_K, PeriodError, check_sampling, estimate_period
 
-# What a log that cannot be used raises (LogError is a ValueError; numpy's linear algebra
-# on a degenerate log, LinAlgError; overflow, ArithmeticError).
-USE_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+# What a log that cannot be used raises: a LogError that says why, or, on a log no check
+# foresaw, anything else (listed with its type, so that no log is lost without a reason).
+USE_ERRORS = (Exception,)
+
+
+# The kind of a failure, from words of its message (the first that matches).
+FAILURE_KINDS = (
+    ("constant", ("every channel is constant",)),
+    ("no period", ("no periodic structure", "no period")),
+    ("too short", ("at least 4 samples", "not one complete stride", "samples per stride")),
+    ("non-finite", ("must be finite", "missing value", "overflow", "invalid value")),
+    ("mixed rates", ("mixed sampling rates",)),
+    ("labels disagree", ("one source of truth",)),
+    ("channels", ("classifies the env's own logs", "the table's channels", "not an env log",
+                  "channels are in another order")),
+    ("no fundamental", ("no fundamental",)),
+    ("unreadable", ("no header row", "not a number", "fields, the header", "no time column",
+                    "not a readable", "no such log", "no array", "matches no column",
+                    "not a .csv", "is a .csv or .npz")),
+)
 
 
 @dataclass
@@ -30,15 +47,28 @@ class LogFailure:
     source: str
     reason: str
 
+    @property
+    def kind(self) -> str:
+        """What went wrong, in a word or two (``FAILURE_KINDS``; "other")."""
+        for kind, words in FAILURE_KINDS:
+            if any(w in self.reason for w in words):
+                return kind
+        return "other"
+
     def as_dict(self) -> dict:
-        return {"log": self.source, "reason": self.reason}
+        return {"log": self.source, "kind": self.kind, "reason": self.reason}
 
 
 def failure(e: Exception, source: str) -> LogFailure:
-    """The failure of ``source``: the error's message without the file name it starts with."""
-    msg = str(e)
+    """The failure of ``source``: the error's message without the file name it starts with,
+    on one line."""
+    msg = " ".join(str(e).split())
     prefix = f"{source}: "
-    return LogFailure(source, msg[len(prefix):] if msg.startswith(prefix) else msg)
+    if msg.startswith(prefix):
+        msg = msg[len(prefix):]
+    if not isinstance(e, (LogError, OSError)):
+        msg = f"{type(e).__name__}: {msg}"
+    return LogFailure(source, msg or type(e).__name__)
 
 
 @dataclass
@@ -52,56 +82,73 @@ class StridedLogs:
     failures: list[LogFailure]
 
 
-def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K, period: float | None = None,
-                derivatives: bool = False, align_channel: int | None = 0,
-                cache: dict | None = None, strict: bool = False,
+CONSENSUS = "consensus"  # period=: every log without a phase channel takes the consensus
+
+
+def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
+                period: float | str | None = None, derivatives: bool = False,
+                align_channel: int | None = 0, cache: dict | None = None, strict: bool = False,
                 progress: Callable[[int, int], None] | None = None) -> StridedLogs:
-    """Cut every log (module docstring). ``cache``: ``classify.strides_of``'s; ``progress``:
-    called with (logs done, logs) as it goes."""
+    """Cut every log (module docstring). ``period``: [s] for every log; None: each log's own
+    (phase channel, header, or estimated; the consensus where none is found); "consensus":
+    the consensus for every log without a phase channel or a header period (one open-loop
+    clock for the whole data set, whose period each short log estimates less well than all
+    of them together). ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs
+    done, logs) as it goes (estimating periods, then cutting strides)."""
+    if isinstance(period, str) and period != CONSENSUS:
+        raise LogError(f"period must be a number of seconds, None or {CONSENSUS!r}, got "
+                       f"{period!r}")
     cache = {} if cache is None else cache
     periods: dict[int, float | None] = {}
     sources: dict[int, str] = {}
     failures: list[LogFailure] = []
-    pending: list[JointLog] = []
     n = len(logs)
+
+    def lose(log: JointLog, e: Exception) -> None:
+        if strict:
+            raise e
+        periods.pop(id(log), None)
+        failures.append(failure(e, log.source))
+
+    pending = []
     for i, log in enumerate(logs):
         try:
+            check_sampling(log)
             if log.phase is not None:
                 periods[id(log)], sources[id(log)] = None, "phase"
-            elif period is not None or log.period is not None:
-                periods[id(log)] = period if period is not None else log.period
-                sources[id(log)] = "given" if period is not None else "header"
+            elif isinstance(period, float | int):
+                periods[id(log)], sources[id(log)] = float(period), "given"
+            elif log.period is not None:
+                periods[id(log)], sources[id(log)] = log.period, "header"
             else:
                 try:
                     periods[id(log)], sources[id(log)] = estimate_period(log), "estimated"
-                except PeriodError:
+                except PeriodError as e:
                     if strict:
                         raise
-                    pending.append(log)
-                    continue
-            strides_of(log, k, periods[id(log)], derivatives, align_channel, cache)
+                    pending.append((log, e))
         except USE_ERRORS as e:
-            if strict:
-                raise
-            periods.pop(id(log), None)
-            failures.append(failure(e, log.source))
+            lose(log, e)
         if progress is not None:
-            progress(i + 1 - len(pending), n)
-    estimated = [periods[id(g)] for g in logs if sources.get(id(g)) == "estimated"
-                 and id(g) in periods]
+            progress(i + 1, 2 * n)
+    estimated = [periods[id(g)] for g in logs if sources.get(id(g)) == "estimated"]
     consensus = float(np.median(estimated)) if estimated else None
-    for j, log in enumerate(pending):
+    for log, e in pending:
         if consensus is None:
-            failures.append(LogFailure(log.source, "no period of its own, and no other log's "
-                                                   "to take (give --period)"))
+            failures.append(LogFailure(log.source, f"{failure(e, log.source).reason}; and no "
+                                                   "other log's period to take (give --period)"))
         else:
+            periods[id(log)], sources[id(log)] = consensus, CONSENSUS
+    for i, log in enumerate(logs):
+        if id(log) in periods:
+            if period == CONSENSUS and sources[id(log)] == "estimated":
+                periods[id(log)], sources[id(log)] = consensus, CONSENSUS
             try:
-                strides_of(log, k, consensus, derivatives, align_channel, cache)
-                periods[id(log)], sources[id(log)] = consensus, "consensus"
+                strides_of(log, k, periods[id(log)], derivatives, align_channel, cache)
             except USE_ERRORS as e:
-                failures.append(failure(e, log.source))
+                lose(log, e)
         if progress is not None:
-            progress(n - len(pending) + j + 1, n)
+            progress(n + i + 1, 2 * n)
     usable = [g for g in logs if id(g) in periods]
     return StridedLogs(usable, periods, sources, consensus, failures)
 
@@ -127,10 +174,11 @@ def folds_by_log(logs: list[JointLog], folds: int, seed: int = 0) -> list[list[i
 def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: bool = False,
                    failures: list[LogFailure] | None = None,
                    progress: Callable[[str, int, int], None] | None = None,
-                   **table_args) -> dict:
-    """Accuracy per log and per steady stride, each fold's table built without its test logs.
+                   baseline: float | None = None, **table_args) -> dict:
+    """Accuracy per log and per stride, each fold's table built without its test logs.
     ``table_args`` go to ``build_table``; ``failures``: logs already lost (when read), listed
-    with the rest; ``progress(stage, done, total)``."""
+    with the rest; ``progress(stage, done, total)``; ``baseline``: a window [s] for the
+    raw-window net (``baseline.cross_validate_windows``) on the same folds."""
     cache: dict = {}
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
@@ -165,6 +213,11 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
                     stride_right += s and lab == t
         if progress is not None:
             progress("folds", f + 1, len(assignment))
+    base = None
+    if baseline is not None:
+        from .baseline import cross_validate_windows
+
+        base = cross_validate_windows(usable, assignment, baseline, seed)
     grounds = sorted({r["truth"] for r in rows} | {r["label"] for r in rows})
     confusion = {t: {p: sum(r["truth"] == t and r["label"] == p for r in rows) for p in grounds}
                  for t in grounds}
@@ -180,5 +233,5 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
             "consensus_period": cut.consensus,
             "period_sources": {s: sum(r["period_source"] == s for r in rows)
                                for s in sorted({r["period_source"] for r in rows})},
-            "confusion": confusion, "rows": rows,
+            "baseline": base, "confusion": confusion, "rows": rows,
             "fold_logs": [[usable[i].source for i in f] for f in assignment]}

@@ -28,11 +28,22 @@ def is_env_log(log: JointLog) -> bool:
     return not any(np.isnan(log.refs[:, log.names.index(c)]).any() for c in ENV_CHANNELS)
 
 
+def missing_env_columns(log: JointLog) -> list[str]:
+    """The columns of an env log that ``log`` lacks (``rhex_gym.walk_logs``' names)."""
+    from .io import GAIT_COLUMNS, PHASE, REF_SUFFIX
+
+    missing = [c for c in ENV_CHANNELS if c not in log.names]
+    missing += [c + REF_SUFFIX for c in ENV_CHANNELS if c in log.names and (
+        log.refs is None or np.isnan(log.refs[:, log.names.index(c)]).any())]
+    missing += [PHASE] * (log.phase is None) + list(GAIT_COLUMNS) * (log.gait is None)
+    return missing
+
+
 def env_strides(log: JointLog) -> list[dict[str, np.ndarray]]:
     """The stride records (``info["stride"]``'s fields the classifier reads) of an env log."""
     if not is_env_log(log):
-        raise LogError(f"{log.source}: not an env log (needs channels {ENV_CHANNELS} with "
-                       "'.ref' columns, 'phase' and the gait columns)")
+        raise LogError(f"{log.source}: not an env log: it lacks the columns "
+                       f"{missing_env_columns(log)}")
     starts = np.concatenate([[0], np.flatnonzero(np.diff(log.phase) < 0) + 1, [len(log.t)]])
     col = {c: log.names.index(c) for c in ENV_CHANNELS}
     out = []

@@ -185,7 +185,7 @@ def clean_rows(path: str, t: np.ndarray, x: np.ndarray, extra: dict[str, np.ndar
     order = np.flatnonzero(keep)
     order = order[np.argsort(t[order], kind="stable")]
     counts["unsorted"] = int(np.any(np.diff(order) < 0))
-    dup = np.concatenate([[False], np.diff(t[order]) == 0])
+    dup = np.concatenate([[False], np.diff(t[order]) == 0])[:len(order)]
     counts["repeated_times"] = int(dup.sum())
     order = order[~dup]
     if len(order) < n / 2:
@@ -298,6 +298,8 @@ def read_csv_log(path: str | Path, label: str | None = None,
         list(csv.reader(body, delimiter=delim))
     header = [h.strip() for h in rows[0]]
     data = rows[1:]
+    if not data:
+        raise LogError(f"{path}: a header and no data rows: at least 4 samples are needed")
     for i, r in enumerate(data):
         if len(r) != len(header):
             raise LogError(f"{path}: data row {i} has {len(r)} fields, the header {len(header)}")
@@ -434,28 +436,53 @@ def write_log(log: JointLog, path: str | Path) -> None:
     (write_csv_log if p.suffix.lower() == ".csv" else write_npz_log)(log, p)
 
 
-def read_labelled_logs(paths: list[str | Path], fmt: LogFormat | None = None
-                       ) -> list[JointLog]:
+def read_labelled_logs(paths: list[str | Path], fmt: LogFormat | None = None,
+                       failures: list | None = None) -> list[JointLog]:
     """Logs for building a table: files; folders whose name is the ground of the logs in them
-    (one folder per ground); or a folder of such ground folders. A log's own label (header or
-    column) wins over its folder's name."""
+    (one folder per ground); or a folder of such ground folders. A log in a ground folder
+    whose own label (header or ``label`` column) names another ground is refused: one source
+    of truth. ``failures``: a list to which each log that cannot be read is added (a
+    ``crossval.LogFailure``) while the rest are read; None: the first stops it all."""
+    from .crossval import failure
+
     logs = []
     for path in paths:
         p = Path(path)
         subdirs = sorted(d for d in p.iterdir() if d.is_dir()) if p.is_dir() else []
         if subdirs and not any(f.suffix.lower() in (".csv", ".npz") for f in p.iterdir()):
-            logs += read_labelled_logs(subdirs, fmt)
-        elif p.is_dir():
+            logs += read_labelled_logs(subdirs, fmt, failures)
+            continue
+        if p.is_dir():
             files = sorted(f for f in p.iterdir() if f.suffix.lower() in (".csv", ".npz"))
             if not files:
                 raise LogError(f"{p}: a ground folder with no .csv or .npz log")
-            for f in files:
-                log = read_log(f, fmt=fmt)
-                log.label = log.label or p.name
-                logs.append(log)
         else:
-            logs.append(read_log(p, fmt=fmt))
+            files = [p]
+        for f in files:
+            try:
+                log = read_log(f, fmt=fmt)
+                if p.is_dir():
+                    check_folder_label(log, p.name)
+                    log.label = p.name
+                logs.append(log)
+            except Exception as e:  # noqa: BLE001 - listed with its reason, the rest go on
+                if failures is None:
+                    raise
+                failures.append(failure(e, str(f)))
     return logs
+
+
+def check_folder_label(log: JointLog, folder: str) -> None:
+    """A log in the ground folder ``folder`` must not name another ground in its header or
+    its ``label`` column."""
+    named = {log.label} if log.label else set()
+    if log.row_labels is not None:
+        named |= {v for v in np.unique(log.row_labels).tolist() if v}
+    other = sorted(named - {folder})
+    if other:
+        raise LogError(f"{log.source}: its labels say {other} but it sits in the ground folder "
+                       f"{folder!r}; one source of truth: rename the folder after the ground, or "
+                       "drop the label column and header")
 
 
 def _write_atomic(path: Path, data: bytes) -> None:

@@ -28,10 +28,34 @@ import numpy as np
 
 from ..matchers import LdaMatcher, TemplateMatcher
 from .io import LogError
-from .mlp import Mlp
+from .mlp import Mlp, best_temperature, held_groups
 
 LOG_TABLE_FORMAT = 1
 LOG_MATCHERS = ("template", "learned", "mlp")
+DEFAULT_MATCHER = "learned"
+LOG_SHRINKAGE = "ledoit-wolf"  # the LDA's shrinkage, as the training markers call for
+
+
+def lda_log_posteriors(lda: LdaMatcher, x: np.ndarray) -> np.ndarray:
+    """(N, grounds) calibrated log posteriors of flattened markers x (N, D): the LDA's linear
+    scores divided by its temperature ``lda.temperature``."""
+    raw = lda.offsets[None] - (x / lda.scale) @ lda.precision_means.T
+    z = -raw / lda.temperature
+    z = z - z.max(axis=1, keepdims=True)
+    return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+
+
+def calibrated_lda(x: np.ndarray, y: np.ndarray, n: int, groups: np.ndarray) -> LdaMatcher:
+    """Shrinkage LDA (``LOG_SHRINKAGE``) on every marker, with the temperature that calibrates
+    the posteriors of a fit without 20% of the logs on those logs (``mlp``'s split)."""
+    lda = LdaMatcher(shrinkage=LOG_SHRINKAGE).fit_samples(x, y, n)
+    lda.temperature = 1.0
+    held = held_groups(groups, 0)
+    if held.any() and (~held).any() and len(np.unique(y[~held])) == n:
+        part = LdaMatcher(shrinkage=LOG_SHRINKAGE).fit_samples(x[~held], y[~held], n)
+        part.temperature = 1.0
+        lda.temperature = best_temperature(lda_log_posteriors(part, x[held]), y[held])
+    return lda
 
 
 @dataclass
@@ -42,7 +66,7 @@ class LogTable:
     k: int
     derivatives: bool = False
     align_channel: int = 0
-    matcher: str = "template"
+    matcher: str = DEFAULT_MATCHER
     groups: list[np.ndarray] | None = None  # per ground (S_g,): the log each marker came from
 
     def __post_init__(self) -> None:
@@ -69,10 +93,11 @@ class LogTable:
         x = np.concatenate([m / self.scale for m in self.samples])
         x = x.reshape(len(x), -1)
         y = np.concatenate([np.full(len(m), g) for g, m in enumerate(self.samples)])
+        groups = np.concatenate(self.groups)
         if self.matcher == "learned":
-            self._m = LdaMatcher().fit_samples(x, y, len(self.labels))
+            self._m = calibrated_lda(x, y, len(self.labels), groups)
         else:
-            self._m = Mlp().fit(x, y, len(self.labels), np.concatenate(self.groups))
+            self._m = Mlp().fit(x, y, len(self.labels), groups)
 
     @property
     def probabilistic(self) -> bool:
@@ -92,19 +117,25 @@ class LogTable:
         if self.matcher == "mlp":
             return -self._m.log_proba(z.reshape(len(z), -1))
         if self.matcher == "learned":
-            flat = z.reshape(len(z), -1) / self._m.scale
-            return self._m.offsets[None] - flat @ self._m.precision_means.T
+            return -lda_log_posteriors(self._m, z.reshape(len(z), -1))
         return np.stack([self._m.scores(m) for m in z])
 
     def margin(self, scores: np.ndarray) -> float:
-        if self.matcher == "mlp":
+        if self.matcher in ("learned", "mlp"):
             return LdaMatcher.margin(scores)
         return self._m.margin(scores)
 
     def check_log(self, names: tuple[str, ...], source: str) -> None:
         if tuple(names) != tuple(self.names):
-            raise LogError(f"{source}: channels {list(names)} do not match the table's "
-                           f"{list(self.names)} (same names, same order)")
+            missing = [n for n in self.names if n not in names]
+            extra = [n for n in names if n not in self.names]
+            what = (f"it lacks the table's channels {missing}" if missing else
+                    "its channels are in another order" if not extra else "")
+            what += ("; " if what and extra else "") + (f"the table has no {extra}" if extra
+                                                       else "")
+            raise LogError(f"{source}: {what}: the log's channels {list(names)}, the "
+                           f"table's {list(self.names)} (same names, same order; pick them "
+                           "with channels= / --channels)")
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:

@@ -2,12 +2,17 @@
 matcher of log tables and the raw-window baseline (``baseline``).
 
 One hidden layer of ReLU units (none: multinomial logistic regression) on standardised
-inputs, trained full-batch by Adam on the cross-entropy with an L2 penalty, from a seeded
-start, for a fixed number of epochs. Probabilities are calibrated by temperature scaling
-(Guo et al., "On calibration of modern neural networks", ICML 2017): the net is first
-trained on 80% of the training groups (logs), the temperature T that minimises the
-cross-entropy of the other 20% is found, and the net is trained again on everything and
-divides its logits by T. Scores are negative log posteriors, so that a log's strides add.
+inputs, trained by Adam on minibatches for the cross-entropy with an L2 penalty, from a
+seeded start, for a fixed number of epochs. Probabilities are calibrated by temperature
+scaling (Guo et al., "On calibration of modern neural networks", ICML 2017): the net is
+trained on 80% of the training groups (logs), and the temperature T that minimises the
+cross-entropy of the other 20% divides its logits. Scores are negative log posteriors, so
+that a log's strides add.
+
+The settings were chosen on the development set of ``rhex_gym.run_logs`` (2800 runs, 5-fold
+cross-validation by log, ``docs/offline_logs.md``): 20 minibatch epochs did as well as 300
+full-batch ones in a tenth of the time; whitening the inputs gained 2 points there and lost
+27 on synthetic logs of 18 channels, and is not done.
 """
 
 from __future__ import annotations
@@ -18,25 +23,27 @@ import numpy as np
 
 HIDDEN = 64  # hidden units (0: logistic regression)
 L2 = 1e-2  # weight penalty per unit of the mean cross-entropy
-EPOCHS = 300
-LEARNING_RATE = 0.01
+EPOCHS = 20
+BATCH = 256
+LEARNING_RATE = 3e-3
 CALIBRATION_SHARE = 0.2  # of the groups held out to fit the temperature
-TEMPERATURES = np.exp(np.linspace(math.log(0.25), math.log(20.0), 61))
+TEMPERATURES = np.exp(np.linspace(math.log(0.1), math.log(1000.0), 121))
 
 
 class Mlp:
     """``fit(x, y, n_classes, groups)``; ``log_proba(x)``; deterministic for a seed."""
 
     def __init__(self, hidden: int = HIDDEN, l2: float = L2, epochs: int = EPOCHS,
-                 learning_rate: float = LEARNING_RATE, seed: int = 0):
+                 learning_rate: float = LEARNING_RATE, seed: int = 0, batch: int = BATCH):
         self.hidden, self.l2, self.epochs, self.lr, self.seed = \
             hidden, l2, epochs, learning_rate, seed
+        self.batch = batch
         self.temperature = 1.0
 
     # -- training -------------------------------------------------------------------------
     def _train(self, x: np.ndarray, y: np.ndarray, n_classes: int) -> list[np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        z = (x - self.mean) / self.scale
+        z = self._inputs(x)
         d = z.shape[1]
         params = []
         if self.hidden:
@@ -48,20 +55,28 @@ class Mlp:
         v = [np.zeros_like(p) for p in params]
         target = np.eye(n_classes)[y]
         n = len(z)
-        for it in range(1, self.epochs + 1):
-            h, pre = self._hidden(params, z)
-            p = _softmax(h @ params[-2] + params[-1])
-            g = (p - target) / n
-            grads = [h.T @ g + self.l2 * params[-2], g.sum(axis=0)]
-            if self.hidden:
-                gh = (g @ params[-2].T) * (pre > 0)
-                grads = [z.T @ gh + self.l2 * params[0], gh.sum(axis=0), *grads]
-            for i, gr in enumerate(grads):
-                m[i] = 0.9 * m[i] + 0.1 * gr
-                v[i] = 0.999 * v[i] + 0.001 * gr * gr
-                step = (m[i] / (1 - 0.9 ** it)) / (np.sqrt(v[i] / (1 - 0.999 ** it)) + 1e-8)
-                params[i] = params[i] - self.lr * step
+        it = 0
+        for _ in range(self.epochs):
+            order = rng.permutation(n)
+            for lo in range(0, n, self.batch):
+                rows = order[lo:lo + self.batch]
+                zb = z[rows]
+                h, pre = self._hidden(params, zb)
+                g = (_softmax(h @ params[-2] + params[-1]) - target[rows]) / len(rows)
+                grads = [h.T @ g + self.l2 * params[-2], g.sum(axis=0)]
+                if self.hidden:
+                    gh = (g @ params[-2].T) * (pre > 0)
+                    grads = [zb.T @ gh + self.l2 * params[0], gh.sum(axis=0), *grads]
+                it += 1
+                for i, gr in enumerate(grads):
+                    m[i] = 0.9 * m[i] + 0.1 * gr
+                    v[i] = 0.999 * v[i] + 0.001 * gr * gr
+                    step = (m[i] / (1 - 0.9 ** it)) / (np.sqrt(v[i] / (1 - 0.999 ** it)) + 1e-8)
+                    params[i] = params[i] - self.lr * step
         return params
+
+    def _inputs(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.mean) / self.scale
 
     def _hidden(self, params: list[np.ndarray], z: np.ndarray):
         if not self.hidden:
@@ -70,24 +85,27 @@ class Mlp:
         return np.maximum(pre, 0.0), pre
 
     def _logits(self, params: list[np.ndarray], x: np.ndarray) -> np.ndarray:
-        h, _ = self._hidden(params, (x - self.mean) / self.scale)
+        h, _ = self._hidden(params, self._inputs(x))
         return h @ params[-2] + params[-1]
 
     def fit(self, x: np.ndarray, y: np.ndarray, n_classes: int,
             groups: np.ndarray | None = None) -> Mlp:
         """x (N, D), y (N,) in 0 .. n_classes - 1; ``groups`` (N,): which log each row comes
-        from, so that the calibration split holds out whole logs (None: each row its own)."""
+        from, so that the calibration split holds out whole logs (None: each row its own).
+        Without every class among the 80%, the net trains on all rows, uncalibrated."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.int64)
         self.n_classes = int(n_classes)
         self.mean = x.mean(axis=0)
         self.scale = x.std(axis=0) + 1e-9
         groups = np.arange(len(x)) if groups is None else np.asarray(groups)
-        held = _held_groups(groups, self.seed)
+        held = held_groups(groups, self.seed)
         if held.any() and (~held).any() and len(np.unique(y[~held])) == n_classes:
             params = self._train(x[~held], y[~held], n_classes)
             self.temperature = best_temperature(self._logits(params, x[held]), y[held])
-        self.params = self._train(x, y, n_classes)
+            self.params = params
+        else:  # too few logs to hold some out: uncalibrated (T = 1)
+            self.params = self._train(x, y, n_classes)
         return self
 
     def log_proba(self, x: np.ndarray) -> np.ndarray:
@@ -96,7 +114,7 @@ class Mlp:
         return _log_softmax(logits)
 
 
-def _held_groups(groups: np.ndarray, seed: int) -> np.ndarray:
+def held_groups(groups: np.ndarray, seed: int) -> np.ndarray:
     names = np.unique(groups)
     rng = np.random.default_rng(seed + 1)
     held = rng.permutation(len(names))[:int(round(CALIBRATION_SHARE * len(names)))]

@@ -303,6 +303,21 @@ def _stride_values(values: np.ndarray | None, t: np.ndarray, start: float, end: 
     return tuple(float(v) for v in got[0]) if np.all(got == got[0]) else None
 
 
+MIXED_RATE = 1.5  # a log whose 10th and 90th percentile sample steps differ more is refused
+
+
+def check_sampling(log: JointLog) -> None:
+    """A log that can be cut: not every channel constant, and one sampling rate (strides,
+    bins and the noise estimate assume it; jitter and a few dropped rows are fine)."""
+    if np.all(np.ptp(log.channels, axis=0) == 0):
+        raise LogError(f"{log.source}: every channel is constant: no gait in it")
+    dt = np.diff(log.t)
+    lo, hi = np.percentile(dt, [10, 90])
+    if hi > MIXED_RATE * lo:
+        raise LogError(f"{log.source}: mixed sampling rates (sample steps from {lo:.4g} to "
+                       f"{hi:.4g} s); resample the log to one rate")
+
+
 def log_strides(log: JointLog, k: int = DEFAULT_LOG_K, period: float | None = None,
                 derivatives: bool = False, align_channel: int | None = 0) -> LogStrides:
     """The log's complete strides and their markers (module docstring). ``align_channel``
@@ -310,6 +325,7 @@ def log_strides(log: JointLog, k: int = DEFAULT_LOG_K, period: float | None = No
     with the log), so markers keep the lag between the clock and the legs."""
     if k < 2:
         raise LogError(f"{log.source}: k (marker bins) must be >= 2, got {k}")
+    check_sampling(log)
     period = period if period is not None else log.period
     if period is not None and not period > 0:
         raise LogError(f"{log.source}: period must be a positive number of seconds, got "

@@ -1,0 +1,119 @@
+"""The log classifier on short runs from rest (``rhex_gym.run_logs``): the development set of
+the hard case, measured for each matcher and the raw-window baseline, and what each choice
+of ``wrappers.logs`` buys there.
+
+    python experiments/log_dev_set.py [--per-ground 200] [--json results/log_dev_set.json]
+        [--write DIR]
+
+Two sets of 14 grounds x ``--per-ground`` runs of 10 s at 10 Hz from rest: "clean" (each
+ground's parameters as listed, the runs differing by placement, rough patches and sensor
+noise) and "perturbed" (every ground parameter also drawn within +-10% per run). 5-fold
+cross-validation by log. Rows:
+
+- each matcher (template, learned, mlp) with the defaults, and with ``period="consensus"``;
+- the baseline: a net on each run's first 4 s of raw samples, on the same folds;
+- ablations (learned): every stride weighted alike, the transient first one included (what
+  the weights buy); markers phased from the log's start (``align_channel=None``); every log
+  standardised channel by channel before anything (what per-log standardisation removes);
+  the true period given.
+
+``--write DIR``: also write the clean set as CSV, one folder per ground, for ``rhex-logs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from experiments._common import write_json_atomic  # noqa: E402
+from rhex_gym.run_logs import DEV_GAIT, dev_set  # noqa: E402
+from wrappers.logs import JointLog, cross_validate, write_log  # noqa: E402
+from wrappers.logs import classify as log_classify  # noqa: E402
+
+SETS = {"clean": 0.0, "perturbed": 0.1}
+
+
+def standardised(logs: list[JointLog]) -> list[JointLog]:
+    """Each log's channels at zero mean and unit spread (what per-log standardisation does)."""
+    out = []
+    for log in logs:
+        x = log.channels - log.channels.mean(axis=0)
+        s = x.std(axis=0)
+        out.append(JointLog(log.t, x / np.where(s > 0, s, 1.0), log.names, label=log.label,
+                            source=log.source))
+    return out
+
+
+def uniform_weights(d, threshold):
+    """The ablation: every stride alike, the first included (a log's mean marker)."""
+    return np.ones(len(d))
+
+
+def run(name: str, logs: list[JointLog], **kwargs) -> dict:
+    t0 = time.perf_counter()
+    r = cross_validate(logs, 5, 0, **kwargs)
+    row = {"row": name, **{k: v for k, v in kwargs.items()},
+           "per_log_accuracy": r["per_log_accuracy"],
+           "per_stride_accuracy": r["per_stride_accuracy_all"], "strides": r["strides"],
+           "steady_strides": r["steady_strides"], "logs": r["logs"], "lost": r["lost"],
+           "period_sources": r["period_sources"], "consensus_period_s": r["consensus_period"],
+           "seconds": time.perf_counter() - t0}
+    if r["baseline"] is not None:
+        row["baseline"] = {k: r["baseline"][k] for k in ("window_s", "samples", "logs",
+                                                           "per_log_accuracy")}
+    base = f", baseline {100 * row['baseline']['per_log_accuracy']:.1f}%" \
+        if "baseline" in row else ""
+    print(f"  {name:28s} logs {100 * row['per_log_accuracy']:5.1f}%  strides "
+          f"{100 * row['per_stride_accuracy']:5.1f}% of {row['strides']}{base}  "
+          f"({row['seconds']:.0f} s)", flush=True)
+    return row
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--per-ground", type=int, default=200)
+    p.add_argument("--seed", type=int, default=2)
+    p.add_argument("--json", type=Path, default=ROOT / "results" / "log_dev_set.json")
+    p.add_argument("--write", type=Path, default=None)
+    a = p.parse_args()
+    out = {"per_ground": a.per_ground, "seed": a.seed, "sets": {}}
+    for set_name, perturb in SETS.items():
+        logs = dev_set(a.per_ground, a.seed, perturb)
+        print(f"{set_name}: {len(logs)} runs", flush=True)
+        rows = [run("template", logs, matcher="template", baseline=4.0)]
+        for matcher in ("learned", "mlp"):
+            rows.append(run(matcher, logs, matcher=matcher))
+        for matcher in ("template", "learned", "mlp"):
+            rows.append(run(f"{matcher}, consensus period", logs, matcher=matcher,
+                            period="consensus"))
+        rows.append(run("learned, true period", logs, matcher="learned",
+                        period=DEV_GAIT.period))
+        rows.append(run("learned, phased from start", logs, matcher="learned",
+                        align_channel=None))
+        rows.append(run("learned, standardised logs", standardised(logs), matcher="learned"))
+        default = log_classify.stride_weights
+        log_classify.stride_weights = uniform_weights
+        try:
+            rows.append(run("learned, strides alike", logs, matcher="learned"))
+        finally:
+            log_classify.stride_weights = default
+        out["sets"][set_name] = {"perturb": perturb, "rows": rows}
+        if a.write is not None and set_name == "clean":
+            for i, log in enumerate(logs):
+                folder = a.write / log.label
+                folder.mkdir(parents=True, exist_ok=True)
+                write_log(log, folder / f"run{i:05d}.csv")
+            print(f"wrote {len(logs)} logs under {a.write}")
+    write_json_atomic(a.json, out)
+    print(f"wrote {a.json}")
+
+
+if __name__ == "__main__":
+    main()
