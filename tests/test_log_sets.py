@@ -200,3 +200,19 @@ def test_development_set_runs_from_rest_on_rough_perturbed_ground():
     with pytest.raises(ValueError, match="perturb must be in"):
         rough_track("sand", 1.5, 0.3, np.random.default_rng(0))
     assert len(DEV_GROUNDS) == 14
+
+
+def test_crossval_command_with_consensus_start_and_baseline(tmp_path, capsys):
+    logs = dev_set(4, seed=6, grounds=("k30000", "ice", "mud"))
+    folder = ground_folders(tmp_path, logs, bad=False)
+    out = tmp_path / "cv.json"
+    assert logs_main(["crossval", str(folder), "--folds", "4", "--period", "consensus",
+                      "--align-channel", "start", "--baseline", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["period_sources"] == {"consensus": 12} and abs(r["consensus_period"] - 2.4) < 0.05
+    printed = capsys.readouterr().out
+    assert "baseline (a net on each log's first 4 s" in printed and "learned" in printed
+    with pytest.raises(SystemExit):
+        logs_main(["crossval", str(folder), "--period", "often"])
+    with pytest.raises(SystemExit):
+        logs_main(["crossval", str(folder), "--align-channel", "-1"])
