@@ -13,9 +13,9 @@ cross-validation by log. Rows:
 - each matcher (template, learned, mlp) with the defaults, and with ``period="consensus"``;
 - the baseline: a net on each run's first 4 s of raw samples, on the same folds;
 - ablations (learned): every stride weighted alike, the transient first one included (what
-  the weights buy); markers phased from the log's start (``align_channel=None``); every log
-  standardised channel by channel before anything (what per-log standardisation removes);
-  the true period given.
+  the weights buy); markers phased from the first channel's peak (``align_channel=0``;
+  "auto" phases these runs from their start); every log standardised channel by channel
+  before anything (what per-log standardisation removes); the true period given.
 
 ``--write DIR``: also write the clean set as CSV, one folder per ground, for ``rhex-logs``.
 """
@@ -64,6 +64,7 @@ def run(name: str, logs: list[JointLog], **kwargs) -> dict:
            "per_stride_accuracy": r["per_stride_accuracy_all"], "strides": r["strides"],
            "steady_strides": r["steady_strides"], "logs": r["logs"], "lost": r["lost"],
            "period_sources": r["period_sources"], "consensus_period_s": r["consensus_period"],
+           "align_channel": r["align_channel"], "start_concentration": r["start_concentration"],
            "seconds": time.perf_counter() - t0}
     if r["baseline"] is not None:
         row["baseline"] = {k: r["baseline"][k] for k in ("window_s", "samples", "logs",
@@ -95,8 +96,8 @@ def main() -> None:
                             period="consensus"))
         rows.append(run("learned, true period", logs, matcher="learned",
                         period=DEV_GAIT.period))
-        rows.append(run("learned, phased from start", logs, matcher="learned",
-                        align_channel=None))
+        rows.append(run("learned, phased from channel 0", logs, matcher="learned",
+                        align_channel=0))
         rows.append(run("learned, standardised logs", standardised(logs), matcher="learned"))
         default = log_classify.stride_weights
         log_classify.stride_weights = uniform_weights

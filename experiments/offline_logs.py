@@ -10,7 +10,8 @@
    phase channel, resampled to 100 and 20 Hz; a table built from labelled logs (one uniform
    Table I ground per log), cross-validated by log.
 4. Synthetic logs (``wrappers.logs.synthetic``): 8 grounds; accuracy per log in 5-fold
-   cross-validation by log against sensor noise, sample rate and channel count.
+   cross-validation by log against sensor noise, sample rate and channel count; and the
+   estimated period's error.
 """
 
 from __future__ import annotations
@@ -32,12 +33,13 @@ from wrappers.logs import (  # noqa: E402
     JointLog,
     classify_env_log,
     cross_validate,
+    estimate_period,
     log_strides,
     read_log,
     write_log,
 )
 from wrappers.logs import classify as log_classify  # noqa: E402
-from wrappers.logs.synthetic import synthetic_logs  # noqa: E402
+from wrappers.logs.synthetic import synthetic_log, synthetic_logs  # noqa: E402
 from wrappers.observation import DEFAULT_TABLE  # noqa: E402
 from wrappers.table import MarkerTable  # noqa: E402
 
@@ -131,6 +133,23 @@ def synthetic(per_ground: int) -> list[dict]:
     return rows
 
 
+def period_accuracy(logs_per_case: int = 200) -> list[dict]:
+    """``estimate_period`` on synthetic logs at 20 Hz (noise 0.05, no jitter, so the true
+    period is 1 s): the relative error, median and largest, for 3 and 20 strides a log."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for strides in (3.0, 20.0):
+        err = [abs(estimate_period(synthetic_log(i % 8, strides=strides, jitter=0.0,
+                                                 noise=0.05, rate=20.0, rng=rng)) - 1.0)
+               for i in range(logs_per_case)]
+        rows.append({"strides": strides, "logs": logs_per_case,
+                     "median_relative_error": float(np.median(err)),
+                     "max_relative_error": float(np.max(err))})
+        print(f"period of {strides:g}-stride logs: {100 * np.median(err):.4f}% from the truth "
+              f"in the median, {100 * np.max(err):.4f}% at most")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0].replace("``", ""))
     p.add_argument("--out", type=Path, default=ROOT / "results" / "offline_logs.json")
@@ -143,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict:
             p.error(f"--{name.replace('_', '-')} must be >= 2, got {getattr(a, name)}")
     out = {"command": "python experiments/offline_logs.py", "round_trip": round_trip(),
            "steady_rel": steady_agreement((0.01, 0.02, 0.03, 0.05, 0.1)),
+           "period_accuracy": period_accuracy(),
            "env_as_robot": env_as_robot(a.seeds, a.strides),
            "synthetic": synthetic(a.per_ground)}
     write_json_atomic(a.out, out)

@@ -33,7 +33,16 @@ import numpy as np
 from ..poincare import DEFAULT_Z
 from .io import JointLog, LogError
 from .log_table import DEFAULT_MATCHER, LogTable
-from .strides import DEFAULT_LOG_K, REFINE_HARMONICS, LogStrides, log_strides, periodic_part
+from .strides import (
+    AUTO,
+    DEFAULT_LOG_K,
+    REFINE_HARMONICS,
+    LogStrides,
+    estimate_period,
+    log_strides,
+    periodic_part,
+    resolve_align,
+)
 
 STEADY_REL = 0.02  # noise-free RMS change of a steady stride, in units of the channel spread
 
@@ -182,12 +191,17 @@ def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray
 
 def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = DEFAULT_LOG_K,
                 derivatives: bool = False, period: float | None = None,
-                align_channel: int | None = 0, cache: dict | None = None,
+                align_channel: int | str | None = AUTO, cache: dict | None = None,
                 periods: dict | None = None) -> LogTable:
     """A table from labelled logs (``table_strides``). ``periods``: a period [s] per log
-    (``id(log)``), as ``stride_logs`` chose them, else ``period`` for all."""
+    (``id(log)``), as ``stride_logs`` chose them, else ``period`` for all; ``align_channel``
+    "auto": as ``strides.resolve_align`` finds for these logs."""
     if not logs:
         raise LogError("build_table: no logs")
+    if align_channel == AUTO:
+        own = [(periods or {}).get(id(g), period) or g.period or
+               (None if g.phase is not None else estimate_period(g)) for g in logs]
+        align_channel, _ = resolve_align(logs, own)
     names = logs[0].names
     by_label: dict[str, list[np.ndarray]] = {}
     groups: dict[str, list[int]] = {}

@@ -44,7 +44,7 @@ from .io import (
     read_log,
 )
 from .log_table import DEFAULT_MATCHER, LOG_MATCHERS, LogTable
-from .strides import DEFAULT_LOG_K
+from .strides import AUTO, DEFAULT_LOG_K
 
 
 def _positive(kind):
@@ -91,10 +91,12 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
                         "for every log, for all of them (one open-loop clock for the whole data "
                         "set). Default: each log's phase channel, header, or its own estimate, "
                         "the consensus where none is found")
-    p.add_argument("--align-channel", type=_align, default=0, metavar="N|start",
-                   help="without a phase channel, markers are phased from this channel's peak "
-                        "(N, from 0), or from the log's start ('start': every log starts at "
-                        "its clock's phase 0, as a CPG started with the log)")
+    p.add_argument("--align-channel", type=_align, default=AUTO, metavar="auto|start|N",
+                   help="without a phase channel, markers are phased from each log's start "
+                        "('start': every log starts at its clock's phase 0, as a CPG started "
+                        "with the log), or from channel N's peak (from 0); 'auto' (default): "
+                        "'start' when the logs' first channels show them starting at one phase, "
+                        "else 0")
     p.add_argument("--strict", action="store_true",
                    help="stop at the first log that cannot be used (default: list it, go on)")
 
@@ -103,16 +105,19 @@ def _period(text: str) -> float | str:
     return CONSENSUS if text == CONSENSUS else _positive(float)(text)
 
 
-def _align(text: str) -> int | None:
-    if text == "start":
-        return None
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a channel number or 'start', got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"a channel number is >= 0, got {value}")
-    return value
+def _align(text: str) -> int | str | None:
+    """'auto', 'start', or a channel number (a whole number >= 0)."""
+    from rhex_gym.cli import seed_value
+
+    return {"start": None, AUTO: AUTO}[text] if text in ("start", AUTO) else seed_value(text)
+
+
+def alignment(r: dict) -> str:
+    """How a cross-validation phased its markers, in words."""
+    conc = r.get("start_concentration")
+    why = "" if conc is None else f", the logs' start phases concentrated at R = {conc:.2f}"
+    return ("each log's start" if r["align_channel"] == "start" else
+            f"channel {r['align_channel']}'s peak") + why
 
 
 def _progress(stage: str, done: int, total: int) -> None:
@@ -313,7 +318,7 @@ def run_build(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
     report_failures(failures + cut.failures)
     if not cut.logs:
         raise LogError("build: no usable log")
-    table = build_table(cut.logs, a.matcher, a.k, a.derivatives, a.period, a.align_channel,
+    table = build_table(cut.logs, a.matcher, a.k, a.derivatives, a.period, cut.align_channel,
                         periods=cut.periods)
     table.save(a.out)
     sizes = ", ".join(f"{g} ({len(s)})" for g, s in zip(table.labels, table.samples,
@@ -362,7 +367,8 @@ def run_crossval(a: argparse.Namespace) -> None:
               f"{100 * r['per_log_accuracy_counting_lost']:.1f}% of logs right")
     sources = ", ".join(f"{n} {s}" for s, n in r["period_sources"].items())
     print(f"periods: {sources}" + ("" if r["consensus_period"] is None else
-                                   f" (consensus {r['consensus_period']:.4g} s)"))
+                                   f" (consensus {r['consensus_period']:.4g} s)")
+          + f"; markers phased from {alignment(r)}")
     base = r["baseline"]
     if base is not None:
         print(f"baseline (a net on each log's first {base['window_s']:g} s of raw samples, "

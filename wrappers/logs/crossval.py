@@ -9,6 +9,7 @@ set's consensus period, the median of the periods estimated for the other logs, 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,7 +17,14 @@ import numpy as np
 
 from .classify import build_table, classify_log, ground_of, strides_of
 from .io import JointLog, LogError
-from .strides import DEFAULT_LOG_K, PeriodError, check_sampling, estimate_period
+from .strides import (
+    AUTO,
+    DEFAULT_LOG_K,
+    PeriodError,
+    check_sampling,
+    estimate_period,
+    resolve_align,
+)
 
 # What a log that cannot be used raises: a LogError that says why, or, on a log no check
 # foresaw, anything else (listed with its type, so that no log is lost without a reason).
@@ -80,6 +88,8 @@ class StridedLogs:
     sources: dict[int, str]  # id(log) -> "phase", "given", "header", "estimated", "consensus"
     consensus: float | None  # the median estimated period [s]
     failures: list[LogFailure]
+    align_channel: int | None = 0  # as resolved ("auto": None when the logs start together)
+    start_concentration: float = math.nan  # R of the logs' start phases (``shared_start``)
 
 
 CONSENSUS = "consensus"  # period=: every log without a phase channel takes the consensus
@@ -87,14 +97,18 @@ CONSENSUS = "consensus"  # period=: every log without a phase channel takes the 
 
 def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 period: float | str | None = None, derivatives: bool = False,
-                align_channel: int | None = 0, cache: dict | None = None, strict: bool = False,
+                align_channel: int | str | None = AUTO, cache: dict | None = None,
+                strict: bool = False,
                 progress: Callable[[int, int], None] | None = None) -> StridedLogs:
     """Cut every log (module docstring). ``period``: [s] for every log; None: each log's own
     (phase channel, header, or estimated; the consensus where none is found); "consensus":
     the consensus for every log without a phase channel or a header period (one open-loop
     clock for the whole data set, whose period each short log estimates less well than all
-    of them together). ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs
-    done, logs) as it goes (estimating periods, then cutting strides)."""
+    of them together). ``align_channel``: a channel, None (from each log's start), or "auto":
+    from each log's start when the logs without a phase channel start at one phase of their
+    clock (``strides.shared_start`` on the first channel), else the first channel.
+    ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs done, logs) as it
+    goes (estimating periods, then cutting strides)."""
     if isinstance(period, str) and period != CONSENSUS:
         raise LogError(f"period must be a number of seconds, None or {CONSENSUS!r}, got "
                        f"{period!r}")
@@ -139,10 +153,16 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                                                    "other log's period to take (give --period)"))
         else:
             periods[id(log)], sources[id(log)] = consensus, CONSENSUS
+    if period == CONSENSUS:
+        for log in logs:
+            if sources.get(id(log)) == "estimated" and id(log) in periods:
+                periods[id(log)], sources[id(log)] = consensus, CONSENSUS
+    concentration = math.nan
+    if align_channel == AUTO:
+        known = [g for g in logs if id(g) in periods]
+        align_channel, concentration = resolve_align(known, [periods[id(g)] for g in known])
     for i, log in enumerate(logs):
         if id(log) in periods:
-            if period == CONSENSUS and sources[id(log)] == "estimated":
-                periods[id(log)], sources[id(log)] = consensus, CONSENSUS
             try:
                 strides_of(log, k, periods[id(log)], derivatives, align_channel, cache)
             except USE_ERRORS as e:
@@ -150,7 +170,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         if progress is not None:
             progress(n + i + 1, 2 * n)
     usable = [g for g in logs if id(g) in periods]
-    return StridedLogs(usable, periods, sources, consensus, failures)
+    return StridedLogs(usable, periods, sources, consensus, failures, align_channel,
+                       concentration)
 
 
 def folds_by_log(logs: list[JointLog], folds: int, seed: int = 0) -> list[list[int]]:
@@ -182,7 +203,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     cache: dict = {}
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
-            (("period", None), ("derivatives", False), ("align_channel", 0))}
+            (("period", None), ("derivatives", False), ("align_channel", AUTO))}
     cut = stride_logs(logs, k, cache=cache, strict=strict,
                       progress=None if progress is None else
                       (lambda d, n: progress("strides", d, n)), **args)
@@ -193,6 +214,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
             f"{f.source}: {f.reason}" for f in lost[:3]) + ")")
     assignment = folds_by_log(usable, folds, seed)
     table_args = {key: v for key, v in table_args.items() if key != "period"}
+    table_args["align_channel"] = cut.align_channel
     rows, stride_right, stride_n, all_right, all_n = [], 0, 0, 0, 0
     for f, test in enumerate(assignment):
         held = set(test)
@@ -231,6 +253,9 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
             "lost": len(lost),
             "failures": [x.as_dict() for x in lost],
             "consensus_period": cut.consensus,
+            "align_channel": "start" if cut.align_channel is None else cut.align_channel,
+            "start_concentration": None if math.isnan(cut.start_concentration) else
+            cut.start_concentration,
             "period_sources": {s: sum(r["period_source"] == s for r in rows)
                                for s in sorted({r["period_source"] for r in rows})},
             "baseline": base, "confusion": confusion, "rows": rows,

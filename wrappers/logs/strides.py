@@ -304,6 +304,48 @@ def _stride_values(values: np.ndarray | None, t: np.ndarray, start: float, end: 
 
 
 MIXED_RATE = 1.5  # a log whose 10th and 90th percentile sample steps differ more is refused
+AUTO = "auto"  # align_channel=: from the log's start when the logs start with their clock
+START_CONCENTRATION = 0.5  # the least mean resultant length of the logs' start phases
+START_P = 1e-3  # ... and the most Rayleigh p-value (a uniform start phase rejected)
+
+
+def start_phase(log: JointLog, period: float, channel: int = 0) -> float:
+    """Where in its cycle (0 .. 1) the log starts, read from ``channel``'s fundamental."""
+    return float(((fundamental_peak(log, period, channel) - log.t[0]) / period) % 1.0)
+
+
+def rayleigh_p(phases: np.ndarray) -> float:
+    """The Rayleigh test's p-value that phases (cycles) are uniform on the circle (Zar,
+    Biostatistical Analysis, 4th ed., 1999, Eq. 27.4)."""
+    n = len(phases)
+    r_n = n * abs(np.mean(np.exp(2j * np.pi * np.asarray(phases))))
+    return float(math.exp(math.sqrt(1 + 4 * n + 4 * (n * n - r_n * r_n)) - (1 + 2 * n)))
+
+
+def shared_start(phases: list[float]) -> tuple[bool, float]:
+    """(do the logs start at one phase of their clock, the mean resultant length R): R at
+    least ``START_CONCENTRATION`` and the Rayleigh test rejecting a uniform start phase at
+    ``START_P``. A CPG started with each log gives R near 1 (the development set's runs:
+    0.9999); logs cut from a walk at random give R near 1 / sqrt(N)."""
+    if len(phases) < 2:
+        return False, math.nan
+    r = float(abs(np.mean(np.exp(2j * np.pi * np.asarray(phases)))))
+    return (r >= START_CONCENTRATION and rayleigh_p(np.asarray(phases)) < START_P), r
+
+
+def resolve_align(logs: list[JointLog], periods: list[float | None]) -> tuple[int | None, float]:
+    """``align_channel="auto"`` for these logs (each with its period; None: a phase channel,
+    or none found): None (from each log's start) when they start together (``shared_start``
+    on the first channel), else 0; and the concentration R."""
+    phases = []
+    for log, period in zip(logs, periods, strict=True):
+        if period is not None and log.phase is None:
+            try:
+                phases.append(start_phase(log, period))
+            except (LogError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+                pass  # the log fails where it is cut, with its reason
+    together, r = shared_start(phases)
+    return (None if together else 0), r
 
 
 def check_sampling(log: JointLog) -> None:
