@@ -28,13 +28,16 @@ from wrappers.logs.mlp import Mlp, best_temperature
 from wrappers.logs.synthetic import synthetic_log, synthetic_logs
 
 BAD_LOGS = {  # name: (file text, the kind of failure it must get)
-    "header_only.csv": ("t,q0,q1\n", "too short"),
-    "one_row.csv": ("t,q0,q1\n0,1,2\n", "too short"),
-    "nan_rows.csv": ("t,q0,q1\n" + "".join(f"{i / 20},nan,{i}\n" for i in range(60)),
+    "header_only.csv": ("t,q0,q1,q2\n", "too short"),
+    "one_row.csv": ("t,q0,q1,q2\n0,1,2,3\n", "too short"),
+    "nan_rows.csv": ("t,q0,q1,q2\n" + "".join(f"{i / 20},nan,{i},1\n" for i in range(60)),
                      "non-finite"),
-    "constant.csv": ("t,q0,q1\n" + "".join(f"{i / 20},1.5,2.5\n" for i in range(60)),
+    "constant.csv": ("t,q0,q1,q2\n" + "".join(f"{i / 20},1.5,2.5,3\n" for i in range(60)),
                      "constant"),
-    "text.csv": ("t,q0,q1\n0,a,b\n0.1,c,d\n", "unreadable"),
+    "text.csv": ("t,q0,q1,q2\n0,a,b,c\n0.1,c,d,e\n", "unreadable"),
+    "two_channels.csv": ("t,q0,q1\n" + "".join(f"{i / 20},{np.sin(i / 3)},{np.cos(i / 3)}\n"
+                                                for i in range(60)), "channels"),
+    "truncated.npz": ("PK\x03\x04 not a whole archive", "unreadable"),
 }
 
 
@@ -63,6 +66,53 @@ def test_bad_logs_are_listed_and_the_rest_cross_validated(tmp_path, capsys):
     assert logs_main(["crossval", str(folder), "--strict"]) == 2  # stops at the first
     assert logs_main(["build", str(folder), "--out", str(tmp_path / "t.npz")]) == 0
     assert "logs left out" in capsys.readouterr().err
+
+
+def test_settings_that_fail_every_log_are_refused_once(tmp_path, capsys):
+    logs = synthetic_logs(2, seed=0, grounds=2)
+    with pytest.raises(LogError, match="k \\(marker bins\\) must be a whole number >= 2"):
+        stride_logs(logs, k=1)
+    with pytest.raises(LogError, match="align channel 5 is not one of the logs' channels"):
+        stride_logs(logs, align_channel=5)
+    with pytest.raises(LogError, match="period must be a positive number of seconds"):
+        stride_logs(logs, period=-1.0)
+    with pytest.raises(LogError, match="build_table: period must be a number"):
+        build_table(logs, period="consensus")
+    with pytest.raises(SystemExit):
+        logs_main(["crossval", str(tmp_path), "--k", "1"])
+
+
+def test_unlabelled_logs_empty_and_hidden_folders_are_listed(tmp_path):
+    folder = ground_folders(tmp_path, synthetic_logs(4, seed=1, grounds=2), bad=False)
+    (folder / "g2").mkdir()  # an empty ground folder
+    (folder / ".ipynb_checkpoints").mkdir()  # hidden: not a ground
+    failures = []
+    logs = read_labelled_logs([folder], failures=failures)
+    assert len(logs) == 8 and [f.kind for f in failures] == ["empty folder"]
+    loose = synthetic_log(0, grounds=2, rng=np.random.default_rng(2))
+    loose.label = None
+    r = cross_validate([*logs, loose], folds=2)
+    assert r["logs"] == 8 and [f["kind"] for f in r["failures"]] == ["unlabelled"]
+    out = tmp_path / "build.json"
+    assert logs_main(["build", str(folder), "--out", str(tmp_path / "t.npz"), "--json",
+                      str(out)]) == 0
+    built = json.loads(out.read_text())
+    assert built["logs"] == 8 and built["failures"][0]["kind"] == "empty folder"
+    assert built["temperature"] > 0 and 0 <= built["shrinkage"] <= 1
+
+
+def test_a_short_log_classified_alone_takes_the_tables_consensus(tmp_path):
+    rng = np.random.default_rng(3)
+    table = build_table([synthetic_log(g % 3, grounds=3, strides=4.0, jitter=0.0, rng=rng)
+                         for g in range(9)])
+    table.period = 1.0
+    table.save(tmp_path / "t.npz")
+    short = tmp_path / "short.csv"
+    write_log(synthetic_log(1, grounds=3, strides=1.3, jitter=0.0, rng=rng), short)
+    out = tmp_path / "short.json"
+    assert logs_main(["classify", str(short), "--table", str(tmp_path / "t.npz"), "--json",
+                      str(out)]) == 0
+    assert json.loads(out.read_text())["period_source"] == "consensus"
 
 
 def test_a_log_without_its_own_period_takes_the_consensus():

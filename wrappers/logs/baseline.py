@@ -4,7 +4,8 @@ learned terrain classifier is commonly built from short runs.
 
 Each log's window is its first ``window`` seconds, resampled by linear interpolation onto
 ``round(window * rate)`` instants (``rate``: the median sample rate of the logs), every
-channel as logged (no clock, no strides, no reference). A log shorter than the window is
+channel as logged (its error against the reference where the log has ``.ref`` columns, as
+the markers use it); no clock, no strides. A log shorter than the window is
 left out with that reason. ``cross_validate_windows`` uses the folds it is given, so that the
 baseline and the markers are judged on the same logs.
 """

@@ -75,9 +75,12 @@ class LogLabels:
 
     def segments(self) -> list[dict]:
         """Runs of consecutive strides with the same label: ground, from and to [s], strides
-        (a log that crosses several grounds gets one per ground it crossed)."""
+        (a log that crosses several grounds gets one per ground it crossed); strides of
+        weight 0 (a log's first) are left out."""
         out: list[dict] = []
         for i, lab in enumerate(self.labels):
+            if self.weights is not None and self.weights[i] == 0 and len(self.labels) > 1:
+                continue
             if out and out[-1]["ground"] == lab:
                 out[-1]["to"] = self.starts[i + 1]
                 out[-1]["strides"] += 1
@@ -142,12 +145,12 @@ def strides_of(log: JointLog, k: int, period: float | None, derivatives: bool,
     """``log_strides`` and ``steady_flags`` of a log; ``cache`` (a dict) keeps them per log
     and settings, for a cross-validation that strides every log once."""
     key = (id(log), k, period, derivatives, align_channel)
-    if cache is not None and key in cache:
-        return cache[key]
+    if cache is not None and key in cache and cache[key][0] is log:  # not a freed log's id
+        return cache[key][1]
     st = log_strides(log, k, period, derivatives, align_channel)
     out = (st, *steady_flags(log, st))
     if cache is not None:
-        cache[key] = out
+        cache[key] = (log, out)
     return out
 
 
@@ -198,6 +201,9 @@ def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = D
     "auto": as ``strides.resolve_align`` finds for these logs."""
     if not logs:
         raise LogError("build_table: no logs")
+    if isinstance(period, str):
+        raise LogError(f"build_table: period must be a number of seconds or None, got "
+                       f"{period!r} (a consensus period: crossval.stride_logs, then periods=)")
     if align_channel == AUTO:
         own = [(periods or {}).get(id(g), period) or g.period or
                (None if g.phase is not None else estimate_period(g)) for g in logs]

@@ -82,8 +82,8 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matcher", default=DEFAULT_MATCHER, choices=LOG_MATCHERS,
                    help="Eq. 9 template distance, shrinkage LDA ('learned'), or a small "
                         "calibrated net ('mlp')")
-    p.add_argument("--k", type=_positive(int), default=DEFAULT_LOG_K, help="marker bins per "
-                   "stride")
+    p.add_argument("--k", type=_at_least_two, default=DEFAULT_LOG_K, help="marker bins per "
+                   "stride (>= 2)")
     p.add_argument("--derivatives", action="store_true",
                    help="append each channel's time derivative to the marker (Eq. 8's speeds)")
     p.add_argument("--period", type=_period, default=None, metavar="S|consensus",
@@ -99,6 +99,13 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
                         "else 0")
     p.add_argument("--strict", action="store_true",
                    help="stop at the first log that cannot be used (default: list it, go on)")
+
+
+def _at_least_two(text: str) -> int:
+    value = _positive(int)(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be >= 2, got {value}")
+    return value
 
 
 def _period(text: str) -> float | str:
@@ -209,9 +216,9 @@ def summary(path: str, r: dict) -> str:
     head = f"{path}: {r['log_label'] or '-'} ({sum(r['steady'])} of {len(r['steady'])} " \
         "strides steady" + ("" if agree is None else f", agreement {agree:.2f}") + ")"
     segs = [sg for sg in r.get("segments", []) if sg["ground"]]
-    if len({sg["ground"] for sg in segs}) <= 1:
+    runs = [sg for sg in segs if sg["strides"] >= MIN_SEGMENT_STRIDES]
+    if len({sg["ground"] for sg in runs}) <= 1:  # one ground, and a stray stride or two
         return head
-    runs = [sg for sg in segs if sg["strides"] >= MIN_SEGMENT_STRIDES] or segs
     return head + "\n" + "\n".join(
         f"  {sg['ground']:>10s}  {sg['from']:8.2f} - {sg['to']:8.2f} s  {sg['strides']:4d} "
         "strides" for sg in runs) + (f"\n  ({len(segs) - len(runs)} shorter runs of under "
@@ -230,22 +237,24 @@ def classify_paths(paths: list[str], table, period: float | None, fmt: LogFormat
     for path in paths:
         try:
             logs.append((path, read_log(path, fmt=fmt)))
-        except (LogError, OSError) as e:
+        except Exception as e:  # noqa: BLE001 - listed with its reason, the rest go on
             if strict:
                 raise
             failures.append(failure(e, path))
     out = []
     if isinstance(table, LogTable):
+        cache: dict = {}
         cut = stride_logs([log for _, log in logs], table.k, period, table.derivatives,
-                          table.align_channel, strict=strict)
+                          table.align_channel, cache, strict=strict,
+                          fallback_period=table.period)
         failures += cut.failures
         for path, log in logs:
             if id(log) in cut.periods:
                 try:
-                    res = classify_log(log, table, cut.periods[id(log)],
+                    res = classify_log(log, table, cut.periods[id(log)], cache,
                                        period_source=cut.sources[id(log)])
                     out.append((path, log, res.as_dict()))
-                except LogError as e:
+                except Exception as e:  # noqa: BLE001
                     if strict:
                         raise
                     failures.append(failure(e, log.source))
@@ -253,7 +262,7 @@ def classify_paths(paths: list[str], table, period: float | None, fmt: LogFormat
     for path, log in logs:
         try:
             out.append((path, log, classify_env_one(log, table)))
-        except LogError as e:
+        except Exception as e:  # noqa: BLE001
             if strict:
                 raise
             failures.append(failure(e, log.source))
@@ -267,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="a table from labelled logs")
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     b.add_argument("--out", type=Path, required=True, help="the table (.npz)")
+    b.add_argument("--json", type=Path, default=None,
+                   help="write what was built and the logs left out here")
     _marker_args(b)
     _format_args(b)
     c = sub.add_parser("classify", help="per-stride and per-log labels of logs")
@@ -314,34 +325,47 @@ def run_build(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
     failures: list[LogFailure] = []
     logs = read_labelled_logs(a.paths, _format(a), None if a.strict else failures)
     cut = stride_logs(logs, a.k, a.period, a.derivatives, a.align_channel, strict=a.strict,
-                      progress=lambda d, n: _progress("strides", d, n))
+                      labelled=True, progress=lambda d, n: _progress("strides", d, n))
     report_failures(failures + cut.failures)
     if not cut.logs:
         raise LogError("build: no usable log")
-    table = build_table(cut.logs, a.matcher, a.k, a.derivatives, a.period, cut.align_channel,
+    table = build_table(cut.logs, a.matcher, a.k, a.derivatives,
+                        a.period if isinstance(a.period, float) else None, cut.align_channel,
                         periods=cut.periods)
+    table.period = cut.consensus
     table.save(a.out)
+    if a.json:
+        write_json(a.json, {"table": str(a.out), "logs": len(cut.logs), **table.fit_info(),
+                            "consensus_period": cut.consensus,
+                            "failures": [f.as_dict() for f in failures + cut.failures]})
     sizes = ", ".join(f"{g} ({len(s)})" for g, s in zip(table.labels, table.samples,
                                                         strict=True))
     print(f"wrote {a.out}: {len(table)} grounds from {len(cut.logs)} logs (strides): {sizes}")
 
 
 def run_classify(a: argparse.Namespace) -> None:
+    if a.plot:
+        from .plot import plotting
+
+        plotting()  # matplotlib there, before any log is read
     table = load_table(a.table)
     done, failures = classify_paths(a.logs, table, a.period, _format(a), a.strict)
-    for path, log, r in done:
+    for path, _, r in done:
         print(summary(path, r))
-        if a.plot:
-            from .plot import plot_log
-
-            out = a.plot if len(a.logs) == 1 else \
-                a.plot.with_name(f"{a.plot.stem}-{Path(path).stem}{a.plot.suffix}")
-            plot_log(log, r, out, table if isinstance(table, LogTable) else None)
     report_failures(failures)
     if a.json:
         results = [r for _, _, r in done] + [{"source": f.source, "error": f.reason,
                                                "kind": f.kind} for f in failures]
         write_json(a.json, results if len(a.logs) > 1 else results[0])
+    if a.plot:
+        from .plot import plot_log
+
+        stems = [Path(path).stem for path, _, _ in done]
+        for i, (_, log, r) in enumerate(done):
+            stem = stems[i] if stems.count(stems[i]) == 1 else f"{stems[i]}-{i}"
+            out = a.plot if len(a.logs) == 1 else \
+                a.plot.with_name(f"{a.plot.stem}-{stem}{a.plot.suffix}")
+            plot_log(log, r, out, table if isinstance(table, LogTable) else None)
     if not done:
         raise LogError("classify: no log could be classified")
 

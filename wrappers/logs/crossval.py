@@ -10,6 +10,8 @@ set's consensus period, the median of the periods estimated for the other logs, 
 from __future__ import annotations
 
 import math
+import numbers
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -37,14 +39,19 @@ FAILURE_KINDS = (
     ("no period", ("no periodic structure", "no period")),
     ("too short", ("at least 4 samples", "not one complete stride", "samples per stride")),
     ("non-finite", ("must be finite", "missing value", "overflow", "invalid value")),
+    ("empty folder", ("a ground folder with no",)),
     ("mixed rates", ("mixed sampling rates",)),
     ("labels disagree", ("one source of truth",)),
     ("channels", ("classifies the env's own logs", "the table's channels", "not an env log",
-                  "channels are in another order")),
+                  "channels are in another order", "the table has no", "not the other logs'",
+                  "a log has 1 to", "channel columns, at most", "gait columns",
+                  "reference columns")),
+    ("unlabelled", ("no ground label",)),
+    ("phase", ("the phase wraps",)),
     ("no fundamental", ("no fundamental",)),
     ("unreadable", ("no header row", "not a number", "fields, the header", "no time column",
                     "not a readable", "no such log", "no array", "matches no column",
-                    "not a .csv", "is a .csv or .npz")),
+                    "not a .csv", "is a .csv or .npz", "Permission", "Error: ")),
 )
 
 
@@ -95,11 +102,35 @@ class StridedLogs:
 CONSENSUS = "consensus"  # period=: every log without a phase channel takes the consensus
 
 
+def check_settings(logs: list[JointLog], k: int, period, align_channel) -> None:
+    """Settings that would fail every log, refused once, up front."""
+    if isinstance(k, bool) or not isinstance(k, numbers.Integral) or k < 2:
+        raise LogError(f"k (marker bins) must be a whole number >= 2, got {k!r}")
+    if isinstance(period, str) and period != CONSENSUS:
+        raise LogError(f"period must be a number of seconds, None or {CONSENSUS!r}, got "
+                       f"{period!r}")
+    if isinstance(period, numbers.Real) and not (math.isfinite(period) and period > 0):
+        raise LogError(f"period must be a positive number of seconds, got {period!r}")
+    if isinstance(align_channel, numbers.Integral) and logs:
+        c = min(log.channels.shape[1] for log in logs)
+        if not 0 <= align_channel < c:
+            raise LogError(f"align channel {align_channel} is not one of the logs' channels "
+                           f"(0 to {c - 1})")
+
+
+def majority_channels(logs: list[JointLog]) -> tuple[str, ...] | None:
+    """The channel names most logs have (a table needs one set)."""
+    if not logs:
+        return None
+    return Counter(log.names for log in logs).most_common(1)[0][0]
+
+
 def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 period: float | str | None = None, derivatives: bool = False,
                 align_channel: int | str | None = AUTO, cache: dict | None = None,
-                strict: bool = False,
-                progress: Callable[[int, int], None] | None = None) -> StridedLogs:
+                strict: bool = False, labelled: bool = False,
+                progress: Callable[[int, int], None] | None = None,
+                fallback_period: float | None = None) -> StridedLogs:
     """Cut every log (module docstring). ``period``: [s] for every log; None: each log's own
     (phase channel, header, or estimated; the consensus where none is found); "consensus":
     the consensus for every log without a phase channel or a header period (one open-loop
@@ -107,12 +138,16 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
     of them together). ``align_channel``: a channel, None (from each log's start), or "auto":
     from each log's start when the logs without a phase channel start at one phase of their
     clock (``strides.shared_start`` on the first channel), else the first channel.
-    ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs done, logs) as it
-    goes (estimating periods, then cutting strides)."""
-    if isinstance(period, str) and period != CONSENSUS:
-        raise LogError(f"period must be a number of seconds, None or {CONSENSUS!r}, got "
-                       f"{period!r}")
+    Logs whose channels are not the majority's are left out (a table takes one set), and,
+    with ``labelled``, logs without a ground. A log whose own period fails to cut is tried
+    with the consensus. ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs
+    done, logs) as it goes (estimating periods, then cutting strides). ``strict``: the first
+    log that fails stops it, a log without a period of its own included. ``fallback_period``:
+    the consensus [s] to use when these logs give none (a table's, for a log classified
+    alone)."""
+    check_settings(logs, k, period, align_channel)
     cache = {} if cache is None else cache
+    names = majority_channels(logs)
     periods: dict[int, float | None] = {}
     sources: dict[int, str] = {}
     failures: list[LogFailure] = []
@@ -122,15 +157,21 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         if strict:
             raise e
         periods.pop(id(log), None)
+        sources.pop(id(log), None)
         failures.append(failure(e, log.source))
 
     pending = []
     for i, log in enumerate(logs):
         try:
+            if log.names != names:
+                raise LogError(f"{log.source}: channels {list(log.names)}, not the other logs' "
+                               f"{list(names)}: the table's channels are one set")
+            if labelled:
+                ground_of(log)
             check_sampling(log)
             if log.phase is not None:
                 periods[id(log)], sources[id(log)] = None, "phase"
-            elif isinstance(period, float | int):
+            elif isinstance(period, numbers.Real):
                 periods[id(log)], sources[id(log)] = float(period), "given"
             elif log.period is not None:
                 periods[id(log)], sources[id(log)] = log.period, "header"
@@ -146,11 +187,12 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         if progress is not None:
             progress(i + 1, 2 * n)
     estimated = [periods[id(g)] for g in logs if sources.get(id(g)) == "estimated"]
-    consensus = float(np.median(estimated)) if estimated else None
+    consensus = float(np.median(estimated)) if estimated else fallback_period
     for log, e in pending:
         if consensus is None:
-            failures.append(LogFailure(log.source, f"{failure(e, log.source).reason}; and no "
-                                                   "other log's period to take (give --period)"))
+            reason = failure(e, log.source).reason.split("; give the gait period")[0]
+            failures.append(LogFailure(log.source, f"{reason}, and no other log's period to "
+                                                   "take (give --period)"))
         else:
             periods[id(log)], sources[id(log)] = consensus, CONSENSUS
     if period == CONSENSUS:
@@ -166,6 +208,13 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
             try:
                 strides_of(log, k, periods[id(log)], derivatives, align_channel, cache)
             except USE_ERRORS as e:
+                if sources[id(log)] == "estimated" and consensus is not None and not strict:
+                    try:  # its own period did not cut it: the data set's may
+                        strides_of(log, k, consensus, derivatives, align_channel, cache)
+                        periods[id(log)], sources[id(log)] = consensus, CONSENSUS
+                        continue
+                    except USE_ERRORS:
+                        pass
                 lose(log, e)
         if progress is not None:
             progress(n + i + 1, 2 * n)
@@ -204,7 +253,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
             (("period", None), ("derivatives", False), ("align_channel", AUTO))}
-    cut = stride_logs(logs, k, cache=cache, strict=strict,
+    cut = stride_logs(logs, k, cache=cache, strict=strict, labelled=True,
                       progress=None if progress is None else
                       (lambda d, n: progress("strides", d, n)), **args)
     lost = list(failures or []) + cut.failures
@@ -215,11 +264,12 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     assignment = folds_by_log(usable, folds, seed)
     table_args = {key: v for key, v in table_args.items() if key != "period"}
     table_args["align_channel"] = cut.align_channel
-    rows, stride_right, stride_n, all_right, all_n = [], 0, 0, 0, 0
+    rows, stride_right, stride_n, all_right, all_n, tables = [], 0, 0, 0, 0, []
     for f, test in enumerate(assignment):
         held = set(test)
         train = [usable[i] for i in range(len(usable)) if i not in held]
         table = build_table(train, **table_args, cache=cache, periods=cut.periods)
+        tables.append(table.fit_info())
         for i in test:
             log = usable[i]
             res = classify_log(log, table, cut.periods[id(log)], cache, cut.sources[id(log)])
@@ -258,5 +308,5 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
             cut.start_concentration,
             "period_sources": {s: sum(r["period_source"] == s for r in rows)
                                for s in sorted({r["period_source"] for r in rows})},
-            "baseline": base, "confusion": confusion, "rows": rows,
+            "baseline": base, "tables": tables, "confusion": confusion, "rows": rows,
             "fold_logs": [[usable[i].source for i in f] for f in assignment]}

@@ -30,6 +30,8 @@ import io
 import math
 import os
 import warnings
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -371,8 +373,9 @@ def read_npz_log(path: str | Path, label: str | None = None) -> JointLog:
     path = str(path)
     try:
         z = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise LogError(f"{path}: not a readable .npz ({e})") from None
+        z.files  # noqa: B018 - a truncated archive fails here or on the first array
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        raise LogError(f"{path}: not a readable .npz ({type(e).__name__}: {e})") from None
     for key in (TIME, "channels"):
         if key not in z:
             raise LogError(f"{path}: no array {key!r} (arrays: {sorted(z.files)})")
@@ -448,14 +451,19 @@ def read_labelled_logs(paths: list[str | Path], fmt: LogFormat | None = None,
     logs = []
     for path in paths:
         p = Path(path)
-        subdirs = sorted(d for d in p.iterdir() if d.is_dir()) if p.is_dir() else []
+        subdirs = sorted(d for d in p.iterdir() if d.is_dir() and not d.name.startswith(".")) \
+            if p.is_dir() else []
         if subdirs and not any(f.suffix.lower() in (".csv", ".npz") for f in p.iterdir()):
             logs += read_labelled_logs(subdirs, fmt, failures)
             continue
         if p.is_dir():
             files = sorted(f for f in p.iterdir() if f.suffix.lower() in (".csv", ".npz"))
             if not files:
-                raise LogError(f"{p}: a ground folder with no .csv or .npz log")
+                e = LogError(f"{p}: a ground folder with no .csv or .npz log")
+                if failures is None:
+                    raise e
+                failures.append(failure(e, str(p)))
+                continue
         else:
             files = [p]
         for f in files:

@@ -50,7 +50,7 @@ def calibrated_lda(x: np.ndarray, y: np.ndarray, n: int, groups: np.ndarray) -> 
     the posteriors of a fit without 20% of the logs on those logs (``mlp``'s split)."""
     lda = LdaMatcher(shrinkage=LOG_SHRINKAGE).fit_samples(x, y, n)
     lda.temperature = 1.0
-    held = held_groups(groups, 0)
+    held = held_groups(groups, 0, y)
     if held.any() and (~held).any() and len(np.unique(y[~held])) == n:
         part = LdaMatcher(shrinkage=LOG_SHRINKAGE).fit_samples(x[~held], y[~held], n)
         part.temperature = 1.0
@@ -68,6 +68,7 @@ class LogTable:
     align_channel: int = 0
     matcher: str = DEFAULT_MATCHER
     groups: list[np.ndarray] | None = None  # per ground (S_g,): the log each marker came from
+    period: float | None = None  # [s], the consensus period of the logs it was built from
 
     def __post_init__(self) -> None:
         if self.matcher not in LOG_MATCHERS:
@@ -98,6 +99,17 @@ class LogTable:
             self._m = calibrated_lda(x, y, len(self.labels), groups)
         else:
             self._m = Mlp().fit(x, y, len(self.labels), groups)
+
+    def fit_info(self) -> dict:
+        """What the matcher was fitted to: markers per ground, and the learned matchers'
+        shrinkage and temperature."""
+        out = {"matcher": self.matcher, "markers": {g: len(m) for g, m in
+                                                    zip(self.labels, self.samples, strict=True)}}
+        if self.matcher == "learned":
+            out["shrinkage"] = self._m.shrinkage_used
+        if self.matcher != "template":
+            out["temperature"] = self._m.temperature
+        return out
 
     @property
     def probabilistic(self) -> bool:
@@ -141,7 +153,8 @@ class LogTable:
     def save(self, path: str | Path) -> None:
         meta = {"format": LOG_TABLE_FORMAT, "kind": "log_table", "labels": self.labels,
                 "names": list(self.names), "k": self.k, "derivatives": self.derivatives,
-                "align_channel": self.align_channel, "matcher": self.matcher}
+                "align_channel": self.align_channel, "matcher": self.matcher,
+                "period": self.period}
         buf = io.BytesIO()
         np.savez(buf, meta=np.array(json.dumps(meta)),
                  **{f"samples_{g}": s for g, s in enumerate(self.samples)},
@@ -165,4 +178,5 @@ class LogTable:
         samples = [z[f"samples_{g}"] for g in range(n)]
         groups = [z[f"groups_{g}"] for g in range(n)] if f"groups_{n - 1}" in z else None
         return cls(meta["labels"], samples, tuple(meta["names"]), meta["k"],
-                   meta["derivatives"], meta["align_channel"], meta["matcher"], groups)
+                   meta["derivatives"], meta["align_channel"], meta["matcher"], groups,
+                   meta.get("period"))

@@ -99,7 +99,7 @@ class Mlp:
         self.mean = x.mean(axis=0)
         self.scale = x.std(axis=0) + 1e-9
         groups = np.arange(len(x)) if groups is None else np.asarray(groups)
-        held = held_groups(groups, self.seed)
+        held = held_groups(groups, self.seed, y)
         if held.any() and (~held).any() and len(np.unique(y[~held])) == n_classes:
             params = self._train(x[~held], y[~held], n_classes)
             self.temperature = best_temperature(self._logits(params, x[held]), y[held])
@@ -114,11 +114,19 @@ class Mlp:
         return _log_softmax(logits)
 
 
-def held_groups(groups: np.ndarray, seed: int) -> np.ndarray:
-    names = np.unique(groups)
+def held_groups(groups: np.ndarray, seed: int, y: np.ndarray | None = None) -> np.ndarray:
+    """Rows of the ``CALIBRATION_SHARE`` of the groups (logs) held out to calibrate: drawn
+    within each class of ``y`` (a group's class: that of its first row), so that every class
+    keeps logs on both sides when it has two or more."""
     rng = np.random.default_rng(seed + 1)
-    held = rng.permutation(len(names))[:int(round(CALIBRATION_SHARE * len(names)))]
-    return np.isin(groups, names[held])
+    names, first = np.unique(groups, return_index=True)
+    classes = np.zeros(len(names), np.int64) if y is None else np.asarray(y)[first]
+    held = []
+    for c in np.unique(classes):
+        mine = names[classes == c]
+        take = min(len(mine) - 1, int(round(CALIBRATION_SHARE * len(mine))))
+        held += list(rng.permutation(mine)[:max(0, take)])
+    return np.isin(groups, np.array(held, dtype=groups.dtype))
 
 
 def best_temperature(logits: np.ndarray, y: np.ndarray) -> float:

@@ -20,13 +20,19 @@ from .strides import log_strides
 MAX_CHANNELS_SHOWN = 4
 
 
-def plot_log(log: JointLog, result: dict, out: Path, table: LogTable | None = None) -> None:
+def plotting():
+    """matplotlib's pyplot on the Agg backend, or a LogError that says how to install it."""
     try:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
         raise LogError('--plot needs matplotlib: pip install "rhex_gym[plot]"') from None
+    return plt
+
+
+def plot_log(log: JointLog, result: dict, out: Path, table: LogTable | None = None) -> None:
+    plt = plotting()
     labels, starts = result["labels"], result["starts"]
     truth = result.get("truth") or []
     grounds = sorted({g for g in [*labels, *truth] if g}, key=lambda g: (

@@ -87,11 +87,13 @@ def periodic_part(log: JointLog, period: float | None = None) -> np.ndarray:
     [s] known, the whole number of turns per period that line rounds to (so that a log's length
     and phase do not tilt it)."""
     x = log.errors().copy()
-    turns = log.meta.get("_turns")  # what turns_unit found of each channel, kept on the log
-    if turns is None or len(turns) != x.shape[1]:
-        turns = log.meta["_turns"] = [
+    mark = (x.shape, float(x[0].sum()), float(x[-1].sum()))  # the channels it was found for
+    kept = log.meta.get("_turns")  # what turns_unit found of each channel, kept on the log
+    if kept is None or kept[0] != mark:
+        kept = log.meta["_turns"] = (mark, [
             None if log.refs is not None and not np.isnan(log.refs[:, c]).all()
-            else turns_unit(x[:, c]) for c in range(x.shape[1])]
+            else turns_unit(x[:, c]) for c in range(x.shape[1])])
+    turns = kept[1]
     for c, turn in enumerate(turns):
         if turn is not None:
             u = np.unwrap(x[:, c], period=turn) if turn else x[:, c]
@@ -181,8 +183,8 @@ def estimate_period(log: JointLog, min_period: float | None = None,
     if 2 * period < (log.t[-1] - log.t[0]) * 2 / 3:  # room for two strides of twice that
         tb, xb = block_means(log.t, xt, period / BLOCKS_PER_PERIOD)
         zb = standardise(xb)
-        one = harmonic_power(tb, zb, np.array([period]), REFINE_HARMONICS)[0]
-        two = harmonic_power(tb, zb, np.array([2 * period]), 2 * REFINE_HARMONICS)[0]
+        one = harmonic_power_chunked(tb, zb, np.array([period]), REFINE_HARMONICS)[0]
+        two = harmonic_power_chunked(tb, zb, np.array([2 * period]), 2 * REFINE_HARMONICS)[0]
         total = float(np.sum(zb ** 2))
         if total - two < (1 - SUBHARMONIC_GAIN) * (total - one):
             period = refine_period(log.t, xt, 2 * period)
@@ -206,6 +208,18 @@ def harmonic_power(t: np.ndarray, z: np.ndarray, periods: np.ndarray,
     return (coef * atz).sum(axis=(1, 2))
 
 
+HARMONIC_CHUNK = 4_000_000  # design-matrix entries per chunk of periods (32 MB)
+
+
+def harmonic_power_chunked(t: np.ndarray, z: np.ndarray, periods: np.ndarray,
+                           harmonics: int = REFINE_HARMONICS) -> np.ndarray:
+    """``harmonic_power`` over chunks of the periods, so that a long log's design matrices
+    stay within ``HARMONIC_CHUNK`` entries."""
+    per = max(1, HARMONIC_CHUNK // (len(t) * (2 * harmonics + 1)))
+    return np.concatenate([harmonic_power(t, z, periods[i:i + per], harmonics)
+                           for i in range(0, len(periods), per)])
+
+
 def refine_period(t: np.ndarray, x: np.ndarray, period: float) -> float:
     """The period within REFINE_SPAN of ``period`` [s] that maximises ``harmonic_power``: the
     autocorrelation peak is good to a few percent, and an error of e per stride shifts the
@@ -217,12 +231,12 @@ def refine_period(t: np.ndarray, x: np.ndarray, period: float) -> float:
     lo, hi = period * (1.0 - REFINE_SPAN), period * (1.0 + REFINE_SPAN)
     for _ in range(3):
         grid = np.linspace(lo, hi, 21)
-        power = harmonic_power(t, z, grid)
+        power = harmonic_power_chunked(t, z, grid)
         i = int(np.clip(np.argmax(power), 1, len(grid) - 2))
         lo, hi = grid[i - 1], grid[i + 1]
     a, b, c = power[i - 1], power[i], power[i + 1]
     curve = a - 2 * b + c
-    shift = 0.5 * (a - c) / curve if curve < 0 else 0.0
+    shift = float(np.clip(0.5 * (a - c) / curve, -1.0, 1.0)) if curve < 0 else 0.0
     return float(grid[i] + shift * (grid[1] - grid[0]))
 
 
