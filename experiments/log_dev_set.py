@@ -13,9 +13,11 @@ cross-validation by log. Rows:
 - each matcher (template, learned, mlp) with the defaults, and with ``period="consensus"``;
 - the baseline: a net on each run's first 4 s of raw samples, on the same folds;
 - ablations (learned): every stride weighted alike, the transient first one included (what
-  the weights buy); markers phased from the first channel's peak (``align_channel=0``;
-  "auto" phases these runs from their start); every log standardised channel by channel
-  before anything (what per-log standardisation removes); the true period given.
+  the weights buy); markers phased from each run's start (``align_channel=None``, which
+  "auto" chooses for these runs); every log's periodic part standardised channel by channel
+  before anything (what per-log standardisation removes); the true period given; the fixed
+  shrinkage 0.2 of the wrapper's tables; and 0.8's ``learned`` (shrinkage 0.2, the mean of
+  the steady strides, phased from channel 0).
 
 ``--write DIR``: also write the clean set as CSV, one folder per ground, for ``rhex-logs``.
 """
@@ -34,21 +36,36 @@ sys.path.insert(0, str(ROOT))
 
 from experiments._common import write_json_atomic  # noqa: E402
 from rhex_gym.run_logs import DEV_GAIT, dev_set  # noqa: E402
-from wrappers.logs import JointLog, cross_validate, write_log  # noqa: E402
+from wrappers.logs import (  # noqa: E402
+    JointLog,
+    cross_validate,
+    log_table,  # noqa: E402
+    write_log,
+)
 from wrappers.logs import classify as log_classify  # noqa: E402
+from wrappers.logs.strides import periodic_part  # noqa: E402
 
 SETS = {"clean": 0.0, "perturbed": 0.1}
 
 
 def standardised(logs: list[JointLog]) -> list[JointLog]:
-    """Each log's channels at zero mean and unit spread (what per-log standardisation does)."""
+    """Each log's periodic part (``strides.periodic_part``: the turning legs less their
+    clock) at zero mean and unit spread per channel: what per-log standardisation of the
+    markers would do."""
     out = []
     for log in logs:
-        x = log.channels - log.channels.mean(axis=0)
+        x = periodic_part(log, DEV_GAIT.period)
+        x = x - x.mean(axis=0)
         s = x.std(axis=0)
         out.append(JointLog(log.t, x / np.where(s > 0, s, 1.0), log.names, label=log.label,
                             source=log.source))
     return out
+
+
+def steady_only(d, threshold):
+    """0.8's weights: the steady strides alike, the rest nothing (all when none is steady)."""
+    w = (np.asarray(d) < threshold).astype(float)
+    return w if w.sum() > 0 else np.ones(len(d))
 
 
 def uniform_weights(d, threshold):
@@ -65,7 +82,9 @@ def run(name: str, logs: list[JointLog], **kwargs) -> dict:
            "steady_strides": r["steady_strides"], "logs": r["logs"], "lost": r["lost"],
            "period_sources": r["period_sources"], "consensus_period_s": r["consensus_period"],
            "align_channel": r["align_channel"], "start_concentration": r["start_concentration"],
-           "seconds": time.perf_counter() - t0}
+           "seconds": time.perf_counter() - t0,
+           "shrinkage": [t.get("shrinkage") for t in r["tables"]],
+           "temperature": [t.get("temperature") for t in r["tables"]]}
     if r["baseline"] is not None:
         row["baseline"] = {k: r["baseline"][k] for k in ("window_s", "samples", "logs",
                                                            "per_log_accuracy")}
@@ -96,14 +115,24 @@ def main() -> None:
                             period="consensus"))
         rows.append(run("learned, true period", logs, matcher="learned",
                         period=DEV_GAIT.period))
-        rows.append(run("learned, phased from channel 0", logs, matcher="learned",
-                        align_channel=0))
+        for matcher in ("template", "learned"):
+            rows.append(run(f"{matcher}, phased from start", logs, matcher=matcher,
+                            align_channel=None))
         rows.append(run("learned, standardised logs", standardised(logs), matcher="learned"))
         default = log_classify.stride_weights
         log_classify.stride_weights = uniform_weights
         try:
             rows.append(run("learned, strides alike", logs, matcher="learned"))
         finally:
+            log_classify.stride_weights = default
+        shrinkage = log_table.LOG_SHRINKAGE
+        log_table.LOG_SHRINKAGE = 0.2  # the wrapper's own tables' fixed shrinkage
+        try:
+            rows.append(run("learned, shrinkage 0.2", logs, matcher="learned"))
+            log_classify.stride_weights = steady_only
+            rows.append(run("0.8's learned", logs, matcher="learned", align_channel=0))
+        finally:
+            log_table.LOG_SHRINKAGE = shrinkage
             log_classify.stride_weights = default
         out["sets"][set_name] = {"perturb": perturb, "rows": rows}
         if a.write is not None and set_name == "clean":

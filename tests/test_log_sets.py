@@ -272,12 +272,13 @@ def test_auto_alignment_phases_from_the_start_only_when_logs_start_together():
     from wrappers.logs.strides import rayleigh_p, shared_start
 
     runs = dev_set(3, seed=7, grounds=("k30000", "ice", "mud"))  # each from its clock's zero
-    cut = stride_logs(runs)
+    cut = stride_logs(runs, align_channel="auto")
     assert cut.align_channel is None and cut.start_concentration > 0.99
-    cut = stride_logs(synthetic_logs(8, seed=3, grounds=3))  # a random clock start each
+    assert stride_logs(runs).align_channel == 0  # the default: the first channel's peak
+    cut = stride_logs(synthetic_logs(8, seed=3, grounds=3), align_channel="auto")
     assert cut.align_channel == 0 and cut.start_concentration < 0.5
     rng = np.random.default_rng(0)
     assert rayleigh_p(rng.uniform(size=500)) > 1e-3
     assert rayleigh_p(0.1 + 0.02 * rng.standard_normal(20)) < 1e-6
     assert shared_start([0.3])[0] is False  # one log proves nothing
-    assert build_table(runs).align_channel is None
+    assert build_table(runs, align_channel="auto").align_channel is None

@@ -194,7 +194,7 @@ def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray
 
 def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = DEFAULT_LOG_K,
                 derivatives: bool = False, period: float | None = None,
-                align_channel: int | str | None = AUTO, cache: dict | None = None,
+                align_channel: int | str | None = 0, cache: dict | None = None,
                 periods: dict | None = None) -> LogTable:
     """A table from labelled logs (``table_strides``). ``periods``: a period [s] per log
     (``id(log)``), as ``stride_logs`` chose them, else ``period`` for all; ``align_channel``

@@ -91,12 +91,12 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
                         "for every log, for all of them (one open-loop clock for the whole data "
                         "set). Default: each log's phase channel, header, or its own estimate, "
                         "the consensus where none is found")
-    p.add_argument("--align-channel", type=_align, default=AUTO, metavar="auto|start|N",
-                   help="without a phase channel, markers are phased from each log's start "
-                        "('start': every log starts at its clock's phase 0, as a CPG started "
-                        "with the log), or from channel N's peak (from 0); 'auto' (default): "
-                        "'start' when the logs' first channels show them starting at one phase, "
-                        "else 0")
+    p.add_argument("--align-channel", type=_align, default=0, metavar="N|start|auto",
+                   help="without a phase channel, markers are phased from channel N's peak "
+                        "(from 0; default 0), or from each log's start ('start': every log "
+                        "starts at its clock's phase 0, as a CPG started with the log), or "
+                        "'auto': 'start' when the logs' first channels show them starting at "
+                        "one phase of their clock, else 0")
     p.add_argument("--strict", action="store_true",
                    help="stop at the first log that cannot be used (default: list it, go on)")
 

@@ -127,7 +127,7 @@ def majority_channels(logs: list[JointLog]) -> tuple[str, ...] | None:
 
 def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 period: float | str | None = None, derivatives: bool = False,
-                align_channel: int | str | None = AUTO, cache: dict | None = None,
+                align_channel: int | str | None = 0, cache: dict | None = None,
                 strict: bool = False, labelled: bool = False,
                 progress: Callable[[int, int], None] | None = None,
                 fallback_period: float | None = None) -> StridedLogs:
@@ -252,7 +252,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     cache: dict = {}
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
-            (("period", None), ("derivatives", False), ("align_channel", AUTO))}
+            (("period", None), ("derivatives", False), ("align_channel", 0))}
     cut = stride_logs(logs, k, cache=cache, strict=strict, labelled=True,
                       progress=None if progress is None else
                       (lambda d, n: progress("strides", d, n)), **args)

@@ -9,10 +9,10 @@ trained on 80% of the training groups (logs), and the temperature T that minimis
 cross-entropy of the other 20% divides its logits. Scores are negative log posteriors, so
 that a log's strides add.
 
-The settings were chosen on the development set of ``rhex_gym.run_logs`` (2800 runs, 5-fold
-cross-validation by log, ``docs/offline_logs.md``): 20 minibatch epochs did as well as 300
-full-batch ones in a tenth of the time; whitening the inputs gained 2 points there and lost
-27 on synthetic logs of 18 channels, and is not done.
+The settings (64 units, 20 epochs of minibatches of 256, L2 0.01, learning rate 0.003,
+inputs standardised, not whitened) were chosen by a few trials on the development set of
+``rhex_gym.run_logs``; what the net then gives there and on synthetic logs of 18 channels is
+in ``docs/offline_logs.md`` (``results/log_dev_set.json``, ``results/benchmark_logs.json``).
 """
 
 from __future__ import annotations
