@@ -213,7 +213,7 @@ def test_a_mixed_walk_prints_its_segments_and_plots(tmp_path, capsys):
     printed = capsys.readouterr().out
     segs = json.loads(out.read_text())["segments"]
     assert len({s["ground"] for s in segs}) >= 2
-    assert "agreement" in printed and "strides" in printed.splitlines()[1]
+    assert "grounds in" in printed.splitlines()[0] and "strides" in printed.splitlines()[1]
     pytest.importorskip("matplotlib")
     logs = synthetic_logs(3, seed=5, grounds=3)
     table = tmp_path / "t.npz"

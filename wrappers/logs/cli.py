@@ -191,7 +191,10 @@ def classify_env_one(log, table) -> dict:
     starts = np.concatenate([[0], np.flatnonzero(np.diff(log.phase) < 0) + 1])
     bounds = [float(log.t[i]) for i in starts] + [float(log.t[-1])]
     labels = [names.get(lab.stride_label, "") for lab in labs]
+    truth = [str(log.row_labels[i]) or None for i in starts[:len(labels)]] \
+        if log.row_labels is not None else None
     return {"source": log.source, "labels": labels, "starts": bounds[:len(labels) + 1],
+            "truth": truth,
             "steady": [lab.steady for lab in labs], "log_label": log_label,
             "agreement": votes.count(log_label) / len(votes) if votes else None,
             "segments": segments_of(labels, bounds),
@@ -211,19 +214,21 @@ def segments_of(labels: list[str], starts: list[float]) -> list[dict]:
 
 
 def summary(path: str, r: dict) -> str:
-    """One line per log: its label and agreement, and the grounds it crossed when several."""
+    """One line per log: its label and agreement; for a log that crosses several grounds,
+    the grounds it crossed instead, one line each (ground, from, to, strides)."""
     agree = r.get("agreement")
-    head = f"{path}: {r['log_label'] or '-'} ({sum(r['steady'])} of {len(r['steady'])} " \
-        "strides steady" + ("" if agree is None else f", agreement {agree:.2f}") + ")"
+    steady = f"{sum(r['steady'])} of {len(r['steady'])} strides steady"
     segs = [sg for sg in r.get("segments", []) if sg["ground"]]
     runs = [sg for sg in segs if sg["strides"] >= MIN_SEGMENT_STRIDES]
     if len({sg["ground"] for sg in runs}) <= 1:  # one ground, and a stray stride or two
-        return head
-    return head + "\n" + "\n".join(
-        f"  {sg['ground']:>10s}  {sg['from']:8.2f} - {sg['to']:8.2f} s  {sg['strides']:4d} "
-        "strides" for sg in runs) + (f"\n  ({len(segs) - len(runs)} shorter runs of under "
-                                     f"{MIN_SEGMENT_STRIDES} strides not shown)"
-                                     if len(runs) < len(segs) else "")
+        return f"{path}: {r['log_label'] or '-'} ({steady}" + \
+            ("" if agree is None else f", agreement {agree:.2f}") + ")"
+    return f"{path}: {len({sg['ground'] for sg in runs})} grounds in {len(runs)} runs ({steady}):" \
+        + "\n" + "\n".join(
+            f"  {sg['ground']:>10s}  {sg['from']:8.2f} - {sg['to']:8.2f} s  {sg['strides']:4d} "
+            "strides" for sg in runs) + (f"\n  ({len(segs) - len(runs)} shorter runs of under "
+                                         f"{MIN_SEGMENT_STRIDES} strides not shown)"
+                                         if len(runs) < len(segs) else "")
 
 
 MIN_SEGMENT_STRIDES = 3  # runs of fewer strides are left out of the printed segments

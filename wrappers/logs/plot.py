@@ -18,6 +18,7 @@ from .log_table import LogTable
 from .strides import log_strides
 
 MAX_CHANNELS_SHOWN = 4
+MIN_RUN = 3  # strides of one label that make a ground the log crossed (cli's segments)
 
 
 def plotting():
@@ -55,8 +56,11 @@ def plot_log(log: JointLog, result: dict, out: Path, table: LogTable | None = No
     ax.set_yticks(range(len(grounds)), grounds, fontsize=7)
     ax.set_ylim(-0.7, len(grounds) - 0.3)
     ax.set_xlabel("t [s]")
-    ax.set_title(f"{Path(log.source).name}: {result['log_label'] or '-'} (blue: steady strides, "
-                 "orange: not steady, faint as their weight; grey: truth)", fontsize=9)
+    runs = {sg["ground"] for sg in result.get("segments", []) if sg["ground"] and
+            sg["strides"] >= MIN_RUN}
+    named = f"{len(runs)} grounds" if len(runs) > 1 else (result["log_label"] or "-")
+    ax.set_title(f"{Path(log.source).name}: {named} (blue: steady strides, orange: not steady, "
+                 "faint as their weight; grey: the log's own ground)", fontsize=9)
     if table is not None and labels:
         plot_marker(axes[1, 0], log, result, table, weights)
     fig.tight_layout()
