@@ -282,3 +282,38 @@ def test_auto_alignment_phases_from_the_start_only_when_logs_start_together():
     assert rayleigh_p(0.1 + 0.02 * rng.standard_normal(20)) < 1e-6
     assert shared_start([0.3])[0] is False  # one log proves nothing
     assert build_table(runs, align_channel="auto").align_channel is None
+
+
+def test_ledoit_wolf_matches_its_definition():
+    """Ledoit and Wolf (2004), Lemma 3.2: d^2 = ||S - m I||^2, b^2 = min(d^2, n^-2 sum_k
+    ||x_k x_k' - S||^2) (norms over dimension), intensity b^2 / d^2."""
+    from wrappers.matchers import ledoit_wolf
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((40, 6)) @ np.diag([3.0, 1.0, 1.0, 0.5, 0.2, 0.1])
+    x = x - x.mean(axis=0)
+    n, d = x.shape
+    s = x.T @ x / n
+    m = np.trace(s) / d
+    d2 = np.sum((s - m * np.eye(d)) ** 2) / d
+    b2 = sum(np.sum((np.outer(r, r) - s) ** 2) / d for r in x) / n ** 2
+    assert ledoit_wolf(x) == pytest.approx(min(b2, d2) / d2, rel=1e-12)
+
+
+def test_vectorised_harmonic_power_equals_one_fit_per_period():
+    from wrappers.logs.strides import harmonic_power, harmonic_power_chunked
+
+    rng = np.random.default_rng(1)
+    t = np.sort(rng.uniform(0, 5, 120))
+    z = np.stack([np.sin(2 * np.pi * t / 1.1), np.cos(4 * np.pi * t / 1.1)], 1)
+    z = z + 0.1 * rng.standard_normal(z.shape)
+    periods = np.linspace(1.0, 1.2, 7)
+    want = []
+    for p in periods:
+        w = 2 * np.pi * np.arange(1, 5) / p
+        a = np.concatenate([np.ones((len(t), 1)), np.cos(np.outer(t - t[0], w)),
+                            np.sin(np.outer(t - t[0], w))], axis=1)
+        coef = np.linalg.lstsq(a, z, rcond=None)[0]
+        want.append(float(np.sum(coef * (a.T @ z))))
+    assert np.allclose(harmonic_power(t, z, periods), want, rtol=1e-9)
+    assert np.allclose(harmonic_power_chunked(t, z, periods), want, rtol=1e-9)
