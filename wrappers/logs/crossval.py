@@ -2,9 +2,10 @@
 cannot be used listed with a reason instead of stopping the rest, and cross-validation by
 log (``cross_validate``).
 
-A log whose own period cannot be found from its signal (``PeriodError``) gets the data
-set's consensus period, the median of the periods estimated for the other logs, and says so
-(``period_source`` "consensus"). ``strict=True`` stops at the first log that fails.
+A log whose own period cannot be found from its signal (``PeriodError``), or does not cut
+it, gets the data set's consensus period, the median of the periods estimated for the other
+logs, and says so (``period_source`` "consensus"). ``strict=True`` stops at the first log
+that fails.
 """
 
 from __future__ import annotations
@@ -160,6 +161,17 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         sources.pop(id(log), None)
         failures.append(failure(e, log.source))
 
+    def retry_with(log: JointLog, consensus: float | None) -> bool:
+        """Its own period did not cut it: the data set's may."""
+        if sources[id(log)] != "estimated" or consensus is None or strict:
+            return False
+        try:
+            strides_of(log, k, consensus, derivatives, align_channel, cache)
+        except USE_ERRORS:
+            return False
+        periods[id(log)], sources[id(log)] = consensus, CONSENSUS
+        return True
+
     pending = []
     for i, log in enumerate(logs):
         try:
@@ -208,14 +220,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
             try:
                 strides_of(log, k, periods[id(log)], derivatives, align_channel, cache)
             except USE_ERRORS as e:
-                if sources[id(log)] == "estimated" and consensus is not None and not strict:
-                    try:  # its own period did not cut it: the data set's may
-                        strides_of(log, k, consensus, derivatives, align_channel, cache)
-                        periods[id(log)], sources[id(log)] = consensus, CONSENSUS
-                        continue
-                    except USE_ERRORS:
-                        pass
-                lose(log, e)
+                if not retry_with(log, consensus):
+                    lose(log, e)
         if progress is not None:
             progress(n + i + 1, 2 * n)
     usable = [g for g in logs if id(g) in periods]
