@@ -121,6 +121,8 @@ def _align(text: str) -> int | str | None:
 
 def alignment(r: dict) -> str:
     """How a cross-validation phased its markers, in words."""
+    if set(r["period_sources"]) == {"phase"}:
+        return "the phase channel"
     conc = r.get("start_concentration")
     why = "" if conc is None else f", the logs' start phases concentrated at R = {conc:.2f}"
     return ("each log's start" if r["align_channel"] == "start" else
