@@ -494,6 +494,12 @@ def check_folder_label(log: JointLog, folder: str) -> None:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
+    """Write to a temporary file next to ``path``, then rename it into place; an error names
+    ``path``, not the temporary file."""
     tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise LogError(f"{path}: cannot write it ({e.strerror or e})") from None

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import io
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..matchers import LdaMatcher, TemplateMatcher
-from .io import LogError
+from .io import LogError, _write_atomic
 from .mlp import Mlp, best_temperature, held_groups
 
 LOG_TABLE_FORMAT = 1
@@ -159,10 +158,7 @@ class LogTable:
         np.savez(buf, meta=np.array(json.dumps(meta)),
                  **{f"samples_{g}": s for g, s in enumerate(self.samples)},
                  **{f"groups_{g}": s for g, s in enumerate(self.groups)})
-        p = Path(path)
-        tmp = p.with_name(f".{p.name}.partial")
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, p)
+        _write_atomic(Path(path), buf.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> LogTable:
