@@ -77,17 +77,22 @@ class LogLabels:
         """Runs of consecutive strides with the same label: ground, from and to [s], strides
         (a log that crosses several grounds gets one per ground it crossed); strides of
         weight 0 (a log's first) are left out."""
-        out: list[dict] = []
-        for i, lab in enumerate(self.labels):
-            if self.weights is not None and self.weights[i] == 0 and len(self.labels) > 1:
-                continue
-            if out and out[-1]["ground"] == lab:
-                out[-1]["to"] = self.starts[i + 1]
-                out[-1]["strides"] += 1
-            else:
-                out.append({"ground": lab, "from": self.starts[i], "to": self.starts[i + 1],
-                            "strides": 1})
-        return out
+        return label_runs(self.labels, self.starts, self.weights)
+
+
+def label_runs(labels: list[str], starts: list[float], weights: list[float] | None = None
+               ) -> list[dict]:
+    """Runs of consecutive strides with the same label (``LogLabels.segments``); strides of
+    weight 0 left out when there are several."""
+    out: list[dict] = []
+    for i, lab in enumerate(labels):
+        if weights is not None and weights[i] == 0 and len(labels) > 1:
+            continue
+        if out and out[-1]["ground"] == lab:
+            out[-1]["to"], out[-1]["strides"] = starts[i + 1], out[-1]["strides"] + 1
+        else:
+            out.append({"ground": lab, "from": starts[i], "to": starts[i + 1], "strides": 1})
+    return out
 
 
 def _channel_noise(log: JointLog, period: float) -> np.ndarray:

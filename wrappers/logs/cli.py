@@ -29,7 +29,7 @@ import numpy as np
 
 from ..table import TableError
 from .baseline import DEFAULT_WINDOW
-from .classify import build_table, classify_log
+from .classify import build_table, classify_log, label_runs
 from .crossval import CONSENSUS, LogFailure, cross_validate, failure, stride_logs
 from .io import (
     LABEL,
@@ -199,20 +199,9 @@ def classify_env_one(log, table) -> dict:
             "truth": truth,
             "steady": [lab.steady for lab in labs], "log_label": log_label,
             "agreement": votes.count(log_label) / len(votes) if votes else None,
-            "segments": segments_of(labels, bounds),
+            "segments": label_runs(labels, bounds),
             "stiffness_estimate": [None if math.isnan(lab.estimate) else lab.estimate
                                    for lab in labs]}
-
-
-def segments_of(labels: list[str], starts: list[float]) -> list[dict]:
-    """Runs of strides with the same label (``LogLabels.segments``)."""
-    out: list[dict] = []
-    for i, lab in enumerate(labels):
-        if out and out[-1]["ground"] == lab:
-            out[-1]["to"], out[-1]["strides"] = starts[i + 1], out[-1]["strides"] + 1
-        else:
-            out.append({"ground": lab, "from": starts[i], "to": starts[i + 1], "strides": 1})
-    return out
 
 
 def summary(path: str, r: dict) -> str:
