@@ -10,7 +10,7 @@ import numpy as np
 
 import rhex_gym  # noqa: F401
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 DEFAULT_ACTION = 1  # "default" gait of the library: every sub-env strides 0.6 s, none idles
 
 

@@ -16,12 +16,16 @@ import gymnasium as gym
 from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
 import rhex_gym  # noqa: F401
+from rhex_gym.gaits import V1_GAITS
 from wrappers import TerrainLabelObservation
 
 ARMS = ("proprio", "history", "label", "label-dynamic", "oracle", "oracle-preview")
 HISTORY = 4  # strides
 PREVIEW = 0.6  # [m], gait_sweep.LOOKAHEAD: the per-ground best's switching distance
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
+# The study's action set: BipedRHex-v1's nine gaits, which every stored policy was trained
+# with (a gait's index is the same in v1 and v2). ``gaits=`` in the env arguments takes others.
+STUDY_GAITS = tuple(V1_GAITS)
 
 
 def arm_preview(arm: str) -> float:
@@ -46,6 +50,7 @@ def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", label_ta
     check_arm(arm)
     if track is not None:
         env_kwargs["track"] = track
+    env_kwargs.setdefault("gaits", list(STUDY_GAITS))
     env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
                        privileged=arm.startswith("oracle"),
                        privileged_preview=arm_preview(arm), **env_kwargs)
@@ -59,8 +64,10 @@ def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", label_ta
 
 
 def make_env(arm: str, track: str = "random", **env_kwargs) -> gym.Env:
-    """One env of an arm (discrete gait library; ``track`` as for BipedRHex-v1)."""
+    """One env of an arm (``STUDY_GAITS`` unless ``gaits`` is given; ``track`` as for
+    BipedRHex-v2)."""
     check_arm(arm)
+    env_kwargs.setdefault("gaits", list(STUDY_GAITS))
     env = gym.make(ENV_ID, track=track, privileged=arm.startswith("oracle"),
                    privileged_preview=arm_preview(arm), **env_kwargs)
     if arm == "history":

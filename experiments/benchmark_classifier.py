@@ -47,7 +47,7 @@ GROUNDS_TABLE = DEFAULT_TABLE.with_name("grounds.npz")
 
 def walk(track, seed: int, gait: str = "default", max_strides: int = 1000) -> dict:
     """Walk a track once; keep each stride's trace and the truth (for scoring only)."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait],
+    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait],
                    max_episode_steps=max_strides)
     env.reset(seed=seed)
     traces, truth, names, xs, fell = [], [], [], [], False

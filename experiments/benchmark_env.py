@@ -1,4 +1,4 @@
-"""Simulator speed: simulated seconds per wall second of BipedRHex-v1 at step().
+"""Simulator speed: simulated seconds per wall second of BipedRHex-v2 at step().
 
     python experiments/benchmark_env.py [--runs 7] [--strides 100] [--seed 0] [--json OUT]
         [--vector-runs 3] [--no-vector] [--no-ppo]
@@ -37,7 +37,7 @@ from experiments._common import machine, write_json_atomic  # noqa: E402
 
 def rhex_rate(strides: int, seed: int, engine: str = "kernel") -> tuple[float, float]:
     """(simulated s per wall s at step(), us per substep) of the single env on ``engine``."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:15000", engine=engine).unwrapped
+    env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:15000", engine=engine).unwrapped
     env.reset(seed=seed)
     t0 = time.perf_counter()
     sim_time = 0.0
@@ -66,7 +66,7 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     from wrappers.table import MarkerTable
 
     table = MarkerTable.load(DEFAULT_TABLE)
-    env = gym.make("rhex_gym:BipedRHex-v1", track="table1")
+    env = gym.make("rhex_gym:BipedRHex-v2", track="table1")
     env.reset(seed=seed)
     traces = [env.step(0)[4]["stride"] for _ in range(strides)]
     runs: dict[bool, list[float]] = {False: [], True: []}  # by unknown=
@@ -89,8 +89,8 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     for tr in traces:
         int(np.argmin(marker_distances(stride_marker(tr, table.k), all_markers)))
     match25_us = (time.perf_counter() - t0) / strides * 1e6
-    plain = gym.make("rhex_gym:BipedRHex-v1", track="table1")
-    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="table1"))
+    plain = gym.make("rhex_gym:BipedRHex-v2", track="table1")
+    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="table1"))
     costs = {"plain": [], "wrapped": []}
     for rep in range(10):  # interleaved
         for name, e in (("plain", plain), ("wrapped", wrapped)):
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> dict:
     build = {True: "shared libpython", False: "static", None: "build unknown"}[
         m["libpython_shared"]]
     print(f"interpreter: Python {m['python']} from {m['base_prefix']} ({build})")
-    print(f"BipedRHex-v1, one env, whole step(): {out['rhex_realtime_factor']:.0f}x real time "
+    print(f"BipedRHex-v2, one env, whole step(): {out['rhex_realtime_factor']:.0f}x real time "
           f"({out['rhex_us_per_substep_at_step']:.2f} us per 0.5 ms substep), "
           f"median of {args.runs} runs")
     print(f"the same on the reference loop: {out['reference_us_per_substep_at_step']:.1f} us "
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{100 * clf['wrapper_overhead_fraction']:.1f}% to a step")
     if walker:
         print(f"BipedalWalker-v3 (Box2D), same run: {out['bipedal_walker_realtime_factor']:.0f}x "
-              f"real time; BipedRHex-v1 / BipedalWalker-v3, run by run: "
+              f"real time; BipedRHex-v2 / BipedalWalker-v3, run by run: "
               f"{out['rhex_over_bipedal_walker']:.2f} (median)")
     else:
         print("BipedalWalker-v3: Box2D not installed (pip install box2d), skipped")

@@ -38,7 +38,7 @@ CELLS = ("k30000:0.45", "k30000:0.55", "k30000:0.65", "k30000:0.9", "sand:0.65")
 def breakdown(ground: str, period: float, duty: float, sweep: float,
               dt: float = 0.0005) -> dict:
     robot = RobotParams()
-    env = gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 300.0, **GROUNDS[ground]}],
+    env = gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 300.0, **GROUNDS[ground]}],
                    action_mode="continuous", stall_time=0.0, sim=SimParams(dt=dt)).unwrapped
     env.reset(seed=0)
     action = continuous_from_gait(Gait(period, duty, sweep, 0.0))

@@ -31,16 +31,18 @@ import numpy as np  # noqa: E402
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY, continuous_from_gait  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY, V1_GAITS, continuous_from_gait  # noqa: E402
 from rhex_gym.grounds import GROUNDS, MIXED_SHORTEST, ground_name, ground_segment  # noqa: E402
 from rhex_gym.params import SimParams  # noqa: E402
 from rhex_gym.track import RANDOM_SEGMENT_LENGTH, Track  # noqa: E402
 
-GAITS = list(GAIT_LIBRARY)
+# the RL study's action set: BipedRHex-v1's nine gaits, the library its stored policies were
+# trained with (results/gait_sweep.json holds their cells); --gaits takes any library gaits
+GAITS = list(V1_GAITS)
 
 
 def make_env(track, dt: float, gaits=GAITS, max_steps: int = 2000, **kwargs):
-    return gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=list(gaits),
+    return gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=list(gaits),
                     sim=SimParams(dt=dt), max_episode_steps=max_steps, **kwargs)
 
 
@@ -202,7 +204,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--strides", type=int, default=30, help="strides per (gait, ground)")
     p.add_argument("--seed", type=int, default=0,
                    help="reset noise seed of every cell and episode")
-    p.add_argument("--gaits", nargs="+", default=GAITS, choices=GAITS, metavar="GAIT",
+    p.add_argument("--gaits", nargs="+", default=GAITS, choices=list(GAIT_LIBRARY), metavar="GAIT",
                    help="the library gaits to offer (names from rhex_gym/gaits.py)")
     p.add_argument("--extra", nargs=5, action="append", default=[],
                    metavar=("NAME", "T_C", "DUTY", "PHI_S", "PHI_0"),

@@ -96,7 +96,7 @@ class ClassifierPriorPolicy:
 
 def play(track, seed: int, policy, with_label: bool) -> dict:
     """One episode; ``policy(x) -> gait index``, or ``policy(x, label)`` with the label."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=GAITS, max_episode_steps=4000)
+    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=GAITS, max_episode_steps=4000)
     if with_label:
         env = TerrainLabelObservation(env, mode="static")
     _, info = env.reset(seed=seed)

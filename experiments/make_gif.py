@@ -27,7 +27,7 @@ TRACK = [{"length": 2.2, **GROUNDS["k30000"]}, {"length": 2.0, **GROUNDS["sand"]
 
 
 def frames(gait: str, seconds: float, seed: int = 0) -> list:
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track=TRACK,
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track=TRACK,
                                            render_mode="rgb_array_list"))
     env.reset(seed=seed)
     out = env.render()

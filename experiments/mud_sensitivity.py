@@ -38,7 +38,7 @@ def cell(gait: str, mass: float, bearing: float, belly: float, strides: int, see
     mud = {**GROUNDS["mud"], "bearing": GROUNDS["mud"]["bearing"] * bearing}
     robot = dataclasses.replace(RobotParams(), body_mass=RobotParams().body_mass * mass,
                                 belly_height=belly)
-    env = gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 200.0, **mud}], gaits=[gait],
+    env = gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 200.0, **mud}], gaits=[gait],
                    robot=robot, stall_time=0.0)
     env.reset(seed=seed)
     x0 = t0 = 0.0

@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
+from experiments.arms import STUDY_GAITS  # noqa: E402
 from experiments.classifier_shift import NOISE, widened  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     FIXED_CANDIDATES,
@@ -51,7 +52,6 @@ from experiments.policy_eval import (  # noqa: E402
     play,
 )
 from rhex_gym.calibration import calibrate  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.grounds import GROUNDS, heldout_track_seed, track_from_seed  # noqa: E402
 from rhex_gym.params import RobotParams  # noqa: E402
 from rhex_gym.variation import DEFAULT_VARIATION, draw_robot, robot_info  # noqa: E402
@@ -79,7 +79,7 @@ def evaluate_robot(robot: RobotParams, sensor, runs: dict, tracks: list, seed: i
     from experiments.train_sb3 import load_batch_policy
 
     kw = {"reset_options": {"robot": robot_info(robot)}, "sensor": sensor}
-    table, cost = calibrate(GROUNDS, list(GAIT_LIBRARY), robot, CALIBRATION_STRIDES, sensor,
+    table, cost = calibrate(GROUNDS, list(STUDY_GAITS), robot, CALIBRATION_STRIDES, sensor,
                             seed=seed + 1)
     out: dict = {"calibration_strides": cost["strides"], "no_entry": cost["no_entry"]}
     for arm in runs:

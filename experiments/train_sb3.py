@@ -32,7 +32,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.arms import ARMS, arm_preview, make_env, make_vec_arm  # noqa: E402
+from experiments.arms import ARMS, STUDY_GAITS, arm_preview, make_env, make_vec_arm  # noqa: E402
 from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
@@ -134,16 +134,17 @@ def _learning_curve_callback():
 
 
 def gait_params() -> dict[str, list[float]]:
-    """The library as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
-    return {n: [g.period, g.duty, g.sweep, g.offset] for n, g in GAIT_LIBRARY.items()}
+    """The study's gaits as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
+    return {n: [g.period, g.duty, g.sweep, g.offset]
+            for n, g in ((n, GAIT_LIBRARY[n]) for n in STUDY_GAITS)}
 
 
 def check_gaits(run_dir: Path, config: dict) -> None:
     """A policy's actions index the gait library it was trained with: refuse another one, by
     names and, where the run recorded them (``gait_params``), by clock parameters too."""
-    if config.get("gaits") != list(GAIT_LIBRARY):
+    if config.get("gaits") != list(STUDY_GAITS):
         raise ValueError(f"{run_dir}: trained with gaits {config.get('gaits')} (None: before "
-                         f"they were recorded), but the library is now {list(GAIT_LIBRARY)}; "
+                         f"they were recorded), but the study's are now {list(STUDY_GAITS)}; "
                          "retrain it in a new directory")
     recorded = config.get("gait_params")
     if recorded is not None:
@@ -263,7 +264,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "vec_env": vec_env, "procs": procs, "track": "random",
               "checkpoint_every": checkpoint_every,
-              "normalize_observations": True, "gaits": list(GAIT_LIBRARY),
+              "normalize_observations": True, "gaits": list(STUDY_GAITS),
               "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
               "ppo": ppo, "machine": machine()}
     if env_kwargs:

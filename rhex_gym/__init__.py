@@ -1,10 +1,12 @@
 """rhex_gym: the Biped RHex of Komsuoglu (2010) in pymunk, as a Gymnasium environment.
 
-Importing the package registers ``BipedRHex-v1``; ``gym.make("rhex_gym:BipedRHex-v1")`` works
-without a prior import, and ``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N,
-vectorization_mode="vector_entry_point")`` gives the native vector env
-(``vector_env.BipedRHexVectorEnv``). (v0, whose sand and mud ended an episode at a 5 cm
-footprint, is gone; Gymnasium then tells a user who asks for it to use v1.)
+Importing the package registers ``BipedRHex-v2`` and ``BipedRHex-v1``;
+``gym.make("rhex_gym:BipedRHex-v2")`` works without a prior import, and
+``gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=N, vectorization_mode="vector_entry_point")``
+gives the native vector env (``vector_env.BipedRHexVectorEnv``). The two versions differ only
+in their gait library: v2 offers all twelve gaits of ``gaits.GAIT_LIBRARY``, v1 the first nine
+(``gaits.V1_GAITS``, the action space its stored policies were trained with); a gait's index
+is the same in both. (v0, whose sand and mud ended an episode at a 5 cm footprint, is gone.)
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -12,7 +14,7 @@ from importlib.metadata import PackageNotFoundError, version
 from gymnasium.envs.registration import register, registry
 
 from .gait import Gait
-from .gaits import GAIT_LIBRARY
+from .gaits import GAIT_LIBRARY, V1_GAITS
 from .params import RobotParams, SimParams
 from .track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
 
@@ -27,12 +29,14 @@ except PackageNotFoundError:  # pragma: no cover - run from a source tree, not i
 
 MAX_EPISODE_STEPS = 1000  # strides
 
-ENV_ID = "BipedRHex-v1"
+ENV_ID = "BipedRHex-v2"
+V1_ENV_ID = "BipedRHex-v1"
 
-if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="rhex_gym.env:BipedRHexEnv",
-             vector_entry_point="rhex_gym.vector_env:BipedRHexVectorEnv",
-             max_episode_steps=MAX_EPISODE_STEPS)
+for _id, _kwargs in ((ENV_ID, {}), (V1_ENV_ID, {"gaits": list(V1_GAITS)})):
+    if _id not in registry:
+        register(id=_id, entry_point="rhex_gym.env:BipedRHexEnv",
+                 vector_entry_point="rhex_gym.vector_env:BipedRHexVectorEnv",
+                 max_episode_steps=MAX_EPISODE_STEPS, kwargs=_kwargs)
 
 
 def __getattr__(name):

@@ -1,4 +1,4 @@
-"""BipedRHex-v1: the paper's Biped RHex walking over piecewise-ground tracks.
+"""BipedRHex-v2: the paper's Biped RHex walking over piecewise-ground tracks.
 
 See :class:`BipedRHexEnv` for the reference (spaces, reward, episode end, arguments).
 """
@@ -148,8 +148,9 @@ class BipedRHexEnv(gym.Env):
     ## Action Space
 
     ``action_mode="discrete"`` (default): ``Discrete(G)``, index into the gait library
-    (``env.unwrapped.gait_names``; default library: fast, default, long, short, slow,
-    cautious, crawl, run, allround; see ``rhex_gym/gaits.py``).
+    (``env.unwrapped.gait_names``; see ``rhex_gym/gaits.py``). ``BipedRHex-v2``: all twelve,
+    fast, default, long, short, slow, cautious, crawl, run, allround, wade, trudge, glide;
+    ``BipedRHex-v1``: the first nine (``gaits.V1_GAITS``). A gait's index is the same in both.
 
     ``action_mode="continuous"``: ``Box(-1, 1, (4,), float32)`` mapped linearly onto:
 
@@ -214,7 +215,7 @@ class BipedRHexEnv(gym.Env):
     |---|---|---|---|
     | track | str, Track, list | "table1" | preset, shipped track, .toml path, Track or segments |
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
-    | gaits | list[str] or None | None | names of library gaits to offer (None: all) |
+    | gaits | list[str] or None | None | names of library gaits to offer (None: all; v1 registers the first nine) |
     | privileged | bool | False | append the true ground (stiffness, bearing, hardening, friction) |
     | privileged_preview | float | 0.0 | d [m]: if > 0, append the true ground d ahead of the body |
     | forward_reward_weight | float | 1.0 | w_f [1/m] |

@@ -17,15 +17,24 @@ where from ``experiments/granular_sweep.py``:
   meet the viscous drag and suction longest. ``allround`` is best (0.43 m/s, 0.45 per metre),
   then ``fast`` and ``default``; all walkers ride on the belly half the time or more.
 
-The last two come from a grid search of the clock (``experiments/gait_search.py``), among
-clocks whose hip rates stay below the motor's 31 rad/s no-load speed, as for every library
+``run`` and ``allround`` come from a grid search of the clock (``experiments/gait_search.py``),
+among clocks whose hip rates stay below the motor's 31 rad/s no-load speed, as for every library
 gait. ``run`` is a running gait: on k30000 each foot is down for 18% of the cycle and the
 robot flies for 64%, at 0.87-0.93 m/s; the leg springs return the bounce and the idle power is
 paid over less time, so its cost of transport is about half the walkers'. ``allround`` (high
 duty, sweep centred 0.1 rad ahead of vertical) was the best single gait of that search over the
-mixed track's grounds; its recirculation (30.8 rad/s) is at the motor's limit. The library was
-kept for the granular grounds because each ground's best gait is already in it (above): the
-grid search itself ran on the earlier ground model and has not been repeated.
+mixed track's grounds; its recirculation (30.8 rad/s) is at the motor's limit.
+
+The last three (library version 2, ``BipedRHex-v2``) are each ground's own best clock of the
+same search on today's grounds (``results/gait_search_v1.json``, 320 clocks on all 8 grounds)
+among the clocks a library gait must be (``gait_admission.admission``: a steady period-1 gait
+with one touchdown per leg on every Table I ground and near-rigid ground, so that the
+classifier reads a limit cycle whatever the ground): ``wade`` on sand, +1.0% reward per metre
+over ``fast`` there; ``trudge`` on mud, +1.9% over ``allround``; ``glide`` on ice, +2.9% over
+``fast``. The five Table I
+stiffnesses share ``run``. The grid's unrestricted bests gain 5-10% on those grounds but bounce
+on firm ground (two touchdowns per leg, or no period-1 cycle). ``BipedRHex-v2`` offers the
+first nine (``V1_GAITS``).
 """
 
 from __future__ import annotations
@@ -48,8 +57,17 @@ GAIT_LIBRARY: dict[str, Gait] = {
     "crawl": Gait(1.00, 0.70, 0.70, 0.00),  # slowest, short sweep; swims: nowhere
     # From the grid search of experiments/gait_search.py (see above):
     "run": Gait(0.40, 0.55, 1.50, 0.10),  # running, flight phase: best on firm; swims: sand, mud
-    "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best on mud; swims: nowhere
+    "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best on mud of the first nine; swims: nowhere
+    # Library version 2: each ground's best admitted clock on the v1 grounds (see above):
+    "wade": Gait(0.50, 0.65, 1.05, 0.10),  # best on sand; swims: mud (0.15 m/s)
+    "trudge": Gait(0.50, 0.65, 1.05, -0.10),  # best on mud; swims: nowhere
+    "glide": Gait(0.45, 0.60, 0.90, 0.00),  # best on ice; swims: nowhere
 }
+
+# The library of BipedRHex-v1 (version 1): its first nine gaits, in this order. Version 2
+# (BipedRHex-v2) appends the last three, so a gait's index is the same in both.
+V1_GAITS: tuple[str, ...] = ("fast", "default", "long", "short", "slow", "cautious", "crawl",
+                             "run", "allround")
 
 # Continuous actions: a in [-1, 1]^4 maps linearly onto these ranges of (t_c, duty, phi_s, phi_0):
 # for t_c, duty and phi_s the smallest ranges holding every library gait (tests/test_clock.py

@@ -10,7 +10,7 @@ error in one worker's step leaves the others a stride ahead: reset after an erro
 Example:
     >>> from functools import partial
     >>> import gymnasium as gym
-    >>> make = partial(gym.make_vec, "rhex_gym:BipedRHex-v1", num_envs=2,
+    >>> make = partial(gym.make_vec, "rhex_gym:BipedRHex-v2", num_envs=2,
     ...                vectorization_mode="vector_entry_point")
     >>> env = ProcessVectorEnv([make, make])
     >>> obs, info = env.reset(seed=0)

@@ -63,7 +63,7 @@ class Renderer:
         if mode == "human":
             pygame.display.init()
             self.screen = pygame.display.set_mode((WIDTH, HEIGHT))
-            pygame.display.set_caption("rhex_gym BipedRHex-v1")
+            pygame.display.set_caption("rhex_gym BipedRHex-v2")
             self.clock = pygame.time.Clock()
         else:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")

@@ -1,7 +1,7 @@
-"""BipedRHexVectorEnv: N BipedRHex-v1 robots in one process, one pymunk Space, one call of the
+"""BipedRHexVectorEnv: N BipedRHex-v2 robots in one process, one pymunk Space, one call of the
 stride kernel per stride.
 
-``gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+``gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=N, vectorization_mode="vector_entry_point")``
 returns it. See :class:`BipedRHexVectorEnv`.
 """
 
@@ -31,7 +31,7 @@ OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (abou
 
 class BipedRHexVectorEnv(VectorEnv):
     """
-    ``num_envs`` BipedRHex-v1 robots stepped together: the same physics, spaces, reward and
+    ``num_envs`` BipedRHex-v2 robots stepped together: the same physics, spaces, reward and
     episode end as :class:`rhex_gym.env.BipedRHexEnv` (see its reference), for the same seeds
     the same trajectories bit for bit, and one pymunk Space for all robots, stepped by the
     same stride kernel as the single env (``stride_sim.py``).

@@ -34,7 +34,7 @@ def walk_log(track: str = "table1", gait: str = "default", seed: int = 0,
     from wrappers import TerrainLabelObservation
     from wrappers.logs.io import JointLog
 
-    env = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait])
+    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait])
     env = TerrainLabelObservation(env, **({"table": table} if table else {}))
     env.reset(seed=seed)
     sim = env.unwrapped.sim

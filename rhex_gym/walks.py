@@ -13,7 +13,7 @@ from .params import GRAVITY
 def walk(track: str, gait: str, seed: int) -> dict:
     """One episode over ``track`` with the library gait ``gait``; per segment: strides,
     distance [m], time [s], energy [J], reward, speed [m/s] and cost of transport."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait])
+    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait])
     env.reset(seed=seed)
     robot = env.unwrapped.robot
     rows: dict[int, dict] = {}
@@ -79,9 +79,9 @@ def classify_walk(track: str, gait: str | None, seed: int, table=None,
 
     kw = env_kwargs or {}
     if action is None:
-        base, act = gym.make("rhex_gym:BipedRHex-v1", track=track, gaits=[gait], **kw), 0
+        base, act = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait], **kw), 0
     else:
-        base = gym.make("rhex_gym:BipedRHex-v1", track=track, action_mode="continuous", **kw)
+        base = gym.make("rhex_gym:BipedRHex-v2", track=track, action_mode="continuous", **kw)
         act = np.asarray(action, dtype=np.float32)
     env = TerrainLabelObservation(base, table=table, simulate_clocks=simulate_clocks)
     env.reset(seed=seed)

@@ -48,8 +48,8 @@ def test_a_table_for_another_robot_is_refused_by_path(tmp_path):
     table, _ = calibrate({"k30000": GROUNDS["k30000"]}, ["slow"], SHIFTED, strides=2)
     table.save(tmp_path / "t.npz")
     with pytest.raises(TableError, match="robot"):
-        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), table=tmp_path / "t.npz")
-    TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", robot=SHIFTED),
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), table=tmp_path / "t.npz")
+    TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", robot=SHIFTED),
                             table=tmp_path / "t.npz")  # the robot it was made for
 
 

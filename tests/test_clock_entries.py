@@ -107,7 +107,7 @@ def test_clock_entries_for_checks_the_env_and_the_table():
     assert clock_entries_for(NoSim(), grounds_table(), False) is None
     with pytest.raises(ValueError, match="simulate_marker"):
         clock_entries_for(NoSim(), grounds_table(), True)
-    env = gym.make("rhex_gym:BipedRHex-v1").unwrapped
+    env = gym.make("rhex_gym:BipedRHex-v2").unwrapped
     with pytest.raises(ValueError, match="names its grounds"):
         clock_entries_for(env, synthetic_table(), True)
     with pytest.raises(ValueError, match="simulate_clocks must be"):
@@ -150,7 +150,7 @@ def continuous_walk(env, gait: Gait, strides: int):
 
 def test_wrapper_labels_every_steady_stride_of_a_clock_outside_the_table():
     gait = Gait(0.7, 0.62, 1.0, 0.05)
-    base = gym.make("rhex_gym:BipedRHex-v1", track="uniform:8000", action_mode="continuous")
+    base = gym.make("rhex_gym:BipedRHex-v2", track="uniform:8000", action_mode="continuous")
     env = TerrainLabelObservation(base, table="table1")
     labels = continuous_walk(env, gait, 14)
     steady = [lab for lab in labels if lab["steady"]]
@@ -162,7 +162,7 @@ def test_wrapper_labels_every_steady_stride_of_a_clock_outside_the_table():
 
 
 def test_wrapper_without_simulation_gives_no_label_and_warns():
-    base = gym.make("rhex_gym:BipedRHex-v1", track="uniform:8000", action_mode="continuous")
+    base = gym.make("rhex_gym:BipedRHex-v2", track="uniform:8000", action_mode="continuous")
     env = TerrainLabelObservation(base, table="table1", simulate_clocks=False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -175,7 +175,7 @@ def test_wrapper_without_simulation_gives_no_label_and_warns():
 
 
 def test_vector_wrapper_simulates_a_shared_clock_once():
-    venv = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=3,
+    venv = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=3,
                         vectorization_mode="vector_entry_point", track="uniform:15000",
                         action_mode="continuous")
     env = VectorTerrainLabelObservation(venv, table="table1")
@@ -193,7 +193,7 @@ def test_vector_wrapper_simulates_a_shared_clock_once():
 
 
 def test_library_gaits_are_never_simulated():
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="table1"))
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="table1"))
     env.reset(seed=0)
     for a in range(9):  # every library gait, two strides each
         env.step(a)

@@ -1,4 +1,4 @@
-"""The Gymnasium contract of BipedRHex-v1."""
+"""The Gymnasium contract of BipedRHex-v2."""
 
 import math
 import os
@@ -24,7 +24,7 @@ CONFIGS = [{}, {"action_mode": "continuous"}, {"privileged": True, "track": "ran
 
 
 def make(**kwargs):
-    return gym.make("rhex_gym:BipedRHex-v1", **kwargs)
+    return gym.make("rhex_gym:BipedRHex-v2", **kwargs)
 
 
 def _unexpected(caught):
@@ -51,7 +51,7 @@ def test_sb3_check_env(kwargs):
 
 
 def test_make_without_prior_import():
-    code = ("import gymnasium as gym; e = gym.make('rhex_gym:BipedRHex-v1'); e.reset(seed=0); "
+    code = ("import gymnasium as gym; e = gym.make('rhex_gym:BipedRHex-v2'); e.reset(seed=0); "
             "print(e.step(0)[1] > 0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=os.path.dirname(__file__) + "/..")
@@ -59,7 +59,7 @@ def test_make_without_prior_import():
 
 
 def test_make_vec_steps():
-    envs = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=2)
+    envs = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=2)
     obs, _ = envs.reset(seed=1)
     assert obs.shape == (2, *envs.single_observation_space.shape)
     obs, rew, term, trunc, info = envs.step(np.array([0, 1]))
@@ -300,7 +300,7 @@ def test_continuous_action_of_a_library_gait_walks_like_it():
 
     speeds = {}
     for mode in ("discrete", "continuous"):
-        env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:30000", action_mode=mode)
+        env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:30000", action_mode=mode)
         env.reset(seed=0)
         base = env.unwrapped
         action = (base.gait_names.index("run") if mode == "discrete"
@@ -389,7 +389,7 @@ def test_every_info_key_of_the_wrappers_and_the_vector_env_is_documented():
     for key in [*reset_info, *step_info]:
         if not key.startswith("_"):
             assert f"``{key}``" in doc, key
-    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="mixed"))
+    wrapped = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="mixed"))
     wrapped.reset(seed=0)
     *_, info = wrapped.step(1)
     doc = inspect.getdoc(TerrainLabelObservation)

@@ -89,7 +89,7 @@ def test_update_refuses_features_of_another_k():
 
 def labels_of(kw, wrapper_kw, batched, steps, actions, calls=None):
     env = VectorTerrainLabelObservation(gym.make_vec(
-        "rhex_gym:BipedRHex-v1", num_envs=8, vectorization_mode="vector_entry_point",
+        "rhex_gym:BipedRHex-v2", num_envs=8, vectorization_mode="vector_entry_point",
         max_episode_steps=40, **kw), **wrapper_kw)
     if not batched:
         env._features = lambda rows, traces: {}

@@ -59,7 +59,7 @@ def test_penetrable_ground_caps_the_force_at_the_yield_load_and_sinks_plasticall
 def test_deep_sinkage_rests_the_belly_and_never_terminates():
     """Ground far too weak for the robot: the feet sink until the belly carries the body; no
     termination (v0 ended the episode at a 5 cm footprint)."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 50.0, "stiffness": 30000.0,
+    env = gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 50.0, "stiffness": 30000.0,
                                                     "bearing": 0.5, "hardening": 10.0}])
     env.reset(seed=0)
     bellies = []
@@ -145,7 +145,7 @@ def test_belly_acts_only_near_penetrable_ground():
 
 
 def test_stall_truncates_with_info():
-    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:30000", stall_distance=50.0,
+    env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:30000", stall_distance=50.0,
                    stall_time=3.0)
     env.reset(seed=0)
     t = 0.0
@@ -156,7 +156,7 @@ def test_stall_truncates_with_info():
             break
         assert not info["stalled"]
     assert trunc and not term and info["stalled"] and t >= 3.0
-    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:30000")  # defaults: a walker
+    env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:30000")  # defaults: a walker
     env.reset(seed=0)
     for _ in range(30):
         *_, term, trunc, info = env.step(1)
@@ -165,7 +165,7 @@ def test_stall_truncates_with_info():
 
 def test_walker_sinks_into_sand_and_walks_on():
     """(Footprint persistence itself is checked in the yield test above.)"""
-    env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:30000").unwrapped
+    env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:30000").unwrapped
     env.reset(seed=0)
     sand = Track([{"length": 100.0, **GROUNDS["sand"]}])
     env.track = env.sim.track = sand
@@ -196,7 +196,7 @@ def test_ice_slips_within_the_friction_cone():
         else:
             assert abs(gx) <= 0.15 * gy * 1.2
     assert slipped > 0
-    env = gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 30.0, **GROUNDS["ice"]}])
+    env = gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 30.0, **GROUNDS["ice"]}])
     env.reset(seed=0)
     for _ in range(10):
         *_, info = env.step(0)
@@ -221,12 +221,12 @@ def test_invalid_ground_values(spec, fragment):
 
 def test_too_stiff_ground_is_refused():
     with pytest.raises(ValueError, match="segment 0: field 'stiffness' = 100000000.0 N/m exceeds"):
-        gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 5.0, "stiffness": 1e8}])
+        gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 5.0, "stiffness": 1e8}])
 
 
 def test_too_viscous_ground_is_refused():
     with pytest.raises(ValueError, match="segment 0: field 'viscosity' = 80.0 N s/m exceeds"):
-        gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 5.0, "stiffness": 3e4,
+        gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 5.0, "stiffness": 3e4,
                                                   "bearing": 1.0, "viscosity": 80.0}])
 
 
@@ -234,7 +234,7 @@ def test_mixed_and_random_presets():
     t = mixed_track()
     assert [ground_name(s) for s in t.segments] == [n for n, _ in MIXED_SEQUENCE]
     assert set(ground_name(s) for s in t.segments) == set(GROUNDS)
-    env = gym.make("rhex_gym:BipedRHex-v1", track="random")
+    env = gym.make("rhex_gym:BipedRHex-v2", track="random")
     seen = set()
     for seed in range(12):
         env.reset(seed=seed)
@@ -244,7 +244,7 @@ def test_mixed_and_random_presets():
 
 def test_mixed_track_deterministic_and_finite():
     def roll(seed):
-        env = gym.make("rhex_gym:BipedRHex-v1", track="mixed")
+        env = gym.make("rhex_gym:BipedRHex-v2", track="mixed")
         env.reset(seed=seed)
         out = []
         for _ in range(40):
@@ -259,7 +259,7 @@ def test_mixed_track_deterministic_and_finite():
 
 def _walk(ground: str, gaits: list[str], plan: list[int]) -> list[dict]:
     """Walk ``plan`` (gait indices) from the start of a long segment of ``ground``."""
-    env = gym.make("rhex_gym:BipedRHex-v1", track=[{"length": 100.0, **GROUNDS[ground]}],
+    env = gym.make("rhex_gym:BipedRHex-v2", track=[{"length": 100.0, **GROUNDS[ground]}],
                    gaits=gaits)
     env.reset(seed=0)
     out = []

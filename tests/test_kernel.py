@@ -279,8 +279,8 @@ def test_a_stale_build_is_refused(monkeypatch, tmp_path):
 
 def test_gym_make_loads_neither_the_classifier_nor_the_wrappers():
     code = ("import sys, gymnasium as gym\n"
-            "env = gym.make('rhex_gym:BipedRHex-v1'); env.reset(seed=0); env.step(1)\n"
-            "gym.make_vec('rhex_gym:BipedRHex-v1', num_envs=2,\n"
+            "env = gym.make('rhex_gym:BipedRHex-v2'); env.reset(seed=0); env.step(1)\n"
+            "gym.make_vec('rhex_gym:BipedRHex-v2', num_envs=2,\n"
             "             vectorization_mode='vector_entry_point').reset(seed=0)\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'wrappers'))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

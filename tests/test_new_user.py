@@ -12,7 +12,7 @@ import rhex_gym  # noqa: F401
 from rhex_gym.grounds import GROUNDS, ground_name, ground_segment
 from rhex_gym.track import NAMED_SEGMENT_LENGTH, Segment, Track, load_track_toml
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 
 
 @pytest.mark.parametrize("name", list(GROUNDS))

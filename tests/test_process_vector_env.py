@@ -9,7 +9,7 @@ import pytest
 import rhex_gym  # noqa: F401
 from rhex_gym.process_vector_env import ProcessVectorEnv
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 KW = {"track": [{"length": 2.0, "stiffness": 20000.0}], "max_episode_steps": 4}
 
 

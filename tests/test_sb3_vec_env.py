@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 import rhex_gym  # noqa: E402, F401
 from wrappers.sb3_vec_env import SB3VecEnv  # noqa: E402
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 # 1.5 m of firm ground and 5 strides at most: episodes end within the 8 steps compared.
 SHORT = {"track": [{"length": 1.5, "stiffness": 30000.0}], "max_episode_steps": 5}
 STEPS = 8

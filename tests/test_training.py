@@ -17,10 +17,10 @@ from experiments.train_sb3 import (  # noqa: E402
     stats_path,
     train,
 )
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.gaits import V1_GAITS  # noqa: E402
 from rhex_gym.track import Track  # noqa: E402
 
-GAITS = len(GAIT_LIBRARY)
+GAITS = len(V1_GAITS)  # the study's action set (experiments.arms.STUDY_GAITS)
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
 TINY_VEC = {"n_steps": 8, "batch_size": 16, "n_epochs": 2}  # 2 sub-envs: rollouts of 16
@@ -108,11 +108,14 @@ def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
     from rhex_gym.gait import Gait
     from rhex_gym.gaits import GAIT_LIBRARY
 
-    config = {"gaits": list(GAIT_LIBRARY), "gait_params": train_sb3.gait_params()}
+    study = list(train_sb3.STUDY_GAITS)
+    config = {"gaits": study, "gait_params": train_sb3.gait_params()}
     train_sb3.check_gaits("run", config)
-    train_sb3.check_gaits("run", {"gaits": list(GAIT_LIBRARY)})  # recorded before gait_params
+    train_sb3.check_gaits("run", {"gaits": study})  # recorded before gait_params
     with pytest.raises(ValueError, match="trained with gaits"):
-        train_sb3.check_gaits("run", {**config, "gaits": list(GAIT_LIBRARY)[:-1]})
+        train_sb3.check_gaits("run", {**config, "gaits": study[:-1]})
+    with pytest.raises(ValueError, match="trained with gaits"):  # the whole v2 library
+        train_sb3.check_gaits("run", {**config, "gaits": list(GAIT_LIBRARY)})
     monkeypatch.setitem(GAIT_LIBRARY, "run", Gait(0.45, 0.55, 1.50, 0.10))  # same name, new clock
     with pytest.raises(ValueError, match="gait 'run' was"):
         train_sb3.check_gaits("run", config)
@@ -120,9 +123,8 @@ def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
 
 def test_load_policy_refuses_a_run_trained_with_another_preview(tmp_path):
     from experiments import train_sb3
-    from rhex_gym.gaits import GAIT_LIBRARY
 
-    config = {"arm": "oracle-preview", "gaits": list(GAIT_LIBRARY),
+    config = {"arm": "oracle-preview", "gaits": list(train_sb3.STUDY_GAITS),
               "gait_params": train_sb3.gait_params(), "privileged_preview": 0.3}
     (tmp_path / "config.json").write_text(json.dumps(config))
     with pytest.raises(ValueError, match="privileged_preview = 0.3 m"):

@@ -106,7 +106,7 @@ def test_stiffness_overshoot_and_table_distance():
 
 def test_wrapper_unknown_slot_on_a_stiffer_ground_than_table1():
     def make(unknown):
-        env = gym.make("rhex_gym:BipedRHex-v1", track="uniform:100000", gaits=["default"])
+        env = gym.make("rhex_gym:BipedRHex-v2", track="uniform:100000", gaits=["default"])
         return TerrainLabelObservation(env, table="table1", unknown=unknown)
 
     old, env = make(False), make(True)
@@ -124,7 +124,7 @@ def test_wrapper_unknown_slot_on_a_stiffer_ground_than_table1():
     assert onehot[-1] == 1.0 and onehot[:-1].sum() == 0.0
     assert "k30000" not in [m for m, s in zip(names, steady, strict=True) if s]
     with pytest.raises(ValueError, match="unknown=True is for static mode"):
-        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), mode="dynamic",
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), mode="dynamic",
                                 unknown=True)
 
 
@@ -133,7 +133,7 @@ def test_vector_wrapper_unknown_slot():
 
     def make(unknown):
         return VectorTerrainLabelObservation(gym.make_vec(
-            "rhex_gym:BipedRHex-v1", num_envs=2, vectorization_mode="vector_entry_point",
+            "rhex_gym:BipedRHex-v2", num_envs=2, vectorization_mode="vector_entry_point",
             track="uniform:100000", gaits=["default"]), table="table1", unknown=unknown)
 
     old, env = make(False), make(True)

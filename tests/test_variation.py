@@ -12,7 +12,7 @@ import rhex_gym  # noqa: F401
 from rhex_gym.params import RobotParams
 from rhex_gym.variation import DEFAULT_VARIATION, check_variation, draw_robot
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 
 
 def walk(env, seed, strides=12, options=None):

@@ -12,7 +12,7 @@ import rhex_gym  # noqa: F401
 from rhex_gym.grounds import GROUNDS, ground_segment
 from rhex_gym.vector_env import BipedRHexVectorEnv
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
                  "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
                  "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",

@@ -8,7 +8,7 @@ import rhex_gym  # noqa: F401
 from wrappers import TerrainLabelObservation
 from wrappers.vector_observation import VectorTerrainLabelObservation, label_wrapper_for
 
-ENV_ID = "rhex_gym:BipedRHex-v1"
+ENV_ID = "rhex_gym:BipedRHex-v2"
 
 
 @pytest.mark.parametrize(("mode", "autoreset"), [("static", "next_step"), ("dynamic", "next_step"),

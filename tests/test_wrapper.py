@@ -99,12 +99,12 @@ def test_sb3_check_env_on_wrapped_env(mode):
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), mode=mode))
+        check_env(TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), mode=mode))
     assert [str(w.message) for w in caught] == []
 
 
 def test_wrapper_labels_table1_grounds():
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="uniform:10000"))
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="uniform:10000"))
     env.reset(seed=0)
     for _ in range(8):
         *_, info = env.step(1)  # the default gait
@@ -114,7 +114,7 @@ def test_wrapper_labels_table1_grounds():
 
 def test_make_vec_and_sb3_make_vec_env():
     # with wrappers, Gymnasium's own vectorisation (the default is the native vector env)
-    envs = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=2, vectorization_mode="sync",
+    envs = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=2, vectorization_mode="sync",
                         wrappers=[TerrainLabelObservation])
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (2, envs.single_observation_space.shape[0])
@@ -124,7 +124,7 @@ def test_make_vec_and_sb3_make_vec_env():
     envs.close()
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env("rhex_gym:BipedRHex-v1", n_envs=2, seed=0,
+    venv = make_vec_env("rhex_gym:BipedRHex-v2", n_envs=2, seed=0,
                         wrapper_class=TerrainLabelObservation,
                         wrapper_kwargs={"mode": "dynamic"})
     venv.reset()
@@ -136,7 +136,7 @@ def test_table_for_other_robot_is_refused():
     from rhex_gym.params import RobotParams
     from wrappers.table import TableError
 
-    env = gym.make("rhex_gym:BipedRHex-v1", robot=RobotParams(body_mass=3.0))
+    env = gym.make("rhex_gym:BipedRHex-v2", robot=RobotParams(body_mass=3.0))
     with pytest.raises(TableError, match="made for robot"):
         TerrainLabelObservation(env)
 
@@ -146,10 +146,10 @@ def test_shipped_assets_by_name_and_terrain_names():
     from wrappers.observation import shipped_tables
 
     assert "off_table" in shipped_tracks() and {"grounds", "table1"} <= set(shipped_tables())
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="off_table"),
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="off_table"),
                                   table="table1")
     assert env.terrain_names == ["k30000", "k15000", "k10000", "k8000", "k5000"]
-    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1", track="uniform:10000"),
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="uniform:10000"),
                                   table="table1")
     env.reset(seed=0)
     names = []
@@ -158,9 +158,9 @@ def test_shipped_assets_by_name_and_terrain_names():
         names.append(info["terrain_label"]["name"])
     assert names[0] == "" and names[-1] == "k10000"
     with pytest.raises(FileNotFoundError, match="shipped tables"):
-        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"), table="nosuch")
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), table="nosuch")
     with pytest.raises(ValueError, match="shipped tracks"):
-        gym.make("rhex_gym:BipedRHex-v1", track="nosuch")
+        gym.make("rhex_gym:BipedRHex-v2", track="nosuch")
 
 
 def test_an_env_without_stride_traces_is_refused_at_construction():

@@ -107,7 +107,7 @@ def check_stride_trace(base) -> None:
     """The classifier reads ``info["stride"]``: refuse an env that does not give it."""
     if not getattr(base, "provides_stride_trace", False):
         raise TypeError(f"TerrainLabelObservation needs an env whose info['stride'] holds the "
-                        f"stride's proprioceptive trace (BipedRHex-v1); "
+                        f"stride's proprioceptive trace (BipedRHex-v2); "
                         f"{type(base).__name__} does not say it provides one (an env that "
                         "does sets the class attribute provides_stride_trace = True)")
 
@@ -214,7 +214,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     (then slot meanings differ between the envs of a vector env).
 
     Args:
-        env: an env whose ``info["stride"]`` has the channels of BipedRHex-v1 and whose
+        env: an env whose ``info["stride"]`` has the channels of BipedRHex-v2 and whose
             observation space is a ``Box``.
         table: a ``MarkerTable``, a path, the name of a shipped table ("grounds", "table1";
             ``shipped_tables()``), or None for the shipped table of all grounds (static mode)
@@ -246,7 +246,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         >>> import gymnasium as gym
         >>> import rhex_gym
         >>> from wrappers import TerrainLabelObservation
-        >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v1"))
+        >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"))
         >>> obs, info = env.reset(seed=0)
         >>> env.observation_space.shape[0] - env.env.observation_space.shape[0]  # 8 + 4 + 2
         14

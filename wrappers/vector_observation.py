@@ -51,7 +51,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         >>> import gymnasium as gym
         >>> from wrappers.vector_observation import VectorTerrainLabelObservation
         >>> env = VectorTerrainLabelObservation(gym.make_vec(
-        ...     "rhex_gym:BipedRHex-v1", num_envs=4, vectorization_mode="vector_entry_point"))
+        ...     "rhex_gym:BipedRHex-v2", num_envs=4, vectorization_mode="vector_entry_point"))
         >>> obs, info = env.reset(seed=0)
         >>> obs.shape
         (4, 29)
