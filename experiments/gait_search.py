@@ -61,7 +61,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
 from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.gait_admission import admission  # noqa: E402
+from rhex_gym.gaits import GAIT_LIBRARY, V1_GAITS  # noqa: E402
 from rhex_gym.params import RobotParams  # noqa: E402
 
 STIFF = ("k30000", "k15000", "k10000", "k8000", "k5000")
@@ -70,6 +71,34 @@ STAGE2 = ("k15000", "k10000", "k8000", "sand", "mud", "ice")
 ALL_GROUNDS = STIFF + ("sand", "mud", "ice")
 DT_CHECK_GROUNDS = ("k30000", "k5000", "sand")
 LIBRARY = dict(GAIT_LIBRARY)  # the library gaits, before any candidate is inserted
+
+
+def admitted_bests(table: dict, gaits: dict, base: list[str], cands: list[str]) -> dict:
+    """Per ground: the best of ``base`` (the library searched against) and the best candidate
+    that beats it and passes ``gait_admission.admission``, with the candidates above it
+    that were refused and why. ``table``: gait -> ground -> cell."""
+    verdict: dict[str, str] = {}
+    out = {}
+    for gr in ALL_GROUNDS:
+        lib = max(base, key=lambda n: rpm(table[n].get(gr)))
+        above = sorted((n for n in cands if rpm(table[n].get(gr)) > rpm(table[lib].get(gr))),
+                       key=lambda n: rpm(table[n][gr]), reverse=True)
+        best, refused = None, []
+        for n in above:
+            if n not in verdict:
+                verdict[n] = admission(Gait(*gaits[n]))
+            if verdict[n] == "ok":
+                best = n
+                break
+            refused.append({"gait": n, "params": list(gaits[n]), "reward_per_metre":
+                            rpm(table[n][gr]), "why": verdict[n]})
+        row = {"library_best": lib, "library_reward_per_metre": rpm(table[lib][gr]),
+               "refused": refused, "admitted_best": best}
+        if best is not None:
+            row.update(params=list(gaits[best]), reward_per_metre=rpm(table[best][gr]),
+                       gain=rpm(table[best][gr]) / rpm(table[lib][gr]) - 1.0)
+        out[gr] = row
+    return out
 def _key(params, ground: str, dt: float, strides: int, seed: int) -> str:
     return json.dumps([[round(float(v), 6) for v in params], ground, round(dt, 9), strides, seed])
 
@@ -151,6 +180,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--top", type=int, default=15,
                    help="candidates to tabulate (best mean reward per metre over the five "
                         "stiffnesses)")
+    p.add_argument("--base-library", type=int, choices=(1, 2), default=2,
+                   help="the library the search measures against: 1, BipedRHex-v1's nine "
+                        "gaits; 2, all of rhex_gym.gaits.GAIT_LIBRARY")
+    p.add_argument("--admit", action="store_true",
+                   help="per ground, the best candidate that beats the library there and "
+                        "passes the library's admission test (rhex_gym.gait_admission)")
     p.add_argument("--json", type=Path, default=None,
                    help="write the cells and results here (JSON); its finished cells are "
                         "reused if it exists")
@@ -164,14 +199,18 @@ def main(argv: list[str] | None = None) -> dict:
     grid = [g for g in itertools.product(a.periods, a.duties, a.sweeps, a.offsets)
             if _followable(g, limit)]
     cands = {f"c{i:04d}": tuple(g) for i, g in enumerate(grid)}
-    gaits = {**{n: (g.period, g.duty, g.sweep, g.offset) for n, g in LIBRARY.items()}, **cands}
+    base = list(V1_GAITS) if a.base_library == 1 else list(LIBRARY)
+    gaits = {**{n: (LIBRARY[n].period, LIBRARY[n].duty, LIBRARY[n].sweep, LIBRARY[n].offset)
+                for n in base}, **cands}
     table: dict[str, dict[str, dict]] = {n: {} for n in gaits}
     dt_check: dict[str, dict] = {}
+    admitted: dict[str, dict] = {}
 
     def save(done: bool = False) -> dict:
         out = {"dt": a.dt, "strides": a.strides, "seed": a.seed, "gate": a.gate,
                "gaits": {n: list(v) for n, v in gaits.items()},
-               "cells": list(cache.cells.values()), "dt_check": dt_check, "finished": done,
+               "cells": list(cache.cells.values()), "dt_check": dt_check, "admitted": admitted,
+               "base_library": a.base_library, "finished": done,
                "wall_time_s": time.time() - t0,
                "config": {k: str(v) for k, v in vars(a).items()}, "machine": machine()}
         if a.json:
@@ -185,7 +224,7 @@ def main(argv: list[str] | None = None) -> dict:
         for i, n in enumerate(gaits):
             for gr in STAGE1:
                 table[n][gr] = cell(n, gr)
-            passed = all(rpm(table[n][gr]) > a.gate for gr in STAGE1) or n in LIBRARY
+            passed = all(rpm(table[n][gr]) > a.gate for gr in STAGE1) or n in base
             for gr in STAGE2:
                 if passed or (a.soft_all and gr in ("sand", "mud")):
                     table[n][gr] = cell(n, gr)
@@ -217,7 +256,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"reward per metre, dt = {a.dt * 1e3:g} ms, {a.strides} strides; mean5k = mean over "
           "the five stiffnesses; sinkS/M = deepest footprint on sand/mud [mm]; bog-down beyond 50")
     print("library:\n" + head)
-    for n in LIBRARY:
+    for n in base:
         print(row(n))
     print(f"top {a.top} candidates:\n" + head)
     for n in ranked[:a.top]:
@@ -249,6 +288,17 @@ def main(argv: list[str] | None = None) -> dict:
                 + (f"{v['half_dt']:.3f} ({100 * v['relative_change']:+.1f}%)"
                    if v["relative_change"] is not None else v["status_half_dt"])
                 for gr, v in d.items()))
+    if a.admit:
+        admitted.update(admitted_bests(table, gaits, base, list(cands)))
+        print("\nper ground: the library's best, and the best candidate above it that passes "
+              "the admission test (rhex_gym.gait_admission)")
+        for gr, r in admitted.items():
+            best = (f"{r['admitted_best']} {tuple(r['params'])} {r['reward_per_metre']:.3f} "
+                    f"({100 * r['gain']:+.1f}%)" if r["admitted_best"] else "none")
+            why = "; ".join(f"{x['gait']} {tuple(x['params'])} {x['reward_per_metre']:.3f}: "
+                            f"{x['why']}" for x in r["refused"][:3])
+            print(f"  {gr:<7} {r['library_best']} {r['library_reward_per_metre']:.3f} -> {best}"
+                  + (f"; refused {len(r['refused'])}, first: {why}" if r["refused"] else ""))
     out = save(done=True)
     print(f"{cache.run} cells run, {cache.reused} reused, {time.time() - t0:.0f} s"
           + (f"; wrote {a.json}" if a.json else ""))
