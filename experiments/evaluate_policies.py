@@ -46,13 +46,14 @@ from experiments.policy_eval import (  # noqa: E402
     LearnedPolicy,
     TruthPolicy,
     eval_tracks,
-    play,
 )
+from experiments.policy_eval import play as play_policies  # noqa: E402
 from rhex_gym.grounds import GROUNDS  # noqa: E402
 from wrappers.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SWEEP = ROOT / "results" / "gait_sweep.json"
+SWEEP = ROOT / "results" / "gait_sweep.json"  # the steady cells of GAITS (v1's nine)
+SWEEP_V2 = ROOT / "results" / "gait_sweep_v2.json"  # of all twelve library gaits
 SETS = ("held_out", "mixed", "ood")
 METRICS = ("return", "distance", "cost_of_transport")
 LAG = 3  # strides: the late per-ground baseline
@@ -106,10 +107,22 @@ def summarise(episodes: list[dict]) -> dict:
     return out
 
 
-def best_gaits() -> dict[str, int]:
-    """Ground name -> index of the best gait there (``gait_sweep`` steady cells)."""
-    cells = {(c["gait"], c["ground"]): c for c in json.loads(SWEEP.read_text())["cells"]}
-    return {g: GAITS.index(best_on(cells, GAITS, g)) for g in GROUNDS}
+def sweep_of(gaits: list[str]) -> Path:
+    """The ``gait_sweep`` cells file that holds ``gaits``."""
+    return SWEEP if list(gaits) == list(GAITS) else SWEEP_V2
+
+
+def best_gaits(gaits: list[str] | None = None) -> dict[str, int]:
+    """Ground name -> index into ``gaits`` (default: the study's, ``GAITS``) of the best of
+    them there (``gait_sweep`` steady cells)."""
+    gaits = list(GAITS if gaits is None else gaits)
+    path = sweep_of(gaits)
+    cells = {(c["gait"], c["ground"]): c for c in json.loads(path.read_text())["cells"]}
+    missing = sorted({g for g in gaits for gr in GROUNDS if (g, gr) not in cells})
+    if missing:
+        raise ValueError(f"{path} has no cells for gaits {missing}; run experiments/"
+                         f"gait_sweep.py --gaits {' '.join(gaits)} --json {path}")
+    return {g: gaits.index(best_on(cells, gaits, g)) for g in GROUNDS}
 
 
 class ConstantTerrain:
@@ -171,13 +184,22 @@ def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
     """The runs of one arm (and, for ``label`` runs, their ablations) on ``tracks``, all in
     one vector env: a vector step costs about the same for 70 sub-envs as for 700. Returns
     one dict per run: arm, run, policies (name -> episodes)."""
-    from experiments.train_sb3 import load_batch_policy
+    from experiments.train_sb3 import load_batch_policy, run_gaits
 
-    arms = {json.loads((d / "config.json").read_text())["arm"] for d in run_dirs}
+    configs = [json.loads((d / "config.json").read_text()) for d in run_dirs]
+    arms = {c["arm"] for c in configs}
     if len(arms) != 1:
         raise ValueError(f"evaluate_arm: runs of one arm, got arms {sorted(arms)}")
+    gait_sets = {tuple(run_gaits(c)) for c in configs}
+    if len(gait_sets) != 1:
+        raise ValueError(f"evaluate_arm: runs of one gait set, got {sorted(gait_sets)}")
     arm = arms.pop()
+    gaits = list(gait_sets.pop())
     acts = [load_batch_policy(d) for d in run_dirs]
+
+    def play(*args):  # every policy of the arm in the env of its gaits
+        return play_policies(*args, gaits=gaits)
+
     if arm != "label":
         played = play(arm, [LearnedPolicy(a) for a in acts], tracks, seed, max_strides)
         return [{"arm": arm, "run": d.name, "policies": {arm: eps}}
@@ -205,11 +227,18 @@ def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
             for i, d in enumerate(run_dirs)]
 
 
-def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None = None) -> dict:
+def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None = None,
+                       gaits: list[str] | None = None) -> dict:
     """The candidate fixed gaits (``FIXED_CANDIDATES``: the best two of ``no_preview.py`` on
     its own random tracks; the better on the held-out tracks is reported), the per-ground
-    policy on the true ground (now and ``LAG`` strides late) and the label-driven policy."""
-    best = best_gaits()
+    policy on the true ground (now and ``LAG`` strides late) and the label-driven policy,
+    each choosing among ``gaits`` (default: the study's, ``GAITS``)."""
+    GAITS = list(globals()["GAITS"] if gaits is None else gaits)  # noqa: N806
+
+    def play(*args):
+        return play_policies(*args, gaits=GAITS)
+
+    best = best_gaits(GAITS)
     fixed_ids = [GAITS.index(g) for g in FIXED_CANDIDATES]
     fixed = play("proprio", [FixedGait(i) for i in fixed_ids] +
                  [TruthPolicy(best), TruthPolicy(best, LAG)], tracks, seed, max_strides)
@@ -240,9 +269,14 @@ def cached(path: Path, config: dict, compute) -> dict:
     return out
 
 
-def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = None) -> dict:
-    """What an evaluation depends on (a stored one is reused only when this matches)."""
-    return {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
+def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = None,
+                gaits: list[str] | None = None) -> dict:
+    """What an evaluation depends on (a stored one is reused only when this matches);
+    ``gaits``: the baselines' gait set when not the study's (``GAITS``)."""
+    out = {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
+    if gaits is not None and list(gaits) != list(GAITS):
+        out["gaits"] = list(gaits)
+    return out
 
 
 def file_hash(path: Path) -> str:
@@ -266,9 +300,11 @@ def baselines_evaluation(out: Path, config: dict) -> dict:
     """The baselines' evaluation (or its stored copy: same tracks, seeds, gait sweep and
     library)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
-    key = {**config, "gaits": GAITS, "gait_sweep_sha256": file_hash(SWEEP)}
+    gaits = config.get("gaits", GAITS)
+    key = {**config, "gaits": gaits, "gait_sweep_sha256": file_hash(sweep_of(gaits))}
     return cached(out / "baselines.json", key,
-                  lambda: evaluate_baselines(tracks, config["seed"], config["max_strides"]))
+                  lambda: evaluate_baselines(tracks, config["seed"], config["max_strides"],
+                                             gaits))
 
 
 def gap_closed(arm: list[float], low: list[float], high: list[float], seed: int = 0) -> dict:

@@ -83,7 +83,7 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
     RESULTS/rl_runs."""
     import torch
 
-    from experiments.train_sb3 import CURVE, train
+    from experiments.train_sb3 import CURVE, gait_set, train
 
     torch.set_num_threads(TORCH_THREADS)
     out = Path(cfg["runs"]) / run_name(arm, seed)
@@ -91,8 +91,10 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
     summary = finished_summary(out, cfg)
     if summary is None:
         log(f"train {out.name}: start")
+        gaits = gait_set(cfg.get("gaits", "v1"))
         summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
-                        progress=False, ppo_kwargs=ppo, procs=cfg["procs"])
+                        progress=False, ppo_kwargs=ppo, procs=cfg["procs"],
+                        env_kwargs=None if gaits is None else {"gaits": gaits})
     dest = Path(cfg["results"]) / "rl_runs"
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(out / "train_summary.json", dest / f".{out.name}.json.partial")
@@ -220,6 +222,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation episodes")
     p.add_argument("--eval-max-strides", type=int, default=None,
                    help="truncate evaluation episodes here (None: the env's 1000)")
+    p.add_argument("--gaits", choices=["v1", "v2"], default="v1",
+                   help="the action set of every arm and baseline: v1, BipedRHex-v1's nine "
+                        "gaits (the stored study's); v2, all twelve (BipedRHex-v2)")
     p.add_argument("--runs", type=Path, default=ROOT / "runs",
                    help="directory of the runs (RUNS/<arm>-s<seed>)")
     p.add_argument("--results", type=Path, default=ROOT / "results",
@@ -243,11 +248,15 @@ def main(argv: list[str] | None = None) -> dict:
             import ray  # noqa: F401
         except ImportError:
             p.error('Ray is not installed: pip install -e ".[cluster]", or run with --local')
+    from experiments.train_sb3 import check_run, gait_set
+
     jobs = list(dict.fromkeys((arm, s) for s in a.seeds for arm in a.arms))  # seed-major
     cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,
            "procs": a.procs, **{k: getattr(a, k) for k in STUDY_PPO},
-           "eval": eval_config(a.held_out, a.ood, a.eval_seed, a.eval_max_strides)}
-    from experiments.train_sb3 import check_run
+           "eval": eval_config(a.held_out, a.ood, a.eval_seed, a.eval_max_strides,
+                               gait_set(a.gaits))}
+    if a.gaits != "v1":  # absent for v1, as in the studies stored before the choice
+        cfg["gaits"] = a.gaits
 
     for arm, seed in jobs:  # a run of another gait library or preview: refuse before starting
         config = a.runs / run_name(arm, seed) / "config.json"

@@ -133,22 +133,39 @@ def _learning_curve_callback():
     return LearningCurve
 
 
-def gait_params() -> dict[str, list[float]]:
-    """The study's gaits as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
-    return {n: [g.period, g.duty, g.sweep, g.offset]
-            for n, g in ((n, GAIT_LIBRARY[n]) for n in STUDY_GAITS)}
+def gait_params(gaits=STUDY_GAITS) -> dict[str, list[float]]:
+    """The gaits as recorded in a run's config: name -> [t_c, duty, phi_s, phi_0]."""
+    return {n: [GAIT_LIBRARY[n].period, GAIT_LIBRARY[n].duty, GAIT_LIBRARY[n].sweep,
+                GAIT_LIBRARY[n].offset] for n in gaits}
+
+
+def gait_set(name: str) -> list[str] | None:
+    """``--gaits``: None for "v1" (the study's gaits, left out of a run's env so that its
+    config is that of the runs before the choice), the whole library for "v2"."""
+    if name not in ("v1", "v2"):
+        raise ValueError(f"gaits must be 'v1' or 'v2', got {name!r}")
+    return None if name == "v1" else list(GAIT_LIBRARY)
+
+
+def run_gaits(config: dict) -> list[str]:
+    """The gaits a run's actions index: its env's ``gaits`` (``--gaits``), else the study's
+    (``arms.STUDY_GAITS``, every run before the gait set could be chosen)."""
+    return list(config.get("env", {}).get("gaits", STUDY_GAITS))
 
 
 def check_gaits(run_dir: Path, config: dict) -> None:
-    """A policy's actions index the gait library it was trained with: refuse another one, by
-    names and, where the run recorded them (``gait_params``), by clock parameters too."""
-    if config.get("gaits") != list(STUDY_GAITS):
+    """A policy's actions index the gaits it was trained with: refuse another set, by names
+    and, where the run recorded them (``gait_params``), by clock parameters too."""
+    want = run_gaits(config)
+    unknown = [n for n in want if n not in GAIT_LIBRARY]
+    if config.get("gaits") != want or unknown:
         raise ValueError(f"{run_dir}: trained with gaits {config.get('gaits')} (None: before "
-                         f"they were recorded), but the study's are now {list(STUDY_GAITS)}; "
-                         "retrain it in a new directory")
+                         f"they were recorded), but its env's are {want}"
+                         + (f", and {unknown} are not library gaits" if unknown else "")
+                         + "; retrain it in a new directory")
     recorded = config.get("gait_params")
     if recorded is not None:
-        now = gait_params()
+        now = gait_params(want)
         changed = [n for n in now if recorded.get(n) != now[n]]
         if changed:
             raise ValueError(f"{run_dir}: gait {changed[0]!r} was {recorded.get(changed[0])} "
@@ -177,7 +194,8 @@ def load_batch_policy(run_dir: Path):
     config = json.loads((run_dir / "config.json").read_text())
     check_run(run_dir, config)
     model = PPO.load(run_dir / "model.zip", device="cpu")
-    now = make_env(config["arm"], track="uniform:15000").observation_space.shape
+    now = make_env(config["arm"], track="uniform:15000",
+                   gaits=run_gaits(config)).observation_space.shape
     if model.observation_space.shape != now:
         raise ValueError(f"{run_dir}: trained on observations of shape "
                          f"{model.observation_space.shape}, but the {config['arm']!r} arm now "
@@ -264,9 +282,11 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "vec_env": vec_env, "procs": procs, "track": "random",
               "checkpoint_every": checkpoint_every,
-              "normalize_observations": True, "gaits": list(STUDY_GAITS),
-              "gait_params": gait_params(), "privileged_preview": arm_preview(arm),
+              "normalize_observations": True,
+              "gaits": list((env_kwargs or {}).get("gaits", STUDY_GAITS)),
+              "privileged_preview": arm_preview(arm),
               "ppo": ppo, "machine": machine()}
+    config["gait_params"] = gait_params(config["gaits"])
     if env_kwargs:
         config["env"] = dict(env_kwargs)
     rollout = config["ppo"]["n_steps"] * n_envs
@@ -375,6 +395,9 @@ def main(argv: list[str] | None = None) -> dict:
                    help="train on robots that vary (variation.DEFAULT_VARIATION)")
     p.add_argument("--sensor", choices=["default"], default=None,
                    help="train on the default hip-encoder model (sensors.DEFAULT_SENSOR)")
+    p.add_argument("--gaits", choices=["v1", "v2"], default="v1",
+                   help="the action set: v1, BipedRHex-v1's nine gaits (the stored studies'); "
+                        "v2, all twelve of the library (BipedRHex-v2)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -389,7 +412,8 @@ def main(argv: list[str] | None = None) -> dict:
                                          "gamma": a.gamma},
               vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs,
               env_kwargs={k: v for k, v in (("robot_variation", a.robot_variation),
-                                            ("sensor", a.sensor)) if v is not None})
+                                            ("sensor", a.sensor), ("gaits", gait_set(a.gaits)))
+                          if v is not None})
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s
