@@ -7,17 +7,27 @@ weighted), then over seeds.
 
 The budget criterion: an arm's curve has flattened when its seed-mean return over the last
 fifth of the budget is within ``FLAT`` (relative) of the fifth before it.
+
+``rl_study.py`` calls it for its own runs; for any trained runs (``<arm>-s<seed>`` folders
+with a ``curve.csv``, e.g. the randomised ones of ``docs/robots_and_sensors.md``):
+
+    python experiments/rl_curves.py --runs results/shift/dr/models --budget 327680 \
+        --json results/shift/dr/rl_curves.json --plot results/shift/dr/rl_curves.png
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from experiments._common import pyplot, save_figure
-from experiments.evaluate_policies import t95
+import numpy as np  # noqa: E402
+
+from experiments._common import pyplot, save_figure, write_json_atomic  # noqa: E402
+from experiments.evaluate_policies import t95  # noqa: E402
 
 WINDOW = 20480  # [timesteps]
 FLAT = 0.02  # relative change between the last two fifths of the budget
@@ -95,3 +105,35 @@ def plot_curves(curves: dict[str, Path], path: Path) -> None:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     save_figure(fig, path)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--runs", type=Path, required=True,
+                   help="a folder of runs <arm>-s<seed>/curve.csv (train_sb3.py --out)")
+    p.add_argument("--budget", type=int, required=True, help="timesteps per run")
+    p.add_argument("--json", type=Path, default=None, help="write the budget check here")
+    p.add_argument("--plot", type=Path, default=None, help="write the curves here (.png)")
+    a = p.parse_args(argv)
+    if a.budget < 5:
+        p.error(f"--budget must be >= 5 timesteps, got {a.budget}")
+    curves = {d.name: d / "curve.csv" for d in sorted(a.runs.glob("*-s*"))
+              if (d / "curve.csv").exists()}
+    if not curves:
+        p.error(f"--runs {a.runs}: no <arm>-s<seed>/curve.csv there")
+    out = budget_check(curves, a.budget)
+    print(f"{out['criterion']} (budget {a.budget:,} timesteps):")
+    for arm, r in out["arms"].items():
+        print(f"  {arm:<15} {r['fourth_fifth_return']:7.2f} -> {r['last_fifth_return']:7.2f} "
+              f"({100 * r['relative_change']:+.1f}%): "
+              f"{'flattened' if r['flattened'] else 'not flattened'}")
+    if a.json:
+        write_json_atomic(a.json, {**out, "runs": sorted(curves)})
+    if a.plot:
+        plot_curves(curves, a.plot)
+    return out
+
+
+if __name__ == "__main__":
+    main()
