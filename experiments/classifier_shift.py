@@ -11,7 +11,9 @@ and level: the static accuracy (steady strides labelled with the true ground) of
 the mixed track with ``--gait``, with the shipped nominal table (``grounds``) and with a table
 calibrated for that robot from ``N`` steady strides per ground (``calibration.calibrate``, on
 the 8 grounds, the same sensor), for each N of ``--strides``; and the calibration's cost in
-strides walked. The calibration walks are seeded apart from the evaluation walk.
+strides walked. The calibration walks are seeded apart from the evaluation walk. With
+``--covering M``: also one table for every robot, ``calibration.covering_table`` of M other
+robots drawn from the default range (8 steady strides per ground, the same sensor).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.calibration import calibrate  # noqa: E402
+from rhex_gym.calibration import calibrate, covering_table  # noqa: E402
 from rhex_gym.grounds import GROUNDS  # noqa: E402
 from rhex_gym.params import RobotParams  # noqa: E402
 from rhex_gym.sensors import DEFAULT_SENSOR  # noqa: E402
@@ -67,20 +69,33 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--gait", default="slow", help="library gait of the walks and the tables")
     p.add_argument("--strides", type=int, nargs="+", default=[2, 4, 8, 16],
                    help="steady strides per ground of the calibrations")
+    p.add_argument("--covering", type=int, default=0,
+                   help="M > 0: also a table covering the range, from M other robots")
     p.add_argument("--seed", type=int, default=0, help="seed of the robots and walks")
     p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
     a = p.parse_args(argv)
-    if a.robots < 0 or a.outside < 0 or min(a.strides) < 1:
-        p.error("--robots and --outside must be >= 0, --strides >= 1")
+    if a.robots < 0 or a.outside < 0 or min(a.strides) < 1 or a.covering < 0:
+        p.error("--robots, --outside and --covering must be >= 0, --strides >= 1")
     nominal = MarkerTable.load(DEFAULT_TABLE)
-    rows = []
+    rows, covering = [], {}
+    cover_rng = np.random.default_rng([a.seed, 1])  # apart from the evaluated robots
+    cover_robots = [draw_robot(RobotParams(), DEFAULT_VARIATION, cover_rng)
+                    for _ in range(a.covering)]
     for level, sensor in NOISE.items():
+        cover = None
+        if cover_robots:
+            cover, cost = covering_table(GROUNDS, [a.gait], cover_robots, 8, sensor,
+                                         seed=a.seed + 1)
+            covering[level] = {"strides_walked": cost["strides"], "no_entry": cost["no_entry"]}
         for kind, robot in robots(a.robots, a.outside, a.seed):
             kw = {"robot": robot, "sensor": sensor}
             row = {"noise": level, "kind": kind, "robot": dataclasses.asdict(robot),
                    "nominal_table": accuracy(classify_walk("mixed", a.gait, a.seed, nominal,
                                                            env_kwargs=kw)),
                    "calibrated": {}}
+            if cover is not None:
+                row["covering_table"] = accuracy(classify_walk("mixed", a.gait, a.seed, cover,
+                                                               env_kwargs=kw))
             for n in a.strides:
                 # the calibration walks draw their own noise (seed + 1), not the evaluation's
                 table, cost = calibrate(GROUNDS, [a.gait], robot, n, sensor, seed=a.seed + 1)
@@ -96,6 +111,9 @@ def main(argv: list[str] | None = None) -> dict:
                 continue
             s = {"robots": len(sel), "nominal_table_min": min(r["nominal_table"] for r in sel),
                  "nominal_table_median": statistics.median(r["nominal_table"] for r in sel)}
+            if cover_robots:
+                s["covering_min"] = min(r["covering_table"] for r in sel)
+                s["covering_median"] = statistics.median(r["covering_table"] for r in sel)
             for n in a.strides:
                 accs = [r["calibrated"][str(n)]["accuracy"] for r in sel]
                 cost = [r["calibrated"][str(n)]["strides_walked"] for r in sel]
@@ -111,10 +129,16 @@ def main(argv: list[str] | None = None) -> dict:
         cells = "  ".join(f"{100 * s[f'calibrated_{n}_min']:.1f}/"
                           f"{100 * s[f'calibrated_{n}_median']:.1f} "
                           f"({s[f'calibrated_{n}_strides_median']:.0f})" for n in a.strides)
+        cover = (f"   covering {100 * s['covering_min']:.1f}/{100 * s['covering_median']:.1f}"
+                 if cover_robots else "")
         print(f"{key:18s} {100 * s['nominal_table_min']:6.1f}/"
-              f"{100 * s['nominal_table_median']:5.1f}   {cells}")
+              f"{100 * s['nominal_table_median']:5.1f}   {cells}{cover}")
+    for level, c in covering.items():
+        print(f"covering table ({a.covering} robots), {level} sensors: {c['strides_walked']} "
+              "strides walked")
     out = {"gait": a.gait, "seed": a.seed, "strides": a.strides, "rows": rows,
-           "summary": summary, "machine": machine()}
+           "summary": summary, "covering": {"robots": a.covering, **covering},
+           "machine": machine()}
     if a.json:
         write_json_atomic(a.json, out)
     return out

@@ -102,6 +102,37 @@ def calibrate(grounds: dict[str, dict], gaits: list[str], robot: RobotParams | N
     return table, cost
 
 
+def covering_table(grounds: dict[str, dict], gaits: list[str], robots: list[RobotParams],
+                   strides: int = 8, sensor: Any = None, k: int = DEFAULT_K, seed: int = 0,
+                   max_strides: int = 200, sim: SimParams | None = None,
+                   nominal: RobotParams | None = None) -> tuple[MarkerTable, dict]:
+    """One table for a range of robots: the entries of ``calibrate`` for each of ``robots``
+    (walked with ``seed``), all in one table under the same terrain ids, so that a stride
+    matches the nearest robot's entry of its ground. The table is made for ``nominal``
+    (default: the nominal robot; the wrapper checks a file against the env's ``robot``) and
+    lists the robots in ``metadata["calibration"]["robots"]``. Returns (table, cost) as
+    ``calibrate``, with ``cost["strides"]`` summed over the robots."""
+    if not robots:
+        raise ValueError("covering_table: need at least one robot, got an empty list")
+    nominal, sim = nominal or RobotParams(), sim or SimParams()
+    table = MarkerTable(k, table_metadata(nominal, sim, k))
+    cost: dict[str, Any] = {"strides": 0, "per_robot": [], "no_entry": []}
+    for i, robot in enumerate(robots):
+        part, c = calibrate(grounds, gaits, robot, strides, sensor, k, seed, max_strides, sim)
+        for entry in part.entries:
+            table.add(entry)
+        cost["strides"] += c["strides"]
+        cost["per_robot"].append(c["strides"])
+        cost["no_entry"] += [f"robot {i}: {pair}" for pair in c["no_entry"]]
+    table.metadata.update({"gaits": list(gaits), "grounds": grounds, "box_gaits": 0,
+                           "no_entry": cost["no_entry"], "aperiodic": [],
+                           "calibration": {"strides_per_entry": strides,
+                                           "strides_walked": cost["strides"],
+                                           "sensor": _sensor_meta(sensor), "seed": seed,
+                                           "robots": [dataclasses.asdict(r) for r in robots]}})
+    return table, cost
+
+
 def _sensor_meta(sensor: Any) -> dict | None:
     from .sensors import check_sensor
 
