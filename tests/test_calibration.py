@@ -68,3 +68,20 @@ def test_calibrate_command(tmp_path, capsys):
     assert "RobotParams.body_mass must be a positive" in capsys.readouterr().err
     with pytest.raises(ValueError, match="strides must be >= 1"):
         calibrate(TABLE1, ["slow"], strides=0)
+
+
+def test_a_covering_table_holds_each_robots_entries_under_the_same_ground_ids():
+    from rhex_gym.calibration import covering_table
+
+    grounds = {g: GROUNDS[g] for g in ("k30000", "sand")}
+    robots = [RobotParams(leg_stiffness=4800.0), RobotParams(body_mass=3.0)]
+    table, cost = covering_table(grounds, ["slow"], robots, strides=2)
+    singles = [calibrate(grounds, ["slow"], r, strides=2)[0] for r in robots]
+    assert len(table) == 4 and cost["strides"] == sum(cost["per_robot"]) > 0
+    for got, single in zip(table.entries, singles[0].entries + singles[1].entries, strict=True):
+        assert (got.terrain_id, got.name) == (single.terrain_id, single.name)
+        assert (got.marker == single.marker).all()  # each robot's own entry, unchanged
+    assert table.metadata["robot"]["leg_stiffness"] == RobotParams().leg_stiffness  # nominal
+    assert [r["body_mass"] for r in table.metadata["calibration"]["robots"]] == [2.5, 3.0]
+    with pytest.raises(ValueError, match="at least one robot"):
+        covering_table(grounds, ["slow"], [])
