@@ -287,7 +287,10 @@ def load_track_toml(path: str | Path) -> Track:
     segs = data.get("segment")
     if not isinstance(segs, list):
         raise ValueError(f"track file {path}: needs at least one [[segment]] table")
-    return Track(segs)
+    try:
+        return Track(segs)
+    except ValueError as e:  # a segment's field: say which file it is in
+        raise ValueError(f"track file {path}: {e}") from None
 
 
 PRESETS = ("table1", "uniform:K", "rigid", "mixed", "random", "random-table1")

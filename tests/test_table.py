@@ -21,8 +21,12 @@ def test_round_trip(tmp_path):
 def test_corrupt_and_foreign_tables_raise_clearly(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a table at all")
-    with pytest.raises(TableError, match="cannot be read"):
+    with pytest.raises(TableError, match=r"bad.npz: not an .npz file \(a marker table is"):
         MarkerTable.load(bad)
+    zipped = tmp_path / "zipped.npz"  # an .npz, but not of a table
+    np.savez(zipped, metadata=np.array("{not json"))
+    with pytest.raises(TableError, match="zipped.npz: cannot be read"):
+        MarkerTable.load(zipped)
     t = synthetic_table()
     t.metadata["robot"] = {"body_mass": 2.5}
     good = tmp_path / "good.npz"

@@ -70,7 +70,8 @@ def test_invalid_toml_files(tmp_path):
     with pytest.raises(ValueError, match="unknown top-level key"):
         load_track_toml(bad)
     bad.write_text("[[segment]]\nlength = 1.0\nstiffness = -5.0\n")
-    with pytest.raises(ValueError, match="segment 0: field 'stiffness' must be > 0, got -5.0"):
+    with pytest.raises(ValueError, match=r"track file .*bad.toml: segment 0: field 'stiffness' "
+                                          "must be > 0, got -5.0"):
         load_track_toml(bad)
 
 
@@ -94,3 +95,15 @@ def test_random_track_ranges_and_seeding():
         assert all(s.stiffness in TABLE1_STIFFNESS for s in t.segments)
         ks = [s.stiffness for s in t.segments]
         assert all(x != y for x, y in zip(ks, ks[1:], strict=False))
+
+
+def test_the_readmes_track_file_example_loads(tmp_path):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "my_track.toml"
+    path.write_text(block)
+    track = load_track_toml(path)
+    assert [s.length for s in track.segments] == [4.0, 6.0, 5.0, 3.0]
+    assert track.segments[2].viscosity == 2.0 and track.segments[3].stiffness == 8000.0

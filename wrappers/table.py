@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -138,6 +139,13 @@ class MarkerTable:
             meta = json.loads(str(data["metadata"]))
         except FileNotFoundError:
             raise
+        except ValueError as e:
+            if not zipfile.is_zipfile(path):  # np.load took it for a pickle or a .npy
+                raise TableError(f"marker table {path}: not an .npz file (a marker table is the "
+                                 "zip archive of arrays that MarkerTable.save and rhex-gym "
+                                 "build-table write)") from None
+            raise TableError(f"marker table {path}: cannot be read ({type(e).__name__}: {e})") \
+                from None
         except Exception as e:  # noqa: BLE001 - any decoding failure is a corrupt file
             raise TableError(f"marker table {path}: cannot be read ({type(e).__name__}: {e})") \
                 from None
