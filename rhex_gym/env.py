@@ -215,7 +215,7 @@ class BipedRHexEnv(gym.Env):
     |---|---|---|---|
     | track | str, Track, list | "table1" | preset, shipped track, .toml path, Track or segments |
     | action_mode | str | "discrete" | "discrete" (gait library) or "continuous" |
-    | gaits | list[str] or None | None | names of library gaits to offer (None: all; v1 registers the first nine) |
+    | gaits | list[str] or None | None | library gaits to offer (None: all; v1: the first nine) |
     | privileged | bool | False | append the true ground (stiffness, bearing, hardening, friction) |
     | privileged_preview | float | 0.0 | d [m]: if > 0, append the true ground d ahead of the body |
     | forward_reward_weight | float | 1.0 | w_f [1/m] |
