@@ -107,6 +107,12 @@ def summarise(episodes: list[dict]) -> dict:
     return out
 
 
+def fixed_candidates(gaits: list[str]) -> list[str]:
+    """The fixed gaits the best-fixed-gait baseline tries: ``FIXED_CANDIDATES``, and any gait
+    of ``gaits`` beyond the study's (v2's three, never measured on no_preview.py's tracks)."""
+    return list(FIXED_CANDIDATES) + [g for g in gaits if g not in GAITS]
+
+
 def sweep_of(gaits: list[str]) -> Path:
     """The ``gait_sweep`` cells file that holds ``gaits``."""
     return SWEEP if list(gaits) == list(GAITS) else SWEEP_V2
@@ -120,8 +126,8 @@ def best_gaits(gaits: list[str] | None = None) -> dict[str, int]:
     cells = {(c["gait"], c["ground"]): c for c in json.loads(path.read_text())["cells"]}
     missing = sorted({g for g in gaits for gr in GROUNDS if (g, gr) not in cells})
     if missing:
-        raise ValueError(f"{path} has no cells for gaits {missing}; run experiments/"
-                         f"gait_sweep.py --gaits {' '.join(gaits)} --json {path}")
+        raise ValueError(f"{path} has no cells for gaits {missing}; make it with "
+                         f"experiments/gait_sweep.py --gaits {' '.join(gaits)} --json FILE")
     return {g: gaits.index(best_on(cells, gaits, g)) for g in GROUNDS}
 
 
@@ -239,7 +245,7 @@ def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None =
         return play_policies(*args, gaits=GAITS)
 
     best = best_gaits(GAITS)
-    fixed_ids = [GAITS.index(g) for g in FIXED_CANDIDATES]
+    fixed_ids = [GAITS.index(g) for g in fixed_candidates(GAITS)]
     fixed = play("proprio", [FixedGait(i) for i in fixed_ids] +
                  [TruthPolicy(best), TruthPolicy(best, LAG)], tracks, seed, max_strides)
     means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
@@ -302,6 +308,8 @@ def baselines_evaluation(out: Path, config: dict) -> dict:
     tracks = eval_tracks(config["held_out"], config["ood"])
     gaits = config.get("gaits", GAITS)
     key = {**config, "gaits": gaits, "gait_sweep_sha256": file_hash(sweep_of(gaits))}
+    if list(gaits) != list(GAITS):  # absent for the study's gaits: their stored key
+        key["fixed_candidates"] = fixed_candidates(gaits)
     return cached(out / "baselines.json", key,
                   lambda: evaluate_baselines(tracks, config["seed"], config["max_strides"],
                                              gaits))
@@ -449,7 +457,21 @@ def plot(out: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
+def runs_gaits(run_dirs: list[Path]) -> list[str]:
+    """The one gait set of ``run_dirs`` (``train_sb3.run_gaits``); runs of two sets refused:
+    their returns, and the baselines beside them, would not be of the same action space."""
+    from experiments.train_sb3 import run_gaits
+
+    sets = {tuple(run_gaits(json.loads((d / "config.json").read_text()))) for d in run_dirs}
+    if len(sets) != 1:
+        raise ValueError(f"runs of one gait set only, got {len(sets)}: {sorted(sets)}")
+    return list(sets.pop())
+
+
 def evaluate(run_dirs: list[Path], out: Path, config: dict) -> dict:
+    """Every run's arm and the baselines, with the runs' gait set (``runs_gaits``)."""
+    config = {**config, **eval_config(config["held_out"], config["ood"], config["seed"],
+                                      config["max_strides"], runs_gaits(run_dirs))}
     by_arm: dict[str, list[Path]] = {}
     for d in run_dirs:
         by_arm.setdefault(json.loads((d / "config.json").read_text())["arm"], []).append(d)
@@ -484,7 +506,10 @@ def main(argv: list[str] | None = None) -> dict:
     if a.held_out < 1 or a.ood < 1 or a.seed < 0:
         p.error(f"--held-out and --ood must be >= 1, --seed >= 0, got {a.held_out}, {a.ood}, "
                 f"{a.seed}")
-    result = evaluate(a.run_dirs, a.out, eval_config(a.held_out, a.ood, a.seed))
+    try:
+        result = evaluate(a.run_dirs, a.out, eval_config(a.held_out, a.ood, a.seed))
+    except ValueError as e:
+        p.error(str(e))
     if a.json:
         write_json_atomic(a.json, result)
     if a.plot:

@@ -225,16 +225,21 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--gaits", choices=["v1", "v2"], default="v1",
                    help="the action set of every arm and baseline: v1, BipedRHex-v1's nine "
                         "gaits (the stored study's); v2, all twelve (BipedRHex-v2)")
-    p.add_argument("--runs", type=Path, default=ROOT / "runs",
-                   help="directory of the runs (RUNS/<arm>-s<seed>)")
-    p.add_argument("--results", type=Path, default=ROOT / "results",
-                   help="directory of the results")
+    p.add_argument("--runs", type=Path, default=None,
+                   help="directory of the runs (RUNS/<arm>-s<seed>; default runs/, and "
+                        "runs/rl_v2 with --gaits v2)")
+    p.add_argument("--results", type=Path, default=None,
+                   help="directory of the results (default results/, and results/rl_v2 with "
+                        "--gaits v2)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--local", action="store_true",
                        help="run in this process, one task after the other, without Ray")
     group.add_argument("--address", default=None,
                        help="the Ray cluster's address (default: a local Ray instance)")
     a = p.parse_args(argv)
+    v2 = a.gaits == "v2"
+    a.runs = a.runs or (ROOT / "runs" / "rl_v2" if v2 else ROOT / "runs")
+    a.results = a.results or (ROOT / "results" / "rl_v2" if v2 else ROOT / "results")
     for name in ("timesteps", "n_envs", "n_steps", "procs", "held_out"):
         if getattr(a, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
@@ -248,7 +253,8 @@ def main(argv: list[str] | None = None) -> dict:
             import ray  # noqa: F401
         except ImportError:
             p.error('Ray is not installed: pip install -e ".[cluster]", or run with --local')
-    from experiments.train_sb3 import check_run, gait_set
+    from experiments.arms import STUDY_GAITS
+    from experiments.train_sb3 import check_run, gait_set, run_gaits
 
     jobs = list(dict.fromkeys((arm, s) for s in a.seeds for arm in a.arms))  # seed-major
     cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,
@@ -258,13 +264,18 @@ def main(argv: list[str] | None = None) -> dict:
     if a.gaits != "v1":  # absent for v1, as in the studies stored before the choice
         cfg["gaits"] = a.gaits
 
-    for arm, seed in jobs:  # a run of another gait library or preview: refuse before starting
+    want = gait_set(a.gaits) or list(STUDY_GAITS)
+    for arm, seed in jobs:  # a run of another gait set or preview: refuse before starting
         config = a.runs / run_name(arm, seed) / "config.json"
         if config.exists():
+            run = json.loads(config.read_text())
             try:
-                check_run(config.parent, json.loads(config.read_text()))
+                check_run(config.parent, run)
             except ValueError as e:
                 p.error(str(e))
+            if run_gaits(run) != want:
+                p.error(f"{config.parent}: trained with the gaits {run_gaits(run)}, but "
+                        f"--gaits {a.gaits} asks for {want}; use another --runs directory")
     evals, baselines = run_local(jobs, cfg) if a.local else run_ray(jobs, cfg, a.address)
     result = finish(evals, baselines, cfg["eval"])
     curves = {run_name(arm, s): a.results / "rl_runs" / f"{run_name(arm, s)}.curve.csv"

@@ -17,7 +17,9 @@ gait per true ground (the nominal robot's best gaits), and the label-driven poli
 table. Every policy plays the same ``--tracks`` held-out tracks (``grounds.
 heldout_track_seed``). The noise levels (``sensors``) apply to the robots of shift 1.
 
-Writes ``shift_eval.json`` (per run, robot, level and track) and ``shift_eval.png`` (return
+Resumable: each robot's row goes to ``shift_eval.partial.json`` as it is done, and a rerun
+of the same evaluation (runs, tracks, robots, shifts, seed) reuses it. Writes
+``shift_eval.json`` (per run, robot, level and track) and ``shift_eval.png`` (return
 against the shift size, one line per arm: the mean over robots and tracks, with the 95%
 interval over the 5 seeds) into ``--out``.
 """
@@ -41,6 +43,7 @@ from experiments.evaluate_policies import (  # noqa: E402
     FIXED_CANDIDATES,
     GAITS,
     best_gaits,
+    file_hash,
     interval,
     terrain_layout,
 )
@@ -202,18 +205,42 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--runs: {a.runs} has no runs of {missing}")
     if a.tracks < 1 or a.robots < 1:
         p.error("--tracks and --robots must be >= 1")
+    from experiments.train_sb3 import run_gaits
+
+    other = [d.name for r in runs.values() for d in r
+             if run_gaits(json.loads((d / "config.json").read_text())) != list(STUDY_GAITS)]
+    if other:  # its calibrations, baselines and envs are of the study's gaits
+        p.error(f"--runs: {other} were trained with other gaits than the study's "
+                f"{list(STUDY_GAITS)}; shift_eval plays the study's only")
     tracks = [("held_out", track_from_seed("random", heldout_track_seed(k)))
               for k in range(a.tracks)]
+    # each robot's row is kept as it is done, and reused by a rerun of the same evaluation
+    partial = a.out / "shift_eval.partial.json"
+    key = {"runs": {arm: [[d.name, file_hash(d / "model.zip")] for d in r]
+                    for arm, r in runs.items()},
+           "tracks": a.tracks, "robots": a.robots, "shifts": a.shifts, "seed": a.seed}
+    done = []
+    if partial.exists():
+        stored = json.loads(partial.read_text())
+        done = stored["rows"] if stored.get("key") == key else []
     rows = []
     for level in a.noise:
         robots = shift_robots(a.shifts, a.robots, a.seed)
         if level != "none":
             robots = [(s, r) for s, r in robots if s in (0.0, 1.0)]
         for s, robot in robots:
+            old = [r for r in done if (r["noise"], r["shift"], r["robot"])
+                   == (level, s, dataclasses.asdict(robot))]
+            if old:
+                rows.append(old[0])
+                continue
             res = evaluate_robot(robot, NOISE[level], runs, tracks, a.seed)
             rows.append({"noise": level, "shift": s, "robot": dataclasses.asdict(robot),
                          "calibration_strides": res.pop("calibration_strides"),
                          "no_entry": res.pop("no_entry"), "returns": res})
+            a.out.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(partial, {"key": key,
+                                        "rows": rows + [r for r in done if r not in rows]})
             print(f"{level}, shift {s:g}: " + ", ".join(
                 f"{k} {np.mean(v):.2f}" for k, v in res.items()), flush=True)
     summary = summarise(rows)
@@ -225,6 +252,7 @@ def main(argv: list[str] | None = None) -> dict:
            "calibration_strides_per_entry": CALIBRATION_STRIDES, "rows": rows,
            "summary": summary, "machine": machine()}
     write_json_atomic(a.out / "shift_eval.json", out)
+    partial.unlink(missing_ok=True)  # the whole evaluation is in shift_eval.json now
     plot(summary, a.out / "shift_eval.png", trained_on(trained_env))
     print(json.dumps({k: {n: round(v["mean"], 2) for n, v in c.items()}
                       for k, c in summary.items()}, indent=1))

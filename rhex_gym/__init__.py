@@ -14,7 +14,7 @@ from importlib.metadata import PackageNotFoundError, version
 from gymnasium.envs.registration import register, registry
 
 from .gait import Gait
-from .gaits import GAIT_LIBRARY, V1_GAITS
+from .gaits import GAIT_LIBRARY
 from .params import RobotParams, SimParams
 from .track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
 
@@ -32,11 +32,12 @@ MAX_EPISODE_STEPS = 1000  # strides
 ENV_ID = "BipedRHex-v2"
 V1_ENV_ID = "BipedRHex-v1"
 
-for _id, _kwargs in ((ENV_ID, {}), (V1_ENV_ID, {"gaits": list(V1_GAITS)})):
+for _id, _module in ((ENV_ID, ("env:BipedRHexEnv", "vector_env:BipedRHexVectorEnv")),
+                    (V1_ENV_ID, ("versions:v1_env", "versions:v1_vector_env"))):
     if _id not in registry:
-        register(id=_id, entry_point="rhex_gym.env:BipedRHexEnv",
-                 vector_entry_point="rhex_gym.vector_env:BipedRHexVectorEnv",
-                 max_episode_steps=MAX_EPISODE_STEPS, kwargs=_kwargs)
+        register(id=_id, entry_point=f"rhex_gym.{_module[0]}",
+                 vector_entry_point=f"rhex_gym.{_module[1]}",
+                 max_episode_steps=MAX_EPISODE_STEPS)
 
 
 def __getattr__(name):

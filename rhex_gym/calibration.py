@@ -111,7 +111,10 @@ def covering_table(grounds: dict[str, dict], gaits: list[str], robots: list[Robo
     matches the nearest robot's entry of its ground. The table is made for ``nominal``
     (default: the nominal robot; the wrapper checks a file against the env's ``robot``) and
     lists the robots in ``metadata["calibration"]["robots"]``. Returns (table, cost) as
-    ``calibrate``, with ``cost["strides"]`` summed over the robots."""
+    ``calibrate``, with ``cost["strides"]`` summed over the robots. Its nearest two entries
+    are often one ground's for two robots, so the label's margin and the unknown-ground test
+    (both from the two nearest entries) say little with it; and within the default range it
+    labels worse than the nominal table (``docs/robots_and_sensors.md``)."""
     if not robots:
         raise ValueError("covering_table: need at least one robot, got an empty list")
     nominal, sim = nominal or RobotParams(), sim or SimParams()

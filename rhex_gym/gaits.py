@@ -33,7 +33,7 @@ classifier reads a limit cycle whatever the ground): ``wade`` on sand, +1.0% rew
 over ``fast`` there; ``trudge`` on mud, +1.9% over ``allround``; ``glide`` on ice, +2.9% over
 ``fast``. The five Table I
 stiffnesses share ``run``. The grid's unrestricted bests gain 5-10% on those grounds but bounce
-on firm ground (two touchdowns per leg, or no period-1 cycle). ``BipedRHex-v2`` offers the
+on firm ground (two touchdowns per leg, or no period-1 cycle). ``BipedRHex-v1`` offers the
 first nine (``V1_GAITS``).
 """
 

@@ -195,7 +195,7 @@ def test_vector_wrapper_simulates_a_shared_clock_once():
 def test_library_gaits_are_never_simulated():
     env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="table1"))
     env.reset(seed=0)
-    for a in range(9):  # every library gait, two strides each
+    for a in range(env.action_space.n):  # every library gait, two strides each
         env.step(a)
         env.step(a)
     assert env.clock_entries.clocks == 0

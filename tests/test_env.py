@@ -402,3 +402,25 @@ def test_every_info_key_of_the_wrappers_and_the_vector_env_is_documented():
     doc = inspect.getdoc(VectorTerrainLabelObservation)
     for key in info["terrain_label"]:
         assert f"``{key}``" in doc, key
+
+
+@pytest.mark.filterwarnings("ignore:.*BipedRHex-v1 is out of date")
+def test_v1_offers_the_nine_gaits_of_the_stored_policies_and_v2_all_twelve():
+    from rhex_gym.gaits import V1_GAITS
+
+    for kwargs in ({}, {"gaits": None}):
+        v1 = gym.make("rhex_gym:BipedRHex-v1", **kwargs)
+        assert v1.unwrapped.gait_names == V1_GAITS and v1.action_space.n == 9
+        vec = gym.make_vec("rhex_gym:BipedRHex-v1", num_envs=2,
+                           vectorization_mode="vector_entry_point", **kwargs)
+        assert vec.single_action_space.n == 9
+        vec.close()
+        v2 = gym.make("rhex_gym:BipedRHex-v2", **kwargs)
+        assert v2.unwrapped.gait_names == tuple(GAIT_LIBRARY) and v2.action_space.n == 12
+    assert gym.make("rhex_gym:BipedRHex-v1", gaits=["run"]).action_space.n == 1
+    # a gait is the same action in both: v1's stride under action i is v2's under i
+    e1, e2 = gym.make("rhex_gym:BipedRHex-v1"), gym.make("rhex_gym:BipedRHex-v2")
+    e1.reset(seed=3)
+    e2.reset(seed=3)
+    o1, o2 = e1.step(7)[0], e2.step(7)[0]
+    assert np.array_equal(o1, o2)

@@ -142,3 +142,30 @@ def test_training_envs_take_robot_variation_and_sensor():
     masses = [r.body_mass for r in inner.vsim.robots]
     assert len(set(masses)) == 2  # each sub-env its own robot
     venv.close()
+
+
+def test_the_gait_set_of_a_run_and_of_its_evaluation(tmp_path):
+    from experiments import evaluate_policies as ev
+    from experiments import train_sb3
+    from rhex_gym.gaits import GAIT_LIBRARY
+
+    assert train_sb3.gait_set("v1") is None and train_sb3.gait_set("v2") == list(GAIT_LIBRARY)
+    with pytest.raises(ValueError, match="'v1' or 'v2'"):
+        train_sb3.gait_set("v3")
+    assert train_sb3.run_gaits({}) == list(V1_GAITS)  # a run from before the choice
+    assert train_sb3.run_gaits({"env": {"gaits": ["run", "fast"]}}) == ["run", "fast"]
+    # the study's gaits keep the key of the evaluations stored before the choice
+    stored = {"held_out": 50, "ood": 20, "seed": 0, "max_strides": None}
+    assert ev.eval_config(50, 20, 0) == stored == ev.eval_config(50, 20, 0, None, list(V1_GAITS))
+    assert ev.eval_config(50, 20, 0, None, list(GAIT_LIBRARY))["gaits"] == list(GAIT_LIBRARY)
+    assert ev.fixed_candidates(list(V1_GAITS)) == list(ev.FIXED_CANDIDATES)
+    assert ev.fixed_candidates(list(GAIT_LIBRARY))[-3:] == ["wade", "trudge", "glide"]
+    runs = []
+    for name, env in (("proprio-s0", None), ("proprio-s1", {"gaits": list(GAIT_LIBRARY)})):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(json.dumps(
+            {"arm": "proprio", **({"env": env} if env else {})}))
+        runs.append(tmp_path / name)
+    assert ev.runs_gaits(runs[:1]) == list(V1_GAITS)
+    with pytest.raises(ValueError, match="runs of one gait set only, got 2"):
+        ev.runs_gaits(runs)
