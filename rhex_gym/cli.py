@@ -141,13 +141,20 @@ def run_calibrate(a: argparse.Namespace) -> dict:
             "per_entry": cost["per_entry"], "no_entry": cost["no_entry"]}
 
 
+class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` with each option's default, but none for a required one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        return action.help if action.required else super()._get_help_string(action)
+
+
 def description(doc: str) -> str:
     """A docstring's first line for ``--help``, without reStructuredText's double backticks."""
     return doc.split("\n")[0].replace("``", "")
 
 
 def main(argv: list[str] | None = None) -> int:
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsHelp
     p = Parser(prog="rhex-gym", description=description(__doc__), formatter_class=fmt)
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("walk", help="walk a track with a fixed gait", formatter_class=fmt)
@@ -157,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--table", default=None,
                    help="marker table: a shipped name (grounds, table1) or a path (None: all "
                         "grounds)")
+    c.add_argument("--robot", type=robot_value, nargs="*", default=[], metavar="FIELD=VALUE",
+                   help="the robot that walks: RobotParams fields that differ from the "
+                        "nominal robot (a table made by calibrate --robot ... needs the same)")
     b = sub.add_parser("build-table", help="build a marker table by simulation",
                        formatter_class=fmt)
     add_build_table_args(b)
@@ -217,13 +227,21 @@ def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
         out = walk(a.track, a.gait, a.seed)
         print_walk(out)
     elif a.command == "classify":
+        import dataclasses
+
+        from .params import RobotParams
         from .walks import classify_walk
 
-        out = classify_walk(a.track, a.gait, a.seed, a.table)
+        kw = {"robot": dataclasses.replace(RobotParams(), **dict(a.robot))} if a.robot else None
+        out = classify_walk(a.track, a.gait, a.seed, a.table, env_kwargs=kw)
         share = out["correct_fraction"]
         print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides, {out['steady']} "
               f"steady, {out['correct']} labelled with the true ground"
               + (f" ({100 * share:.1f}%)" if share is not None else ""))
+        if out["clocks_simulated"]:
+            print(f"the table ({a.table or 'grounds'}) has no entry for gait {a.gait!r}: the "
+                  f"wrapper simulated its entries on the table's grounds "
+                  f"({out['simulation_seconds']:.1f} s)")
         if out["grounds_not_in_table"]:
             print(f"the table ({a.table or 'grounds'}) has no entry for the true ground(s) "
                   f"{', '.join(out['grounds_not_in_table'])}: no label can name them. "

@@ -286,7 +286,9 @@ def load_track_toml(path: str | Path) -> Track:
                          "expected only [[segment]] tables")
     segs = data.get("segment")
     if not isinstance(segs, list):
-        raise ValueError(f"track file {path}: needs at least one [[segment]] table")
+        hint = (" (a single [segment] is one table; each segment needs its own [[segment]], "
+                "with double brackets)" if isinstance(segs, dict) else "")
+        raise ValueError(f"track file {path}: needs at least one [[segment]] table{hint}")
     try:
         return Track(segs)
     except ValueError as e:  # a segment's field: say which file it is in

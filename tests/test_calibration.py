@@ -63,6 +63,12 @@ def test_calibrate_command(tmp_path, capsys):
     cost = json.loads((tmp_path / "c.json").read_text())
     assert cost["strides_walked"] == sum(cost["per_entry"].values())
     assert MarkerTable.load(tmp_path / "t.npz").metadata["robot"]["body_mass"] == 3.0
+    # the calibrated table classifies a walk of its own robot, and names the field otherwise
+    classify = ["classify", "--track", "uniform:30000", "--table", str(tmp_path / "t.npz")]
+    assert main(classify + ["--robot", "body_mass=3.0"]) == 0
+    assert "labelled with the true ground (100.0%)" in capsys.readouterr().out
+    assert main(classify) == 2
+    assert "body_mass: table 3.0, env 2.5" in capsys.readouterr().err
     assert main(["calibrate", "--out", str(tmp_path / "x.npz"), "--robot",
                  "body_mass=-1"]) == 2
     assert "RobotParams.body_mass must be a positive" in capsys.readouterr().err

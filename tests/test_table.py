@@ -27,11 +27,15 @@ def test_corrupt_and_foreign_tables_raise_clearly(tmp_path):
     np.savez(zipped, metadata=np.array("{not json"))
     with pytest.raises(TableError, match="zipped.npz: cannot be read"):
         MarkerTable.load(zipped)
+    np.savez(zipped, x=np.zeros(3))
+    with pytest.raises(TableError, match=r"not a marker table \(no 'metadata' array; it holds"):
+        MarkerTable.load(zipped)
     t = synthetic_table()
     t.metadata["robot"] = {"body_mass": 2.5}
     good = tmp_path / "good.npz"
     t.save(good)
-    with pytest.raises(TableError, match="made for robot"):
+    with pytest.raises(TableError, match=r"made for another robot: body_mass: table 2.5, "
+                                         r"env 3.0; give the env the table's robot"):
         MarkerTable.load(good, expect={"robot": {"body_mass": 3.0}})
     with np.load(good) as z:
         arrays = {k: z[k] for k in z.files}

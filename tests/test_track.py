@@ -66,6 +66,9 @@ def test_invalid_toml_files(tmp_path):
     bad.write_text("[[segment]\nlength = 1")
     with pytest.raises(ValueError, match="not valid TOML"):
         load_track_toml(bad)
+    bad.write_text("[segment]\nlength = 1.0\nstiffness = 1.0\n")
+    with pytest.raises(ValueError, match=r"a single \[segment\] is one table"):
+        load_track_toml(bad)
     bad.write_text("title = 'x'\n[[segment]]\nlength = 1.0\nstiffness = 1.0\n")
     with pytest.raises(ValueError, match="unknown top-level key"):
         load_track_toml(bad)

@@ -137,7 +137,7 @@ def test_table_for_other_robot_is_refused():
     from wrappers.table import TableError
 
     env = gym.make("rhex_gym:BipedRHex-v2", robot=RobotParams(body_mass=3.0))
-    with pytest.raises(TableError, match="made for robot"):
+    with pytest.raises(TableError, match="made for another robot: body_mass: table 2.5, env 3.0;"):
         TerrainLabelObservation(env)
 
 

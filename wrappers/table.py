@@ -54,6 +54,14 @@ class TableEntry:
     samples: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 4)))  # (S, K, 4)
 
 
+def _differences(have: Any, want: Any) -> str:
+    """The fields where two parameter records differ, as "field: table T, env E"."""
+    if not (isinstance(have, dict) and isinstance(want, dict)):
+        return f"table {have!r}, env {want!r}"
+    fields = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    return ", ".join(f"{k}: table {have.get(k)!r}, env {want.get(k)!r}" for k in fields)
+
+
 class TableError(ValueError):
     """A marker table file that is corrupt or made for other parameters."""
 
@@ -136,8 +144,11 @@ class MarkerTable:
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
+            if "metadata" not in data:
+                raise TableError(f"marker table {path}: not a marker table (no 'metadata' "
+                                 f"array; it holds {sorted(data)})")
             meta = json.loads(str(data["metadata"]))
-        except FileNotFoundError:
+        except (FileNotFoundError, TableError):
             raise
         except ValueError as e:
             if not zipfile.is_zipfile(path):  # np.load took it for a pickle or a .npy
@@ -181,9 +192,11 @@ class MarkerTable:
         for key, want in (expect or {}).items():
             have = meta.get(key)
             if have != want:
-                raise TableError(f"marker table {path} was made for {key} = {have!r}, "
-                                 f"but is used with {want!r}; rebuild it with "
-                                 "`rhex-gym build-table`")
+                raise TableError(f"marker table {path} was made for another {key}: "
+                                 f"{_differences(have, want)}; give the env the table's {key} "
+                                 f"(gym.make(..., {key}=...), rhex-gym classify --{key} ...), "
+                                 "or build a table for this one (rhex-gym build-table, or "
+                                 "rhex-gym calibrate)")
         table = cls(k, {kk: v for kk, v in meta.items() if kk not in ("format_version", "k")})
         for i in range(n):
             s = data["samples"][i]
