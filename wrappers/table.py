@@ -192,11 +192,13 @@ class MarkerTable:
         for key, want in (expect or {}).items():
             have = meta.get(key)
             if have != want:
+                way = ("give the env the table's robot (gym.make(..., robot=...), rhex-gym "
+                       "classify --robot ...), or calibrate a table for this one (rhex-gym "
+                       "calibrate --robot ...)" if key == "robot" else
+                       f"give the env the table's {key} (gym.make(..., {key}=...)), or build "
+                       "a table for this one (rhex-gym build-table)")
                 raise TableError(f"marker table {path} was made for another {key}: "
-                                 f"{_differences(have, want)}; give the env the table's {key} "
-                                 f"(gym.make(..., {key}=...), rhex-gym classify --{key} ...), "
-                                 "or build a table for this one (rhex-gym build-table, or "
-                                 "rhex-gym calibrate)")
+                                 f"{_differences(have, want)}; {way}")
         table = cls(k, {kk: v for kk, v in meta.items() if kk not in ("format_version", "k")})
         for i in range(n):
             s = data["samples"][i]
