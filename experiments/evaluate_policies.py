@@ -30,6 +30,7 @@ import argparse
 import json
 import math
 import sys
+from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -190,21 +191,14 @@ def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
     """The runs of one arm (and, for ``label`` runs, their ablations) on ``tracks``, all in
     one vector env: a vector step costs about the same for 70 sub-envs as for 700. Returns
     one dict per run: arm, run, policies (name -> episodes)."""
-    from experiments.train_sb3 import load_batch_policy, run_gaits
+    from experiments.train_sb3 import load_batch_policy
 
-    configs = [json.loads((d / "config.json").read_text()) for d in run_dirs]
-    arms = {c["arm"] for c in configs}
+    arms = {json.loads((d / "config.json").read_text())["arm"] for d in run_dirs}
     if len(arms) != 1:
         raise ValueError(f"evaluate_arm: runs of one arm, got arms {sorted(arms)}")
-    gait_sets = {tuple(run_gaits(c)) for c in configs}
-    if len(gait_sets) != 1:
-        raise ValueError(f"evaluate_arm: runs of one gait set, got {sorted(gait_sets)}")
     arm = arms.pop()
-    gaits = list(gait_sets.pop())
     acts = [load_batch_policy(d) for d in run_dirs]
-
-    def play(*args):  # every policy of the arm in the env of its gaits
-        return play_policies(*args, gaits=gaits)
+    play = partial(play_policies, gaits=runs_gaits(run_dirs))  # the env of the runs' gaits
 
     if arm != "label":
         played = play(arm, [LearnedPolicy(a) for a in acts], tracks, seed, max_strides)
@@ -239,13 +233,10 @@ def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None =
     its own random tracks; the better on the held-out tracks is reported), the per-ground
     policy on the true ground (now and ``LAG`` strides late) and the label-driven policy,
     each choosing among ``gaits`` (default: the study's, ``GAITS``)."""
-    GAITS = list(globals()["GAITS"] if gaits is None else gaits)  # noqa: N806
-
-    def play(*args):
-        return play_policies(*args, gaits=GAITS)
-
-    best = best_gaits(GAITS)
-    fixed_ids = [GAITS.index(g) for g in fixed_candidates(GAITS)]
+    gait_names = list(GAITS if gaits is None else gaits)
+    play = partial(play_policies, gaits=gait_names)
+    best = best_gaits(gait_names)
+    fixed_ids = [gait_names.index(g) for g in fixed_candidates(gait_names)]
     fixed = play("proprio", [FixedGait(i) for i in fixed_ids] +
                  [TruthPolicy(best), TruthPolicy(best, LAG)], tracks, seed, max_strides)
     means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
@@ -254,14 +245,16 @@ def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None =
     n_inner, n_labels, _, names = terrain_layout("label")
     label = play("label", [LabelPolicy(best, names, slice(n_inner, n_inner + n_labels),
                                        best_fixed)], tracks, seed, max_strides)[0]
-    policies = {f"fixed {GAITS[i]}": eps for i, eps in zip(fixed_ids, fixed, strict=False)}
+    policies = {f"fixed {gait_names[i]}": eps for i, eps in zip(fixed_ids, fixed, strict=False)}
+    fixed_name = gait_names[best_fixed]
     policies.update({
-        f"baseline: best fixed gait ({GAITS[best_fixed]})": policies[f"fixed {GAITS[best_fixed]}"],
+        f"baseline: best fixed gait ({fixed_name})": policies[f"fixed {fixed_name}"],
         "baseline: per-ground best gait, true ground": fixed[len(fixed_ids)],
         f"baseline: per-ground best gait, true ground {LAG} strides late":
             fixed[len(fixed_ids) + 1],
         "baseline: per-ground best gait for the label": label})
-    return {"policies": policies, "best_gait_per_ground": {g: GAITS[i] for g, i in best.items()}}
+    return {"policies": policies,
+            "best_gait_per_ground": {g: gait_names[i] for g, i in best.items()}}
 
 
 def cached(path: Path, config: dict, compute) -> dict:
