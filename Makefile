@@ -13,7 +13,7 @@ STAMP := $(VENV)/.installed
 .PHONY: demo test lint bench tables clean
 
 # the stride kernel is compiled by pip install -e . (setup.py); a change to it reinstalls
-$(STAMP): pyproject.toml setup.py rhex_gym/_stride.c rhex_gym/_stride_build.py
+$(STAMP): pyproject.toml setup.py rhex_gym/physics/_stride.c rhex_gym/physics/_stride_build.py
 	test -x $(BIN)/pip || { rm -rf $(VENV) && $(PY) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# torch first: 2.13.0 is the CPU wheel on this disk; a newer one would be a CUDA download.

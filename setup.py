@@ -2,4 +2,4 @@
 
 from setuptools import setup
 
-setup(cffi_modules=["rhex_gym/_stride_build.py:ffibuilder"])
+setup(cffi_modules=["rhex_gym/physics/_stride_build.py:ffibuilder"])

@@ -5,7 +5,7 @@ clock? Here a table's entries are read as samples of a map gait -> marker, one p
 and the map is interpolated to a held-out clock, whose steady markers are then matched
 against the interpolated markers of every ground. The study's answer is no (a half of the
 strides right); the wrapper simulates the entries of a new clock instead
-(``wrappers.clock_entries``).
+(``rhex_gym.bridge.clock_entries``).
 
 Gaits are scaled to [-1, 1]^4 over the range the table's gaits span. The interpolators
 (``INTERPOLATORS``):

@@ -20,7 +20,7 @@ def track_kwargs(track: str, n: int) -> dict:
     stride (a few strides of the plain mixed track never leave its first, firm segment)."""
     if track != "mixed":
         return {"track": track}
-    from rhex_gym.track import resolve_track
+    from rhex_gym.world.track import resolve_track
 
     segs = list(resolve_track("mixed").segments)
     return {"tracks": [segs[i % len(segs):] + segs[:i % len(segs)] for i in range(n)]}
@@ -109,7 +109,7 @@ def two_process_rate(n: int, track: str, seed: int, steps: int) -> tuple[float, 
 
 def label_share(n: int, track: str, seed: int, steps: int = 4) -> float:
     """Fraction of the labelled vector step spent in the label wrapper (classifiers)."""
-    from wrappers.vector_observation import VectorTerrainLabelObservation
+    from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
     env = VectorTerrainLabelObservation(gym.make_vec(
         ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **track_kwargs(track, n)))

@@ -8,9 +8,9 @@
 Walks the track with the default gait, classifies every stride from its proprioceptive trace
 (``info["stride"]``) and prints a per-segment table. ``--noise`` adds zero-mean Gaussian noise
 of SIGMA rad to every hip-angle reading; speeds are encoder differences and carry the matching
-noise (``wrappers.markers.add_sensor_noise``). ``--tracks N`` with ``--track random`` walks N
+noise (``wrappers.core.markers.add_sensor_noise``). ``--tracks N`` with ``--track random`` walks N
 seeded random tracks and prints the summary over all of them. ``--max-period N`` also accepts
-limit cycles of period up to N as steady (``wrappers.poincare.SteadyDetector``; 1 is the
+limit cycles of period up to N as steady (``wrappers.core.poincare.SteadyDetector``; 1 is the
 paper's Eq. 3).
 
 A stride is correct when its label names the true ground under the body at the end of the
@@ -33,13 +33,17 @@ import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, pyplot, repo_relative, save_figure, write_json_atomic  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
-from rhex_gym.grounds import ground_name, random_ground_track  # noqa: E402
-from rhex_gym.track import random_track, resolve_track  # noqa: E402
-from wrappers.classifier import TerrainClassifier, gap_fill  # noqa: E402
-from wrappers.markers import add_sensor_noise  # noqa: E402
-from wrappers.poincare import SteadyDetector  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.world.grounds import ground_name  # noqa: E402
+from rhex_gym.world.track import (  # noqa: E402
+    random_ground_track,  # noqa: E402
+    random_track,
+    resolve_track,
+)
+from wrappers.core.classifier import TerrainClassifier, gap_fill  # noqa: E402
+from wrappers.core.markers import add_sensor_noise  # noqa: E402
+from wrappers.core.poincare import SteadyDetector  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
 
 DEFAULT_TABLE = Path(__file__).resolve().parents[1] / "wrappers" / "tables" / "table1.npz"
 GROUNDS_TABLE = DEFAULT_TABLE.with_name("grounds.npz")

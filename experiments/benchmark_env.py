@@ -60,10 +60,10 @@ def classifier_costs(seed: int, strides: int = 60) -> dict[str, float]:
     import numpy as np
 
     from wrappers import TerrainLabelObservation
-    from wrappers.classifier import TerrainClassifier
-    from wrappers.markers import marker_distances, stride_marker
-    from wrappers.observation import DEFAULT_TABLE
-    from wrappers.table import MarkerTable
+    from wrappers.core.classifier import TerrainClassifier
+    from wrappers.core.markers import marker_distances, stride_marker
+    from wrappers.core.table import MarkerTable
+    from wrappers.gym.observation import DEFAULT_TABLE
 
     table = MarkerTable.load(DEFAULT_TABLE)
     env = gym.make("rhex_gym:BipedRHex-v2", track="table1")

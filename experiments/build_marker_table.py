@@ -5,11 +5,11 @@
         [--strides 16] [--plot FILE.png] [--jobs N] [--seed 0]
 
 For every (gait, ground): walk steady on near-rigid ground, switch to the target ground (a
-stiffness, or a named ground of rhex_gym/grounds.py), wait for steady state (d below the
+stiffness, or a named ground of rhex_gym/world/grounds.py), wait for steady state (d below the
 threshold on three strides running), then average ``--strides`` steady markers. One entry per
 (gait, ground), terrain ids shared across gaits; a gait that bogs down or falls on a ground has
 no entry there (listed in the metadata). Runs in parallel over cores with a progress bar;
-writes the table atomically. The logic is ``rhex_gym.marker_tables`` (also
+writes the table atomically. The logic is ``rhex_gym.bridge.marker_tables`` (also
 ``rhex-gym build-table``); this script adds the figure.
 """
 
@@ -24,9 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import pyplot, save_figure  # noqa: E402
-from rhex_gym.cli import add_build_table_args, run_build_table  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.bridge.cli import add_build_table_args, run_build_table  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
 
 
 def plot_table(table: MarkerTable, path: Path, gait: str = "default") -> None:

@@ -29,14 +29,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.calibration import calibrate, covering_table  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
-from rhex_gym.sensors import DEFAULT_SENSOR  # noqa: E402
-from rhex_gym.variation import DEFAULT_VARIATION, draw_robot  # noqa: E402
-from rhex_gym.walks import classify_walk  # noqa: E402
-from wrappers.observation import DEFAULT_TABLE  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.bridge.calibration import calibrate, covering_table  # noqa: E402
+from rhex_gym.bridge.walks import classify_walk  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
+from rhex_gym.world.sensors import DEFAULT_SENSOR  # noqa: E402
+from rhex_gym.world.variation import DEFAULT_VARIATION, draw_robot  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
+from wrappers.gym.observation import DEFAULT_TABLE  # noqa: E402
 
 NOISE = {"none": None, "default": DEFAULT_SENSOR,
          "double": dataclasses.replace(DEFAULT_SENSOR, angle_noise=2 * DEFAULT_SENSOR.angle_noise,

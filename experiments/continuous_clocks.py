@@ -7,7 +7,7 @@ Draws ``--clocks`` actions uniformly from the continuous action box [-1, 1]^4 (e
 of ``gaits.CONTINUOUS_RANGES``) and walks each one, held for the whole walk, on Table I
 (table ``table1``) and on the mixed track (table ``grounds``) under
 ``TerrainLabelObservation``. The wrapper simulates the table's entries for each clock at its
-first steady stride (``wrappers.clock_entries``). Reports per track the share of steady
+first steady stride (``rhex_gym.bridge.clock_entries``). Reports per track the share of steady
 strides labelled with the true ground, the steady strides with no label (the target is
 none), and the simulation seconds per clock; per walk in ``walks``. First, the seconds one
 entry takes for the default gait on each ground (run it on an idle machine).
@@ -26,18 +26,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY, gait_from_continuous  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from rhex_gym.marker_tables import simulate_marker  # noqa: E402
+from rhex_gym.bridge.marker_tables import simulate_marker  # noqa: E402
+from rhex_gym.bridge.walks import classify_walk  # noqa: E402
 from rhex_gym.results_io import write_json_atomic  # noqa: E402
-from rhex_gym.walks import classify_walk  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY, gait_from_continuous  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 
 TRACKS = (("table1", "table1"), ("mixed", "grounds"))  # (track, table)
 
 
 def entry_cost(repeats: int = 3) -> dict:
     """Seconds to simulate one table entry (``marker_tables.simulate_marker``) of the default
-    gait on each ground of ``rhex_gym/grounds.py``: the median of ``repeats`` runs each."""
+    gait on each ground of ``rhex_gym/world/grounds.py``: the median of ``repeats`` runs each."""
     gait = tuple(float(x) for x in GAIT_LIBRARY["default"].as_array())
     out = {}
     for name, props in GROUNDS.items():

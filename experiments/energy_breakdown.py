@@ -26,10 +26,10 @@ import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import continuous_from_gait  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from rhex_gym.params import GRAVITY, RobotParams, SimParams  # noqa: E402
+from rhex_gym.world.gait import Gait  # noqa: E402
+from rhex_gym.world.gaits import continuous_from_gait  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.params import GRAVITY, RobotParams, SimParams  # noqa: E402
 
 SETTLE, MEASURED = 10, 8  # strides
 CELLS = ("k30000:0.45", "k30000:0.55", "k30000:0.65", "k30000:0.9", "sand:0.65")

@@ -49,8 +49,8 @@ from experiments.policy_eval import (  # noqa: E402
     eval_tracks,
 )
 from experiments.policy_eval import play as play_policies  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from wrappers.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from wrappers.gym.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = ROOT / "results" / "gait_sweep.json"  # the steady cells of GAITS (v1's nine)
@@ -177,7 +177,7 @@ class Recorder:
 def terrain_layout(arm: str) -> tuple[int, int, np.ndarray, list[str]]:
     """(inner observation size, label slots, terrain part at reset, slot names) of an arm with
     a label wrapper."""
-    from experiments.arms import make_vec_arm
+    from rhex_gym.bridge.arms import make_vec_arm
 
     env = make_vec_arm(arm, 1, track="uniform:15000")
     n_inner = env.env.single_observation_space.shape[0]

@@ -26,11 +26,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.dynamics import max_stable_stiffness  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
-from rhex_gym.track import DEFAULT_GROUND_DAMPING, RIGID_STIFFNESS  # noqa: E402
-from rhex_gym.variation import DEFAULT_VARIATION, stiffest_case  # noqa: E402
+from rhex_gym.physics.dynamics import max_stable_stiffness  # noqa: E402
 from rhex_gym.vector_env import BipedRHexVectorEnv  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
+from rhex_gym.world.track import DEFAULT_GROUND_DAMPING, RIGID_STIFFNESS  # noqa: E402
+from rhex_gym.world.variation import DEFAULT_VARIATION, stiffest_case  # noqa: E402
 
 
 def random_segment(rng: np.random.Generator) -> dict:

@@ -1,5 +1,5 @@
 """Can a table over many clocks be interpolated to any clock? The measurement behind
-``wrappers.clock_entries`` (issue 16, markers for any gait).
+``rhex_gym.bridge.clock_entries`` (issue 16, markers for any gait).
 
     python experiments/gait_model_study.py [--train 256] [--test 64]
         [--tables runs/gait_box] [--json results/gait_model_study.json]
@@ -9,7 +9,7 @@
    10000 N/m (the closest pair of Table I grounds) under the same gait.
 2. Interpolation: tables of ``--train`` and ``--test`` clocks spread over the continuous box
    (``marker_tables.box_gaits``, seeds 0 and 1: disjoint clocks) on every ground of
-   ``rhex_gym/grounds.py``; each interpolator of ``_gait_model`` fitted on the first, and the
+   ``rhex_gym/world/grounds.py``; each interpolator of ``_gait_model`` fitted on the first, and the
    steady markers of the second matched against the interpolated markers at their clock.
 
 The tables are built once into ``--tables`` (about 5 min on 2 cores) and reused.
@@ -28,11 +28,11 @@ import numpy as np  # noqa: E402
 
 from experiments._common import machine, repo_relative  # noqa: E402
 from experiments._gait_model import INTERPOLATORS, GaitMarkerModel, held_out_accuracy  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from rhex_gym.marker_tables import box_gaits, build_entry, build_table  # noqa: E402
+from rhex_gym.bridge.marker_tables import box_gaits, build_entry, build_table  # noqa: E402
 from rhex_gym.results_io import write_json_atomic  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
 
 STEPS = {"period": (0.005, 0.02, 0.06), "duty": (0.005, 0.02), "sweep": (0.02, 0.1),
          "offset": (0.02, 0.1)}  # [s], [-], [rad], [rad]

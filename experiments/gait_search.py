@@ -8,7 +8,8 @@
                                       [--json OUT]
 
 Each candidate ``Gait(t_c, duty, phi_s, phi_0)`` of the grid is inserted at run time into
-``rhex_gym.gaits.GAIT_LIBRARY`` (as ``c0000``, ``c0001``, ...; the library file is not changed)
+``rhex_gym.world.gaits.GAIT_LIBRARY`` (as ``c0000``, ``c0001``, ...; the library file is not
+changed)
 and measured by ``gait_sweep.steady_on_ground`` (steady state from 3 m of firm ground, then
 ``--strides`` strides on the ground under test). Stage 1: every candidate on the stiffest and the
 softest Table I ground (k30000, k5000). Stage 2: the candidates ok on both with reward per metre
@@ -60,10 +61,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
-from rhex_gym.gait import Gait  # noqa: E402
 from rhex_gym.gait_admission import admission  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY, V1_GAITS  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
+from rhex_gym.world.gait import Gait  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY, V1_GAITS  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
 
 STIFF = ("k30000", "k15000", "k10000", "k8000", "k5000")
 STAGE1 = ("k30000", "k5000")
@@ -182,7 +183,7 @@ def main(argv: list[str] | None = None) -> dict:
                         "stiffnesses)")
     p.add_argument("--base-library", type=int, choices=(1, 2), default=2,
                    help="the library the search measures against: 1, BipedRHex-v1's nine "
-                        "gaits; 2, all of rhex_gym.gaits.GAIT_LIBRARY")
+                        "gaits; 2, all of rhex_gym.world.gaits.GAIT_LIBRARY")
     p.add_argument("--admit", action="store_true",
                    help="per ground, the best candidate that beats the library there and "
                         "passes the library's admission test (rhex_gym.gait_admission)")

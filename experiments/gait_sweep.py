@@ -5,7 +5,7 @@
                                      [--lookahead 0.6] [--lags 0 1.0] [--min-segment 3]
                                      [--json OUT] [--plot OUT.png]
 
-Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/grounds.py``:
+Part 1: each library gait on a long uniform track of each ground of ``rhex_gym/world/grounds.py``:
 steady speed, cost of transport (motor energy plus idle power), reward per stride and per
 metre, falls and stalls. Part 2, the headroom: on the ``"mixed"`` track, the return of every
 single fixed gait, against the return of the per-ground best gait (switching by the true ground
@@ -30,11 +30,11 @@ import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
-from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY, V1_GAITS, continuous_from_gait  # noqa: E402
-from rhex_gym.grounds import GROUNDS, MIXED_SHORTEST, ground_name, ground_segment  # noqa: E402
-from rhex_gym.params import SimParams  # noqa: E402
-from rhex_gym.track import RANDOM_SEGMENT_LENGTH, Track  # noqa: E402
+from rhex_gym.world.gait import Gait  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY, V1_GAITS, continuous_from_gait  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS, MIXED_SHORTEST, ground_name, ground_segment  # noqa: E402
+from rhex_gym.world.params import SimParams  # noqa: E402
+from rhex_gym.world.track import RANDOM_SEGMENT_LENGTH, Track  # noqa: E402
 
 # the RL study's action set: BipedRHex-v1's nine gaits, the library its stored policies were
 # trained with (results/gait_sweep.json holds their cells); --gaits takes any library gaits
@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0,
                    help="reset noise seed of every cell and episode")
     p.add_argument("--gaits", nargs="+", default=GAITS, choices=list(GAIT_LIBRARY), metavar="GAIT",
-                   help="the library gaits to offer (names from rhex_gym/gaits.py)")
+                   help="the library gaits to offer (names from rhex_gym/world/gaits.py)")
     p.add_argument("--extra", nargs=5, action="append", default=[],
                    metavar=("NAME", "T_C", "DUTY", "PHI_S", "PHI_0"),
                    help="also sweep this clock (added to the library for this run only)")
@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     fixed = {g: episode_return("mixed", a.dt, a.seed, lambda _x, i=i: i, gaits)
              for i, g in enumerate(gaits)}
-    from rhex_gym.grounds import mixed_track
+    from rhex_gym.world.track import mixed_track
 
     oracle = episode_return("mixed", a.dt, a.seed,
                             per_ground_policy(table, mixed_track(), gaits, a.lookahead), gaits)

@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
-from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import CONTINUOUS_RANGES  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.gait import Gait  # noqa: E402
+from rhex_gym.world.gaits import CONTINUOUS_RANGES  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 
 PERIODS = tuple(round(0.40 + 0.05 * i, 2) for i in range(13))  # [s], the continuous box's t_c
 CLOCKS = ((0.65, 1.5), (0.65, 0.9), (0.55, 0.9))  # (duty, phi_s [rad])
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> dict:
                    metavar="DUTY PHI_S",
                    help="(duty, stance sweep [rad]) pairs, one after another")
     p.add_argument("--grounds", nargs="+", default=["k30000", "sand", "mud"],
-                   choices=list(GROUNDS), help="grounds (names from rhex_gym/grounds.py)")
+                   choices=list(GROUNDS), help="grounds (names from rhex_gym/world/grounds.py)")
     p.add_argument("--strides", type=int, default=24, help="strides per cell, the first third "
                    "settling")
     p.add_argument("--dt", type=float, default=0.0005, help="substep [s]")

@@ -39,10 +39,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.gait import Gait  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
-from rhex_gym.grounds import MIXED_SEQUENCE  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
+from rhex_gym.world.gait import Gait  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.world.grounds import MIXED_SEQUENCE  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
 
 Clock = tuple[float, float, float, float]  # (t_c [s], duty [-], phi_s [rad], phi_0 [rad])
 

@@ -44,17 +44,15 @@ from experiments.gait_sweep import (  # noqa: E402
     safe_gaits,
     segment_prior_policy,
 )
-from rhex_gym.grounds import (  # noqa: E402
-    GROUNDS,
-    MIXED_SHORTEST,
-    ground_name,
+from rhex_gym.world.grounds import GROUNDS, MIXED_SHORTEST, ground_name  # noqa: E402
+from rhex_gym.world.track import (  # noqa: E402
+    RANDOM_SEGMENT_LENGTH,  # noqa: E402
     mixed_track,
     random_ground_track,
 )
-from rhex_gym.track import RANDOM_SEGMENT_LENGTH  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
-from wrappers.observation import DEFAULT_TABLE  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
+from wrappers.gym.observation import DEFAULT_TABLE  # noqa: E402
 
 SWEEP = Path(__file__).resolve().parents[1] / "results" / "gait_sweep.json"
 

@@ -1,4 +1,4 @@
-"""The log classifier on short runs from rest (``rhex_gym.run_logs``): the development set of
+"""The log classifier on short runs from rest (``rhex_gym.bridge.run_logs``): the development set of
 the hard case, measured for each matcher and the raw-window baseline, and what each choice
 of ``wrappers.logs`` buys there.
 
@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments._common import write_json_atomic  # noqa: E402
-from rhex_gym.run_logs import DEV_GAIT, dev_set  # noqa: E402
+from rhex_gym.bridge.run_logs import DEV_GAIT, dev_set  # noqa: E402
 from wrappers.logs import (  # noqa: E402
     JointLog,
     cross_validate,

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from rhex_gym.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
 
 TRACK = [{"length": 2.2, **GROUNDS["k30000"]}, {"length": 2.0, **GROUNDS["sand"]},

@@ -25,8 +25,8 @@ import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.grounds import GROUNDS  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
 
 MASS = (0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
 BEARING = (0.8, 1.0, 1.2)

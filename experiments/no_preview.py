@@ -32,7 +32,8 @@ import numpy as np  # noqa: E402
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import GAITS, best_on, make_env, steady_on_ground  # noqa: E402
-from rhex_gym.grounds import GROUNDS, ground_name, mixed_track, random_ground_track  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS, ground_name  # noqa: E402
+from rhex_gym.world.track import mixed_track, random_ground_track  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
 
 SOFT = ("sand", "mud")

@@ -19,8 +19,8 @@ import numpy as np  # noqa: E402
 
 from experiments._common import machine, repo_relative, write_json_atomic  # noqa: E402
 from experiments.benchmark_classifier import DEFAULT_TABLE, classify, walk  # noqa: E402
-from rhex_gym.track import resolve_track  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.world.track import resolve_track  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
 
 KEYS = ("steady_accuracy", "accuracy_with_gap_fill", "causal_accuracy", "stiffness_mae_rel")
 

@@ -27,8 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments._common import write_json_atomic  # noqa: E402
-from rhex_gym.track import TABLE1_STIFFNESS  # noqa: E402
-from rhex_gym.walk_logs import walk_log  # noqa: E402
+from rhex_gym.bridge.walk_logs import walk_log  # noqa: E402
+from rhex_gym.world.track import TABLE1_STIFFNESS  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
+from wrappers.gym.observation import DEFAULT_TABLE  # noqa: E402
 from wrappers.logs import (  # noqa: E402
     JointLog,
     classify_env_log,
@@ -40,8 +42,6 @@ from wrappers.logs import (  # noqa: E402
 )
 from wrappers.logs import classify as log_classify  # noqa: E402
 from wrappers.logs.synthetic import synthetic_log, synthetic_logs  # noqa: E402
-from wrappers.observation import DEFAULT_TABLE  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
 
 
 def round_trip() -> list[dict]:

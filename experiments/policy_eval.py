@@ -2,10 +2,10 @@
 
 The evaluation tracks (``eval_tracks``), disjoint from training by construction:
 
-- ``held_out``: random-preset tracks of seeds ``grounds.heldout_track_seed(k)`` = 2^30 + k
+- ``held_out``: random-preset tracks of seeds ``track.heldout_track_seed(k)`` = 2^30 + k
   (training draws its track seeds from [0, 2^30));
 - ``mixed``: the fixed track through every ground;
-- ``ood``: ``grounds.ood_track(k)`` (seed 2^31 + k): 1-3 m segments of grounds between the
+- ``ood``: ``track.ood_track(k)`` (seed 2^31 + k): 1-3 m segments of grounds between the
   library's.
 
 ``play`` gives every policy every track once: one vector env of policies x tracks sub-envs,
@@ -21,17 +21,10 @@ from collections import deque
 
 import numpy as np
 
-from experiments.arms import make_vec_arm
-from rhex_gym.grounds import (
-    GROUNDS,
-    TABLE1_STIFFNESS,
-    ground_name,
-    heldout_track_seed,
-    mixed_track,
-    ood_track,
-    track_from_seed,
-)
-from rhex_gym.params import GRAVITY
+from rhex_gym.bridge.arms import make_vec_arm
+from rhex_gym.world.grounds import GROUNDS, TABLE1_STIFFNESS, ground_name
+from rhex_gym.world.params import GRAVITY
+from rhex_gym.world.track import heldout_track_seed, mixed_track, ood_track, track_from_seed
 
 HELD_OUT_TRACKS = 50
 OOD_TRACKS = 20

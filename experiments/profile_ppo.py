@@ -8,7 +8,7 @@ process) under cProfile, and splits the wall time of ``learn`` into:
 
 - ``kernel``: the stride kernel's calls (``rhex_run``), the physics;
 - ``env_python``: the rest of the vector env's ``step`` (observations, ``info``, resets);
-- ``label``: the terrain-label wrapper's work (``wrappers.vector_observation``, its batched
+- ``label``: the terrain-label wrapper's work (``wrappers.gym.vector_observation``, its batched
   features and the classifiers);
 - ``learner``: PPO's update (``PPO.train``: torch forward, backward, optimiser);
 - ``rollout_other``: the rest of the rollout (the policy's forward pass for actions, SB3's
@@ -58,7 +58,7 @@ def profile_arm(arm: str, n_envs: int, n_steps: int, rollouts: int, seed: int) -
     kernel = _cumulative(st, lambda f, n: "rhex_run" in n)
     env_step = _cumulative(st, lambda f, n: f.endswith("rhex_gym/vector_env.py") and
                            n in ("step", "reset"))
-    label = _cumulative(st, lambda f, n: f.endswith("wrappers/vector_observation.py") and
+    label = _cumulative(st, lambda f, n: f.endswith("wrappers/gym/vector_observation.py") and
                         n in ("step", "reset", "observation"))
     label -= env_step if label > env_step else 0.0  # the wrapper's step includes the env's
     learner = _cumulative(st, lambda f, n: "stable_baselines3/ppo/ppo.py" in f and n == "train")

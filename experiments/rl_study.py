@@ -33,7 +33,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments._common import write_json_atomic, write_text_atomic  # noqa: E402
-from experiments.arms import ARMS  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     arm_evaluation,
     baselines_evaluation,
@@ -44,6 +43,7 @@ from experiments.evaluate_policies import (  # noqa: E402
 )
 from experiments.policy_eval import HELD_OUT_TRACKS, OOD_TRACKS  # noqa: E402
 from experiments.rl_curves import budget_check, plot_curves  # noqa: E402
+from rhex_gym.bridge.arms import ARMS  # noqa: E402
 
 # The study's PPO: 512 sub-envs x 8 strides per rollout, minibatches of 256, gamma 0.95
 # (a 20-stride horizon: a gait's effect on the gait after it lasts a few strides, and the
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS,
-                   help="arms to train (experiments/arms.py)")
+                   help="arms to train (rhex_gym/bridge/arms.py)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
                    help="training seeds (one run per arm and seed)")
     p.add_argument("--timesteps", type=int, default=163840, help="env strides per run")
@@ -253,8 +253,8 @@ def main(argv: list[str] | None = None) -> dict:
             import ray  # noqa: F401
         except ImportError:
             p.error('Ray is not installed: pip install -e ".[cluster]", or run with --local')
-    from experiments.arms import STUDY_GAITS
     from experiments.train_sb3 import check_run, gait_set, run_gaits
+    from rhex_gym.bridge.arms import STUDY_GAITS
 
     jobs = list(dict.fromkeys((arm, s) for s in a.seeds for arm in a.arms))  # seed-major
     cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,

@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.arms import STUDY_GAITS  # noqa: E402
 from experiments.classifier_shift import NOISE, widened  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     FIXED_CANDIDATES,
@@ -54,10 +53,12 @@ from experiments.policy_eval import (  # noqa: E402
     TruthPolicy,
     play,
 )
-from rhex_gym.calibration import calibrate  # noqa: E402
-from rhex_gym.grounds import GROUNDS, heldout_track_seed, track_from_seed  # noqa: E402
-from rhex_gym.params import RobotParams  # noqa: E402
-from rhex_gym.variation import DEFAULT_VARIATION, draw_robot, robot_info  # noqa: E402
+from rhex_gym.bridge.arms import STUDY_GAITS  # noqa: E402
+from rhex_gym.bridge.calibration import calibrate  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.params import RobotParams  # noqa: E402
+from rhex_gym.world.track import heldout_track_seed, track_from_seed  # noqa: E402
+from rhex_gym.world.variation import DEFAULT_VARIATION, draw_robot, robot_info  # noqa: E402
 
 ARMS = ("proprio", "label", "label-dynamic", "oracle")
 CALIBRATION_STRIDES = 8

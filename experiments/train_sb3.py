@@ -6,7 +6,7 @@
 
 A new random track every episode (``track="random"``). The envs are the native vector env
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the arm's wrappers from
-``arms.make_vec_arm``, seen by SB3 through ``wrappers.sb3_vec_env.SB3VecEnv``); with
+``arms.make_vec_arm``, seen by SB3 through ``wrappers.gym.sb3_vec_env.SB3VecEnv``); with
 ``--sb3-make-vec-env`` SB3's ``make_vec_env`` of single envs instead (``arms.make_env``), the
 slower path of earlier runs.
 Writes into DIR: ``config.json`` (the resolved configuration), ``tb/`` (TensorBoard),
@@ -32,8 +32,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.arms import ARMS, STUDY_GAITS, arm_preview, make_env, make_vec_arm  # noqa: E402
-from rhex_gym.gaits import GAIT_LIBRARY  # noqa: E402
+from rhex_gym.bridge.arms import ARMS, STUDY_GAITS, arm_preview, make_env, make_vec_arm  # noqa: E402
+from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
                 "learning_rate": 3e-4, "ent_coef": 0.01}
@@ -234,7 +234,7 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
     (``robot_variation``, ``sensor``)."""
     kw = env_kwargs or {}
     if vec_env == "native":
-        from wrappers.sb3_vec_env import SB3VecEnv
+        from wrappers.gym.sb3_vec_env import SB3VecEnv
 
         if procs > 1:
             from functools import partial
@@ -370,7 +370,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--arm", choices=ARMS, required=True,
-                   help="the observation arm (from experiments/arms.py)")
+                   help="the observation arm (from rhex_gym/bridge/arms.py)")
     p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
     p.add_argument("--seed", type=int, required=True,
                    help="seed of PPO and of the sub-envs (sub-env i: seed + i)")

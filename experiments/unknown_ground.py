@@ -4,8 +4,8 @@
         [--table FILE] [--segment-length 10] [--json results/unknown_ground.json]
 
 Walks with the default gait (each track once) and classifies every stride with
-``TerrainClassifier(table, unknown=True)`` (``wrappers.coverage``), once per ``--noise``
-level (hip-encoder noise added to the recorded traces, ``wrappers.markers.add_sensor_noise``):
+``TerrainClassifier(table, unknown=True)`` (``wrappers.core.coverage``), once per ``--noise``
+level (hip-encoder noise added to the recorded traces, ``wrappers.core.markers.add_sensor_noise``):
 
 1. a track of 100000, 3000 and 30000 N/m (``--segment-length`` m each): the share of the
    first two grounds' steady strides labelled "unknown" (target >= 90%);
@@ -33,13 +33,13 @@ import numpy as np  # noqa: E402
 
 from experiments._common import machine, repo_relative, write_json_atomic  # noqa: E402
 from experiments.benchmark_classifier import DEFAULT_TABLE, walk  # noqa: E402
-from rhex_gym.track import Segment, Track, random_track, resolve_track  # noqa: E402
-from wrappers.classifier import UNKNOWN, TerrainClassifier  # noqa: E402
-from wrappers.markers import add_sensor_noise  # noqa: E402
-from wrappers.table import MarkerTable  # noqa: E402
+from rhex_gym.world.track import Segment, Track, random_track, resolve_track  # noqa: E402
+from wrappers.core.classifier import UNKNOWN, TerrainClassifier  # noqa: E402
+from wrappers.core.markers import add_sensor_noise  # noqa: E402
+from wrappers.core.table import MarkerTable  # noqa: E402
 
 OFF_TABLE = (100000.0, 3000.0, 30000.0)  # [N/m], the issue's track
-BETWEEN = Path(__file__).resolve().parents[1] / "rhex_gym" / "tracks" / "off_table.toml"
+BETWEEN = Path(__file__).resolve().parents[1] / "rhex_gym" / "world" / "tracks" / "off_table.toml"
 
 
 def classify(walked: dict, table: MarkerTable, seed: int, noise: float) -> dict:
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the resets, the random tracks (track n: seed + n) and the noise")
     p.add_argument("--noise", type=float, nargs="+", default=[0.0], metavar="SIGMA",
-                   help="hip-angle sensor noise levels [rad] (wrappers.markers."
+                   help="hip-angle sensor noise levels [rad] (wrappers.core.markers."
                         "add_sensor_noise); every track is walked once and classified at each")
     p.add_argument("--table", type=Path, default=DEFAULT_TABLE, help="marker table (.npz)")
     p.add_argument("--segment-length", type=float, default=10.0,

@@ -1,6 +1,6 @@
 """Walk one episode over a track with a fixed gait; per segment: strides, speed, CoT, reward.
 
-The logic is ``rhex_gym.walks`` (also ``rhex-gym walk``).
+The logic is ``rhex_gym.bridge.walks`` (also ``rhex-gym walk``).
 
     python experiments/walk_track.py [--track table1|FILE.toml|uniform:K] [--gait default]
                                      [--seed 0] [--json OUT]
@@ -15,8 +15,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from experiments._common import machine, write_json_atomic  # noqa: E402
-from rhex_gym.cli import add_walk_args  # noqa: E402
-from rhex_gym.walks import print_walk, walk  # noqa: E402
+from rhex_gym.bridge.cli import add_walk_args  # noqa: E402
+from rhex_gym.bridge.walks import print_walk, walk  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:

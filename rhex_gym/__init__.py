@@ -13,10 +13,10 @@ from importlib.metadata import PackageNotFoundError, version
 
 from gymnasium.envs.registration import register, registry
 
-from .gait import Gait
-from .gaits import GAIT_LIBRARY
-from .params import RobotParams, SimParams
-from .track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
+from .world.gait import Gait
+from .world.gaits import GAIT_LIBRARY
+from .world.params import RobotParams, SimParams
+from .world.track import Segment, Track, load_track_toml, random_track, table1_track, uniform_track
 
 __all__ = ["__version__", "Gait", "GAIT_LIBRARY", "RobotParams", "SimParams", "Segment", "Track",
            "load_track_toml", "random_track", "table1_track", "uniform_track", "BipedRHexEnv",

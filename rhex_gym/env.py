@@ -12,17 +12,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import kernel
 from . import observation as obs_spec
-from .gait import Gait
-from .gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
-from .grounds import TRAIN_TRACK_SEEDS, ground_name, track_from_seed
-from .params import GRAVITY, RobotParams, SimParams
-from .sensors import check_sensor, draw_offsets, measure_reset, measured_trace
-from .sim import BipedSim, StrideRecord, check_stiffness
-from .stride_sim import check_robot
-from .track import Track, resolve_track
-from .variation import (
+from .physics import kernel
+from .physics.sim import BipedSim, StrideRecord, check_stiffness
+from .physics.stride_sim import check_robot
+from .world.gait import Gait
+from .world.gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
+from .world.grounds import ground_name
+from .world.params import GRAVITY, RobotParams, SimParams
+from .world.sensors import check_sensor, draw_offsets, measure_reset, measured_trace
+from .world.track import TRAIN_TRACK_SEEDS, Track, resolve_track, track_from_seed
+from .world.variation import (
     check_variation,
     draw_robot,
     fixed_values,
@@ -82,7 +82,7 @@ RESET_INFO = (
     ("ground", "str", "-", "its library name, or 'custom' (as at step)"),
     ("poincare", "(4,)", "rad, rad/s", "Poincare sample at the starting reset"),
     ("track_length", "float", "m", "where the track ends (truncation)"),
-    ("track_seed", "int", "-", "the random preset's track seed (``grounds.track_from_seed``; "
+    ("track_seed", "int", "-", "the random preset's track seed (``track.track_from_seed``; "
      "-1: a fixed track)"),
     ("robot", "dict", "as at step", "the robot's parameters in force this episode"),
 )
@@ -102,7 +102,7 @@ POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
 
 def draw_track(spec, rng: np.random.Generator, options: dict | None) -> tuple[Track, int]:
     """(track, track seed) of an episode: a fixed track as given (seed -1); for a random
-    preset a track seed from the training range (``grounds.TRAIN_TRACK_SEEDS``), drawn from
+    preset a track seed from the training range (``track.TRAIN_TRACK_SEEDS``), drawn from
     ``rng``, or ``options["track_seed"]`` (e.g. a held-out one, ``heldout_track_seed``)."""
     chosen = (options or {}).get("track_seed")
     if not isinstance(spec, str):
@@ -148,7 +148,7 @@ class BipedRHexEnv(gym.Env):
     ## Action Space
 
     ``action_mode="discrete"`` (default): ``Discrete(G)``, index into the gait library
-    (``env.unwrapped.gait_names``; see ``rhex_gym/gaits.py``). ``BipedRHex-v2``: all twelve,
+    (``env.unwrapped.gait_names``; see ``rhex_gym/world/gaits.py``). ``BipedRHex-v2``: all twelve,
     fast, default, long, short, slow, cautious, crawl, run, allround, wade, trudge, glide;
     ``BipedRHex-v1``: the first nine (``gaits.V1_GAITS``). A gait's index is the same in both.
 
@@ -162,7 +162,7 @@ class BipedRHexEnv(gym.Env):
     | 3 | stance offset phi_0 | -0.20 | 0.20 | rad |
 
     For t_c, duty and phi_s the smallest ranges holding every library gait (phi_0: twice the
-    library's +-0.1 rad); ``rhex_gym.gaits.continuous_from_gait`` gives the action of a
+    library's +-0.1 rad); ``rhex_gym.world.gaits.continuous_from_gait`` gives the action of a
     library gait. Not every clock in it crosses every ground well: fast clocks swim slowly
     on sand and mud, some are faster than the motors can follow.
 
@@ -233,13 +233,13 @@ class BipedRHexEnv(gym.Env):
 
     ``robot_variation`` (domain randomisation): a mapping of ``RobotParams`` field -> (lo, hi)
     factors of the nominal ``robot``'s value, drawn uniformly at each reset from ``np_random``
-    (``rhex_gym/variation.py``); ``"default"`` is ``variation.DEFAULT_VARIATION`` (body and
+    (``rhex_gym/world/variation.py``); ``"default"`` is ``variation.DEFAULT_VARIATION`` (body and
     foot mass, leg stiffness and damping +-20%; stall torque and no-load speed +-15%, with
     the reason of each). ``reset(options={"robot": {"body_mass": 3.0}})`` fixes fields for
     that episode (with or without variation). ``info["robot"]`` gives the values in force.
     None (the default): one robot, nothing drawn.
 
-    ``sensor``: what the hip encoders measure (``rhex_gym/sensors.py``): white noise, counts
+    ``sensor``: what the hip encoders measure (``rhex_gym/world/sensors.py``): white noise, counts
     per revolution, a per-episode zero offset of each hip; ``"default"`` is
     ``sensors.DEFAULT_SENSOR`` (14-bit encoder, 0.5 mrad noise, +-0.01 rad offset, with the
     reason of each), or a ``SensorModel`` or a mapping of its fields. It changes the
@@ -256,8 +256,8 @@ class BipedRHexEnv(gym.Env):
     reset), random-table1, rigid, uniform:K; shipped tracks: off_table
     (``track.shipped_tracks()``). A random preset's track comes from a track seed
     (``info["track_seed"]`` at reset), drawn from the training range
-    ``grounds.TRAIN_TRACK_SEEDS``; ``reset(options={"track_seed": s})`` picks one, e.g. the
-    held-out track ``grounds.heldout_track_seed(k)``, outside that range.
+    ``track.TRAIN_TRACK_SEEDS``; ``reset(options={"track_seed": s})`` picks one, e.g. the
+    held-out track ``track.heldout_track_seed(k)``, outside that range.
 
     ## Info
 
@@ -321,7 +321,8 @@ class BipedRHexEnv(gym.Env):
         self.sensor = check_sensor(sensor)
         self._offsets = np.zeros(2)  # each hip's zero offset this episode [rad]
         if sim is not None and not isinstance(sim, SimParams):
-            raise TypeError(f"sim must be a rhex_gym.params.SimParams, got {type(sim).__name__}")
+            raise TypeError(f"sim must be a rhex_gym.world.params.SimParams, got "
+                            f"{type(sim).__name__}")
         self.sim_params = sim or SimParams()
         self.render_mode = render_mode
         # "kernel" (compiled, ``_stride.c``) or "reference" (``reference_loop.py``): which

@@ -12,17 +12,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gait import Gait
-from .params import RobotParams, SimParams
-from .sim import BipedSim
-from .track import RIGID_DAMPING, RIGID_STIFFNESS, TABLE1_STIFFNESS, uniform_track
+from .physics.sim import BipedSim
+from .world.gait import Gait
+from .world.params import RobotParams, SimParams
+from .world.track import RIGID_DAMPING, RIGID_STIFFNESS, TABLE1_STIFFNESS, uniform_track
 
 # (stiffness [N/m], extra segment fields): the five Table I grounds and near-rigid ground
 ADMISSION_GROUNDS = tuple((k, {}) for k in TABLE1_STIFFNESS) + (
     (RIGID_STIFFNESS, {"damping": RIGID_DAMPING}),)
 STRIDES = 30  # walked on each ground, from the clock's reset state
 SETTLED = 12  # strides after which d (Eq. 3) must stay below THRESHOLD
-THRESHOLD = 0.01  # on d, as the steady test (paper Section IV-B; wrappers.poincare)
+THRESHOLD = 0.01  # on d, as the steady test (paper Section IV-B; wrappers.core.poincare)
 SINGLE_TOUCHDOWN_FROM = 5  # strides after which each leg touches down once per stride
 
 

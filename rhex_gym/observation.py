@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import RobotParams
+from .world.grounds import privileged_values  # noqa: F401 (the fields' values)
+from .world.params import RobotParams
 
 
 @dataclass(frozen=True)
@@ -49,13 +50,6 @@ PRIVILEGED_FIELDS = (
     ObsField("hardening", 1, 0.0, 1e5, "N/m", "true yield-load growth with depth k_p"),
     ObsField("friction", 1, 0.0, 2.0, "-", "true Coulomb coefficient; 2 where it never slips"),
 )
-
-
-def privileged_values(seg) -> tuple[float, float, float, float]:
-    """The ``PRIVILEGED_FIELDS`` of a segment: log10 stiffness, bearing (0: firm), hardening,
-    friction (2: never slips; at most 2)."""
-    return (math.log10(seg.stiffness), 0.0 if seg.bearing is None else seg.bearing,
-            seg.hardening, 2.0 if seg.friction is None else min(seg.friction, 2.0))
 
 
 PREVIEW_FIELDS = tuple(  # the same ground properties, privileged_preview metres ahead

@@ -18,7 +18,7 @@ try:
 except ImportError as e:  # pragma: no cover - depends on the install
     raise ImportError('rendering needs pygame-ce: pip install "rhex_gym[render]"') from e
 
-from .grounds import ground_name
+from .world.grounds import ground_name
 
 WIDTH, HEIGHT = 640, 360  # [px]
 SCALE = 800.0  # [px/m]

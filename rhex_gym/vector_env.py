@@ -17,14 +17,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .env import BipedRHexEnv, draw_track, proprio_observation
-from .gait import Gait
-from .params import GRAVITY
-from .sensors import draw_offsets, measure, measure_reset, measured_trace
-from .sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
-from .stride_sim import BatchStride, StrideSim, group_by_gait
-from .track import Track, resolve_track
-from .track_arrays import TERRAIN_FIELDS
-from .variation import draw_robot, fixed_values, robot_info, stiffest_case
+from .physics.sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
+from .physics.stride_sim import BatchStride, StrideSim, group_by_gait
+from .physics.track_arrays import TERRAIN_FIELDS
+from .world.gait import Gait
+from .world.params import GRAVITY
+from .world.sensors import draw_offsets, measure, measure_reset, measured_trace
+from .world.track import Track, resolve_track
+from .world.variation import draw_robot, fixed_values, robot_info, stiffest_case
 
 OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (about 2 MB)
 

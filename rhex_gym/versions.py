@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from .env import BipedRHexEnv
-from .gaits import V1_GAITS
+from .world.gaits import V1_GAITS
 
 
 def _v1(kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rhex_gym.gaits import GAIT_LIBRARY
-from rhex_gym.params import RobotParams, SimParams
-from rhex_gym.sim import BipedSim
-from rhex_gym.track import Track, uniform_track
-from wrappers.markers import stride_marker
+from rhex_gym.physics.sim import BipedSim
+from rhex_gym.world.gaits import GAIT_LIBRARY
+from rhex_gym.world.params import RobotParams, SimParams
+from rhex_gym.world.track import Track, uniform_track
+from wrappers.core.markers import stride_marker
 
 DEFAULT = GAIT_LIBRARY["default"]
 

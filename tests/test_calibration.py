@@ -1,4 +1,4 @@
-"""Calibration for a new robot (``rhex_gym/calibration.py``): a table from the robot's own
+"""Calibration for a new robot (``rhex_gym/bridge/calibration.py``): a table from the robot's own
 measured walks on known grounds, its cost in strides, and that it labels that robot's strides
 where the nominal table fails."""
 
@@ -6,12 +6,12 @@ import json
 
 import pytest
 
-from rhex_gym.calibration import calibrate
-from rhex_gym.grounds import GROUNDS
-from rhex_gym.params import RobotParams
-from rhex_gym.walks import classify_walk
-from wrappers.observation import DEFAULT_TABLE
-from wrappers.table import MarkerTable, TableError
+from rhex_gym.bridge.calibration import calibrate
+from rhex_gym.bridge.walks import classify_walk
+from rhex_gym.world.grounds import GROUNDS
+from rhex_gym.world.params import RobotParams
+from wrappers.core.table import MarkerTable, TableError
+from wrappers.gym.observation import DEFAULT_TABLE
 
 SHIFTED = RobotParams(body_mass=3.0, leg_stiffness=4800.0, stall_torque=5.1)
 TABLE1 = {k: GROUNDS[k] for k in ("k30000", "k15000", "k10000", "k8000", "k5000")}
@@ -54,7 +54,7 @@ def test_a_table_for_another_robot_is_refused_by_path(tmp_path):
 
 
 def test_calibrate_command(tmp_path, capsys):
-    from rhex_gym.cli import main
+    from rhex_gym.bridge.cli import main
 
     assert main(["calibrate", "--out", str(tmp_path / "t.npz"), "--robot", "body_mass=3.0",
                  "--grounds", "k30000", "sand", "--strides", "2", "--json",
@@ -77,7 +77,7 @@ def test_calibrate_command(tmp_path, capsys):
 
 
 def test_a_covering_table_holds_each_robots_entries_under_the_same_ground_ids():
-    from rhex_gym.calibration import covering_table
+    from rhex_gym.bridge.calibration import covering_table
 
     grounds = {g: GROUNDS[g] for g in ("k30000", "sand")}
     robots = [RobotParams(leg_stiffness=4800.0), RobotParams(body_mass=3.0)]

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tests.synthetic import GAIT, make_stride, shape, walk
-from wrappers.classifier import TerrainClassifier, gap_fill
-from wrappers.markers import add_sensor_noise, stride_marker
-from wrappers.matchers import LdaMatcher, TemplateMatcher, interpolate_stiffness
-from wrappers.table import MarkerTable, TableEntry
+from wrappers.core.classifier import TerrainClassifier, gap_fill
+from wrappers.core.markers import add_sensor_noise, stride_marker
+from wrappers.core.matchers import LdaMatcher, TemplateMatcher, interpolate_stiffness
+from wrappers.core.table import MarkerTable, TableEntry
 
 LEVELS = [0.0, 1.0, 2.0, 3.0]
 STIFFNESS = [30000.0, 15000.0, 8000.0, 5000.0]
@@ -139,7 +139,7 @@ def test_invalid_classifier_arguments():
 
 
 def test_period_2_ground_is_matched_by_its_mean_over_the_cycle():
-    from wrappers.poincare import SteadyDetector
+    from wrappers.core.poincare import SteadyDetector
 
     k = 50
     pair = [stride_marker(make_stride(shape(lv)), k) for lv in (0.7, 1.3)]  # alternates

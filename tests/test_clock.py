@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from rhex_gym.gait import Gait, clock_arrays, clock_reference
-from rhex_gym.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous, library
-from rhex_gym.motor import electrical_power, hip_torque, torque_limits
-from rhex_gym.params import RobotParams
+from rhex_gym.physics.motor import electrical_power, hip_torque, torque_limits
+from rhex_gym.world.gait import Gait, clock_arrays, clock_reference
+from rhex_gym.world.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous, library
+from rhex_gym.world.params import RobotParams
 
 
 @pytest.mark.parametrize("gait", list(GAIT_LIBRARY.values()))

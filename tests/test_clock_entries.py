@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.gait import Gait
-from rhex_gym.gaits import CONTINUOUS_RANGES, continuous_from_gait
-from rhex_gym.marker_tables import box_gaits, simulate_marker
+from rhex_gym.bridge.clock_entries import ClockEntries, clock_entries_for, marker_simulation
+from rhex_gym.bridge.marker_tables import box_gaits, simulate_marker
+from rhex_gym.world.gait import Gait
+from rhex_gym.world.gaits import CONTINUOUS_RANGES, continuous_from_gait
 from tests.synthetic import make_stride, shape, walk
 from tests.test_classifier import LEVELS, STIFFNESS, synthetic_table
 from wrappers import TerrainLabelObservation
-from wrappers.classifier import TerrainClassifier
-from wrappers.clock_entries import ClockEntries, clock_entries_for, marker_simulation
-from wrappers.markers import stride_marker
-from wrappers.table import MarkerTable, gait_key
-from wrappers.vector_observation import VectorTerrainLabelObservation
+from wrappers.core.classifier import TerrainClassifier
+from wrappers.core.markers import stride_marker
+from wrappers.core.table import MarkerTable, gait_key
+from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
 OTHER = np.array([0.8, 0.65, 1.1, 0.05])  # a clock synthetic_table() has no entry for
 
@@ -133,7 +133,7 @@ def test_box_gaits_is_a_latin_hypercube_of_the_continuous_box():
 
 def test_simulated_marker_of_a_library_clock_is_the_tables_entry():
     table = MarkerTable.load("wrappers/tables/table1.npz")
-    gait = gait_key(rhex_gym.gaits.GAIT_LIBRARY["default"].as_array())
+    gait = gait_key(rhex_gym.world.gaits.GAIT_LIBRARY["default"].as_array())
     entry = next(e for e in table.entries if e.gait == gait and e.name == "k8000")
     mean, samples = simulate_marker(gait, {"stiffness": 8000.0}, table.k, len(entry.samples))
     # the table was built from the float32 clock, this from its 1e-5 rounding

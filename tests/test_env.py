@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rhex_gym  # noqa: F401  (registers the env)
-from rhex_gym.gaits import GAIT_LIBRARY
+from rhex_gym.world.gaits import GAIT_LIBRARY
 
 # Warnings the checkers may print that are accepted (none at present).
 WARNING_WHITELIST: tuple[str, ...] = ()
@@ -144,8 +144,8 @@ def test_observation_slices_cover_space():
 
 
 def test_privileged_preview_shows_the_ground_ahead():
-    from rhex_gym.grounds import ground_segment
-    from rhex_gym.track import Track
+    from rhex_gym.world.grounds import ground_segment
+    from rhex_gym.world.track import Track
 
     track = Track([ground_segment("k30000", 1.0), ground_segment("ice", 1.0),
                    ground_segment("sand", 5.0)])
@@ -223,7 +223,7 @@ def test_non_finite_state_terminates_with_flag_not_exception():
 
 def test_fall_terminates():
     """Legs too soft to carry the body (2 x 100 N/m against 25 N): it sinks below 5 cm."""
-    from rhex_gym.params import RobotParams
+    from rhex_gym.world.params import RobotParams
 
     env = make(robot=RobotParams(leg_stiffness=100.0))
     env.reset(seed=0)
@@ -296,7 +296,7 @@ GROUND_ROW = 260  # render.GROUND_Y
 
 def test_continuous_action_of_a_library_gait_walks_like_it():
     """The continuous space reaches the library: `run`'s action runs as `run` does."""
-    from rhex_gym.gaits import continuous_from_gait
+    from rhex_gym.world.gaits import continuous_from_gait
 
     speeds = {}
     for mode in ("discrete", "continuous"):
@@ -329,7 +329,7 @@ def test_every_info_key_is_documented_with_a_unit():
     doc = inspect.getdoc(BipedRHexEnv)
     for key, _, unit, _ in STEP_INFO + RESET_INFO:
         assert f"| {key} |" in doc and unit
-    from rhex_gym.sim import StrideTrace
+    from rhex_gym.physics.sim import StrideTrace
 
     kinds = {"float": float, "bool": bool, "dict": dict, "str": str, "StrideTrace": StrideTrace}
     for key, kind, _, _ in STEP_INFO:  # the documented type or shape is the real one
@@ -347,7 +347,7 @@ def test_every_info_key_is_documented_with_a_unit():
 
 def test_random_tracks_come_from_training_seeds_and_held_out_seeds_cannot_meet_them():
     from rhex_gym.env import BipedRHexEnv
-    from rhex_gym.grounds import (
+    from rhex_gym.world.track import (
         HELDOUT_TRACK_SEED0,
         TRAIN_TRACK_SEEDS,
         heldout_track_seed,
@@ -380,7 +380,7 @@ def test_every_info_key_of_the_wrappers_and_the_vector_env_is_documented():
 
     from rhex_gym.vector_env import BipedRHexVectorEnv
     from wrappers import TerrainLabelObservation
-    from wrappers.vector_observation import VectorTerrainLabelObservation
+    from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
     venv = BipedRHexVectorEnv(num_envs=2, track="mixed")
     doc = inspect.getdoc(BipedRHexVectorEnv)
@@ -406,7 +406,7 @@ def test_every_info_key_of_the_wrappers_and_the_vector_env_is_documented():
 
 @pytest.mark.filterwarnings("ignore:.*BipedRHex-v1 is out of date")
 def test_v1_offers_the_nine_gaits_of_the_stored_policies_and_v2_all_twelve():
-    from rhex_gym.gaits import V1_GAITS
+    from rhex_gym.world.gaits import V1_GAITS
 
     for kwargs in ({}, {"gaits": None}):
         v1 = gym.make("rhex_gym:BipedRHex-v1", **kwargs)

@@ -6,9 +6,9 @@ from hypothesis import strategies as st
 
 from experiments.fuzz_vector_env import within_limits
 from rhex_gym.env import BipedRHexEnv
-from rhex_gym.params import RobotParams
-from rhex_gym.track import RIGID_STIFFNESS
-from rhex_gym.variation import DEFAULT_VARIATION, stiffest_case
+from rhex_gym.world.params import RobotParams
+from rhex_gym.world.track import RIGID_STIFFNESS
+from rhex_gym.world.variation import DEFAULT_VARIATION, stiffest_case
 
 firm = st.fixed_dictionaries(
     {"length": st.floats(0.3, 12.0), "stiffness": st.floats(2000.0, 0.45 * RIGID_STIFFNESS)},

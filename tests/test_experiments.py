@@ -86,8 +86,8 @@ def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path, m
 
 def test_reactive_policy_plays_the_ground_behind_the_body():
     from experiments.gait_sweep import reactive_policy
-    from rhex_gym.grounds import ground_segment
-    from rhex_gym.track import Track
+    from rhex_gym.world.grounds import ground_segment
+    from rhex_gym.world.track import Track
 
     track = Track([ground_segment("k30000", 2.0), ground_segment("sand", 2.0)])
     cells = {("run", "k30000"): _cell(0.8), ("run", "sand"): _cell(None),
@@ -125,8 +125,8 @@ def test_grid_headroom_loads_cells_of_one_setting_and_finds_nearest_neighbours(t
 
 def test_segment_prior_policy_runs_only_where_no_boundary_can_come():
     from experiments.gait_sweep import segment_prior_policy
-    from rhex_gym.grounds import GROUNDS, ground_segment
-    from rhex_gym.track import Track
+    from rhex_gym.world.grounds import GROUNDS, ground_segment
+    from rhex_gym.world.track import Track
 
     track = Track([ground_segment("sand", 4.0), ground_segment("k30000", 10.0)])
     gaits = ["run", "allround"]
@@ -146,8 +146,8 @@ def test_segment_prior_policy_runs_only_where_no_boundary_can_come():
 
 def test_classifier_prior_policy_bounds_the_segment_by_the_label_change():
     from experiments.label_prior import ClassifierPriorPolicy, label_delays
-    from rhex_gym.grounds import GROUNDS, ground_segment
-    from rhex_gym.track import Track
+    from rhex_gym.world.grounds import GROUNDS, ground_segment
+    from rhex_gym.world.track import Track
 
     gaits = ["run", "allround"]
     cells = {("allround", gr): _cell(0.6) for gr in GROUNDS}
@@ -167,13 +167,13 @@ def test_classifier_prior_policy_bounds_the_segment_by_the_label_change():
 
 
 def test_console_script_walk_classify_and_build_table(tmp_path, capsys):
-    from rhex_gym.cli import main
+    from rhex_gym.bridge.cli import main
 
     assert main(["walk", "--track", "uniform:15000", "--json", str(tmp_path / "w.json")]) == 0
     walk = json.loads((tmp_path / "w.json").read_text())
     assert walk["segments"][0]["stiffness"] == 15000.0 and walk["strides"] > 100
     track = [{"length": 4.0, "stiffness": 30000.0}]
-    from rhex_gym.track import Track
+    from rhex_gym.world.track import Track
 
     (tmp_path / "t.toml").write_text(Track(track).to_toml())
     assert main(["classify", "--track", str(tmp_path / "t.toml"), "--gait", "default",
@@ -182,7 +182,7 @@ def test_console_script_walk_classify_and_build_table(tmp_path, capsys):
     assert out["steady"] > 0 and out["correct"] == out["steady"]
     assert main(["build-table", "--stiffness", "20000", "--gaits", "default", "--strides", "2",
                  "--jobs", "1", "--out", str(tmp_path / "t.npz")]) == 0
-    from wrappers.table import MarkerTable
+    from wrappers.core.table import MarkerTable
 
     assert len(MarkerTable.load(tmp_path / "t.npz")) == 1
     with pytest.raises(SystemExit):

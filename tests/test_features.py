@@ -1,4 +1,5 @@
-"""Batched stride features (``wrappers.features``) against the classifier's own, bit for bit."""
+"""Batched stride features (``wrappers.core.features``) against the classifier's own, bit for
+bit."""
 
 import math
 
@@ -7,15 +8,15 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.sim import StrideBlock, StrideTrace
-from wrappers.classifier import TerrainClassifier
-from wrappers.features import batch_features
-from wrappers.markers import _pairwise, marker_distances, resample_bins, stride_errors
-from wrappers.matchers import distance_margin
-from wrappers.observation import DEFAULT_TABLE
-from wrappers.poincare import noise_from_errors, poincare_from_errors
-from wrappers.table import MarkerTable
-from wrappers.vector_observation import VectorTerrainLabelObservation
+from rhex_gym.physics.sim import StrideBlock, StrideTrace
+from wrappers.core.classifier import TerrainClassifier
+from wrappers.core.features import batch_features
+from wrappers.core.markers import _pairwise, marker_distances, resample_bins, stride_errors
+from wrappers.core.matchers import distance_margin
+from wrappers.core.poincare import noise_from_errors, poincare_from_errors
+from wrappers.core.table import MarkerTable
+from wrappers.gym.observation import DEFAULT_TABLE
+from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
 
 def test_pairwise_is_numpys_summation_order():

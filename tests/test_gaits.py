@@ -4,10 +4,10 @@ test itself refuses the clocks it should."""
 
 import pytest
 
-from rhex_gym.gait import Gait
 from rhex_gym.gait_admission import admission
-from rhex_gym.gaits import GAIT_LIBRARY, V1_GAITS
-from rhex_gym.params import RobotParams
+from rhex_gym.world.gait import Gait
+from rhex_gym.world.gaits import GAIT_LIBRARY, V1_GAITS
+from rhex_gym.world.params import RobotParams
 
 
 @pytest.mark.parametrize("name", list(GAIT_LIBRARY))

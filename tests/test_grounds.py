@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.dynamics import FootContact, belly_force, leg_step
-from rhex_gym.grounds import GROUNDS, MIXED_SEQUENCE, ground_name, mixed_track
-from rhex_gym.params import RobotParams
-from rhex_gym.track import Segment, Track
+from rhex_gym.physics.dynamics import FootContact, belly_force, leg_step
+from rhex_gym.world.grounds import GROUNDS, MIXED_SEQUENCE, ground_name
+from rhex_gym.world.params import RobotParams
+from rhex_gym.world.track import Segment, Track, mixed_track
 
 ROBOT = RobotParams()
 DT = 0.0005
@@ -305,7 +305,8 @@ def test_out_of_distribution_tracks_are_short_unseen_grounds_that_walk():
     import math
 
     from rhex_gym.env import BipedRHexEnv
-    from rhex_gym.grounds import GROUNDS, ground_name, ood_track
+    from rhex_gym.world.grounds import GROUNDS, ground_name
+    from rhex_gym.world.track import ood_track
 
     names = set()
     for k in range(5):

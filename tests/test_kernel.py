@@ -11,12 +11,12 @@ import warnings
 import numpy as np
 import pytest
 
-from rhex_gym import kernel
-from rhex_gym.gaits import GAIT_LIBRARY
-from rhex_gym.params import RobotParams, SimParams
-from rhex_gym.sim import BipedSim
-from rhex_gym.stride_sim import StrideSim
-from rhex_gym.track import RIGID_DAMPING, RIGID_STIFFNESS, Track
+from rhex_gym.physics import kernel
+from rhex_gym.physics.sim import BipedSim
+from rhex_gym.physics.stride_sim import StrideSim
+from rhex_gym.world.gaits import GAIT_LIBRARY
+from rhex_gym.world.params import RobotParams, SimParams
+from rhex_gym.world.track import RIGID_DAMPING, RIGID_STIFFNESS, Track
 
 TRACK = Track([
     {"length": 2.0, "stiffness": RIGID_STIFFNESS, "damping": RIGID_DAMPING},

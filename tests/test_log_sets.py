@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from rhex_gym.run_logs import DEV_GROUNDS, dev_set, rough_track
+from rhex_gym.bridge.run_logs import DEV_GROUNDS, dev_set, rough_track
 from wrappers.logs import (
     JointLog,
     LogError,
@@ -202,7 +202,7 @@ def test_folder_and_label_column_must_agree(tmp_path):
 
 
 def test_a_mixed_walk_prints_its_segments_and_plots(tmp_path, capsys):
-    from rhex_gym.cli import main as gym_main
+    from rhex_gym.bridge.cli import main as gym_main
 
     walk = tmp_path / "walk.npz"
     assert gym_main(["log-walk", "--track", "table1", "--strides", "60", "--out",
@@ -287,7 +287,7 @@ def test_auto_alignment_phases_from_the_start_only_when_logs_start_together():
 def test_ledoit_wolf_matches_its_definition():
     """Ledoit and Wolf (2004), Lemma 3.2: d^2 = ||S - m I||^2, b^2 = min(d^2, n^-2 sum_k
     ||x_k x_k' - S||^2) (norms over dimension), intensity b^2 / d^2."""
-    from wrappers.matchers import ledoit_wolf
+    from wrappers.core.matchers import ledoit_wolf
 
     rng = np.random.default_rng(0)
     x = rng.standard_normal((40, 6)) @ np.diag([3.0, 1.0, 1.0, 0.5, 0.2, 0.1])

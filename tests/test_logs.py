@@ -183,9 +183,9 @@ def test_table_checks_channels_and_saves(tmp_path):
 def test_env_logs_give_the_wrappers_labels(tmp_path):
     """Issue 16: the env's walks, written to CSV and read back, get the labels the wrapper
     gave online (stride label, steady flag and held label of every stride)."""
-    from rhex_gym.walk_logs import walk_log
-    from wrappers.observation import DEFAULT_TABLE
-    from wrappers.table import MarkerTable
+    from rhex_gym.bridge.walk_logs import walk_log
+    from wrappers.core.table import MarkerTable
+    from wrappers.gym.observation import DEFAULT_TABLE
 
     table = MarkerTable.load(DEFAULT_TABLE)
     for track, gait in (("table1", "default"), ("mixed", "slow")):
@@ -199,7 +199,7 @@ def test_env_logs_give_the_wrappers_labels(tmp_path):
 
 
 def test_steady_test_of_logs_agrees_with_eq3_on_an_env_walk():
-    from rhex_gym.walk_logs import walk_log
+    from rhex_gym.bridge.walk_logs import walk_log
 
     log, online = walk_log("table1", "default", 0, max_strides=120)
     hips = JointLog(log.t, log.channels[:, :2], log.names[:2], log.refs[:, :2], log.phase)
@@ -271,7 +271,7 @@ def test_another_robots_csv(tmp_path):
 
 
 def test_log_walk_and_classify_commands(tmp_path, capsys):
-    from rhex_gym.cli import main as gym_main
+    from rhex_gym.bridge.cli import main as gym_main
 
     log = tmp_path / "walk.npz"
     assert gym_main(["log-walk", "--track", "table1", "--strides", "25", "--out", str(log)]) == 0

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from tests.synthetic import make_stride, shape
-from wrappers.markers import (
+from wrappers.core.markers import (
     add_sensor_noise,
     marker_distances,
     marker_noise,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.grounds import GROUNDS, ground_name, ground_segment
-from rhex_gym.track import NAMED_SEGMENT_LENGTH, Segment, Track, load_track_toml
+from rhex_gym.world.grounds import GROUNDS, ground_name, ground_segment
+from rhex_gym.world.track import NAMED_SEGMENT_LENGTH, Segment, Track, load_track_toml
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 
@@ -72,7 +72,7 @@ def test_cli_errors_are_one_line_with_status_2(args, message, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("x = [\n")
     args = [str(bad) if a == "BAD_TOML" else a for a in args]
-    done = subprocess.run([sys.executable, "-m", "rhex_gym.cli", *args], capture_output=True,
+    done = subprocess.run([sys.executable, "-m", "rhex_gym.bridge.cli", *args], capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
@@ -81,14 +81,14 @@ def test_cli_errors_are_one_line_with_status_2(args, message, tmp_path):
 
 
 def test_cli_help_has_no_double_backticks():
-    for module in ("rhex_gym.cli", "wrappers.logs.cli"):
+    for module in ("rhex_gym.bridge.cli", "wrappers.logs.cli"):
         done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True,
                               text=True, timeout=60, check=True)
         assert "``" not in done.stdout, module
 
 
 def test_classify_says_when_the_table_lacks_the_true_ground(capsys):
-    from rhex_gym.cli import main
+    from rhex_gym.bridge.cli import main
 
     assert main(["classify", "--track", "off_table"]) == 0
     out = capsys.readouterr().out
@@ -97,7 +97,7 @@ def test_classify_says_when_the_table_lacks_the_true_ground(capsys):
 
 def test_sb3_infos_carry_every_key_refuse_unknown_ones_and_follow_sb3_seeding():
     pytest.importorskip("stable_baselines3")
-    from wrappers.sb3_vec_env import SB3VecEnv
+    from wrappers.gym.sb3_vec_env import SB3VecEnv
 
     def make():
         return gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
@@ -125,8 +125,8 @@ def test_sb3_infos_carry_every_key_refuse_unknown_ones_and_follow_sb3_seeding():
 
 def test_label_info_uses_the_classifiers_names():
     from wrappers import TerrainLabelObservation
-    from wrappers.classifier import StrideLabel
-    from wrappers.observation import LABEL_INFO
+    from wrappers.core.classifier import StrideLabel
+    from wrappers.gym.observation import LABEL_INFO
 
     env = TerrainLabelObservation(gym.make(ENV_ID, track="uniform:30000"))
     env.reset(seed=0)
@@ -139,8 +139,8 @@ def test_label_info_uses_the_classifiers_names():
 
 
 def test_reference_gaps():
-    from rhex_gym.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous
-    from wrappers.classifier import TerrainClassifier
+    from rhex_gym.world.gaits import GAIT_LIBRARY, continuous_from_gait, gait_from_continuous
+    from wrappers.core.classifier import TerrainClassifier
 
     env = gym.make(ENV_ID)
     env.reset(seed=0)

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from rhex_gym.params import GRAVITY, RobotParams, SimParams
-from rhex_gym.sim import BipedSim
-from rhex_gym.track import (
+from rhex_gym.physics.sim import BipedSim
+from rhex_gym.world.params import GRAVITY, RobotParams, SimParams
+from rhex_gym.world.track import (
     RIGID_DAMPING,
     RIGID_STIFFNESS,
     TABLE1_STIFFNESS,
@@ -15,7 +15,7 @@ from rhex_gym.track import (
     uniform_track,
 )
 from tests.physics_helpers import DEFAULT, run_strides, steady
-from wrappers.markers import poincare_distance
+from wrappers.core.markers import poincare_distance
 
 GROUNDS = [(k, {}) for k in TABLE1_STIFFNESS] + [(RIGID_STIFFNESS, {"damping": RIGID_DAMPING})]
 
@@ -71,7 +71,7 @@ def test_reset_sample_is_on_the_reference_of_poincare_sample(gait_name):
     """The observation at reset and the one after every stride use the same references: the
     angle errors agree exactly; the speed errors (instantaneous against encoder difference
     over the last sample) agree to within the stride's speed variation over one sample."""
-    from rhex_gym.gaits import GAIT_LIBRARY
+    from rhex_gym.world.gaits import GAIT_LIBRARY
 
     gait = GAIT_LIBRARY[gait_name]
     sim = BipedSim(RobotParams(), SimParams(), uniform_track(15000.0), gait)

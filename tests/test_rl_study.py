@@ -18,7 +18,8 @@ from experiments.evaluate_policies import (  # noqa: E402
 )
 from experiments.policy_eval import FixedGait, TruthPolicy, eval_tracks, nearest_ground  # noqa: E402
 from experiments.rl_curves import budget_check, windowed  # noqa: E402
-from rhex_gym.grounds import GROUNDS, heldout_track_seed, ood_track, track_from_seed  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS  # noqa: E402
+from rhex_gym.world.track import heldout_track_seed, ood_track, track_from_seed  # noqa: E402
 
 TINY = ["--arms", "proprio", "label", "--seeds", "0", "--timesteps", "64", "--n-envs", "8",
         "--n-steps", "8", "--batch-size", "32", "--procs", "1", "--held-out", "2", "--ood", "1",

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 )
 
 import rhex_gym  # noqa: E402, F401
-from wrappers.sb3_vec_env import SB3VecEnv  # noqa: E402
+from wrappers.gym.sb3_vec_env import SB3VecEnv  # noqa: E402
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 # 1.5 m of firm ground and 5 strides at most: episodes end within the 8 steps compared.

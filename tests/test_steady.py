@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from tests.synthetic import make_stride, shape, walk
-from wrappers.markers import add_sensor_noise
-from wrappers.poincare import (
+from wrappers.core.markers import add_sensor_noise
+from wrappers.core.poincare import (
     SteadyDetector,
     estimate_sensor_noise,
     noise_floor_of_d,

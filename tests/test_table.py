@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from tests.test_classifier import synthetic_table
-from wrappers.observation import DEFAULT_TABLE
-from wrappers.table import MarkerTable, TableError
+from wrappers.core.table import MarkerTable, TableError
+from wrappers.gym.observation import DEFAULT_TABLE
 
 
 def test_round_trip(tmp_path):
@@ -50,7 +50,7 @@ def test_corrupt_and_foreign_tables_raise_clearly(tmp_path):
 
 def test_add_rejects_wrong_shapes():
     t = MarkerTable(10)
-    from wrappers.table import TableEntry
+    from wrappers.core.table import TableEntry
 
     with pytest.raises(ValueError, match=r"\(10, 4\)"):
         t.add(TableEntry(np.zeros((9, 4)), (0.6, 0.6, 0.9, 0.0), 0, "x"))
@@ -59,9 +59,9 @@ def test_add_rejects_wrong_shapes():
 
 
 def test_shipped_tables_cover_every_library_gait():
-    from rhex_gym.gaits import GAIT_LIBRARY
-    from rhex_gym.grounds import GROUNDS
-    from rhex_gym.track import TABLE1_STIFFNESS
+    from rhex_gym.world.gaits import GAIT_LIBRARY
+    from rhex_gym.world.grounds import GROUNDS
+    from rhex_gym.world.track import TABLE1_STIFFNESS
 
     t1 = MarkerTable.load(DEFAULT_TABLE.with_name("table1.npz"))
     assert len(t1.terrain_ids) == 5

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from rhex_gym.track import (
+from rhex_gym.world.track import (
     TABLE1_STIFFNESS,
     Segment,
     Track,
@@ -33,7 +33,7 @@ def test_toml_round_trip(tmp_path):
 def test_shipped_table1_file_equals_preset():
     import rhex_gym
 
-    path = f"{rhex_gym.__path__[0]}/tracks/table1.toml"
+    path = f"{rhex_gym.__path__[0]}/world/tracks/table1.toml"
     assert load_track_toml(path) == table1_track()
 
 

@@ -6,7 +6,6 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from experiments.arms import ARMS, make_env  # noqa: E402
 from experiments.evaluate_policies import interval  # noqa: E402
 from experiments.policy_eval import LearnedPolicy, play  # noqa: E402
 from experiments.train_sb3 import (  # noqa: E402
@@ -17,10 +16,11 @@ from experiments.train_sb3 import (  # noqa: E402
     stats_path,
     train,
 )
-from rhex_gym.gaits import V1_GAITS  # noqa: E402
-from rhex_gym.track import Track  # noqa: E402
+from rhex_gym.bridge.arms import ARMS, make_env  # noqa: E402
+from rhex_gym.world.gaits import V1_GAITS  # noqa: E402
+from rhex_gym.world.track import Track  # noqa: E402
 
-GAITS = len(V1_GAITS)  # the study's action set (experiments.arms.STUDY_GAITS)
+GAITS = len(V1_GAITS)  # the study's action set (rhex_gym.bridge.arms.STUDY_GAITS)
 
 TINY = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
 TINY_VEC = {"n_steps": 8, "batch_size": 16, "n_epochs": 2}  # 2 sub-envs: rollouts of 16
@@ -91,7 +91,7 @@ def test_the_sb3_make_vec_env_path_still_trains(tmp_path):
 def test_vector_arms_give_the_single_env_observations():
     import numpy as np
 
-    from experiments.arms import make_vec_arm
+    from rhex_gym.bridge.arms import make_vec_arm
 
     for arm in ARMS:
         venv = make_vec_arm(arm, 2, track="uniform:15000")
@@ -105,8 +105,8 @@ def test_vector_arms_give_the_single_env_observations():
 
 def test_check_gaits_refuses_another_library_by_name_or_by_clock(monkeypatch):
     from experiments import train_sb3
-    from rhex_gym.gait import Gait
-    from rhex_gym.gaits import GAIT_LIBRARY
+    from rhex_gym.world.gait import Gait
+    from rhex_gym.world.gaits import GAIT_LIBRARY
 
     study = list(train_sb3.STUDY_GAITS)
     config = {"gaits": study, "gait_params": train_sb3.gait_params()}
@@ -147,7 +147,7 @@ def test_training_envs_take_robot_variation_and_sensor():
 def test_the_gait_set_of_a_run_and_of_its_evaluation(tmp_path):
     from experiments import evaluate_policies as ev
     from experiments import train_sb3
-    from rhex_gym.gaits import GAIT_LIBRARY
+    from rhex_gym.world.gaits import GAIT_LIBRARY
 
     assert train_sb3.gait_set("v1") is None and train_sb3.gait_set("v2") == list(GAIT_LIBRARY)
     with pytest.raises(ValueError, match="'v1' or 'v2'"):

@@ -11,10 +11,16 @@ import rhex_gym  # noqa: F401
 from tests.synthetic import N, make_stride, shape, walk
 from tests.test_classifier import synthetic_table
 from wrappers import TerrainLabelObservation
-from wrappers.classifier import UNKNOWN, TerrainClassifier, noise_eq9
-from wrappers.coverage import NEIGHBOUR_CORR, bin_noise, entry_spread, table_distance, unknown_limit
-from wrappers.markers import add_sensor_noise, marker_noise
-from wrappers.matchers import stiffness_estimate
+from wrappers.core.classifier import UNKNOWN, TerrainClassifier, noise_eq9
+from wrappers.core.coverage import (
+    NEIGHBOUR_CORR,
+    bin_noise,
+    entry_spread,
+    table_distance,
+    unknown_limit,
+)
+from wrappers.core.markers import add_sensor_noise, marker_noise
+from wrappers.core.matchers import stiffness_estimate
 
 # synthetic_table(): levels 0, 1, 2, 3 at 30000, 15000, 8000, 5000 N/m; shape() is linear in
 # the level, so the entries lie on one straight chain
@@ -129,7 +135,7 @@ def test_wrapper_unknown_slot_on_a_stiffer_ground_than_table1():
 
 
 def test_vector_wrapper_unknown_slot():
-    from wrappers.vector_observation import VectorTerrainLabelObservation
+    from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
     def make(unknown):
         return VectorTerrainLabelObservation(gym.make_vec(
@@ -148,7 +154,7 @@ def test_vector_wrapper_unknown_slot():
 
 
 def test_unknown_limit_matches_the_noisy_eq9_statistics():
-    """Monte Carlo of add_sensor_noise's marker noise (wrappers.markers.marker_noise): the
+    """Monte Carlo of add_sensor_noise's marker noise (wrappers.core.markers.marker_noise): the
     noisy table distance of a known ground has the mean and standard deviation that
     coverage.unknown_limit assumes, and exceeds the limit rarely, with and without an offset."""
     n, k, period, sigma = 600, 100, 0.001, 0.002

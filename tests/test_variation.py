@@ -1,4 +1,4 @@
-"""Robots that vary (``rhex_gym/variation.py``): the draws reach the physics, seeding repeats
+"""Robots that vary (``rhex_gym/world/variation.py``): the draws reach the physics, seeding repeats
 them, fixed values work, bad ranges are refused by name, and without variation nothing is
 drawn."""
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.params import RobotParams
-from rhex_gym.variation import DEFAULT_VARIATION, check_variation, draw_robot
+from rhex_gym.world.params import RobotParams
+from rhex_gym.world.variation import DEFAULT_VARIATION, check_variation, draw_robot
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 
@@ -139,7 +139,7 @@ def test_vector_env_draws_per_sub_env_as_the_single_env():
 
 
 def test_sensor_model_changes_what_is_measured_never_the_physics():
-    from rhex_gym.sensors import DEFAULT_SENSOR
+    from rhex_gym.world.sensors import DEFAULT_SENSOR
 
     plain = gym.make(ENV_ID, track="mixed")
     noisy = gym.make(ENV_ID, track="mixed", sensor="default")

@@ -9,8 +9,8 @@ from gymnasium.utils import env_checker
 from gymnasium.vector import AutoresetMode
 
 import rhex_gym  # noqa: F401
-from rhex_gym.grounds import GROUNDS, ground_segment
 from rhex_gym.vector_env import BipedRHexVectorEnv
+from rhex_gym.world.grounds import GROUNDS, ground_segment
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transport",
@@ -144,7 +144,7 @@ def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
 
 
 def test_falls_terminate_as_in_the_single_env():
-    from rhex_gym.params import RobotParams
+    from rhex_gym.world.params import RobotParams
 
     weak = RobotParams(stall_torque=0.4)  # hips too weak to hold the body up: it falls
     worst, ended, terminated = compare({"track": "table1", "robot": weak}, 3, 8, 0,
@@ -310,7 +310,7 @@ def test_a_bad_action_leaves_pending_resets_pending():
 
 
 def test_vector_track_seeds_match_the_single_env_and_can_be_chosen():
-    from rhex_gym.grounds import heldout_track_seed, track_from_seed
+    from rhex_gym.world.track import heldout_track_seed, track_from_seed
 
     env = BipedRHexVectorEnv(num_envs=3, track="random")
     _, info = env.reset(seed=4)

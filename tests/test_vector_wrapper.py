@@ -6,7 +6,7 @@ import pytest
 
 import rhex_gym  # noqa: F401
 from wrappers import TerrainLabelObservation
-from wrappers.vector_observation import VectorTerrainLabelObservation, label_wrapper_for
+from wrappers.gym.vector_observation import VectorTerrainLabelObservation, label_wrapper_for
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 
@@ -75,7 +75,7 @@ def test_wrapper_choice_and_clear_errors():
 def test_vector_history_equals_frame_stack_of_single_envs(autoreset):
     from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
-    from wrappers.vector_history import VectorHistoryObservation
+    from wrappers.gym.vector_history import VectorHistoryObservation
 
     n, kw = 2, {"track": [{"length": 1.2, "stiffness": 30000.0}]}
     venv = VectorHistoryObservation(gym.make_vec(

@@ -52,7 +52,7 @@ def test_stub_env_without_terrain_static():
 
 
 def test_stub_env_dynamic_mode_and_reset_clears_state():
-    from wrappers.table import MarkerTable
+    from wrappers.core.table import MarkerTable
 
     env = TerrainLabelObservation(StubEnv(), table=MarkerTable(50), mode="dynamic",
                                   max_terrains=4, dynamic_memory=True)
@@ -133,8 +133,8 @@ def test_make_vec_and_sb3_make_vec_env():
 
 
 def test_table_for_other_robot_is_refused():
-    from rhex_gym.params import RobotParams
-    from wrappers.table import TableError
+    from rhex_gym.world.params import RobotParams
+    from wrappers.core.table import TableError
 
     env = gym.make("rhex_gym:BipedRHex-v2", robot=RobotParams(body_mass=3.0))
     with pytest.raises(TableError, match="made for another robot: body_mass: table 2.5, env 3.0;"):
@@ -142,8 +142,8 @@ def test_table_for_other_robot_is_refused():
 
 
 def test_shipped_assets_by_name_and_terrain_names():
-    from rhex_gym.track import shipped_tracks
-    from wrappers.observation import shipped_tables
+    from rhex_gym.world.track import shipped_tracks
+    from wrappers.gym.observation import shipped_tables
 
     assert "off_table" in shipped_tracks() and {"grounds", "table1"} <= set(shipped_tables())
     env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="off_table"),
@@ -169,7 +169,7 @@ def test_an_env_without_stride_traces_is_refused_at_construction():
 
 
 def test_label_age_counts_strides_since_the_label_changed():
-    from wrappers.observation import MAX_AGE
+    from wrappers.gym.observation import MAX_AGE
 
     env = TerrainLabelObservation(StubEnv(), table=synthetic_table(), mode="static")
     obs, _ = env.reset(seed=0)

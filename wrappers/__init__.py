@@ -3,11 +3,11 @@ and its Gymnasium observation wrapper. Nothing here imports pymunk or reads the 
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .classifier import StrideLabel, TerrainClassifier, gap_fill
-from .markers import add_sensor_noise, marker_distances, poincare_distance, stride_marker
-from .observation import TerrainLabelObservation
-from .poincare import SteadyDetector
-from .table import MarkerTable, TableEntry, TableError
+from .core.classifier import StrideLabel, TerrainClassifier, gap_fill
+from .core.markers import add_sensor_noise, marker_distances, poincare_distance, stride_marker
+from .core.poincare import SteadyDetector
+from .core.table import MarkerTable, TableEntry, TableError
+from .gym.observation import TerrainLabelObservation
 
 try:  # one distribution ships both packages
     __version__ = version("rhex_gym")

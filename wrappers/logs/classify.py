@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..poincare import DEFAULT_Z
+from ..core.poincare import DEFAULT_Z
 from .io import JointLog, LogError
 from .log_table import DEFAULT_MATCHER, LogTable
 from .strides import (

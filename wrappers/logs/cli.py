@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..table import TableError
+from ..core.table import TableError
 from .baseline import DEFAULT_WINDOW
 from .classify import build_table, classify_log, label_runs
 from .crossval import CONSENSUS, LogFailure, cross_validate, failure, stride_logs
@@ -45,6 +45,16 @@ from .io import (
 )
 from .log_table import DEFAULT_MATCHER, LOG_MATCHERS, LogTable
 from .strides import AUTO, DEFAULT_LOG_K
+
+
+def seed_value(value: str) -> int:
+    try:
+        seed = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {value!r}") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {seed}")
+    return seed
 
 
 def _positive(kind):
@@ -114,7 +124,6 @@ def _period(text: str) -> float | str:
 
 def _align(text: str) -> int | str | None:
     """'auto', 'start', or a channel number (a whole number >= 0)."""
-    from rhex_gym.cli import seed_value
 
     return {"start": None, AUTO: AUTO}[text] if text in ("start", AUTO) else seed_value(text)
 
@@ -160,8 +169,7 @@ def write_json(path: Path, obj) -> None:
 
 def load_table(spec: str):
     """A log table, or the wrapper's marker table (a shipped name or an .npz path)."""
-    from ..observation import SHIPPED_TABLES, shipped_tables
-    from ..table import MarkerTable
+    from ..core.table import SHIPPED_TABLES, MarkerTable, shipped_tables
 
     if spec in shipped_tables():
         return MarkerTable.load(SHIPPED_TABLES / f"{spec}.npz")
@@ -176,7 +184,7 @@ def load_table(spec: str):
 
 def classify_env_one(log, table) -> dict:
     """An env log (``rhex-gym log-walk``) against a marker table of the wrapper."""
-    from ..table import MarkerTable
+    from ..core.table import MarkerTable
     from .env_logs import classify_env_log, is_env_log, missing_env_columns
 
     if not is_env_log(log):

@@ -1,6 +1,6 @@
 """Logs with the env's own channels, classified exactly as the terrain-label wrapper does.
 
-A log with the channels of ``rhex_gym.walk_logs`` (hip angles and speeds with their clock
+A log with the channels of ``rhex_gym.bridge.walk_logs`` (hip angles and speeds with their clock
 references, a phase channel and the gait columns) is cut back into the env's stride records
 (a stride starts at the row where the phase wraps) and fed to a ``TerrainClassifier`` with a
 gait-keyed ``MarkerTable``, so that it gets the wrapper's labels, not the generic markers of
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..classifier import StrideLabel, TerrainClassifier
-from ..table import MarkerTable
+from ..core.classifier import StrideLabel, TerrainClassifier
+from ..core.table import MarkerTable
 from .io import JointLog, LogError
 
 ENV_CHANNELS = ("hip_angle_1", "hip_angle_2", "hip_speed_1", "hip_speed_2")
@@ -29,7 +29,7 @@ def is_env_log(log: JointLog) -> bool:
 
 
 def missing_env_columns(log: JointLog) -> list[str]:
-    """The columns of an env log that ``log`` lacks (``rhex_gym.walk_logs``' names)."""
+    """The columns of an env log that ``log`` lacks (``rhex_gym.bridge.walk_logs``' names)."""
     from .io import GAIT_COLUMNS, PHASE, REF_SUFFIX
 
     missing = [c for c in ENV_CHANNELS if c not in log.names]

@@ -9,7 +9,7 @@ A log is time ``t`` [s] and C joint channels sampled at the same times, with opt
 - ``label``: the ground of each row (text); or one label for the whole log (``# label: sand``
   in a CSV header, the ``label`` array of an NPZ, or the folder the log sits in);
 - ``gait.t_c``, ``gait.duty``, ``gait.phi_s``, ``gait.phi_0``: the Buehler clock of each row
-  (the env's own logs, ``rhex_gym.walk_logs``).
+  (the env's own logs, ``rhex_gym.bridge.walk_logs``).
 
 CSV: ``# key: value`` comment lines (``period [s]``, ``label``), then a header row, then one
 row per sample, separated by commas, tabs, semicolons or spaces. Rows with a missing cell
@@ -37,14 +37,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .failures import LogError, failure  # noqa: F401 (LogError: io's error, as before)
+
 PHASE, LABEL, TIME = "phase", "label", "t"
 GAIT_COLUMNS = ("gait.t_c", "gait.duty", "gait.phi_s", "gait.phi_0")
 REF_SUFFIX = ".ref"
 MAX_CHANNELS = 24
-
-
-class LogError(ValueError):
-    """A log that cannot be read or used; the message names the file, field and value."""
 
 
 @dataclass
@@ -446,7 +444,6 @@ def read_labelled_logs(paths: list[str | Path], fmt: LogFormat | None = None,
     whose own label (header or ``label`` column) names another ground is refused: one source
     of truth. ``failures``: a list to which each log that cannot be read is added (a
     ``crossval.LogFailure``) while the rest are read; None: the first stops it all."""
-    from .crossval import failure
 
     logs = []
     for path in paths:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..matchers import LdaMatcher, TemplateMatcher
+from ..core.matchers import LdaMatcher, TemplateMatcher
 from .io import LogError, _write_atomic
 from .mlp import Mlp, best_temperature, held_groups
 

@@ -11,7 +11,7 @@ that a log's strides add.
 
 The settings (64 units, 20 epochs of minibatches of 256, L2 0.01, learning rate 0.003,
 inputs standardised, not whitened) were chosen by a few trials on the development set of
-``rhex_gym.run_logs``; what the net then gives there and on synthetic logs of 18 channels is
+``rhex_gym.bridge.run_logs``; what the net then gives there and on synthetic logs of 18 channels is
 in ``docs/offline_logs.md`` (``results/log_dev_set.json``, ``results/benchmark_logs.json``).
 """
 

@@ -21,9 +21,11 @@ import math
 import sys
 from pathlib import Path
 
-from .gaits import GAIT_LIBRARY
-from .grounds import GROUNDS
-from .results_io import write_json_atomic
+from wrappers.logs.cli import seed_value
+
+from ..results_io import write_json_atomic
+from ..world.gaits import GAIT_LIBRARY
+from ..world.grounds import GROUNDS
 
 
 class Parser(argparse.ArgumentParser):
@@ -36,23 +38,13 @@ class Parser(argparse.ArgumentParser):
 def track_spec(value: str) -> str:
     """``--track``: checked now (a preset, a shipped track, uniform:K or a TOML file that
     parses), passed on as given."""
-    from .track import resolve_track
+    from ..world.track import resolve_track
 
     try:
         resolve_track(value)
     except (ValueError, OSError) as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     return value
-
-
-def seed_value(value: str) -> int:
-    try:
-        seed = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {value!r}") from None
-    if seed < 0:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {seed}")
-    return seed
 
 
 def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
@@ -68,14 +60,14 @@ def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
 
 
 def add_build_table_args(p: argparse.ArgumentParser) -> None:
-    from wrappers.markers import DEFAULT_K
+    from wrappers.core.markers import DEFAULT_K
 
     p.add_argument("--stiffness", type=float, nargs="*", default=[], help="k_g values [N/m]")
     p.add_argument("--grounds", nargs="*", default=[], choices=list(GROUNDS),
-                   help="named grounds of rhex_gym/grounds.py")
+                   help="named grounds of rhex_gym/world/grounds.py")
     p.add_argument("--out", type=Path, required=True, help="write the table here (.npz)")
     p.add_argument("--gaits", nargs="+", default=list(GAIT_LIBRARY), choices=list(GAIT_LIBRARY),
-                   help="gaits to build entries for (names from rhex_gym/gaits.py)")
+                   help="gaits to build entries for (names from rhex_gym/world/gaits.py)")
     p.add_argument("--k", type=int, default=DEFAULT_K, help="marker samples per stride")
     p.add_argument("--strides", type=int, default=16, help="steady markers averaged per entry")
     p.add_argument("--jobs", type=int, default=None,
@@ -108,7 +100,7 @@ def run_build_table(p: argparse.ArgumentParser, a: argparse.Namespace):
 
 def robot_value(text: str) -> tuple[str, float]:
     """``--robot FIELD=VALUE``: a RobotParams field and its value."""
-    from .variation import ROBOT_FIELDS
+    from ..world.variation import ROBOT_FIELDS
 
     name, sep, value = text.partition("=")
     if not sep or name not in ROBOT_FIELDS:
@@ -125,8 +117,8 @@ def run_calibrate(a: argparse.Namespace) -> dict:
     """Calibrate, save and report the table and its cost."""
     import dataclasses
 
+    from ..world.params import RobotParams
     from .calibration import calibrate
-    from .params import RobotParams
 
     robot = dataclasses.replace(RobotParams(), **dict(a.robot))
     grounds = {name: GROUNDS[name] for name in a.grounds}
@@ -229,7 +221,7 @@ def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
     elif a.command == "classify":
         import dataclasses
 
-        from .params import RobotParams
+        from ..world.params import RobotParams
         from .walks import classify_walk
 
         kw = {"robot": dataclasses.replace(RobotParams(), **dict(a.robot))} if a.robot else None

@@ -45,16 +45,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
-from .track import (
-    GROUND_INFO_FIELDS,
-    RANDOM_SEGMENT_COUNT,
-    RANDOM_SEGMENT_LENGTH,
-    TABLE1_STIFFNESS,
-    Segment,
-    Track,
-)
+from .segment import GROUND_INFO_FIELDS, TABLE1_STIFFNESS, Segment
 
 # Sand: RFT for loosely packed poppy seeds (Li, Zhang and Goldman 2013, Table S2), per foot.
 FOOT_AREA = 16e-4  # A [m^2] per virtual leg (three feet of about 5 cm^2)
@@ -132,84 +123,8 @@ def ground_name(ground: Segment | Mapping[str, Any]) -> str:
     return "custom"
 
 
-# Track seeds of the random presets: the env draws each episode's track seed from the training
-# range; held-out tracks (evaluation) take seeds from the range above it, so the two sets of
-# tracks cannot meet.
-TRAIN_TRACK_SEEDS = 2**30  # training: track seeds 0 .. 2^30 - 1
-HELDOUT_TRACK_SEED0 = 2**30  # held-out track k: seed 2^30 + k
-
-
-def track_from_seed(preset: str, seed: int) -> Track:
-    """The track of a random preset ("random": all grounds; "random-table1": Table I
-    stiffnesses) for one track seed."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"track_seed must be an int >= 0, got {seed!r}")
-    rng = np.random.default_rng(int(seed))
-    if preset == "random":
-        return random_ground_track(rng)
-    if preset == "random-table1":
-        from .track import random_track
-
-        return random_track(rng)
-    raise ValueError(f"track_seed needs a random track preset ('random', 'random-table1'), "
-                     f"got {preset!r}")
-
-
-def heldout_track_seed(k: int) -> int:
-    """The track seed of held-out track k (k >= 0): outside the training range."""
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
-        raise ValueError(f"held-out track index must be an int in [0, 2^30), got {k!r}")
-    return HELDOUT_TRACK_SEED0 + int(k)
-
-
-OOD_TRACK_SEED0 = 2**31  # out-of-distribution track k: seed 2^31 + k (neither range above)
-OOD_SEGMENT_LENGTH = (1.0, 3.0)  # [m]: shorter than the random preset's 3-15 m
-OOD_SEGMENT_COUNT = (10, 20)  # inclusive
-
-
-def ood_segment(rng: np.random.Generator, length: float) -> Segment:
-    """A ground the library does not have: a compliant stiffness between Table I's (log-uniform
-    in 5000-30000 N/m), a soil between sand and mud (each field uniform between theirs), or a
-    slippery ground of friction 0.1-0.3 (ice: 0.15)."""
-    kind = int(rng.integers(3))
-    if kind == 0:
-        lo, hi = np.log(min(TABLE1_STIFFNESS)), np.log(max(TABLE1_STIFFNESS))
-        k = float(np.exp(rng.uniform(lo, hi)))
-        return Segment(length=length, stiffness=k)
-    if kind == 1:
-        sand, mud = GROUNDS["sand"], GROUNDS["mud"]
-        w = float(rng.uniform())
-        soil = {f: (1 - w) * sand.get(f, 0.0) + w * mud.get(f, 0.0)
-                for f in ("bearing", "hardening", "drag_hardening", "viscosity")}
-        return Segment(length=length, stiffness=sand["stiffness"], **soil)
-    return Segment(length=length, stiffness=GROUNDS["ice"]["stiffness"],
-                   friction=float(rng.uniform(0.1, 0.3)))
-
-
-def ood_track(k: int) -> Track:
-    """Out-of-distribution track k (k >= 0), from seed 2^31 + k: 10-20 segments of 1-3 m of
-    ``ood_segment`` grounds (the evaluation's unseen grounds and lengths)."""
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
-        raise ValueError(f"out-of-distribution track index must be an int in [0, 2^30), got "
-                         f"{k!r}")
-    rng = np.random.default_rng(OOD_TRACK_SEED0 + int(k))
-    n = int(rng.integers(OOD_SEGMENT_COUNT[0], OOD_SEGMENT_COUNT[1] + 1))
-    return Track(ood_segment(rng, float(rng.uniform(*OOD_SEGMENT_LENGTH))) for _ in range(n))
-
-
-def mixed_track() -> Track:
-    return Track(ground_segment(n, length) for n, length in MIXED_SEQUENCE)
-
-
-def random_ground_track(rng: np.random.Generator, names: tuple[str, ...] = tuple(GROUNDS),
-                        count: tuple[int, int] = RANDOM_SEGMENT_COUNT,
-                        length: tuple[float, float] = RANDOM_SEGMENT_LENGTH) -> Track:
-    """Segments drawn from the named grounds, neighbours different (the "random" preset)."""
-    n = int(rng.integers(count[0], count[1] + 1))
-    segs, last = [], None
-    for _ in range(n):
-        choices = [g for g in names if g != last] or list(names)
-        g = choices[int(rng.integers(len(choices)))]
-        segs.append(ground_segment(g, float(rng.uniform(*length))))
-        last = g
-    return Track(segs)
+def privileged_values(seg) -> tuple[float, float, float, float]:
+    """The ``observation.PRIVILEGED_FIELDS`` of a segment: log10 stiffness, bearing (0: firm),
+    hardening, friction (2: never slips; at most 2)."""
+    return (math.log10(seg.stiffness), 0.0 if seg.bearing is None else seg.bearing,
+            seg.hardening, 2.0 if seg.friction is None else min(seg.friction, 2.0))

@@ -16,7 +16,7 @@ import gymnasium as gym
 from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
 import rhex_gym  # noqa: F401
-from rhex_gym.gaits import V1_GAITS
+from rhex_gym.world.gaits import V1_GAITS
 from wrappers import TerrainLabelObservation
 
 ARMS = ("proprio", "history", "label", "label-dynamic", "oracle", "oracle-preview")
@@ -44,8 +44,8 @@ def make_vec_arm(arm: str, num_envs: int, track: str | None = "random", label_ta
     observation as ``make_env``'s, sub-env by sub-env. ``track=None`` with ``tracks=[...]``
     (one per sub-env) in ``env_kwargs``; ``label_table``: the label arm's table (None: the
     shipped one)."""
-    from wrappers.vector_history import VectorHistoryObservation
-    from wrappers.vector_observation import VectorTerrainLabelObservation
+    from wrappers.gym.vector_history import VectorHistoryObservation
+    from wrappers.gym.vector_observation import VectorTerrainLabelObservation
 
     check_arm(arm)
     if track is not None:

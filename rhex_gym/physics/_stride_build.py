@@ -1,6 +1,6 @@
 """cffi build script of the stride kernel (``_stride.c``), run at install by setuptools
 (``setup.py``: ``cffi_modules``), as pymunk builds Chipmunk; the result is the extension module
-``rhex_gym._stride_kernel``, carried in a built wheel.
+``rhex_gym.physics._stride_kernel``, carried in a built wheel.
 
 The module records the SHA-256 of the source it was built from, so that ``kernel.py`` can tell
 a stale build (an editable install whose ``_stride.c`` changed since) and refuse it. The
@@ -18,7 +18,7 @@ from pathlib import Path
 from cffi import FFI
 
 SOURCE = Path(__file__).with_name("_stride.c")
-MODULE = "rhex_gym._stride_kernel"
+MODULE = "rhex_gym.physics._stride_kernel"
 # No fast math, no fused multiply-add: the kernel must round as Python's floats do.
 FLAGS = [] if sys.platform == "win32" else ["-ffp-contract=off", "-fno-fast-math"]
 PUBLIC_TYPES = ("rhex_robot", "rhex_space_step", "rhex_batch")
@@ -60,5 +60,5 @@ def make_builder() -> FFI:
 
 ffibuilder = make_builder()
 
-if __name__ == "__main__":  # build in place: python rhex_gym/_stride_build.py
+if __name__ == "__main__":  # build in place: python rhex_gym/physics/_stride_build.py
     ffibuilder.compile(tmpdir=str(SOURCE.parent.parent), verbose=True)

@@ -12,18 +12,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
-from .classifier import UNKNOWN, TerrainClassifier
-from .clock_entries import clock_entries_for
-from .table import MarkerTable
+from ..core.classifier import UNKNOWN, TerrainClassifier
+from ..core.table import DEFAULT_TABLE, SHIPPED_TABLES, MarkerTable, shipped_tables
 
-# The shipped table: every library gait on every ground of rhex_gym/grounds.py (8 terrains).
-SHIPPED_TABLES = Path(__file__).resolve().parent / "tables"  # name.npz: table="name"
-DEFAULT_TABLE = SHIPPED_TABLES / "grounds.npz"
-
-
-def shipped_tables() -> list[str]:
-    """Names of the marker tables shipped with the package (``table="table1"``)."""
-    return sorted(p.stem for p in SHIPPED_TABLES.glob("*.npz"))
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
 
@@ -228,13 +219,13 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         label_age: append ``label_age`` and ``since_steady`` (False: the four fields only).
         unknown: static mode only. True: one more one-hot slot, named "unknown", after the
             table's terrains; it is set when the last steady stride's marker lay outside the
-            table (``TerrainClassifier(unknown=True)``, ``wrappers.coverage``), and then
+            table (``TerrainClassifier(unknown=True)``, ``wrappers.core.coverage``), and then
             ``info["terrain_label"]["name"]`` is "unknown". False (default): the layout and
             labels of earlier versions, for policies trained on them.
         simulate_clocks: static mode. A clock the table lacks (a continuous action, or a
             library gait a table was not built for) gets its entries simulated by the env on
             the table's grounds at its first steady stride that follows a stride of the same
-            clock (``wrappers.clock_entries``, about 0.02 s per ground, once per clock and
+            clock (``rhex_gym.bridge.clock_entries``, about 0.02 s per ground, once per clock and
             wrapper), so that every steady stride of a clock held for two strides is
             labelled.
             None (default): when the env's robot can be simulated
@@ -279,6 +270,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         check_label_args(mode, max_terrains, unknown)
         check_stride_trace(env.unwrapped)
         table = resolve_table(env.unwrapped, table, mode)
+        from rhex_gym.bridge.clock_entries import clock_entries_for  # simulates clocks
+
         self.clock_entries = clock_entries_for(env.unwrapped, table, simulate_clocks) \
             if mode == "static" else None
         self.classifier = TerrainClassifier(

@@ -15,9 +15,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
-from .classifier import TerrainClassifier
-from .clock_entries import clock_entries_for
-from .features import StrideFeatures, batch_features
+from ..core.classifier import TerrainClassifier
+from ..core.features import StrideFeatures, batch_features
+from ..core.table import MarkerTable, gait_key
 from .observation import (
     DEFAULT_MAX_TERRAINS,
     LABEL_INFO,
@@ -30,7 +30,6 @@ from .observation import (
     slot_ids,
     terrain_names,
 )
-from .table import MarkerTable, gait_key
 
 
 class VectorTerrainLabelObservation(VectorWrapper):
@@ -49,7 +48,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
 
     Example:
         >>> import gymnasium as gym
-        >>> from wrappers.vector_observation import VectorTerrainLabelObservation
+        >>> from wrappers.gym.vector_observation import VectorTerrainLabelObservation
         >>> env = VectorTerrainLabelObservation(gym.make_vec(
         ...     "rhex_gym:BipedRHex-v2", num_envs=4, vectorization_mode="vector_entry_point"))
         >>> obs, info = env.reset(seed=0)
@@ -79,6 +78,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         self.dynamic_memory = bool(dynamic_memory)
         table = resolve_table(base, table, mode)
         n = self.num_envs
+        from rhex_gym.bridge.clock_entries import clock_entries_for  # simulates clocks
+
         self.clock_entries = clock_entries_for(base, table, simulate_clocks) \
             if mode == "static" else None  # one table: each clock simulated once
         self.classifiers = []

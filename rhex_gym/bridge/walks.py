@@ -6,8 +6,8 @@ import time
 
 import gymnasium as gym
 
-from .grounds import ground_name
-from .params import GRAVITY
+from ..world.grounds import ground_name
+from ..world.params import GRAVITY
 
 
 def walk(track: str, gait: str, seed: int) -> dict:
@@ -70,7 +70,7 @@ def classify_walk(track: str, gait: str | None, seed: int, table=None,
     body at the stride's start) and the label; the share of steady strides labelled with the
     true ground's name, the steady strides with no label, the true grounds the table has no
     entry for (no label can name them), and the seconds the wrapper spent
-    simulating table entries for the clock (``wrappers.clock_entries``). ``table``: a name,
+    simulating table entries for the clock (``rhex_gym.bridge.clock_entries``). ``table``: a name,
     a path (checked against the env's robot) or a ``MarkerTable`` (used as it is);
     ``env_kwargs``: more arguments of the env (``robot``, ``sensor``, ...)."""
     import numpy as np

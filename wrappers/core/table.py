@@ -20,6 +20,16 @@ import numpy as np
 
 FORMAT_VERSION = 1
 
+# The tables shipped with the package, by name (``table="grounds"``): every library gait on
+# every ground of ``rhex_gym/world/grounds.py`` (``grounds``, the default) or on Table I's.
+SHIPPED_TABLES = Path(__file__).resolve().parents[1] / "tables"  # name.npz
+DEFAULT_TABLE = SHIPPED_TABLES / "grounds.npz"
+
+
+def shipped_tables() -> list[str]:
+    """Names of the marker tables shipped with the package (``table="table1"``)."""
+    return sorted(p.stem for p in SHIPPED_TABLES.glob("*.npz"))
+
 
 def gait_key(gait: np.ndarray | tuple[float, ...]) -> tuple[float, float, float, float]:
     """Hashable gait identity, rounded to 1e-5 (robust to float32 round trips)."""

@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from .params import RobotParams
+from ..world.params import RobotParams
 
 
 def torque_limits(speed: float, robot: RobotParams) -> tuple[float, float]:

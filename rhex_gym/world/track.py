@@ -21,88 +21,28 @@ import bisect
 import math
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-DEFAULT_GROUND_DAMPING = 100.0  # mu_g [N s/m]; not in the paper, makes contact over-damped
-
-# Near-rigid ground: 33x the stiffest Table I value, damped beyond critical (2 sqrt(k M_f) =
-# 447 N s/m) so that a foot lands without bouncing. Sink under the robot's weight: about 0.3 mm.
-RIGID_STIFFNESS = 1.0e6  # [N/m]
-RIGID_DAMPING = 500.0  # [N s/m]
-
-TABLE1_STIFFNESS = (30000.0, 15000.0, 10000.0, 8000.0, 5000.0)  # [N/m], paper Table I
-TABLE1_SEGMENT_LENGTH = 10.0  # [m]
-NAMED_SEGMENT_LENGTH = 10.0  # [m], a segment that names a ground and gives no length
-# info["terrain"]'s keys: the ground's fields as the contact law uses them (Segment.ground_info)
-GROUND_INFO_FIELDS = ("stiffness", "damping", "friction", "bearing", "hardening",
-                      "drag_hardening", "viscosity")
-
-# Ranges of the "random" preset (documented in the README and the env docstring).
-RANDOM_SEGMENT_COUNT = (3, 8)  # inclusive
-RANDOM_SEGMENT_LENGTH = (3.0, 15.0)  # [m], uniform
-RANDOM_STIFFNESS_CHOICES = TABLE1_STIFFNESS  # [N/m], drawn uniformly
-
-
-@dataclass(frozen=True)
-class Segment:
-    """One stretch of ground.
-
-    length: [m] > 0. stiffness: k_g [N/m] > 0. damping: mu_g [N s/m] >= 0.
-    friction: Coulomb coefficient >= 0, or None for a foothold that never slips (on
-        penetrable ground None means 0: the foot holds sideways only by ``drag_hardening``).
-    bearing: penetrable ground: the vertical load per foot [N] > 0 at which the ground yields
-        at the surface (None: firm ground that never yields). Beyond it the footprint sinks
-        plastically and stays where it is.
-    hardening: k_z, growth of the yield load with footprint depth [N/m] >= 0 (resistive force
-        theory: granular resistance grows linearly with depth).
-    drag_hardening: k_x, growth with depth of the sideways load a planted foot holds [N/m] >= 0
-        (RFT's horizontal stress; only with ``bearing``).
-    viscosity: c, rate-dependent resistance of viscoplastic ground [N s/m] >= 0 (mud; only with
-        ``bearing``): to penetration, to a sliding foot, and to a foot pulled out (suction).
-    """
-
-    length: float
-    stiffness: float
-    damping: float = DEFAULT_GROUND_DAMPING
-    friction: float | None = None
-    bearing: float | None = None
-    hardening: float = 0.0
-    drag_hardening: float = 0.0
-    viscosity: float = 0.0
-
-    @property
-    def penetrable(self) -> bool:
-        return self.bearing is not None
-
-    def as_dict(self) -> dict[str, float | None]:
-        return {"stiffness": self.stiffness, "damping": self.damping, "friction": self.friction,
-                "bearing": self.bearing, "hardening": self.hardening,
-                "drag_hardening": self.drag_hardening, "viscosity": self.viscosity}
-
-    def ground_info(self) -> dict[str, float]:
-        """The ground as ``info["terrain"]`` gives it: numbers only, the values the contact law
-        uses (``contact_law``): friction inf where a foothold never slips (firm ground without
-        ``friction``), 0 on penetrable ground without it; bearing inf on firm ground."""
-        return dict(zip(GROUND_INFO_FIELDS, self.contact_law(), strict=True))
-
-    def contact_law(self) -> tuple[float, float, float, float, float, float, float]:
-        """(k_g, mu_g, mu_c, F_b, k_z, k_x, c) for the substep: inf for 'never' (no slip, no
-        yield)."""
-        inf = math.inf
-        if self.bearing is None:
-            return (self.stiffness, self.damping,
-                    inf if self.friction is None else self.friction, inf, 0.0, 0.0, 0.0)
-        return (self.stiffness, self.damping, 0.0 if self.friction is None else self.friction,
-                self.bearing, self.hardening, self.drag_hardening, self.viscosity)
-
-
-_FIELDS = tuple(f.name for f in fields(Segment))
-PENETRABLE_FIELDS = ("hardening", "drag_hardening", "viscosity")  # need "bearing"
-_REQUIRED = ("length", "stiffness")
+from .grounds import GROUNDS, MIXED_SEQUENCE, ground_segment
+from .segment import (  # noqa: F401 (a track's segments and constants, as rhex_gym.world.track's)
+    DEFAULT_GROUND_DAMPING,
+    GROUND_INFO_FIELDS,
+    NAMED_SEGMENT_LENGTH,
+    PENETRABLE_FIELDS,
+    RANDOM_SEGMENT_COUNT,
+    RANDOM_SEGMENT_LENGTH,
+    RANDOM_STIFFNESS_CHOICES,
+    REQUIRED_FIELDS,
+    RIGID_DAMPING,
+    RIGID_STIFFNESS,
+    SEGMENT_FIELDS,
+    TABLE1_SEGMENT_LENGTH,
+    TABLE1_STIFFNESS,
+    Segment,
+)
 
 
 def _number(index: int, name: str, value: Any) -> float:
@@ -117,8 +57,6 @@ def _number(index: int, name: str, value: Any) -> float:
 def named_ground(index: int, spec: str | Mapping[str, Any]) -> dict[str, Any]:
     """The fields of a segment that names a library ground: ``"name"``, ``"name:length"`` or
     ``{"ground": name, ...}`` (fields given beside the name override the library's)."""
-    from .grounds import GROUNDS
-
     if isinstance(spec, str):
         name, _, length = spec.partition(":")
         spec = {"ground": name} if not length else {"ground": name, "length": length}
@@ -139,19 +77,19 @@ def named_ground(index: int, spec: str | Mapping[str, Any]) -> dict[str, Any]:
 def make_segment(index: int, spec: Segment | Mapping[str, Any] | str) -> Segment:
     """Validate one segment spec; errors name the segment index, the field and the value."""
     if isinstance(spec, Segment):
-        spec = {f: getattr(spec, f) for f in _FIELDS}
+        spec = {f: getattr(spec, f) for f in SEGMENT_FIELDS}
     if isinstance(spec, str) or (isinstance(spec, Mapping) and "ground" in spec):
         spec = named_ground(index, spec)
     if not isinstance(spec, Mapping):
         raise ValueError(f"segment {index}: expected a table/dict of fields or a ground name, "
                          f"got {spec!r}")
-    unknown = sorted(set(spec) - set(_FIELDS))
+    unknown = sorted(set(spec) - set(SEGMENT_FIELDS))
     if unknown:
         hint = ("; 'flow_friction' was replaced in BipedRHex-v1 by 'drag_hardening' (k_x, N/m)"
                 if "flow_friction" in unknown else "")
         raise ValueError(f"segment {index}: unknown field(s) {unknown}; known: "
-                         f"{list(_FIELDS)} or 'ground' (a library ground's name){hint}")
-    for name in _REQUIRED:
+                         f"{list(SEGMENT_FIELDS)} or 'ground' (a library ground's name){hint}")
+    for name in REQUIRED_FIELDS:
         if name not in spec:
             raise ValueError(f"segment {index}: missing required field '{name}'")
     length = _number(index, "length", spec["length"])
@@ -320,8 +258,6 @@ def resolve_track(spec: Any) -> Track | str:
         if s in ("random", "random-table1"):
             return s
         if s == "mixed":
-            from .grounds import mixed_track
-
             return mixed_track()
         if s == "rigid":
             return uniform_track(RIGID_STIFFNESS, damping=RIGID_DAMPING)
@@ -342,3 +278,84 @@ def resolve_track(spec: Any) -> Track | str:
         return Track(spec)
     raise ValueError(f"track: expected a preset name, a .toml path, a Track or a list of "
                      f"segments, got {type(spec).__name__}")
+
+
+# Track seeds of the random presets: the env draws each episode's track seed from the training
+# range; held-out tracks (evaluation) take seeds from the range above it, so the two sets of
+# tracks cannot meet.
+TRAIN_TRACK_SEEDS = 2**30  # training: track seeds 0 .. 2^30 - 1
+HELDOUT_TRACK_SEED0 = 2**30  # held-out track k: seed 2^30 + k
+
+
+def track_from_seed(preset: str, seed: int) -> Track:
+    """The track of a random preset ("random": all grounds; "random-table1": Table I
+    stiffnesses) for one track seed."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"track_seed must be an int >= 0, got {seed!r}")
+    rng = np.random.default_rng(int(seed))
+    if preset == "random":
+        return random_ground_track(rng)
+    if preset == "random-table1":
+        return random_track(rng)
+    raise ValueError(f"track_seed needs a random track preset ('random', 'random-table1'), "
+                     f"got {preset!r}")
+
+
+def heldout_track_seed(k: int) -> int:
+    """The track seed of held-out track k (k >= 0): outside the training range."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
+        raise ValueError(f"held-out track index must be an int in [0, 2^30), got {k!r}")
+    return HELDOUT_TRACK_SEED0 + int(k)
+
+
+OOD_TRACK_SEED0 = 2**31  # out-of-distribution track k: seed 2^31 + k (neither range above)
+OOD_SEGMENT_LENGTH = (1.0, 3.0)  # [m]: shorter than the random preset's 3-15 m
+OOD_SEGMENT_COUNT = (10, 20)  # inclusive
+
+
+def ood_segment(rng: np.random.Generator, length: float) -> Segment:
+    """A ground the library does not have: a compliant stiffness between Table I's (log-uniform
+    in 5000-30000 N/m), a soil between sand and mud (each field uniform between theirs), or a
+    slippery ground of friction 0.1-0.3 (ice: 0.15)."""
+    kind = int(rng.integers(3))
+    if kind == 0:
+        lo, hi = np.log(min(TABLE1_STIFFNESS)), np.log(max(TABLE1_STIFFNESS))
+        k = float(np.exp(rng.uniform(lo, hi)))
+        return Segment(length=length, stiffness=k)
+    if kind == 1:
+        sand, mud = GROUNDS["sand"], GROUNDS["mud"]
+        w = float(rng.uniform())
+        soil = {f: (1 - w) * sand.get(f, 0.0) + w * mud.get(f, 0.0)
+                for f in ("bearing", "hardening", "drag_hardening", "viscosity")}
+        return Segment(length=length, stiffness=sand["stiffness"], **soil)
+    return Segment(length=length, stiffness=GROUNDS["ice"]["stiffness"],
+                   friction=float(rng.uniform(0.1, 0.3)))
+
+
+def ood_track(k: int) -> Track:
+    """Out-of-distribution track k (k >= 0), from seed 2^31 + k: 10-20 segments of 1-3 m of
+    ``ood_segment`` grounds (the evaluation's unseen grounds and lengths)."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < 2**30:
+        raise ValueError(f"out-of-distribution track index must be an int in [0, 2^30), got "
+                         f"{k!r}")
+    rng = np.random.default_rng(OOD_TRACK_SEED0 + int(k))
+    n = int(rng.integers(OOD_SEGMENT_COUNT[0], OOD_SEGMENT_COUNT[1] + 1))
+    return Track(ood_segment(rng, float(rng.uniform(*OOD_SEGMENT_LENGTH))) for _ in range(n))
+
+
+def mixed_track() -> Track:
+    return Track(ground_segment(n, length) for n, length in MIXED_SEQUENCE)
+
+
+def random_ground_track(rng: np.random.Generator, names: tuple[str, ...] = tuple(GROUNDS),
+                        count: tuple[int, int] = RANDOM_SEGMENT_COUNT,
+                        length: tuple[float, float] = RANDOM_SEGMENT_LENGTH) -> Track:
+    """Segments drawn from the named grounds, neighbours different (the "random" preset)."""
+    n = int(rng.integers(count[0], count[1] + 1))
+    segs, last = [], None
+    for _ in range(n):
+        choices = [g for g in names if g != last] or list(names)
+        g = choices[int(rng.integers(len(choices)))]
+        segs.append(ground_segment(g, float(rng.uniform(*length))))
+        last = g
+    return Track(segs)

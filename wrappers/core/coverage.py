@@ -12,7 +12,7 @@ is tuned on a track. Per bin k, a known ground may lie ``l_k = novelty_rel ||p_k
 novelty_z spread / K`` from its chain point p (the noise-free allowance: modelling error, 5%
 of the marker, plus the entries' own sample spread). Sensor noise adds a zero-mean vector n_k
 of mean square s^2 (one noisy marker against a noise-free table entry: the tables are built
-without noise, ``rhex_gym.marker_tables``). Its two hip-speed components dominate (angle
+without noise, ``rhex_gym.bridge.marker_tables``). Its two hip-speed components dominate (angle
 variance / speed variance = T^2 / 2), so ||n_k|| is a Rayleigh norm: E||n_k|| = sqrt(pi/4) s,
 and E||l_k + n_k|| = sqrt(l_k^2 + (pi/4) s^2) within 1% for every l_k (exact at both ends;
 the quadrature is per bin because noise fills every bin while the allowance follows the

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from .stride_trace import StrideTrace
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -121,8 +123,6 @@ def measured_trace(model: SensorModel, trace, period: float, offsets: np.ndarray
                    rng: np.random.Generator):
     """The ``StrideTrace`` the encoders give of the true ``trace``: its hip angles, end angles
     and hip speeds measured (``measure``); every other channel as it is."""
-    from .sim import StrideTrace
-
     angle = np.concatenate([trace["hip_angle"], trace["end_angle"][None]])
     measured, speed = measure(model, angle, period, offsets, rng)
     return StrideTrace({**trace, "hip_angle": measured[:-1], "hip_speed": speed,

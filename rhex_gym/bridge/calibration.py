@@ -19,14 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from wrappers.markers import DEFAULT_K, stride_marker
-from wrappers.poincare import SteadyDetector
-from wrappers.table import MarkerTable, TableEntry
+from wrappers.core.markers import DEFAULT_K, stride_marker
+from wrappers.core.poincare import SteadyDetector
+from wrappers.core.table import MarkerTable, TableEntry
 
-from .env import BipedRHexEnv
-from .grounds import GROUNDS
+from ..env import BipedRHexEnv
+from ..world.grounds import GROUNDS
+from ..world.params import RobotParams, SimParams
 from .marker_tables import resolve_gait, table_metadata
-from .params import RobotParams, SimParams
 
 CALIBRATION_LENGTH = 1000.0  # [m] of each ground: never reached in max_strides
 
@@ -137,7 +137,7 @@ def covering_table(grounds: dict[str, dict], gaits: list[str], robots: list[Robo
 
 
 def _sensor_meta(sensor: Any) -> dict | None:
-    from .sensors import check_sensor
+    from ..world.sensors import check_sensor
 
     model = check_sensor(sensor)
     return None if model is None else dataclasses.asdict(model)

@@ -22,11 +22,11 @@ import math
 
 import numpy as np
 
-from .gait import Gait
-from .params import RobotParams, SimParams
-from .sensors import DEFAULT_SENSOR, SensorModel, draw_offsets, measure
-from .sim import BipedSim
-from .track import Segment, Track
+from ..physics.sim import BipedSim
+from ..world.gait import Gait
+from ..world.params import RobotParams, SimParams
+from ..world.sensors import DEFAULT_SENSOR, SensorModel, draw_offsets, measure
+from ..world.track import Segment, Track
 
 DEV_ROBOT = RobotParams(body_mass=3.0, leg_stiffness=4500.0, leg_damping=40.0,
                         stall_torque=5.0, no_load_speed=26.0)

@@ -9,7 +9,7 @@ the box from 256 clocks labels only half of the held-out strides right
 (``experiments/gait_model_study.py``). So the table is completed the paper's way, by
 experiment: for a clock without entries, the env simulates that clock on each of the
 table's grounds with the env's robot and simulation parameters (``marker_simulation``:
-``rhex_gym.marker_tables.simulate_marker``, the same procedure that built the table) and the
+``rhex_gym.bridge.marker_tables.simulate_marker``, the same procedure that built the table) and the
 entries join the table. The env itself knows nothing of markers.
 
 It happens on the clock's first steady stride (only a steady stride gets a label) that
@@ -27,7 +27,7 @@ import math
 import time
 import warnings
 
-from .table import MarkerTable, TableEntry
+from wrappers.core.table import MarkerTable, TableEntry
 
 
 class ClockEntries:
@@ -80,7 +80,7 @@ class ClockEntries:
 def marker_simulation(base):
     """How to simulate a clock's table entries for the robot of env ``base``: its own
     ``simulate_marker(gait, ground, k, n_steady)`` if it has one; for a rhex_gym env (its
-    ``robot`` and ``sim_params``), ``rhex_gym.marker_tables.simulate_marker`` with them;
+    ``robot`` and ``sim_params``), ``rhex_gym.bridge.marker_tables.simulate_marker`` with them;
     else None. Table building lives with the simulator, so it is imported only here."""
     own = getattr(base, "simulate_marker", None)
     if callable(own):
@@ -88,8 +88,8 @@ def marker_simulation(base):
     robot, sim = getattr(base, "robot", None), getattr(base, "sim_params", None)
     if robot is None or sim is None:
         return None
-    from rhex_gym.marker_tables import simulate_marker
-    from rhex_gym.params import RobotParams, SimParams
+    from rhex_gym.bridge.marker_tables import simulate_marker
+    from rhex_gym.world.params import RobotParams, SimParams
 
     if not (isinstance(robot, RobotParams) and isinstance(sim, SimParams)):
         return None

@@ -16,15 +16,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from wrappers.markers import DEFAULT_K, stride_marker
-from wrappers.poincare import DEFAULT_BASE_THRESHOLD, SteadyDetector
-from wrappers.table import MarkerTable, TableEntry
+from wrappers.core.markers import DEFAULT_K, stride_marker
+from wrappers.core.poincare import DEFAULT_BASE_THRESHOLD, SteadyDetector
+from wrappers.core.table import MarkerTable, TableEntry
 
-from .gait import GAIT_BOUNDS, Gait
-from .gaits import CONTINUOUS_RANGES, GAIT_LIBRARY
-from .params import RobotParams, SimParams
-from .sim import BipedSim
-from .track import RIGID_DAMPING, RIGID_STIFFNESS, Track
+from ..physics.sim import BipedSim
+from ..world.gait import GAIT_BOUNDS, Gait
+from ..world.gaits import CONTINUOUS_RANGES, GAIT_LIBRARY
+from ..world.params import RobotParams, SimParams
+from ..world.track import RIGID_DAMPING, RIGID_STIFFNESS, Track
 
 RIGID_RUN = 3.0  # [m] of near-rigid ground before the switch
 MAX_STRIDES = 200
@@ -122,7 +122,7 @@ def simulate_marker(gait, ground: dict, k: int = DEFAULT_K, n_steady: int = 16,
     """``build_entry`` for a clock given as (t_c [s], duty, phi_s [rad], phi_0 [rad]): (mean
     marker, steady markers), the mean of the last strides when there is no period-1 steady
     state, or None when the gait falls, diverges or stalls on ``ground``. What the
-    terrain-label wrapper runs with the env's robot and sim (``wrappers.clock_entries``). The
+    terrain-label wrapper runs with the env's robot and sim (``rhex_gym.bridge.clock_entries``). The
     clock is clipped to ``GAIT_BOUNDS`` (a table's gait key is rounded to 1e-5, which can
     step over a bound such as offset pi/2)."""
     values = [min(max(float(x), lo), hi)
@@ -149,7 +149,7 @@ def build_table(gaits: list[str | Gait], grounds: dict[str, dict], k: int = DEFA
                 n_steady: int = 16, jobs: int | None = None, progress: bool = True,
                 box: list[Gait] | None = None) -> MarkerTable:
     """``gaits``: library names or clocks; ``grounds``: name -> segment properties
-    (``rhex_gym.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose entries
+    (``rhex_gym.world.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose entries
     sample the map from clock to marker over the continuous box (``experiments/_gait_model.py``);
     a box clock without a period-1 steady state on a ground gets no entry there (its mean
     marker is no limit cycle's), and is listed under ``aperiodic`` like a library gait."""

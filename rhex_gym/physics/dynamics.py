@@ -31,8 +31,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..world.params import GRAVITY, RobotParams
 from .motor import electrical_power, hip_torque, swing_torque
-from .params import GRAVITY, RobotParams
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi

@@ -1,5 +1,6 @@
-"""The stride kernel (``_stride.c``, built at install into ``rhex_gym._stride_kernel``): loading
-it, and the only code that reaches below pymunk's public API.
+"""The stride kernel (``_stride.c``, built at install into
+``rhex_gym.physics._stride_kernel``): loading it, and the only code that reaches below
+pymunk's public API.
 
 The kernel writes forces into, and reads state from, each body's own ``cpBody`` memory
 (``cpVect p, v, f``, contiguous in Chipmunk's struct), and steps the Space through
@@ -122,11 +123,11 @@ def _load():
     try:
         from . import _stride_kernel as module
     except ImportError as err:
-        return RuntimeError(f"the extension rhex_gym._stride_kernel is not built ({err}); "
+        return RuntimeError(f"the extension rhex_gym.physics._stride_kernel is not built ({err}); "
                             "reinstall with a C compiler: pip install -e .")
     built = module.ffi.string(module.lib.rhex_source_sha256()).decode()
     if SOURCE.exists() and hashlib.sha256(SOURCE.read_bytes()).hexdigest() != built:
-        return RuntimeError(f"rhex_gym._stride_kernel was built from another {SOURCE.name} "
+        return RuntimeError(f"rhex_gym.physics._stride_kernel was built from another {SOURCE.name} "
                             "than this one (a stale build); rebuild it: pip install -e .")
     try:
         field_offset(pymunk.Body(1.0, float("inf")))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from .grounds import ground_name
+from ..world.grounds import ground_name
 
 CHANNELS = ("hip_angle_1", "hip_angle_2", "hip_speed_1", "hip_speed_2", "torque_1", "torque_2")
 

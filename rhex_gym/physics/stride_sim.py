@@ -23,12 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from ..world.gait import ClockArrays, Gait, clock_arrays, wrap_angle
+from ..world.params import GRAVITY, RobotParams, SimParams
+from ..world.track import Track
 from . import kernel, reference_loop
 from .dynamics import TOUCHDOWN_CLEARANCE, hip_kinematics, max_stable_stiffness
-from .gait import ClockArrays, Gait, clock_arrays, wrap_angle
 from .leg_state import LEG_DEFAULTS, new_legs
-from .params import GRAVITY, RobotParams, SimParams
-from .track import Track
 from .track_arrays import TrackArrays
 
 INF = math.inf
@@ -139,7 +139,7 @@ def initial_state(gait: Gait, table: ClockArrays, robot: RobotParams, x0: float,
 
 def check_robot(robot: object, where: str = "robot") -> RobotParams:
     if not isinstance(robot, RobotParams):
-        raise TypeError(f"{where} must be a rhex_gym.params.RobotParams, got "
+        raise TypeError(f"{where} must be a rhex_gym.world.params.RobotParams, got "
                         f"{type(robot).__name__}")
     return robot
 

@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 
-from .grounds import ground_name
-from .observation import privileged_values
-from .track import GROUND_INFO_FIELDS, Track
+from ..world.grounds import ground_name, privileged_values
+from ..world.track import GROUND_INFO_FIELDS, Track
 
 INF = math.inf
 N_LAW = 7  # (k_g, mu_g, mu_c, F_b, k_z, k_x, c), Segment.contact_law()
