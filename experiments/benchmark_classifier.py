@@ -32,7 +32,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, pyplot, repo_relative, save_figure, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, pyplot, repo_relative, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.world.grounds import ground_name  # noqa: E402
 from rhex_gym.world.track import (  # noqa: E402

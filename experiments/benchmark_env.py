@@ -8,7 +8,7 @@ of several runs; the stride kernel against the reference loop (same physics, bit
 results) in the same run; and Gymnasium's BipedalWalker-v3 when Box2D is installed
 (``pip install box2d``), also in the same run.
 
-The native vector env (``experiments/_vector_bench.py``), in the same run: simulated
+The native vector env (``experiments/benchmark_vector_env.py``), in the same run: simulated
 robot-seconds per wall-second for N = 1, 8, 32, 128 and 512 on Table I and on the mixed track
 (sub-env i on the mixed track rotated by i segments, so that all its grounds are underfoot from
 the first stride), on the stride kernel and, at N = 1 and 8, the reference loop, beside
@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 
 
 def rhex_rate(strides: int, seed: int, engine: str = "kernel") -> tuple[float, float]:
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         print("BipedalWalker-v3: Box2D not installed (pip install box2d), skipped")
     if not args.no_vector:
-        from experiments._vector_bench import vector_figures
+        from experiments.benchmark_vector_env import vector_figures
 
         vec = vector_figures(args.vector_runs, args.seed, ppo=not args.no_ppo)
         out["vector"] = vec

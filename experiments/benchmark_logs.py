@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from experiments._common import write_json_atomic  # noqa: E402
+from rhex_gym.results_io import write_json_atomic  # noqa: E402
 from wrappers.logs import cross_validate  # noqa: E402
 from wrappers.logs.log_table import LOG_MATCHERS  # noqa: E402
 from wrappers.logs.synthetic import synthetic_logs  # noqa: E402

@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import pyplot, save_figure  # noqa: E402
 from rhex_gym.bridge.cli import add_build_table_args, run_build_table  # noqa: E402
+from rhex_gym.results_io import pyplot, save_figure  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402
 

@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import GAITS, best_on  # noqa: E402
 from experiments.policy_eval import (  # noqa: E402
     HELD_OUT_TRACKS,
@@ -49,6 +48,7 @@ from experiments.policy_eval import (  # noqa: E402
     eval_tracks,
 )
 from experiments.policy_eval import play as play_policies  # noqa: E402
+from rhex_gym.results_io import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from wrappers.gym.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
 
@@ -58,8 +58,9 @@ SWEEP_V2 = ROOT / "results" / "gait_sweep_v2.json"  # of all twelve library gait
 SETS = ("held_out", "mixed", "ood")
 METRICS = ("return", "distance", "cost_of_transport")
 LAG = 3  # strides: the late per-ground baseline
-# The fixed gaits tried as the best-fixed baseline: the best two of experiments/no_preview.py
-# on its 12 random tracks (results/no_preview.json: fast 36.45, allround 36.00; the next,
+# The fixed gaits tried as the best-fixed baseline: the best two of
+# experiments/studies/no_preview.py on its 12 random tracks (results/no_preview.json: fast 36.45,
+# allround 36.00; the next,
 # short, 32.19). The slower gaits would take most of the evaluation's time to lose.
 FIXED_CANDIDATES = ("fast", "allround")
 # Student t quantiles t_0.975(df), df = seeds - 1 (df > 30: the normal's 1.96, within 4%)

@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from rhex_gym.physics.dynamics import max_stable_stiffness  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.vector_env import BipedRHexVectorEnv  # noqa: E402
 from rhex_gym.world.params import RobotParams  # noqa: E402
 from rhex_gym.world.track import DEFAULT_GROUND_DAMPING, RIGID_STIFFNESS  # noqa: E402

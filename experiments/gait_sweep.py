@@ -29,7 +29,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY, V1_GAITS, continuous_from_gait  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS, MIXED_SHORTEST, ground_name, ground_segment  # noqa: E402

@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from experiments._common import write_json_atomic  # noqa: E402
+from rhex_gym.results_io import write_json_atomic  # noqa: E402
 
 
 def _cumulative(stats: pstats.Stats, match) -> float:

@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.evaluate_policies import t95  # noqa: E402
+from rhex_gym.results_io import pyplot, save_figure, write_json_atomic  # noqa: E402
 
 WINDOW = 20480  # [timesteps]
 FLAT = 0.02  # relative change between the last two fifths of the budget

@@ -32,7 +32,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from experiments._common import write_json_atomic, write_text_atomic  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     arm_evaluation,
     baselines_evaluation,
@@ -44,6 +43,7 @@ from experiments.evaluate_policies import (  # noqa: E402
 from experiments.policy_eval import HELD_OUT_TRACKS, OOD_TRACKS  # noqa: E402
 from experiments.rl_curves import budget_check, plot_curves  # noqa: E402
 from rhex_gym.bridge.arms import ARMS  # noqa: E402
+from rhex_gym.results_io import write_json_atomic, write_text_atomic  # noqa: E402
 
 # The study's PPO: 512 sub-envs x 8 strides per rollout, minibatches of 256, gamma 0.95
 # (a 20-stride horizon: a gait's effect on the gait after it lasts a few strides, and the

@@ -31,8 +31,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from rhex_gym.bridge.arms import ARMS, STUDY_GAITS, arm_preview, make_env, make_vec_arm  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,

@@ -14,9 +14,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from rhex_gym.bridge.cli import add_walk_args  # noqa: E402
 from rhex_gym.bridge.walks import print_walk, walk  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:

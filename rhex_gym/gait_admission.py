@@ -5,7 +5,7 @@ The classifier reads the steady limit cycle (paper Section II: the Poincare samp
 Eq. 3, and the marker of Eq. 8 is that cycle's). A clock whose feet bounce on firm ground (two
 touchdowns per leg) or that never settles to period 1 gives no such cycle there, so a policy
 playing it on a ground it misreads would lose its label too. ``tests/test_gaits.py`` holds
-every library gait to this; ``experiments/gait_search.py --admit`` applies it to the search.
+every library gait to this; ``experiments/studies/gait_search.py --admit`` applies it to the search.
 """
 
 from __future__ import annotations

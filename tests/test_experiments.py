@@ -40,7 +40,7 @@ def _cell(rpm: float | None) -> dict:
 def test_grid_headroom_on_synthetic_cells():
     # Two grounds, 1 m each. A runner is best on firm, bogs on sand; a walker crosses both.
     # The walker's neighbour along t_c bogs on sand: it is at an edge there.
-    from experiments.grid_headroom import headroom, neighbours, robust_on
+    from experiments.studies.grid_headroom import headroom, neighbours, robust_on
 
     runner, walker, edge, safe = ((0.4, 0.55, 1.5, 0.1), (0.5, 0.65, 0.9, -0.1),
                                   (0.55, 0.65, 0.9, -0.1), (0.5, 0.7, 0.9, -0.1))
@@ -66,8 +66,8 @@ def test_write_json_atomic_is_readable_and_leaves_nothing_on_failure(tmp_path, m
     import os
     import stat
 
-    from experiments._common import write_json_atomic
     from rhex_gym import results_io
+    from rhex_gym.results_io import write_json_atomic
 
     out = tmp_path / "r.json"
     old_mask = os.umask(0o022)
@@ -101,7 +101,7 @@ def test_reactive_policy_plays_the_ground_behind_the_body():
 def test_grid_headroom_loads_cells_of_one_setting_and_finds_nearest_neighbours(tmp_path):
     import json
 
-    from experiments.grid_headroom import load_cells, neighbours
+    from experiments.studies.grid_headroom import load_cells, neighbours
 
     def c(params, ground, dt=0.0005, strides=24, seed=0):
         return {"params": params, "ground": ground, "dt": dt, "strides": strides, "seed": seed,
@@ -145,7 +145,7 @@ def test_segment_prior_policy_runs_only_where_no_boundary_can_come():
 
 
 def test_classifier_prior_policy_bounds_the_segment_by_the_label_change():
-    from experiments.label_prior import ClassifierPriorPolicy, label_delays
+    from experiments.studies.label_prior import ClassifierPriorPolicy, label_delays
     from rhex_gym.world.grounds import GROUNDS, ground_segment
     from rhex_gym.world.track import Track
 
@@ -191,7 +191,7 @@ def test_console_script_walk_classify_and_build_table(tmp_path, capsys):
 
 
 def test_interpreter_name_has_no_absolute_path():
-    from experiments._common import interpreter_name
+    from rhex_gym.results_io import interpreter_name
 
     assert interpreter_name("/elsewhere/.venv/bin/python", "/elsewhere/.venv") == \
         ".venv/bin/python"

@@ -6,7 +6,7 @@ table between clocks does not work: the marker moves by more than the distance b
 Table I grounds when the duty changes by 0.005 or the stance offset by 0.02 rad (touchdown
 and the clock's phase switch move across the marker's bins), and a model of the marker over
 the box from 256 clocks labels only half of the held-out strides right
-(``experiments/gait_model_study.py``). So the table is completed the paper's way, by
+(``experiments/studies/gait_model_study.py``). So the table is completed the paper's way, by
 experiment: for a clock without entries, the env simulates that clock on each of the
 table's grounds with the env's robot and simulation parameters (``marker_simulation``:
 ``rhex_gym.bridge.marker_tables.simulate_marker``, the same procedure that built the table) and the
@@ -16,7 +16,7 @@ It happens on the clock's first steady stride (only a steady stride gets a label
 follows a stride of the same clock (Eq. 3 then compared two samples of that clock's return
 map), so a stochastic policy whose clock changes every stride never pays for it (nor gets
 a label: strides on no clock's cycle are not labelled). It costs about 0.02 s per ground
-(``experiments/continuous_clocks.py``), once per clock and wrapper (each wrapper loads its
+(``experiments/studies/continuous_clocks.py``), once per clock and wrapper (each wrapper loads its
 own table; the vector wrapper's sub-envs share one).
 """
 

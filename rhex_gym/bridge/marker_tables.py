@@ -149,9 +149,10 @@ def build_table(gaits: list[str | Gait], grounds: dict[str, dict], k: int = DEFA
                 n_steady: int = 16, jobs: int | None = None, progress: bool = True,
                 box: list[Gait] | None = None) -> MarkerTable:
     """``gaits``: library names or clocks; ``grounds``: name -> segment properties
-    (``rhex_gym.world.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose entries
-    sample the map from clock to marker over the continuous box (``experiments/_gait_model.py``);
-    a box clock without a period-1 steady state on a ground gets no entry there (its mean
+    (``rhex_gym.world.grounds.GROUNDS`` style). ``box``: more clocks (``box_gaits``), whose
+    entries sample the map from clock to marker over the continuous box
+    (``experiments/studies/gait_marker_model.py``); a box clock without a period-1 steady state on
+    a ground gets no entry there (its mean
     marker is no limit cycle's), and is listed under ``aperiodic`` like a library gait."""
     gaits = list(gaits) + list(box or [])
     jobs = jobs or os.cpu_count() or 1

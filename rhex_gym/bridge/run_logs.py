@@ -1,5 +1,5 @@
 """Short runs from rest as another robot's joint logs: a development set for ``rhex-logs``
-that looks like the hard case of a public data set (``experiments/log_dev_set.py``).
+that looks like the hard case of a public data set (``experiments/studies/log_dev_set.py``).
 
 Each run is one robot on one uniform ground for ``duration`` [s], logged at ``rate`` [Hz]:
 

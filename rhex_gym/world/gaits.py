@@ -4,8 +4,8 @@ Every library gait is checked by ``tests/test_gaits.py`` to reach a steady gait 
 Table I stiffnesses and near-rigid ground. The library spans a RHex operator's choices: fast
 and low-duty, cautious and high-duty, short-sweep, and a runner; which wins depends on the
 ground. Steady reward per metre and speed on each ground come from
-``experiments/no_preview.py`` (its cells, ``results/no_preview.json``); which clocks swim
-where from ``experiments/granular_sweep.py``:
+``experiments/studies/no_preview.py`` (its cells, ``results/no_preview.json``); which clocks swim
+where from ``experiments/studies/granular_sweep.py``:
 
 - firm ground (Table I, and ice): ``run`` is best (0.77 reward per metre, 0.87 m/s on k30000);
   on ice ``fast``, ``run`` and ``allround`` are within 0.01 of each other.
@@ -17,8 +17,9 @@ where from ``experiments/granular_sweep.py``:
   meet the viscous drag and suction longest. ``allround`` is best (0.43 m/s, 0.45 per metre),
   then ``fast`` and ``default``; all walkers ride on the belly half the time or more.
 
-``run`` and ``allround`` come from a grid search of the clock (``experiments/gait_search.py``),
-among clocks whose hip rates stay below the motor's 31 rad/s no-load speed, as for every library
+``run`` and ``allround`` come from a grid search of the clock
+(``experiments/studies/gait_search.py``), among clocks whose hip rates stay below the motor's 31
+rad/s no-load speed, as for every library
 gait. ``run`` is a running gait: on k30000 each foot is down for 18% of the cycle and the
 robot flies for 64%, at 0.87-0.93 m/s; the leg springs return the bounce and the idle power is
 paid over less time, so its cost of transport is about half the walkers'. ``allround`` (high
@@ -55,7 +56,7 @@ GAIT_LIBRARY: dict[str, Gait] = {
     "slow": Gait(0.75, 0.60, 0.90, 0.00),  # default stride, slower clock; swims: nowhere
     "cautious": Gait(0.90, 0.75, 0.90, 0.00),  # high duty, long double support; swims: nowhere
     "crawl": Gait(1.00, 0.70, 0.70, 0.00),  # slowest, short sweep; swims: nowhere
-    # From the grid search of experiments/gait_search.py (see above):
+    # From the grid search of experiments/studies/gait_search.py (see above):
     "run": Gait(0.40, 0.55, 1.50, 0.10),  # running, flight phase: best on firm; swims: sand, mud
     "allround": Gait(0.50, 0.65, 0.90, -0.10),  # best on mud of the first nine; swims: nowhere
     # Library version 2: each ground's best admitted clock on the v1 grounds (see above):
@@ -73,7 +74,7 @@ V1_GAITS: tuple[str, ...] = ("fast", "default", "long", "short", "slow", "cautio
 # for t_c, duty and phi_s the smallest ranges holding every library gait (tests/test_clock.py
 # checks), for phi_0 twice the library's +-0.1 rad; so the continuous space can play whatever
 # the discrete one can. It also holds clocks that swim slowly on sand or mud
-# (experiments/granular_sweep.py) and clocks faster than the motors can follow: the agent
+# (experiments/studies/granular_sweep.py) and clocks faster than the motors can follow: the agent
 # learns to avoid them.
 CONTINUOUS_RANGES = (
     ("period", 0.40, 1.00, "s"),

@@ -36,7 +36,7 @@ the sand's ((rho_s - rho_w) / rho_s for quartz, 2.65 g/cm^3): k_z = 250 N/m, k_x
 
 Over penetrable ground the body's belly rests on the medium when it sinks that far
 (``params.RobotParams``, ``dynamics.belly_force``). Nothing here ends an episode: a wrong gait
-is slow, not fatal (``experiments/granular_sweep.py`` measures which gait swims where).
+is slow, not fatal (``experiments/studies/granular_sweep.py`` measures which gait swims where).
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ sd = sqrt((1 - pi/4)(K + 2 (K - 1) NEIGHBOUR_CORR)) s. The limit is the mean plu
 is told from the table per stride only when its own per-bin offset lifts the sum by more than
 that margin: with the default gait and table, the 100000 N/m ground (noise-free table
 distance 11.9) is unknown at 0.5 mrad but lost in the noise from 2 mrad
-(``experiments/unknown_ground.py``).
+(``experiments/studies/unknown_ground.py``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ plus z standard deviations of its mean over K C bins.
 STEADY_REL = 0.02 is the best of 0.01, 0.02, 0.03, 0.05 and 0.1 on the env's own walks (hip
 angles, their references and the phase channel): there the test agrees with the paper's
 Eq. 3 detector (the wrapper's) on 99.3% of strides, and on 96.9-98.8% with the others (four
-walks, ``experiments/offline_logs.py``, ``results/offline_logs.json``).
+walks, ``experiments/studies/offline_logs.py``, ``results/offline_logs.json``).
 
 Short logs that start from rest have few steady strides, or none, so every stride counts,
 weighted by how near it is to steady (``stride_weights``): 1 inside the steady ball, and

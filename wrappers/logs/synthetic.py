@@ -1,5 +1,5 @@
 """Synthetic joint logs of a clock-driven robot on grounds of different stiffness, for tests
-and for the offline study (``experiments/offline_logs.py``).
+and for the offline study (``experiments/studies/offline_logs.py``).
 
 Each of C joints is a PD-controlled joint (inertia J, gains k_p, b_p) loaded by the ground
 (stiffness k_g, damping b_g), driven by a periodic clock reference of H harmonics; joint c

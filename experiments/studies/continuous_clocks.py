@@ -1,6 +1,6 @@
 """The terrain label under continuous actions: random clocks from the box, one per walk.
 
-    python experiments/continuous_clocks.py [--clocks 20] [--seed 0]
+    python experiments/studies/continuous_clocks.py [--clocks 20] [--seed 0]
         [--json results/continuous_clocks.json]
 
 Draws ``--clocks`` actions uniformly from the continuous action box [-1, 1]^4 (each a clock
@@ -21,14 +21,16 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine  # noqa: E402
 from rhex_gym.bridge.marker_tables import simulate_marker  # noqa: E402
 from rhex_gym.bridge.walks import classify_walk  # noqa: E402
-from rhex_gym.results_io import write_json_atomic  # noqa: E402
+from rhex_gym.results_io import (
+    machine,  # noqa: E402
+    write_json_atomic,  # noqa: E402
+)
 from rhex_gym.world.gaits import GAIT_LIBRARY, gait_from_continuous  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 

@@ -2,7 +2,7 @@
 ground (Li et al., PNAS 2009: a RHex-class robot on poppy seeds walks at low limb frequency
 and swims slowly past a critical one).
 
-    python experiments/granular_sweep.py [--periods 0.40 0.45 ... 1.00]
+    python experiments/studies/granular_sweep.py [--periods 0.40 0.45 ... 1.00]
                                          [--clocks DUTY PHI_S ...] [--grounds ...]
                                          [--strides 24] [--dt 0.0005] [--seed 0]
                                          [--json OUT] [--plot OUT.png]
@@ -21,10 +21,10 @@ import math
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments._common import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
+from rhex_gym.results_io import machine, pyplot, save_figure, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import CONTINUOUS_RANGES  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402

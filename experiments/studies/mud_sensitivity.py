@@ -1,6 +1,6 @@
 """How a gait's speed in mud depends on body mass, and on the assumed mud and belly constants.
 
-    python experiments/mud_sensitivity.py [--gaits fast allround] [--strides 16] [--seed 0]
+    python experiments/studies/mud_sensitivity.py [--gaits fast allround] [--strides 16] [--seed 0]
         [--json results/mud_sensitivity.json]
 
 Each cell walks uniform mud (``grounds.GROUNDS["mud"]``, its bearing capacity F_b scaled by a
@@ -19,12 +19,12 @@ import dataclasses
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from rhex_gym.world.params import RobotParams  # noqa: E402
 

@@ -1,6 +1,6 @@
 """Can the terrain label help without preview? The label, odometry and a shortest-segment prior.
 
-    python experiments/label_prior.py [--min-segment 6] [--max-delay 1.5] [--tracks 12]
+    python experiments/studies/label_prior.py [--min-segment 6] [--max-delay 1.5] [--tracks 12]
                                       [--seed 0] [--json OUT]
 
 A cautious label policy: it plays the per-ground best gait only where no boundary can come
@@ -29,13 +29,12 @@ import math
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import (  # noqa: E402
     GAITS,
     LOOKAHEAD,
@@ -44,6 +43,7 @@ from experiments.gait_sweep import (  # noqa: E402
     safe_gaits,
     segment_prior_policy,
 )
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS, MIXED_SHORTEST, ground_name  # noqa: E402
 from rhex_gym.world.track import (  # noqa: E402
     RANDOM_SEGMENT_LENGTH,  # noqa: E402
@@ -54,7 +54,7 @@ from wrappers import TerrainLabelObservation  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402
 from wrappers.gym.observation import DEFAULT_TABLE  # noqa: E402
 
-SWEEP = Path(__file__).resolve().parents[1] / "results" / "gait_sweep.json"
+SWEEP = Path(__file__).resolve().parents[2] / "results" / "gait_sweep.json"
 
 
 class ClassifierPriorPolicy:

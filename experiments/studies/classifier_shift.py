@@ -1,7 +1,7 @@
 """The classifier on robots that differ from the table's: the nominal table against one
 calibrated for each robot, at several sensor-noise levels.
 
-    python experiments/classifier_shift.py [--robots 8] [--outside 4] [--gait slow]
+    python experiments/studies/classifier_shift.py [--robots 8] [--outside 4] [--gait slow]
         [--strides 2 4 8 16] [--seed 0] [--json results/classifier_shift.json]
 
 Robots: the nominal one, ``--robots`` drawn from ``variation.DEFAULT_VARIATION`` (inside the
@@ -24,13 +24,13 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from rhex_gym.bridge.calibration import calibrate, covering_table  # noqa: E402
 from rhex_gym.bridge.walks import classify_walk  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from rhex_gym.world.params import RobotParams  # noqa: E402
 from rhex_gym.world.sensors import DEFAULT_SENSOR  # noqa: E402

@@ -1,6 +1,6 @@
 """What gait choice without preview is worth: hand-written policies an RL agent can at best learn.
 
-    python experiments/no_preview.py [--tracks 12] [--seed 0] [--dt 0.0005] [--lag 3]
+    python experiments/studies/no_preview.py [--tracks 12] [--seed 0] [--dt 0.0005] [--lag 3]
                                      [--json OUT]
 
 On the "mixed" track and on ``--tracks`` held-out tracks of the "random" preset (all grounds,
@@ -26,12 +26,12 @@ import math
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import GAITS, best_on, make_env, steady_on_ground  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS, ground_name  # noqa: E402
 from rhex_gym.world.track import mixed_track, random_ground_track  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402

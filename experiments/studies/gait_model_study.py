@@ -1,7 +1,7 @@
 """Can a table over many clocks be interpolated to any clock? The measurement behind
 ``rhex_gym.bridge.clock_entries`` (issue 16, markers for any gait).
 
-    python experiments/gait_model_study.py [--train 256] [--test 64]
+    python experiments/studies/gait_model_study.py [--train 256] [--test 64]
         [--tables runs/gait_box] [--json results/gait_model_study.json]
 
 1. Sensitivity: the Eq. 9 shift of the default gait's steady marker on 8000 N/m when one
@@ -9,8 +9,9 @@
    10000 N/m (the closest pair of Table I grounds) under the same gait.
 2. Interpolation: tables of ``--train`` and ``--test`` clocks spread over the continuous box
    (``marker_tables.box_gaits``, seeds 0 and 1: disjoint clocks) on every ground of
-   ``rhex_gym/world/grounds.py``; each interpolator of ``_gait_model`` fitted on the first, and the
-   steady markers of the second matched against the interpolated markers at their clock.
+   ``rhex_gym/world/grounds.py``; each interpolator of ``gait_marker_model`` fitted on the
+   first, and the steady markers of the second matched against the interpolated markers at their
+   clock.
 
 The tables are built once into ``--tables`` (about 5 min on 2 cores) and reused.
 """
@@ -22,14 +23,17 @@ import dataclasses
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, repo_relative  # noqa: E402
-from experiments._gait_model import INTERPOLATORS, GaitMarkerModel, held_out_accuracy  # noqa: E402
+from experiments.studies.gait_marker_model import INTERPOLATORS, GaitMarkerModel, held_out_accuracy  # noqa: E402
 from rhex_gym.bridge.marker_tables import box_gaits, build_entry, build_table  # noqa: E402
-from rhex_gym.results_io import write_json_atomic  # noqa: E402
+from rhex_gym.results_io import (  # noqa: E402
+    machine,
+    repo_relative,
+    write_json_atomic,  # noqa: E402
+)
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402

@@ -1,6 +1,6 @@
 """Offline classification of joint logs (``wrappers.logs``), measured.
 
-    python experiments/offline_logs.py [--out results/offline_logs.json] [--seeds 6]
+    python experiments/studies/offline_logs.py [--out results/offline_logs.json] [--seeds 6]
 
 1. Round trip: the env's walks (Table I and the mixed track) written as CSV, read back and
    classified (``classify_env_log``) against the wrapper's online labels.
@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from experiments._common import write_json_atomic  # noqa: E402
 from rhex_gym.bridge.walk_logs import walk_log  # noqa: E402
+from rhex_gym.results_io import write_json_atomic  # noqa: E402
 from rhex_gym.world.track import TABLE1_STIFFNESS  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402
 from wrappers.gym.observation import DEFAULT_TABLE  # noqa: E402
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name in ("seeds", "strides", "per_ground"):
         if getattr(a, name) < 2:
             p.error(f"--{name.replace('_', '-')} must be >= 2, got {getattr(a, name)}")
-    out = {"command": "python experiments/offline_logs.py", "round_trip": round_trip(),
+    out = {"command": "python experiments/studies/offline_logs.py", "round_trip": round_trip(),
            "steady_rel": steady_agreement((0.01, 0.02, 0.03, 0.05, 0.1)),
            "period_accuracy": period_accuracy(),
            "env_as_robot": env_as_robot(a.seeds, a.strides),

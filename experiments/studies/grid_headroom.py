@@ -1,6 +1,6 @@
 """Headroom of gait choice over a whole clock grid, both sides drawn from the same clocks.
 
-    python experiments/grid_headroom.py [--search results/gait_search.json ...]
+    python experiments/studies/grid_headroom.py [--search results/gait_search.json ...]
                                         [--dt 0.0005] [--strides 24] [--seed 0] [--json OUT]
 
 ``gait_sweep.py`` measures the headroom on the ``"mixed"`` track with the 9-gait library: the
@@ -36,9 +36,9 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 from rhex_gym.world.grounds import MIXED_SEQUENCE  # noqa: E402

@@ -1,7 +1,7 @@
 """The RL study's trained policies on robots they were not trained on, and the label with a
 table recalibrated for each robot.
 
-    python experiments/shift_eval.py [--runs results/rl_long/models] [--tracks 10]
+    python experiments/studies/shift_eval.py [--runs results/rl_long/models] [--tracks 10]
         [--robots 3] [--shifts 0.5 1.0 1.5] [--noise none default double] [--seed 0]
         [--arms proprio label label-dynamic oracle] [--out results/shift]
 
@@ -32,12 +32,10 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
-from experiments.classifier_shift import NOISE, widened  # noqa: E402
 from experiments.evaluate_policies import (  # noqa: E402
     FIXED_CANDIDATES,
     GAITS,
@@ -53,8 +51,10 @@ from experiments.policy_eval import (  # noqa: E402
     TruthPolicy,
     play,
 )
+from experiments.studies.classifier_shift import NOISE, widened  # noqa: E402
 from rhex_gym.bridge.arms import STUDY_GAITS  # noqa: E402
 from rhex_gym.bridge.calibration import calibrate  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402
 from rhex_gym.world.params import RobotParams  # noqa: E402
 from rhex_gym.world.track import heldout_track_seed, track_from_seed  # noqa: E402

@@ -1,6 +1,6 @@
 """Grid search of the Buehler-clock space: are there gaits far more efficient than the library's?
 
-    python experiments/gait_search.py [--periods 0.40 0.45 ...] [--duties 0.50 ...]
+    python experiments/studies/gait_search.py [--periods 0.40 0.45 ...] [--duties 0.50 ...]
                                       [--sweeps 0.6 ...] [--offsets -0.2 ...]
                                       [--dt 0.0005] [--strides 24] [--seed 0] [--gate 0.62]
                                       [--max-rate W]
@@ -24,11 +24,11 @@ The library's ``run`` and ``allround`` were picked from these three runs (one JS
 shared; about 8 min here): ``run`` the best on firm ground of the second, away from the falls at
 t_c <= 0.35 s; ``allround`` the best summed over the mixed track's grounds:
 
-    python experiments/gait_search.py --json results/gait_search.json
-    python experiments/gait_search.py --periods 0.35 0.375 0.40 0.425 0.45 \
+    python experiments/studies/gait_search.py --json results/gait_search.json
+    python experiments/studies/gait_search.py --periods 0.35 0.375 0.40 0.425 0.45 \
         --duties 0.50 0.55 0.60 --sweeps 1.05 1.2 1.35 1.5 --offsets 0.1 0.2 0.3 \
         --json results/gait_search.json
-    python experiments/gait_search.py --periods 0.45 0.50 0.55 0.60 \
+    python experiments/studies/gait_search.py --periods 0.45 0.50 0.55 0.60 \
         --duties 0.60 0.65 0.70 0.75 --sweeps 0.75 0.9 1.05 --offsets -0.3 -0.2 -0.1 0.0 \
         --gate -100 --json results/gait_search.json
 
@@ -36,10 +36,10 @@ t_c <= 0.35 s; ``allround`` the best summed over the mixed track's grounds:
 extended without the motor limit, on every ground (about 2 min here):
 
     cp results/gait_search.json results/gait_search_unrestricted.json
-    python experiments/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
+    python experiments/studies/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
         --periods 0.45 0.50 0.55 --duties 0.60 0.65 0.70 0.75 --sweeps 0.75 0.9 1.05 \
         --offsets -0.2 -0.1 0.0 --json results/gait_search_unrestricted.json
-    python experiments/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
+    python experiments/studies/gait_search.py --max-rate 1000 --gate -100 --dt-check 0 \
         --periods 0.35 0.375 0.40 0.425 --duties 0.50 0.55 0.60 --sweeps 1.2 1.35 1.5 \
         --offsets 0.1 0.2 0.3 --json results/gait_search_unrestricted.json
 
@@ -57,11 +57,11 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments._common import machine, write_json_atomic  # noqa: E402
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
 from rhex_gym.gait_admission import admission  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY, V1_GAITS  # noqa: E402
 from rhex_gym.world.params import RobotParams  # noqa: E402

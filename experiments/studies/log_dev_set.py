@@ -2,7 +2,7 @@
 the hard case, measured for each matcher and the raw-window baseline, and what each choice
 of ``wrappers.logs`` buys there.
 
-    python experiments/log_dev_set.py [--per-ground 200] [--json results/log_dev_set.json]
+    python experiments/studies/log_dev_set.py [--per-ground 200] [--json results/log_dev_set.json]
         [--write DIR]
 
 Two sets of 14 grounds x ``--per-ground`` runs of 10 s at 10 Hz from rest: "clean" (each
@@ -31,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from experiments._common import write_json_atomic  # noqa: E402
 from rhex_gym.bridge.run_logs import DEV_GAIT, dev_set  # noqa: E402
+from rhex_gym.results_io import write_json_atomic  # noqa: E402
 from wrappers.logs import (  # noqa: E402
     JointLog,
     cross_validate,

@@ -1,6 +1,6 @@
 """Out-of-table detection in static mode (issue 16): the three figures of the issue.
 
-    python experiments/unknown_ground.py [--tracks 20] [--seed 0] [--noise SIGMA ...]
+    python experiments/studies/unknown_ground.py [--tracks 20] [--seed 0] [--noise SIGMA ...]
         [--table FILE] [--segment-length 10] [--json results/unknown_ground.json]
 
 Walks with the default gait (each track once) and classifies every stride with
@@ -27,19 +27,19 @@ import math
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, repo_relative, write_json_atomic  # noqa: E402
 from experiments.benchmark_classifier import DEFAULT_TABLE, walk  # noqa: E402
+from rhex_gym.results_io import machine, repo_relative, write_json_atomic  # noqa: E402
 from rhex_gym.world.track import Segment, Track, random_track, resolve_track  # noqa: E402
 from wrappers.core.classifier import UNKNOWN, TerrainClassifier  # noqa: E402
 from wrappers.core.markers import add_sensor_noise  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402
 
 OFF_TABLE = (100000.0, 3000.0, 30000.0)  # [N/m], the issue's track
-BETWEEN = Path(__file__).resolve().parents[1] / "rhex_gym" / "world" / "tracks" / "off_table.toml"
+BETWEEN = Path(__file__).resolve().parents[2] / "rhex_gym" / "world" / "tracks" / "off_table.toml"
 
 
 def classify(walked: dict, table: MarkerTable, seed: int, noise: float) -> dict:

@@ -1,6 +1,6 @@
 """Both matchers at several sensor-noise levels, side by side (static mode).
 
-    python experiments/noise_study.py [--track table1] [--noise 0 0.002 0.005]
+    python experiments/studies/noise_study.py [--track table1] [--noise 0 0.002 0.005]
                                       [--repeats 3] [--seed 0] [--json OUT]
 
 The track is walked once; each (matcher, noise) pair classifies the same strides with
@@ -13,12 +13,12 @@ import argparse
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import numpy as np  # noqa: E402
 
-from experiments._common import machine, repo_relative, write_json_atomic  # noqa: E402
 from experiments.benchmark_classifier import DEFAULT_TABLE, classify, walk  # noqa: E402
+from rhex_gym.results_io import machine, repo_relative, write_json_atomic  # noqa: E402
 from rhex_gym.world.track import resolve_track  # noqa: E402
 from wrappers.core.table import MarkerTable  # noqa: E402
 

@@ -1,7 +1,7 @@
 """Where a clock's motor energy goes: positive and negative mechanical work of the hips, and the
 windings' Joule loss, per stride in steady state.
 
-    python experiments/energy_breakdown.py [--cells k30000:0.45 k30000:0.65 sand:0.65 ...]
+    python experiments/studies/energy_breakdown.py [--cells k30000:0.45 k30000:0.65 sand:0.65 ...]
         [--duty 0.65] [--sweep 1.5] [--json results/energy_breakdown.json]
 
 Each cell (ground:t_c) walks the clock (t_c, duty, sweep, 0) on 300 m of that ground: 10
@@ -20,12 +20,12 @@ import argparse
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import gymnasium as gym  # noqa: E402
 
 import rhex_gym  # noqa: E402,F401
-from experiments._common import machine, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import continuous_from_gait  # noqa: E402
 from rhex_gym.world.grounds import GROUNDS  # noqa: E402

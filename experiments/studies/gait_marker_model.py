@@ -1,4 +1,4 @@
-"""Models of the steady marker over the gait box, for ``gait_model_study.py`` (issue 16).
+"""Models of the steady marker over the gait box, for ``gait_model_study.py``.
 
 Could a table built over many clocks of the continuous action box be interpolated to any
 clock? Here a table's entries are read as samples of a map gait -> marker, one per ground,

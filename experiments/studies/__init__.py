@@ -1,0 +1,1 @@
+"""One script per study of docs/: each reproduces that page's figures and tables."""
