@@ -1,5 +1,5 @@
-"""Every entry at the top of ``results/`` is named in the docs (issue 33): a reader finds, for
-each file or folder there, the page that gives the command that makes it."""
+"""The front page and results/ (issue 33): the README fits a screen, and every entry at the top of
+``results/`` is named in the docs, so that a reader finds the page that gives its command."""
 
 from __future__ import annotations
 
@@ -35,3 +35,11 @@ def test_every_results_entry_is_named_in_the_docs_or_readme():
     docs = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
     missing = unnamed(ROOT / "results", docs)
     assert not missing, f"results/ entries named in no doc: {missing}"
+
+
+def test_the_readme_fits_a_screen_and_names_only_files_that_exist():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(readme.splitlines()) <= 170
+    for m in re.finditer(r"`((?:docs|experiments|results|rhex_gym|wrappers)/[^`\s]*[A-Za-z0-9])`",
+                         readme):
+        assert (ROOT / m.group(1)).exists(), f"README names {m.group(1)}, which does not exist"
