@@ -100,6 +100,21 @@ POINCARE_COMPONENTS = ("hip_angle_error_1 [rad]", "hip_angle_error_2 [rad]",
                        "hip_speed_error_1 [rad/s]", "hip_speed_error_2 [rad/s]")
 
 
+RESET_OPTIONS = ("track_seed", "robot")  # reset(options=...): the keys the single env reads
+
+
+def check_options(options: Any, known: tuple[str, ...]) -> None:
+    """Refuse ``reset(options=...)`` that is not a mapping or has a key the env does not
+    read (a misspelt key would otherwise be ignored without a word)."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise TypeError(f"reset: options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(str(k) for k in options if k not in known)
+    if unknown:
+        raise ValueError(f"reset: unknown option(s) {unknown}; this env reads {list(known)}")
+
+
 def draw_track(spec, rng: np.random.Generator, options: dict | None) -> tuple[Track, int]:
     """(track, track seed) of an episode: a fixed track as given (seed -1); for a random
     preset a track seed from the training range (``track.TRAIN_TRACK_SEEDS``), drawn from
@@ -237,7 +252,8 @@ class BipedRHexEnv(gym.Env):
     foot mass, leg stiffness and damping +-20%; stall torque and no-load speed +-15%, with
     the reason of each). ``reset(options={"robot": {"body_mass": 3.0}})`` fixes fields for
     that episode (with or without variation). ``info["robot"]`` gives the values in force.
-    None (the default): one robot, nothing drawn.
+    None (the default): one robot, nothing drawn. ``reset(options=...)`` reads ``robot`` and
+    ``track_seed`` (below); any other key is refused by name.
 
     ``sensor``: what the hip encoders measure (``rhex_gym/world/sensors.py``): white noise, counts
     per revolution, a per-episode zero offset of each hip; ``"default"`` is
@@ -406,6 +422,7 @@ class BipedRHexEnv(gym.Env):
 
     # -- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_options(options, RESET_OPTIONS)
         super().reset(seed=seed)
         self.track, self.track_seed = draw_track(self._track_spec, self.np_random, options)
         gait = self.gait_library[self.default_action][1]

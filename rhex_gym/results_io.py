@@ -4,6 +4,7 @@ record of the machine a figure was measured on."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform
@@ -59,14 +60,37 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
     _write_atomic(Path(path), dump)
 
 
+def check_writable(path: str | Path, what: str = "output") -> Path:
+    """Refuse, before any work, an output path that cannot be written: a folder, or a file
+    whose folder cannot be made or written to (tried with a temporary file, removed at once).
+    Missing folders are made. The error names the user's path (``what``: the option that
+    gave it). Returns the path."""
+    path = Path(path)
+    if path.is_dir():
+        raise OSError(f"{what} {str(path)!r} is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        os.close(fd)
+        os.unlink(tmp)
+        if path.exists() and not os.access(path, os.W_OK):
+            raise PermissionError(errno.EACCES, "the file is read-only")
+    except OSError as e:
+        raise OSError(f"{what} {str(path)!r} cannot be written: {e.strerror or e}") from None
+    return path
+
+
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write text (a markdown table, say) atomically, as ``write_json_atomic``."""
     _write_atomic(Path(path), lambda f: f.write(text))
 
 
 def _write_atomic(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as e:  # name the user's path, not the temporary file's
+        raise OSError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
     try:
         f = os.fdopen(fd, "w")
     except BaseException:

@@ -16,7 +16,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import BipedRHexEnv, draw_track, proprio_observation
+from .env import BipedRHexEnv, check_options, draw_track, proprio_observation
 from .physics.sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
 from .physics.stride_sim import BatchStride, StrideSim, group_by_gait
 from .physics.track_arrays import TERRAIN_FIELDS
@@ -27,6 +27,9 @@ from .world.track import Track, resolve_track
 from .world.variation import draw_robot, fixed_values, robot_info, stiffest_case
 
 OBS_CHUNK = 64  # sub-envs whose stride observations are computed together (about 2 MB)
+
+# reset(options=...): the keys the vector env reads
+VECTOR_RESET_OPTIONS = ("reset_mask", "track_seeds", "robot")
 
 
 class BipedRHexVectorEnv(VectorEnv):
@@ -40,8 +43,8 @@ class BipedRHexVectorEnv(VectorEnv):
 
     ``num_envs`` and every argument of the single env (``track``, ``action_mode``, ``gaits``,
     ``privileged``, ``privileged_preview``, the reward weights, ``reset_noise_scale``,
-    ``stall_distance``, ``stall_time``, ``robot``, ``robot_variation``, ``sim``, ``engine``),
-    plus:
+    ``stall_distance``, ``stall_time``, ``robot``, ``robot_variation``, ``sensor``, ``sim``,
+    ``engine``), plus:
 
     | Parameter | Default | Description |
     |---|---|---|
@@ -91,6 +94,9 @@ class BipedRHexVectorEnv(VectorEnv):
     ``traces=True``).
     A sub-env whose state became non-finite is terminated with ``diverged`` True and is reset
     on its own; the others are untouched.
+
+    ``reset(options=...)`` reads ``reset_mask``, ``track_seeds`` and ``robot``; any other key
+    is refused by name.
     """
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
@@ -174,6 +180,7 @@ class BipedRHexVectorEnv(VectorEnv):
     # -- reset ----------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
+        check_options(options, VECTOR_RESET_OPTIONS)
         n = self.num_envs
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) and
                       not isinstance(seed, bool) else None)

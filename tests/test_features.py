@@ -126,7 +126,8 @@ def test_vector_labels_are_the_same_with_batched_features(wrapper_kw):
     if wrapper_kw.get("mode") != "dynamic":  # static: most strides scored in a batch
         assert sum(calls) > len(calls) / 2, (sum(calls), len(calls))
     b, hist_b = labels_of(kw, wrapper_kw, False, 24, actions)
-    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b, strict=True))
+    assert all(np.array_equal(x, y, equal_nan=np.asarray(x).dtype.kind in "fc")
+               for x, y in zip(a, b, strict=True))  # NaN equal in float arrays; names as str
     for ca, cb in zip(hist_a, hist_b, strict=True):  # every StrideLabel field, NaN equal
         assert len(ca) == len(cb)
         for ha, hb in zip(ca, cb, strict=True):

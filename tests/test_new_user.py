@@ -92,7 +92,8 @@ def test_classify_says_when_the_table_lacks_the_true_ground(capsys):
 
     assert main(["classify", "--track", "off_table"]) == 0
     out = capsys.readouterr().out
-    assert "has no entry for the true ground(s) custom" in out and "unknown=True" in out
+    assert "has no entry for the ground of segment 0: custom (stiffness=" in out
+    assert "not scored" in out and "unknown=True" in out
 
 
 def test_sb3_infos_carry_every_key_refuse_unknown_ones_and_follow_sb3_seeding():

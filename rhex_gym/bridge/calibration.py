@@ -54,6 +54,22 @@ def calibration_entry(gait: str, ground: dict, robot: RobotParams, strides: int,
     return None, max_strides
 
 
+def calibration_robot(robot: Any) -> RobotParams | None:
+    """``calibrate``'s ``robot``: a ``RobotParams``, None (the nominal robot) or a mapping of
+    the fields that differ from the nominal robot; anything else is refused by name."""
+    if robot is None or isinstance(robot, RobotParams):
+        return robot
+    if not isinstance(robot, dict):
+        raise TypeError(f"calibrate: robot must be a RobotParams, a dict of its fields or "
+                        f"None, got {type(robot).__name__}")
+    names = {f.name for f in dataclasses.fields(RobotParams)}
+    unknown = sorted(str(k) for k in robot if k not in names)
+    if unknown:
+        raise ValueError(f"calibrate: robot: {unknown} are not RobotParams fields; fields: "
+                         f"{sorted(names)}")
+    return dataclasses.replace(RobotParams(), **robot)
+
+
 def terrain_id(name: str, names: list[str]) -> int:
     """A ground's terrain id: its place in ``grounds.GROUNDS`` for a library ground (the
     shipped tables' ids, so that a label policy's one-hot slots mean the same grounds), after
@@ -72,7 +88,27 @@ def calibrate(grounds: dict[str, dict], gaits: list[str], robot: RobotParams | N
     per (gait, ground) of the mean of ``strides`` steady measured markers. Returns (table,
     cost): cost["strides"] the strides walked in all, ``per_entry`` each entry's, and
     ``no_entry`` the pairs that got none. ``grounds``: name -> segment fields
-    (``grounds.GROUNDS`` style); ``gaits``: library names."""
+    (``grounds.GROUNDS`` style); ``gaits``: library names; ``robot``: a ``RobotParams`` or a
+    mapping of the fields that differ from the nominal robot; ``sensor``: the env's sensor
+    model (None: perfect encoders).
+
+    >>> import gymnasium as gym
+    >>> from rhex_gym import RobotParams
+    >>> from rhex_gym.bridge.calibration import calibrate
+    >>> from rhex_gym.world.grounds import GROUNDS
+    >>> from wrappers import MarkerTable, TerrainLabelObservation
+    >>> robot = RobotParams(body_mass=3.0)
+    >>> grounds = {name: GROUNDS[name] for name in ("k30000", "sand")}
+    >>> table, cost = calibrate(grounds, ["slow"], robot, strides=2, sensor="default")
+    >>> sorted(e.name for e in table.entries), cost["no_entry"]
+    (['k30000', 'sand'], [])
+    >>> env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", track="mixed",
+    ...                                        robot=robot, sensor="default"), table=table)
+
+    Saved with ``table.save("mine.npz")``, it loads with ``MarkerTable.load("mine.npz")`` or
+    goes to the wrapper as ``table="mine.npz"``, which checks it against the env's robot.
+    """
+    robot = calibration_robot(robot)
     if strides < 1 or max_strides < strides + 4:
         raise ValueError(f"calibrate: strides must be >= 1 and max_strides >= strides + 4, got "
                          f"{strides} and {max_strides}")

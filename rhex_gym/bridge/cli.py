@@ -1,9 +1,9 @@
 """``rhex-gym``: the package's command line (installed with it).
 
-    rhex-gym walk [--track table1] [--gait default] [--seed 0] [--json OUT]
-    rhex-gym classify [--track mixed] [--gait slow] [--table grounds] [--seed 0] [--json OUT]
+    rhex-gym walk [--track table1] [--gait default] [--seed 0] [--robot F=V ...] [--sensor S]
+    rhex-gym classify [--track mixed] [--gait slow] [--table grounds] [--robot F=V ...] ...
     rhex-gym build-table --out FILE.npz [--stiffness K ...] [--grounds sand mud ...] ...
-    rhex-gym log-walk --out FILE.csv [--track table1] [--gait default] [--seed 0]
+    rhex-gym log-walk --out FILE.csv [--track table1] [--gait default] [--robot F=V ...] ...
     rhex-gym calibrate --out FILE.npz [--robot FIELD=VALUE ...] [--sensor default] ...
 
 ``walk``: one episode with a fixed gait, per segment. ``classify``: the same walk under the
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from wrappers.logs.cli import seed_value
 
-from ..results_io import write_json_atomic
+from ..results_io import check_writable, write_json_atomic
 from ..world.gaits import GAIT_LIBRARY
 from ..world.grounds import GROUNDS
 
@@ -57,6 +57,32 @@ def add_walk_args(p: argparse.ArgumentParser, track: str = "table1",
     p.add_argument("--seed", type=seed_value, default=0,
                    help="seed of the reset (and of the track, if random), >= 0")
     p.add_argument("--json", type=Path, default=None, help="write the results here (JSON)")
+
+
+def add_robot_sensor_args(p: argparse.ArgumentParser, sensor: str = "none") -> None:
+    """``--robot FIELD=VALUE ...`` and ``--sensor``: the robot that walks and its encoders."""
+    p.add_argument("--robot", type=robot_value, nargs="*", default=[], metavar="FIELD=VALUE",
+                   help="the robot: RobotParams fields that differ from the nominal robot, "
+                        "e.g. body_mass=3.0 leg_stiffness=4800 (a table made by calibrate "
+                        "--robot ... is for that robot)")
+    p.add_argument("--sensor", default=sensor, choices=["default", "none"],
+                   help="the hip encoders' model: default (sensors.DEFAULT_SENSOR: noise, "
+                        "counts, zero offsets) or none (perfect)")
+
+
+def env_kwargs(a: argparse.Namespace) -> dict:
+    """The env arguments of ``--robot`` and ``--sensor`` ({} for the nominal robot and
+    perfect encoders)."""
+    import dataclasses
+
+    from ..world.params import RobotParams
+
+    kw: dict = {}
+    if a.robot:
+        kw["robot"] = dataclasses.replace(RobotParams(), **dict(a.robot))
+    if a.sensor != "none":
+        kw["sensor"] = a.sensor
+    return kw
 
 
 def add_build_table_args(p: argparse.ArgumentParser) -> None:
@@ -115,15 +141,12 @@ def robot_value(text: str) -> tuple[str, float]:
 
 def run_calibrate(a: argparse.Namespace) -> dict:
     """Calibrate, save and report the table and its cost."""
-    import dataclasses
-
-    from ..world.params import RobotParams
     from .calibration import calibrate
 
-    robot = dataclasses.replace(RobotParams(), **dict(a.robot))
+    kw = env_kwargs(a)
     grounds = {name: GROUNDS[name] for name in a.grounds}
-    sensor = None if a.sensor == "none" else a.sensor
-    table, cost = calibrate(grounds, a.gaits, robot, a.strides, sensor, seed=a.seed)
+    table, cost = calibrate(grounds, a.gaits, kw.get("robot"), a.strides, kw.get("sensor"),
+                            seed=a.seed)
     table.save(a.out)
     print(f"wrote {a.out}: {table}; calibration cost {cost['strides']} strides "
           f"({a.strides} steady strides per entry, {len(cost['per_entry'])} entries tried)")
@@ -151,30 +174,29 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("walk", help="walk a track with a fixed gait", formatter_class=fmt)
     add_walk_args(w)
+    add_robot_sensor_args(w)
     c = sub.add_parser("classify", help="label every stride of a walk", formatter_class=fmt)
     add_walk_args(c, track="mixed", gait="slow")
     c.add_argument("--table", default=None,
                    help="marker table: a shipped name (grounds, table1) or a path (None: all "
                         "grounds)")
-    c.add_argument("--robot", type=robot_value, nargs="*", default=[], metavar="FIELD=VALUE",
-                   help="the robot that walks: RobotParams fields that differ from the "
-                        "nominal robot (a table made by calibrate --robot ... needs the same)")
+    add_robot_sensor_args(c)
     b = sub.add_parser("build-table", help="build a marker table by simulation",
                        formatter_class=fmt)
     add_build_table_args(b)
     lw = sub.add_parser("log-walk", help="write a walk as a joint log (.csv or .npz)",
                         formatter_class=fmt)
     add_walk_args(lw)
+    add_robot_sensor_args(lw)
+    lw.add_argument("--table", default=None,
+                    help="marker table of the online labels: a shipped name or a path (None: "
+                         "all grounds; another robot needs its own, from calibrate --robot)")
     lw.add_argument("--out", type=Path, required=True, help="the log (.csv or .npz)")
     lw.add_argument("--strides", type=int, default=None, help="stop after this many strides")
     cal = sub.add_parser("calibrate", help="a marker table for one robot, from its own walks",
                          formatter_class=fmt)
     cal.add_argument("--out", type=Path, required=True, help="write the table here (.npz)")
-    cal.add_argument("--robot", type=robot_value, nargs="*", default=[],
-                     metavar="FIELD=VALUE", help="the robot: RobotParams fields that differ "
-                     "from the nominal robot, e.g. body_mass=3.0 leg_stiffness=4800")
-    cal.add_argument("--sensor", default="default", choices=["default", "none"],
-                     help="the hip encoders' model of the walks (sensors.DEFAULT_SENSOR)")
+    add_robot_sensor_args(cal, sensor="default")
     cal.add_argument("--strides", type=int, default=8,
                      help="steady strides averaged per entry (after the transient)")
     cal.add_argument("--grounds", nargs="+", default=list(GROUNDS), choices=list(GROUNDS),
@@ -195,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
     """The chosen command (``p``: its parser, for errors)."""
+    for flag in ("out", "json"):  # before any work: a walk is not run to be lost
+        if getattr(a, flag, None) is not None:
+            check_writable(getattr(a, flag), f"--{flag}")
     if a.command == "calibrate":
         if a.strides < 1:
             p.error(f"--strides must be >= 1, got {a.strides}")
@@ -208,7 +233,8 @@ def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
             p.error(f"--out must end in .csv or .npz, got {str(a.out)!r}")
         if a.strides is not None and a.strides < 1:
             p.error(f"--strides must be >= 1, got {a.strides}")
-        log, online = walk_log(a.track, a.gait, a.seed, a.strides)
+        log, online = walk_log(a.track, a.gait, a.seed, a.strides, a.table,
+                               env_kwargs=env_kwargs(a))
         write_log(log, a.out)
         print(f"wrote {a.out}: {len(online)} strides, {len(log.t)} rows, channels "
               f"{', '.join(log.names)}")
@@ -216,27 +242,27 @@ def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
     elif a.command == "walk":
         from .walks import print_walk, walk
 
-        out = walk(a.track, a.gait, a.seed)
+        out = walk(a.track, a.gait, a.seed, env_kwargs(a))
         print_walk(out)
     elif a.command == "classify":
-        import dataclasses
-
-        from ..world.params import RobotParams
         from .walks import classify_walk
 
-        kw = {"robot": dataclasses.replace(RobotParams(), **dict(a.robot))} if a.robot else None
-        out = classify_walk(a.track, a.gait, a.seed, a.table, env_kwargs=kw)
+        out = classify_walk(a.track, a.gait, a.seed, a.table, env_kwargs=env_kwargs(a))
         share = out["correct_fraction"]
         print(f"track {a.track}, gait {a.gait!r}: {out['strides']} strides, {out['steady']} "
-              f"steady, {out['correct']} labelled with the true ground"
+              f"steady, {out['scored']} of them on grounds in the table, {out['correct']} "
+              "labelled with the true ground"
               + (f" ({100 * share:.1f}%)" if share is not None else ""))
         if out["clocks_simulated"]:
             print(f"the table ({a.table or 'grounds'}) has no entry for gait {a.gait!r}: the "
                   f"wrapper simulated its entries on the table's grounds "
                   f"({out['simulation_seconds']:.1f} s)")
-        if out["grounds_not_in_table"]:
-            print(f"the table ({a.table or 'grounds'}) has no entry for the true ground(s) "
-                  f"{', '.join(out['grounds_not_in_table'])}: no label can name them. "
+        if out["segments_not_in_table"]:
+            where = "; ".join(f"segment {r['segment']}: {r['ground']}"
+                              for r in out["segments_not_in_table"])
+            print(f"the table ({a.table or 'grounds'}) has no entry for the ground of {where}: "
+                  f"no label can name it, so its {out['steady_not_in_table']} steady strides "
+                  "are not scored. "
                   "TerrainLabelObservation(env, unknown=True) names a stride whose marker "
                   "lies outside the table 'unknown' instead of the nearest entry.")
     else:

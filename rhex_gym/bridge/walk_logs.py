@@ -27,14 +27,16 @@ def stride_rows(stride, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def walk_log(track: str = "table1", gait: str = "default", seed: int = 0,
-             max_strides: int | None = None, table: str | None = None):
+             max_strides: int | None = None, table: str | None = None,
+             env_kwargs: dict | None = None):
     """One episode with a fixed library gait under the terrain-label wrapper (static mode,
     ``table`` or the shipped default). Returns (JointLog, online), ``online`` a list per
-    stride of the wrapper's ``info["terrain_label"]``."""
+    stride of the wrapper's ``info["terrain_label"]``. ``env_kwargs``: more arguments of the
+    env (``robot``, ``sensor``, ...); the log holds what the encoders measured."""
     from wrappers import TerrainLabelObservation
     from wrappers.logs.io import JointLog
 
-    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait])
+    env = gym.make("rhex_gym:BipedRHex-v2", track=track, gaits=[gait], **(env_kwargs or {}))
     env = TerrainLabelObservation(env, **({"table": table} if table else {}))
     env.reset(seed=seed)
     sim = env.unwrapped.sim

@@ -109,7 +109,9 @@ def ground_name(ground: Segment | Mapping[str, Any]) -> str:
 
     ``ground``: a ``Segment``, or the env's ``info["terrain"]`` (the fields as the contact law
     uses them, ``Segment.ground_info``). Two grounds with the same contact law have the same
-    name (a friction of inf is a foothold that never slips).
+    name (a friction of inf is a foothold that never slips). A segment made from a library
+    ground with some fields overridden (``Segment.ground``) keeps that ground's name
+    (``ground_overrides`` gives what differs); a mapping has no such name.
 
     >>> ground_name({"stiffness": 30000.0, "damping": 100.0, "friction": math.inf,
     ...              "bearing": math.inf, "hardening": 0.0, "drag_hardening": 0.0,
@@ -120,7 +122,36 @@ def ground_name(ground: Segment | Mapping[str, Any]) -> str:
     for name, props in GROUNDS.items():
         if Segment(1.0, **props).contact_law() == law:
             return name
+    if isinstance(ground, Segment) and ground.ground in GROUNDS:
+        return ground.ground
     return "custom"
+
+
+def ground_overrides(seg: Segment) -> dict[str, float | None]:
+    """The fields in which a segment made from a library ground (``Segment.ground``) differs
+    from it; {} for a library ground as it is or a segment given by its fields alone.
+
+    >>> from rhex_gym.world.track import make_segment
+    >>> ground_overrides(make_segment(0, {"ground": "mud", "viscosity": 2.0}))
+    {'viscosity': 2.0}
+    """
+    if seg.ground not in GROUNDS:
+        return {}
+    base = Segment(seg.length, **GROUNDS[seg.ground]).as_dict()
+    return {k: v for k, v in seg.as_dict().items() if base[k] != v}
+
+
+def ground_label(seg: Segment) -> str:
+    """A segment's ground as a reader sees it: its name, and the fields it overrides
+    (``"mud (viscosity=2)"``); a custom ground with its stiffness and the fields it sets
+    (``"custom (stiffness=30000, friction=0.8)"``)."""
+    name = ground_name(seg)
+    extra = ground_overrides(seg)
+    if name == "custom":
+        plain = Segment(seg.length, seg.stiffness).as_dict()
+        extra = {"stiffness": seg.stiffness} | {
+            k: v for k, v in seg.as_dict().items() if v != plain[k] and v is not None}
+    return name if not extra else f"{name} ({', '.join(f'{k}={v:g}' for k, v in extra.items())})"
 
 
 def privileged_values(seg) -> tuple[float, float, float, float]:

@@ -5,7 +5,7 @@ preset's ranges)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 DEFAULT_GROUND_DAMPING = 100.0  # mu_g [N s/m]; not in the paper, makes contact over-damped
 
@@ -43,6 +43,9 @@ class Segment:
         (RFT's horizontal stress; only with ``bearing``).
     viscosity: c, rate-dependent resistance of viscoplastic ground [N s/m] >= 0 (mud; only with
         ``bearing``): to penetration, to a sliding foot, and to a foot pulled out (suction).
+    ground: the library ground the segment was made from (``ground = "mud"`` in a track file),
+        kept when other fields override some of its values; None (default) for a segment
+        given by its fields alone. A name, not physics: equality and hashing ignore it.
     """
 
     length: float
@@ -53,6 +56,7 @@ class Segment:
     hardening: float = 0.0
     drag_hardening: float = 0.0
     viscosity: float = 0.0
+    ground: str | None = field(default=None, compare=False)
 
     @property
     def penetrable(self) -> bool:
@@ -80,6 +84,6 @@ class Segment:
                 self.bearing, self.hardening, self.drag_hardening, self.viscosity)
 
 
-SEGMENT_FIELDS = tuple(f.name for f in fields(Segment))
+SEGMENT_FIELDS = tuple(f.name for f in fields(Segment) if f.compare)  # the physical fields
 PENETRABLE_FIELDS = ("hardening", "drag_hardening", "viscosity")  # need "bearing"
 REQUIRED_FIELDS = ("length", "stiffness")

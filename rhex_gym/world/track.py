@@ -54,9 +54,9 @@ def _number(index: int, name: str, value: Any) -> float:
     return value
 
 
-def named_ground(index: int, spec: str | Mapping[str, Any]) -> dict[str, Any]:
-    """The fields of a segment that names a library ground: ``"name"``, ``"name:length"`` or
-    ``{"ground": name, ...}`` (fields given beside the name override the library's)."""
+def named_ground(index: int, spec: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """(name, fields) of a segment that names a library ground: ``"name"``, ``"name:length"``
+    or ``{"ground": name, ...}`` (fields given beside the name override the library's)."""
     if isinstance(spec, str):
         name, _, length = spec.partition(":")
         spec = {"ground": name} if not length else {"ground": name, "length": length}
@@ -71,15 +71,17 @@ def named_ground(index: int, spec: str | Mapping[str, Any]) -> dict[str, Any]:
         raise ValueError(f"segment {index}: field 'ground' = {name!r} is not a ground of the "
                          f"library; known: {list(GROUNDS)}")
     given = {k: v for k, v in spec.items() if k != "ground"}
-    return {"length": NAMED_SEGMENT_LENGTH, **GROUNDS[name], **given}
+    return name, {"length": NAMED_SEGMENT_LENGTH, **GROUNDS[name], **given}
 
 
 def make_segment(index: int, spec: Segment | Mapping[str, Any] | str) -> Segment:
     """Validate one segment spec; errors name the segment index, the field and the value."""
     if isinstance(spec, Segment):
-        spec = {f: getattr(spec, f) for f in SEGMENT_FIELDS}
+        spec = {f: getattr(spec, f) for f in SEGMENT_FIELDS} | (
+            {"ground": spec.ground} if spec.ground is not None else {})
+    ground = None
     if isinstance(spec, str) or (isinstance(spec, Mapping) and "ground" in spec):
-        spec = named_ground(index, spec)
+        ground, spec = named_ground(index, spec)
     if not isinstance(spec, Mapping):
         raise ValueError(f"segment {index}: expected a table/dict of fields or a ground name, "
                          f"got {spec!r}")
@@ -111,7 +113,7 @@ def make_segment(index: int, spec: Segment | Mapping[str, Any] | str) -> Segment
     if bearing is None and any(soil.values()):
         raise ValueError(f"segment {index}: {list(PENETRABLE_FIELDS)} need 'bearing' "
                          "(they describe penetrable ground)")
-    return Segment(length, stiffness, damping, friction, bearing, **soil)
+    return Segment(length, stiffness, damping, friction, bearing, **soil, ground=ground)
 
 
 class Track:
@@ -165,8 +167,9 @@ class Track:
     def to_toml(self) -> str:
         lines = ["# lengths in m, stiffness in N/m, damping in N*s/m, friction: Coulomb"]
         for s in self.segments:
-            lines += ["[[segment]]", f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
-                      f"damping = {s.damping!r}"]
+            lines += ["[[segment]]"] + ([f"ground = {s.ground!r}"] if s.ground else []) + [
+                f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
+                f"damping = {s.damping!r}"]
             if s.friction is not None:
                 lines.append(f"friction = {s.friction!r}")
             if s.bearing is not None:

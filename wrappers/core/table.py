@@ -154,6 +154,12 @@ class MarkerTable:
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
+            if "metadata" not in data and "meta" in data and \
+                    '"log_table"' in str(data["meta"]):
+                raise TableError(f"{path} is a log table (made by rhex-logs build), for "
+                                 "classifying joint logs with rhex-logs classify; the env's "
+                                 "strides need a marker table (rhex-gym build-table, rhex-gym "
+                                 "calibrate, or a shipped one: table='grounds')")
             if "metadata" not in data:
                 raise TableError(f"marker table {path}: not a marker table (no 'metadata' "
                                  f"array; it holds {sorted(data)})")

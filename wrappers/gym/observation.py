@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,14 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from ..core.classifier import UNKNOWN, TerrainClassifier
-from ..core.table import DEFAULT_TABLE, SHIPPED_TABLES, MarkerTable, shipped_tables
+from ..core.table import (
+    DEFAULT_TABLE,
+    SHIPPED_TABLES,
+    MarkerTable,
+    TableError,
+    _differences,
+    shipped_tables,
+)
 
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
@@ -160,6 +168,24 @@ def resolve_table(base, table, mode: str) -> MarkerTable:
     return MarkerTable.load(path, expect=expect)
 
 
+def check_episode_robot(base, table: MarkerTable, fixed: Any) -> None:
+    """``reset(options={"robot": fixed})`` with a table checked at construction: the robot the
+    options fix must be the table's too (as ``gym.make(..., robot=...)`` must), or
+    ``TableError`` names the fields that differ. ``base``: the unwrapped env."""
+    made_for = table.metadata.get("robot")
+    if made_for is None or not hasattr(base, "robot") or not isinstance(fixed, Mapping):
+        return  # no robot recorded, or options the env itself refuses, naming the field
+    try:
+        robot = dataclasses.asdict(dataclasses.replace(base.robot, **fixed))
+    except (TypeError, ValueError):
+        return  # a field RobotParams lacks or refuses: the env's reset names it
+    if robot != made_for:
+        raise TableError(f"reset(options={{'robot': ...}}): the marker table was made for "
+                         f"another robot: {_differences(made_for, robot)}; calibrate a table "
+                         "for this one (rhex-gym calibrate --robot ...), or pass a MarkerTable "
+                         "to use it as it is")
+
+
 # info["terrain_label"]: these fields of classifier.StrideLabel, under their names (and "name")
 LABEL_INFO = ("held_label", "steady", "d", "margin", "estimate", "stride_label", "unknown",
               "extrapolated")
@@ -269,6 +295,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                             f"{env.observation_space}")
         check_label_args(mode, max_terrains, unknown)
         check_stride_trace(env.unwrapped)
+        # a table loaded by name or path is checked against the env's robot, here and at
+        # every reset that fixes the robot (reset(options={"robot": ...})); one passed in is
+        # used as it is
+        self._check_robot = not isinstance(table, MarkerTable) and mode == "static"
         table = resolve_table(env.unwrapped, table, mode)
         from rhex_gym.bridge.clock_entries import clock_entries_for  # simulates clocks
 
@@ -314,6 +344,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.clock.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
         self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
+        if self._check_robot and options and "robot" in options:
+            check_episode_robot(self.env.unwrapped, self.classifier.table, options["robot"])
         obs, info = self.env.reset(seed=seed, options=options)
         return self.observation(obs), info
 

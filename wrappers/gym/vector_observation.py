@@ -22,6 +22,7 @@ from .observation import (
     DEFAULT_MAX_TERRAINS,
     LABEL_INFO,
     LabelClock,
+    check_episode_robot,
     check_label_args,
     empty_label,
     label_rows,
@@ -40,7 +41,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
     the observation is always flat.
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
-    ``info["terrain_label"]``: a dict of arrays ``held_label``, ``steady``, ``d``, ``margin``,
+    ``info["terrain_label"]``: a dict of arrays ``held_label``, ``name`` (the held label's
+    ground name, "" before the first steady stride), ``steady``, ``d``, ``margin``,
     ``estimate``, ``stride_label``, ``unknown``, ``extrapolated``, each as the single
     wrapper's key of that name (``TerrainLabelObservation``), with the mask
     ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
@@ -76,6 +78,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         base.traces = True
         self.mode = mode
         self.dynamic_memory = bool(dynamic_memory)
+        self._check_robot = not isinstance(table, MarkerTable) and mode == "static"
         table = resolve_table(base, table, mode)
         n = self.num_envs
         from rhex_gym.bridge.clock_entries import clock_entries_for  # simulates clocks
@@ -143,6 +146,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         mask = np.ones(self.num_envs, bool)
         if options and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"], bool)
+        if self._check_robot and options and "robot" in options:
+            check_episode_robot(self.env.unwrapped, self.classifiers[0].table, options["robot"])
         obs, info = self.env.reset(seed=seed, options=options)
         self._clear(mask)
         return self._with_label(obs), info
@@ -159,6 +164,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
         out.update({k: np.full(n, -1, np.int64) for k in ("held_label", "stride_label")})
         out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
+        names = [""] * n
         traces = info.get("stride")
         rows = np.flatnonzero(strode)
         features = self._features(rows, traces)
@@ -172,6 +178,12 @@ class VectorTerrainLabelObservation(VectorWrapper):
                                              [self.clocks[i] for i in rows.tolist()])
             for key in LABEL_INFO:  # StrideLabel's fields
                 out[key][rows] = [getattr(lab, key) for lab in labs]
+            slot: dict[int, str] = {}
+            for t, name in zip(self.terrain_ids, self.terrain_names, strict=True):
+                slot.setdefault(t, name)  # the first slot of an id, as the single wrapper
+            for i, lab in zip(rows.tolist(), labs, strict=True):
+                names[i] = slot.get(lab.held_label, "")
+        out["name"] = np.asarray(names, dtype=str)  # a str array: comparable, NaN-free
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
         if ended.any():  # SAME_STEP: label the final observations, then start afresh
