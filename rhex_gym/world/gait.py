@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .field_docs import document_fields
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -24,9 +26,15 @@ GAIT_BOUNDS = {"period": (0.05, 5.0), "duty": (0.05, 0.95), "sweep": (0.05, math
                "offset": (-math.pi / 2, math.pi / 2)}
 
 
+@document_fields({
+    "period": ("s", "t_c, the clock's period: one stride"),
+    "duty": ("-", "t_s / t_c, the share of the period in stance; > 0.5 means double support"),
+    "sweep": ("rad", "phi_s, the hip angle swept during stance"),
+    "offset": ("rad", "phi_0, the centre of the stance sweep"),
+})
 @dataclass(frozen=True)
 class Gait:
-    """One Buehler-clock setting."""
+    """One Buehler-clock setting (paper Section III-B; bounds: ``GAIT_BOUNDS``)."""
 
     period: float  # t_c [s]
     duty: float  # t_s / t_c [-]; > 0.5 means double support (walking)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from .field_docs import document_fields
+
 GRAVITY = 9.81  # [m/s^2]
 
 
@@ -22,6 +24,24 @@ def _check_positive(obj: object, may_be_zero: tuple[str, ...] = ()) -> None:
             raise ValueError(f"{type(obj).__name__}.{f.name} must be {kind}, got {value!r}")
 
 
+@document_fields({
+    "body_mass": ("kg", "M_b, the body's mass (EduBot / SandBot scale; SandBot is 2.3 kg)"),
+    "foot_mass": ("kg", "M_f, the mass of each foot"),
+    "leg_rest_length": ("m", "l0, the leg's rest length"),
+    "leg_stiffness": ("N/m", "k, the leg's spring"),
+    "leg_damping": ("N s/m", "mu, the leg's damper (damping ratio about 0.2)"),
+    "hip_kp": ("N m/rad", "Kp, the hip PD controller's proportional gain"),
+    "hip_kd": ("N m s/rad", "Kd, its derivative gain"),
+    "stall_torque": ("N m", "tau_stall, the hip motor's stall torque at the output shaft"),
+    "no_load_speed": ("rad/s", "w_nl, the hip motor's no-load speed at the output shaft"),
+    "belly_height": ("m", "y_b, hip height at which the belly plate touches the surface "
+                     "(penetrable ground only)"),
+    "belly_half_length": ("m", "the belly plate spans x +- this under the hips"),
+    "belly_stiffness": ("N/m", "k_b = alpha_z A_b, resistive force theory's stress per depth "
+                        "of the plate in poppy seeds (Li, Zhang and Goldman 2013)"),
+    "belly_damping": ("N s/m", "c_b, the belly's damper (ratio 0.63 with the body mass)"),
+    "belly_friction": ("-", "mu_b, Coulomb coefficient of the plate on grains (tan 22 deg)"),
+})
 @dataclass(frozen=True)
 class RobotParams:
     """The Biped RHex (paper Fig. 3): point body, two point feet, prismatic legs, DC-motor hips.
@@ -67,6 +87,10 @@ class RobotParams:
         return self.no_load_speed / self.stall_torque
 
 
+@document_fields({
+    "dt": ("s", "the fixed substep; dt <= 2 ms is needed at 30000 N/m (design notes)"),
+    "trace_period": ("s", "sampling period of info['stride'] (1 kHz), a whole multiple of dt"),
+})
 @dataclass(frozen=True)
 class SimParams:
     """Integration settings. dt must divide the trace sample period exactly."""

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from .field_docs import document_fields
+
 DEFAULT_GROUND_DAMPING = 100.0  # mu_g [N s/m]; not in the paper, makes contact over-damped
 
 # Near-rigid ground: 33x the stiffest Table I value, damped beyond critical (2 sqrt(k M_f) =
@@ -27,26 +29,30 @@ RANDOM_SEGMENT_LENGTH = (3.0, 15.0)  # [m], uniform
 RANDOM_STIFFNESS_CHOICES = TABLE1_STIFFNESS  # [N/m], drawn uniformly
 
 
+@document_fields({
+    "length": ("m", "the segment's length along the track, > 0"),
+    "stiffness": ("N/m", "k_g, the ground's stiffness (paper Eq. 7), > 0"),
+    "damping": ("N s/m", "mu_g, the ground's damping (Eq. 7), >= 0"),
+    "friction": ("-", "Coulomb coefficient >= 0; None: a foothold that never slips (on "
+                 "penetrable ground None means 0: the foot holds sideways only by "
+                 "drag_hardening)"),
+    "bearing": ("N", "penetrable ground: the vertical load per foot at which the ground "
+                "yields at the surface, > 0; None: firm ground that never yields. Beyond it "
+                "the footprint sinks plastically and stays"),
+    "hardening": ("N/m", "k_z, growth of the yield load with footprint depth, >= 0 (resistive "
+                  "force theory)"),
+    "drag_hardening": ("N/m", "k_x, growth with depth of the sideways load a planted foot "
+                       "holds, >= 0 (only with bearing)"),
+    "viscosity": ("N s/m", "c, rate-dependent resistance of viscoplastic ground (mud; only "
+                  "with bearing): to penetration, to a sliding foot, to a foot pulled out"),
+    "ground": ("-", "the library ground the segment was made from (ground = \"mud\" in a "
+               "track file), kept when other fields override some of its values; a name, not "
+               "physics: equality and hashing ignore it"),
+})
 @dataclass(frozen=True)
 class Segment:
-    """One stretch of ground.
-
-    length: [m] > 0. stiffness: k_g [N/m] > 0. damping: mu_g [N s/m] >= 0.
-    friction: Coulomb coefficient >= 0, or None for a foothold that never slips (on
-        penetrable ground None means 0: the foot holds sideways only by ``drag_hardening``).
-    bearing: penetrable ground: the vertical load per foot [N] > 0 at which the ground yields
-        at the surface (None: firm ground that never yields). Beyond it the footprint sinks
-        plastically and stays where it is.
-    hardening: k_z, growth of the yield load with footprint depth [N/m] >= 0 (resistive force
-        theory: granular resistance grows linearly with depth).
-    drag_hardening: k_x, growth with depth of the sideways load a planted foot holds [N/m] >= 0
-        (RFT's horizontal stress; only with ``bearing``).
-    viscosity: c, rate-dependent resistance of viscoplastic ground [N s/m] >= 0 (mud; only with
-        ``bearing``): to penetration, to a sliding foot, and to a foot pulled out (suction).
-    ground: the library ground the segment was made from (``ground = "mud"`` in a track file),
-        kept when other fields override some of its values; None (default) for a segment
-        given by its fields alone. A name, not physics: equality and hashing ignore it.
-    """
+    """One stretch of ground: the contact law of paper Eq. 7 and its extensions
+    (``docs/granular_ground.md``)."""
 
     length: float
     stiffness: float

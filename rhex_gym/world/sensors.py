@@ -30,14 +30,23 @@ from typing import Any
 
 import numpy as np
 
+from .field_docs import document_fields
 from .stride_trace import StrideTrace
 
 TWO_PI = 2.0 * math.pi
 
 
+@document_fields({
+    "angle_noise": ("rad", "standard deviation of white noise on each hip-angle sample"),
+    "speed_noise": ("rad/s", "the same on each hip-speed sample, beyond the difference"),
+    "counts_per_rev": ("counts", "encoder counts per revolution (0: no quantisation)"),
+    "offset": ("rad", "each hip's zero offset, drawn uniformly in [-offset, offset] per "
+               "episode"),
+})
 @dataclass(frozen=True)
 class SensorModel:
-    """The hip encoders (units per field)."""
+    """The hip encoders: what ``sensor=`` of the env measures (``DEFAULT_SENSOR``: 14-bit
+    encoders, 0.5 mrad noise, +-0.01 rad zero offsets)."""
 
     angle_noise: float = 0.0  # [rad], standard deviation of white noise on each angle sample
     speed_noise: float = 0.0  # [rad/s], the same on each speed sample, beyond the difference

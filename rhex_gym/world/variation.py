@@ -42,6 +42,18 @@ DEFAULT_VARIATION: dict[str, tuple[float, float]] = {
     "leg_damping": (0.8, 1.2), "stall_torque": (0.85, 1.15), "no_load_speed": (0.85, 1.15)}
 
 
+def ranges_doc(ranges: Mapping[str, tuple[float, float]], nominal: RobotParams) -> str:
+    """The ranges as a reader needs them: each field, its meaning, the factors and the values
+    they give about ``nominal``, in the field's unit."""
+    rows = []
+    for name, (lo, hi) in ranges.items():
+        unit, meaning = RobotParams.field_docs[name]
+        v = getattr(nominal, name)
+        rows.append(f"- {name} x [{lo:g}, {hi:g}]: {lo * v:.4g}-{hi * v:.4g} {unit} about "
+                    f"{v:g} {unit} ({meaning})")
+    return "\n".join(rows)
+
+
 def check_variation(spec: Any) -> dict[str, tuple[float, float]]:
     """``robot_variation``: None or {} (none), ``"default"`` (``DEFAULT_VARIATION``), or a
     mapping of ``RobotParams`` field -> (lo, hi) factors, 0 < lo <= hi, finite. Errors name the
@@ -120,3 +132,8 @@ def upper_robot(nominal: RobotParams, ranges: Mapping[str, tuple[float, float]])
     observation's bounds)."""
     return dataclasses.replace(nominal, **{k: getattr(nominal, k) * hi
                                            for k, (_, hi) in ranges.items()})
+
+
+__doc__ = (__doc__ or "") + ("\n``DEFAULT_VARIATION`` about the nominal robot "
+                             "(``RobotParams()``):\n\n"
+                             + ranges_doc(DEFAULT_VARIATION, RobotParams()) + "\n")
