@@ -1,8 +1,15 @@
-"""Train a PPO gait-choice policy (SB3, MlpPolicy) on random tracks over all grounds.
+"""Train a gait policy (SB3, MlpPolicy: PPO, or SAC on the continuous clock) on random tracks.
 
     python experiments/train_sb3.py --arm proprio|history|label|label-dynamic|oracle
         --timesteps N --seed S --out DIR [--n-envs 64] [--n-steps 256]
         [--procs 1] [--checkpoint-every N] [--resume] [--sb3-make-vec-env]
+        [--action-mode discrete|continuous] [--algo ppo|sac]
+
+``--action-mode discrete`` (default): one library gait per stride (``--gaits``);
+``continuous``: the policy sets its own clock (t_c, duty, phi_s, phi_0) every stride, a
+``Box(-1, 1, (4,))``. ``--algo ppo`` fits either (a categorical or a Gaussian policy);
+``--algo sac`` fits only the continuous one, and is refused for discrete actions. SAC's
+checkpoints carry its replay buffer, so that a resumed run learns from what it had seen.
 
 A new random track every episode (``track="random"``). The envs are the native vector env
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the arm's wrappers from
@@ -37,6 +44,30 @@ from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
                 "learning_rate": 3e-4, "ent_coef": 0.01}
+# SB3's SAC defaults but the buffer (10^6 strides is more than a run here takes) and the
+# discount, which is the PPO runs' (a stride's effect lasts a few strides)
+SAC_DEFAULTS = {"learning_rate": 3e-4, "buffer_size": 300_000, "learning_starts": 100,
+                "batch_size": 256, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1}
+ALGOS = ("ppo", "sac")
+
+
+def algo_class(algo: str, action_mode: str):
+    """The SB3 class of ``algo`` for the action mode, refusing one that does not fit."""
+    from stable_baselines3 import PPO, SAC
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    if action_mode not in ("discrete", "continuous"):
+        raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
+    if algo == "sac" and action_mode != "continuous":
+        raise ValueError("algo 'sac' needs a Box action space: use --action-mode continuous "
+                         "(the discrete gait choice is PPO's)")
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+def replay_path(model_path: Path) -> Path:
+    """SAC's replay buffer saved beside a model or checkpoint."""
+    return model_path.with_name(f"{model_path.stem}.replay.pkl")
 
 
 def checkpoints(out: Path) -> list[Path]:
@@ -68,6 +99,11 @@ def save_atomic(model, path: Path) -> None:
         tmp_stats = stats.with_name(f".{stats.name}.partial")
         venv.save(tmp_stats)
         os.replace(tmp_stats, stats)
+    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
+        buf = replay_path(path)
+        tmp_buf = buf.with_name(f".{buf.stem}.partial.pkl")
+        model.save_replay_buffer(tmp_buf)
+        os.replace(tmp_buf, buf)
     tmp = path.with_name(f".{path.stem}.partial.zip")
     model.save(tmp)
     os.replace(tmp, path)
@@ -189,13 +225,15 @@ def load_batch_policy(run_dir: Path):
     import pickle
 
     import numpy as np
-    from stable_baselines3 import PPO
 
     config = json.loads((run_dir / "config.json").read_text())
     check_run(run_dir, config)
-    model = PPO.load(run_dir / "model.zip", device="cpu")
-    now = make_env(config["arm"], track="uniform:15000",
-                   gaits=run_gaits(config)).observation_space.shape
+    mode = config.get("env", {}).get("action_mode", "discrete")
+    model = algo_class(config.get("algo", "ppo"), mode).load(run_dir / "model.zip",
+                                                              device="cpu")
+    now = make_env(config["arm"], track="uniform:15000", gaits=run_gaits(config),
+                   **({"action_mode": mode} if mode != "discrete" else {})
+                   ).observation_space.shape
     if model.observation_space.shape != now:
         raise ValueError(f"{run_dir}: trained on observations of shape "
                          f"{model.observation_space.shape}, but the {config['arm']!r} arm now "
@@ -211,18 +249,26 @@ def load_batch_policy(run_dir: Path):
             norm = pickle.load(f)  # a VecNormalize without its env; only its statistics used
         norm.training = False
 
+    kind = np.int64 if mode == "discrete" else np.float32
+
     def act(obs):
         o = np.asarray(obs, np.float32)
         o = norm.normalize_obs(o) if norm is not None else o
-        return np.asarray(model.predict(o, deterministic=True)[0], np.int64)
+        return np.asarray(model.predict(o, deterministic=True)[0], kind)
 
     return act
 
 
 def load_policy(run_dir: Path):
-    """``act(obs) -> gait index`` of a finished run, for one env (``load_batch_policy``)."""
+    """``act(obs) -> action`` of a finished run, for one env (``load_batch_policy``): a gait
+    index, or a clock in action units for a continuous run."""
     batch = load_batch_policy(run_dir)
-    return lambda obs: int(batch(obs[None])[0])
+
+    def act(obs):
+        a = batch(obs[None])[0]
+        return int(a) if a.ndim == 0 else a
+
+    return act
 
 
 def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 1,
@@ -262,12 +308,14 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
 def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
           checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
           ppo_kwargs: dict | None = None, stop_after: int | None = None,
-          vec_env: str = "native", procs: int = 1, env_kwargs: dict | None = None) -> dict:
+          vec_env: str = "native", procs: int = 1, env_kwargs: dict | None = None,
+          algo: str = "ppo", sac_kwargs: dict | None = None) -> dict:
     """Train (or resume) one run; returns the run summary. ``checkpoint_every`` [timesteps]:
     None for every 4 rollouts. ``stop_after``: stop early once that many timesteps are done,
-    as if killed (for the resume test). ``env_kwargs``: ``robot_variation``, ``sensor``
-    (recorded in the config as ``env``)."""
-    from stable_baselines3 import PPO
+    as if killed (for the resume test). ``env_kwargs``: ``robot_variation``, ``sensor``,
+    ``gaits``, ``action_mode`` (recorded in the config as ``env``). ``algo``: "ppo"
+    (``ppo_kwargs`` over ``PPO_DEFAULTS``) or "sac" (``sac_kwargs`` over ``SAC_DEFAULTS``;
+    continuous actions only)."""
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -276,31 +324,39 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
 
     if "OMP_NUM_THREADS" in os.environ:  # one thread per run when runs share the cores
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
-    ppo = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
+    mode = (env_kwargs or {}).get("action_mode", "discrete")
+    Algo = algo_class(algo, mode)
+    if algo == "ppo":
+        hyper = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
+        rollout = hyper["n_steps"] * n_envs
+    else:
+        hyper = {**SAC_DEFAULTS, **(sac_kwargs or {})}
+        rollout = hyper["train_freq"] * n_envs
     if checkpoint_every is None:
-        checkpoint_every = 4 * ppo["n_steps"] * n_envs
+        checkpoint_every = 4 * rollout if algo == "ppo" else 2000 * rollout
     config = {"arm": arm, "timesteps": timesteps, "seed": seed, "n_envs": n_envs,
               "vec_env": vec_env, "procs": procs, "track": "random",
               "checkpoint_every": checkpoint_every,
               "normalize_observations": True,
               "gaits": list((env_kwargs or {}).get("gaits", STUDY_GAITS)),
               "privileged_preview": arm_preview(arm),
-              "ppo": ppo, "machine": machine()}
+              **({"ppo": hyper} if algo == "ppo" else {"algo": algo, algo: hyper}),
+              "machine": machine()}
     config["gait_params"] = gait_params(config["gaits"])
     if env_kwargs:
         config["env"] = dict(env_kwargs)
-    rollout = config["ppo"]["n_steps"] * n_envs
     if checkpoint_every % rollout:
         raise ValueError(f"checkpoint_every = {checkpoint_every} must be a multiple of the "
-                         f"rollout n_steps x n_envs = {rollout}, so that a resumed run ends "
-                         "where an uninterrupted one does")
+                         f"rollout ({'n_steps' if algo == 'ppo' else 'train_freq'} x n_envs "
+                         f"= {rollout}), so that a resumed run ends where an uninterrupted "
+                         "one does")
     cfg_path = out / "config.json"
     before = None  # the run's observation shape, where it was recorded
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         before = old.get("obs_shape")
-        for key in ("arm", "seed", "n_envs", "vec_env", "ppo", "checkpoint_every",
-                    "normalize_observations", "env"):
+        for key in ("arm", "seed", "n_envs", "vec_env", "ppo", "algo", "sac",
+                    "checkpoint_every", "normalize_observations", "env"):
             if old.get(key, "sb3" if key == "vec_env" else None) != config.get(key):
                 raise ValueError(f"--resume: {key} = {config.get(key)!r} differs from the run's "
                                  f"{old.get(key)!r} in {cfg_path}")
@@ -318,7 +374,9 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     for ckpt in (checkpoints(out) if resume else []):
         try:
             venv = VecNormalize.load(str(stats_path(ckpt)), raw)
-            model = PPO.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
+            model = Algo.load(ckpt, env=venv, tensorboard_log=str(out / "tb"))
+            if algo == "sac":
+                model.load_replay_buffer(replay_path(ckpt))
             print(f"resuming from {ckpt.name} at {model.num_timesteps} timesteps")
             break
         except Exception as e:  # noqa: BLE001 - a damaged file: fall back to an older one
@@ -326,9 +384,9 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     fresh = model is None
     if fresh:
         venv = VecNormalize(raw, norm_obs=True, norm_reward=False, clip_obs=10.0,
-                            gamma=config["ppo"]["gamma"])
-        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
-                    **config["ppo"])
+                            gamma=hyper["gamma"])
+        model = Algo("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
+                     **hyper)
     remaining = timesteps - model.num_timesteps
 
     LearningCurve = _learning_curve_callback()
@@ -349,7 +407,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
     t0 = time.perf_counter()
     if remaining > 0:
         model.learn(total_timesteps=remaining, reset_num_timesteps=fresh,
-                    callback=callbacks, progress_bar=progress, tb_log_name="ppo")
+                    callback=callbacks, progress_bar=progress, tb_log_name=algo)
     wall = time.perf_counter() - t0
     done = int(model.num_timesteps)
     if remaining <= 0:  # already finished: keep the run's own summary and timing
@@ -398,6 +456,15 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--gaits", choices=["v1", "v2"], default="v1",
                    help="the action set: v1, BipedRHex-v1's nine gaits (the stored studies'); "
                         "v2, all twelve of the library (BipedRHex-v2)")
+    p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
+                   help="discrete: a library gait per stride (--gaits); continuous: the "
+                        "policy's own clock (t_c, duty, phi_s, phi_0) per stride, Box(-1, 1)")
+    p.add_argument("--algo", choices=ALGOS, default="ppo",
+                   help="ppo (either action mode) or sac (continuous only)")
+    p.add_argument("--train-freq", type=int, default=SAC_DEFAULTS["train_freq"],
+                   help="SAC: env steps per sub-env between updates [strides]")
+    p.add_argument("--gradient-steps", type=int, default=SAC_DEFAULTS["gradient_steps"],
+                   help="SAC: gradient steps per update")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -407,13 +474,24 @@ def main(argv: list[str] | None = None) -> dict:
             a.checkpoint_every is not None and a.checkpoint_every < 1):
         p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1, "
                 "--batch-size >= 2")
+    if a.train_freq < 1 or a.gradient_steps < 1:
+        p.error("--train-freq and --gradient-steps must be >= 1")
+    try:
+        algo_class(a.algo, a.action_mode)
+    except ValueError as e:
+        p.error(f"--algo {a.algo}: {e}")
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
               not a.no_progress, ppo_kwargs={"n_steps": a.n_steps, "batch_size": a.batch_size,
                                          "gamma": a.gamma},
               vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs,
               env_kwargs={k: v for k, v in (("robot_variation", a.robot_variation),
-                                            ("sensor", a.sensor), ("gaits", gait_set(a.gaits)))
-                          if v is not None})
+                                            ("sensor", a.sensor), ("gaits", gait_set(a.gaits)),
+                                            ("action_mode", None if a.action_mode == "discrete"
+                                             else a.action_mode))
+                          if v is not None},
+              algo=a.algo, sac_kwargs={"batch_size": a.batch_size, "gamma": a.gamma,
+                                       "train_freq": a.train_freq,
+                                       "gradient_steps": a.gradient_steps})
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s

@@ -169,3 +169,32 @@ def test_the_gait_set_of_a_run_and_of_its_evaluation(tmp_path):
     assert ev.runs_gaits(runs[:1]) == list(V1_GAITS)
     with pytest.raises(ValueError, match="runs of one gait set only, got 2"):
         ev.runs_gaits(runs)
+
+
+def test_sac_on_the_continuous_clock_trains_resumes_with_its_buffer_and_plays(tmp_path, capsys):
+    import numpy as np
+
+    out = tmp_path / "sac"
+    kw = {"n_envs": 1, "checkpoint_every": 24, "progress": False, "algo": "sac",
+          "env_kwargs": {"action_mode": "continuous"},
+          "sac_kwargs": {"learning_starts": 16, "batch_size": 8, "buffer_size": 1000}}
+    first = train("proprio", 48, 0, out, stop_after=30, **kw)
+    assert first["timesteps"] == 30 and (out / "checkpoints" / "ckpt_24_steps.replay.pkl").exists()
+    train("proprio", 48, 0, out, resume=True, **kw)
+    assert "resuming from ckpt_24_steps.zip at 24 timesteps" in capsys.readouterr().out
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["algo"] == "sac" and cfg["sac"]["batch_size"] == 8 and "ppo" not in cfg
+    act = load_policy(out)
+    clock = act(make_env("proprio", track="uniform:15000",
+                         action_mode="continuous").reset(seed=0)[0])
+    assert clock.shape == (4,) and np.all(np.abs(clock) <= 1.0)
+
+
+def test_an_algorithm_that_does_not_fit_the_action_space_is_refused(tmp_path):
+    from experiments.train_sb3 import main
+
+    with pytest.raises(ValueError, match=r"algo 'sac' needs a Box action space"):
+        train("proprio", 16, 0, tmp_path / "x", algo="sac")
+    with pytest.raises(SystemExit):
+        main(["--arm", "proprio", "--algo", "sac", "--timesteps", "8", "--seed", "0",
+              "--out", str(tmp_path / "y")])
