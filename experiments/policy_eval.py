@@ -10,8 +10,9 @@ The evaluation tracks (``eval_tracks``), disjoint from training by construction:
 
 ``play`` gives every policy every track once: one vector env of policies x tracks sub-envs,
 each policy acting on its own block of sub-envs. A policy is an object with ``reset(tracks)``
-and ``act(obs, x) -> gait indices`` (obs: its block's observations, x [m]: each body's x at
-the stride's start).
+and ``act(obs, x) -> actions`` (gait indices, or clocks in action units (k, 4) with
+``action_mode="continuous"``; obs: its block's observations, x [m]: each body's x at the
+stride's start).
 """
 
 from __future__ import annotations
@@ -148,12 +149,17 @@ def play(arm: str, policies: list, tracks: list[tuple], seed: int = 0,
         p.reset([t for _, t in tracks])
     # a sub-env whose episode has ended walks on (autoreset) until all have: with the clock
     # of the shortest period its strides cost the fewest substeps
-    periods = [g.period for _, g in env.unwrapped.template.gait_library]
-    idle = int(np.argmin(periods))
+    continuous = env_kwargs.get("action_mode") == "continuous"
+    if continuous:  # the shortest period of the box
+        idle, actions0 = np.array([-1.0, 0.0, 0.0, 0.0], np.float32), np.zeros((n, 4), np.float32)
+    else:
+        periods = [g.period for _, g in env.unwrapped.template.gait_library]
+        idle, actions0 = int(np.argmin(periods)), np.zeros(n, np.int64)
     while not done.all():
-        actions = np.full(n, idle, np.int64)
+        actions = actions0.copy()
+        actions[:] = idle
         for p, b in zip(policies, blocks, strict=True):
-            live_b = ~done[b]
+            live_b = ~done[b][:, None] if continuous else ~done[b]
             actions[b] = np.where(live_b, p.act(obs[b], x[b]), idle)
         obs, r, term, trunc, info = env.step(actions)
         live = ~done  # NEXT_STEP: a sub-env resets only on the step after its end
