@@ -197,3 +197,18 @@ def test_interpreter_name_has_no_absolute_path():
         ".venv/bin/python"
     assert interpreter_name("/opt/py/bin/python3", "/usr") == "python3"
     assert not interpreter_name().startswith("/")
+
+
+def test_the_ceilings_compass_search_finds_the_top_of_a_hill_and_stops_at_the_box():
+    import numpy as np
+
+    from experiments.studies.continuous_ceilings import box_gait, compass
+
+    top = np.array([0.3, -0.6, 0.1, 0.9])
+    best, f, evals = compass(np.zeros(4), lambda a: -float(np.sum((a - top) ** 2)))
+    assert np.allclose(best, top, atol=0.04) and evals > 8
+    edge, _, _ = compass(np.zeros(4), lambda a: float(a[0]))  # the best lies beyond the box
+    assert edge[0] == 1.0
+    lo, hi = np.array([0.4, 0.55, 0.6, -0.2]), np.array([1.0, 0.75, 1.5, 0.2])
+    g = box_gait(np.array([-1.0, 1.0, 0.0, 1.0]), lo, hi)
+    assert (g.period, g.duty, g.sweep, g.offset) == (0.4, 0.75, 1.05, 0.2)
