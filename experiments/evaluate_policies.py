@@ -16,7 +16,9 @@ held-out random tracks, the mixed track, ``--ood`` out-of-distribution tracks.
 - **Baselines**: the two best fixed gaits of ``no_preview.py`` (the better on the held-out
   tracks is reported); the
   hand-written per-ground policy on the true ground under the body (no preview), and the same
-  3 strides late; the hand-written label-driven policy (best gait for the held label).
+  3 strides late; the hand-written label-driven policy (best gait for the held label). For
+  runs on continuous actions the same with the per-ground best clocks of
+  ``results/continuous_ceilings.json`` (``evaluate_continuous_baselines``).
 
 Per arm: the mean over seeds of each seed's mean over tracks, with a 95% interval (Student t
 over seeds), and the per-seed values; the gap closed between ``proprio`` and ``oracle``
@@ -55,6 +57,9 @@ from wrappers.gym.observation import AGE_FIELDS, EXTRA_FIELDS  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP = ROOT / "results" / "gait_sweep.json"  # the steady cells of GAITS (v1's nine)
 SWEEP_V2 = ROOT / "results" / "gait_sweep_v2.json"  # of all twelve library gaits
+# the best held clock per ground in the continuous box (experiments/studies/
+# continuous_ceilings.py): the continuous baselines' clocks
+CEILINGS = ROOT / "results" / "continuous_ceilings.json"
 SETS = ("held_out", "mixed", "ood")
 METRICS = ("return", "distance", "cost_of_transport")
 LAG = 3  # strides: the late per-ground baseline
@@ -175,12 +180,12 @@ class Recorder:
         return [stack[:e["strides"], i] for i, e in enumerate(episodes)]
 
 
-def terrain_layout(arm: str) -> tuple[int, int, np.ndarray, list[str]]:
+def terrain_layout(arm: str, **env_kwargs) -> tuple[int, int, np.ndarray, list[str]]:
     """(inner observation size, label slots, terrain part at reset, slot names) of an arm with
-    a label wrapper."""
+    a label wrapper (``env_kwargs``: e.g. ``action_mode``)."""
     from rhex_gym.bridge.arms import make_vec_arm
 
-    env = make_vec_arm(arm, 1, track="uniform:15000")
+    env = make_vec_arm(arm, 1, track="uniform:15000", **env_kwargs)
     n_inner = env.env.single_observation_space.shape[0]
     out = n_inner, env.n_labels, env._empty.copy(), list(env.terrain_names)
     env.close()
@@ -199,13 +204,15 @@ def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
         raise ValueError(f"evaluate_arm: runs of one arm, got arms {sorted(arms)}")
     arm = arms.pop()
     acts = [load_batch_policy(d) for d in run_dirs]
-    play = partial(play_policies, gaits=runs_gaits(run_dirs))  # the env of the runs' gaits
+    mode = mode_kwargs(runs_action_mode(run_dirs))
+    # the env of the runs' gaits and action mode
+    play = partial(play_policies, gaits=runs_gaits(run_dirs), **mode)
 
     if arm != "label":
         played = play(arm, [LearnedPolicy(a) for a in acts], tracks, seed, max_strides)
         return [{"arm": arm, "run": d.name, "policies": {arm: eps}}
                 for d, eps in zip(run_dirs, played, strict=True)]
-    n_inner, n_labels, empty, _ = terrain_layout(arm)
+    n_inner, n_labels, empty, _ = terrain_layout(arm, **mode)
     terrain = slice(n_inner, None)
     age = slice(n_inner + n_labels + len(EXTRA_FIELDS),
                 n_inner + n_labels + len(EXTRA_FIELDS) + len(AGE_FIELDS))
@@ -258,6 +265,50 @@ def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None =
             "best_gait_per_ground": {g: gait_names[i] for g, i in best.items()}}
 
 
+def mode_kwargs(action_mode: str) -> dict:
+    """The env arguments of an action mode ({} for the discrete default)."""
+    return {} if action_mode == "discrete" else {"action_mode": action_mode}
+
+
+def ceiling_clocks(path: Path = CEILINGS) -> dict[str, np.ndarray]:
+    """Ground -> the best held clock of the box there, in action units (``path``: the output
+    of ``experiments/studies/continuous_ceilings.py``)."""
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: the continuous baselines need the ceilings; make "
+                                "them with experiments/studies/continuous_ceilings.py --json "
+                                f"{path}")
+    return {g: np.asarray(v, np.float32)
+            for g, v in json.loads(path.read_text())["clock_actions"].items()}
+
+
+def evaluate_continuous_baselines(tracks: list[tuple], seed: int,
+                                  max_strides: int | None = None,
+                                  path: Path = CEILINGS) -> dict:
+    """The continuous task's baselines, from the per-ground best clocks (``ceiling_clocks``):
+    each ground's clock held on every track (the better on the held-out tracks is the best
+    fixed clock), the true-ground player of the clocks (now and ``LAG`` strides late), and
+    the label-driven player (the clock of the held label's ground)."""
+    clocks = ceiling_clocks(path)
+    names = list(clocks)
+    play = partial(play_policies, action_mode="continuous")
+    fixed = play("proprio", [FixedGait(clocks[g]) for g in names] +
+                 [TruthPolicy(clocks), TruthPolicy(clocks, LAG)], tracks, seed, max_strides)
+    means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
+             for eps in fixed[:len(names)]]
+    best = names[int(np.argmax(means))]
+    n_inner, n_labels, _, slots = terrain_layout("label", action_mode="continuous")
+    label = play("label", [LabelPolicy(clocks, slots, slice(n_inner, n_inner + n_labels),
+                                       clocks[best])], tracks, seed, max_strides)[0]
+    policies = {f"fixed {g}'s clock": eps for g, eps in zip(names, fixed, strict=False)}
+    policies.update({
+        f"baseline: best fixed clock ({best}'s)": policies[f"fixed {best}'s clock"],
+        "baseline: per-ground best clock, true ground": fixed[len(names)],
+        f"baseline: per-ground best clock, true ground {LAG} strides late": fixed[len(names) + 1],
+        "baseline: per-ground best clock for the label": label})
+    return {"policies": policies, "best_gait_per_ground": {g: [float(v) for v in c]
+                                                           for g, c in clocks.items()}}
+
+
 def cached(path: Path, config: dict, compute) -> dict:
     """``compute()``'s result, stored at ``path`` with ``config``; reused when it matches."""
     if path.exists():
@@ -270,12 +321,15 @@ def cached(path: Path, config: dict, compute) -> dict:
 
 
 def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = None,
-                gaits: list[str] | None = None) -> dict:
+                gaits: list[str] | None = None, action_mode: str = "discrete") -> dict:
     """What an evaluation depends on (a stored one is reused only when this matches);
-    ``gaits``: the baselines' gait set when not the study's (``GAITS``)."""
+    ``gaits``: the baselines' gait set when not the study's (``GAITS``); ``action_mode``
+    recorded when continuous."""
     out = {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
     if gaits is not None and list(gaits) != list(GAITS):
         out["gaits"] = list(gaits)
+    if action_mode != "discrete":
+        out["action_mode"] = action_mode
     return out
 
 
@@ -300,6 +354,10 @@ def baselines_evaluation(out: Path, config: dict) -> dict:
     """The baselines' evaluation (or its stored copy: same tracks, seeds, gait sweep and
     library)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
+    if config.get("action_mode") == "continuous":
+        key = {**config, "ceilings_sha256": file_hash(CEILINGS) if CEILINGS.exists() else None}
+        return cached(out / "baselines.json", key, lambda: evaluate_continuous_baselines(
+            tracks, config["seed"], config["max_strides"]))
     gaits = config.get("gaits", GAITS)
     key = {**config, "gaits": gaits, "gait_sweep_sha256": file_hash(sweep_of(gaits))}
     if list(gaits) != list(GAITS):  # absent for the study's gaits: their stored key
@@ -462,10 +520,22 @@ def runs_gaits(run_dirs: list[Path]) -> list[str]:
     return list(sets.pop())
 
 
+def runs_action_mode(run_dirs: list[Path]) -> str:
+    """The one action mode of ``run_dirs`` ("discrete" or "continuous"); runs of both are
+    refused, as runs of two gait sets are."""
+    modes = {json.loads((d / "config.json").read_text()).get("env", {}).get(
+        "action_mode", "discrete") for d in run_dirs}
+    if len(modes) != 1:
+        raise ValueError(f"runs of one action mode only, got {sorted(modes)}")
+    return modes.pop()
+
+
 def evaluate(run_dirs: list[Path], out: Path, config: dict) -> dict:
-    """Every run's arm and the baselines, with the runs' gait set (``runs_gaits``)."""
+    """Every run's arm and the baselines, with the runs' gait set (``runs_gaits``) and action
+    mode (``runs_action_mode``)."""
     config = {**config, **eval_config(config["held_out"], config["ood"], config["seed"],
-                                      config["max_strides"], runs_gaits(run_dirs))}
+                                      config["max_strides"], runs_gaits(run_dirs),
+                                      runs_action_mode(run_dirs))}
     by_arm: dict[str, list[Path]] = {}
     for d in run_dirs:
         by_arm.setdefault(json.loads((d / "config.json").read_text())["arm"], []).append(d)

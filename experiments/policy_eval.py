@@ -56,24 +56,25 @@ def nearest_ground(segment) -> str:
 
 
 class FixedGait:
-    """One gait index all the time."""
+    """One action all the time: a gait index, or a clock in action units (continuous)."""
 
-    def __init__(self, index: int):
+    def __init__(self, index):
         self.index = index
 
     def reset(self, tracks) -> None:
         self.n = len(tracks)
 
     def act(self, obs, x):
-        return np.full(len(obs), self.index)
+        return np.array([self.index] * len(obs))
 
 
 class TruthPolicy:
-    """The best gait (``best``: ground name -> gait index) for the true ground under the body
-    ``lag`` stride starts ago (0: now); no preview."""
+    """The best action (``best``: ground name -> gait index, or clock in action units) for
+    the true ground under the body ``lag`` stride starts ago (0: now), or ``preview`` [m]
+    ahead of it."""
 
-    def __init__(self, best: dict[str, int], lag: int = 0):
-        self.best, self.lag = best, lag
+    def __init__(self, best: dict, lag: int = 0, preview: float = 0.0):
+        self.best, self.lag, self.preview = best, lag, preview
 
     def reset(self, tracks) -> None:
         self.tracks, self.starts = tracks, deque(maxlen=self.lag + 1)
@@ -81,16 +82,16 @@ class TruthPolicy:
     def act(self, obs, x):
         self.starts.append(np.array(x))
         then = self.starts[0]
-        return np.array([self.best[nearest_ground(t.segment_at(float(xi)))]
+        return np.array([self.best[nearest_ground(t.segment_at(float(xi) + self.preview))]
                          for t, xi in zip(self.tracks, then, strict=True)])
 
 
 class LabelPolicy:
-    """The best gait for the held label's ground, read from the observation's one-hot
-    (``label_slice`` of it, slots named ``names``); ``fallback`` before the first label."""
+    """The best action (gait index or clock) for the held label's ground, read from the
+    observation's one-hot (``label_slice`` of it, slots named ``names``); ``fallback``
+    before the first label."""
 
-    def __init__(self, best: dict[str, int], names: list[str], label_slice: slice,
-                 fallback: int):
+    def __init__(self, best: dict, names: list[str], label_slice: slice, fallback):
         self.best, self.names, self.sl, self.fallback = best, names, label_slice, fallback
 
     def reset(self, tracks) -> None:
@@ -98,7 +99,7 @@ class LabelPolicy:
 
     def act(self, obs, x):
         onehot = np.asarray(obs)[:, self.sl]
-        out = np.full(len(obs), self.fallback)
+        out = np.array([self.fallback] * len(obs))
         has = onehot.max(axis=1) > 0.5
         for i in np.flatnonzero(has):
             out[i] = self.best.get(self.names[int(onehot[i].argmax())], self.fallback)

@@ -2,6 +2,11 @@
 
     python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 163840]
         [--local | --address ADDR] [--runs runs] [--results results]
+        [--action-mode discrete|continuous] [--algo ppo|sac]
+
+``--action-mode continuous`` trains every arm on the continuous clock (``--algo ppo``: a
+Gaussian policy; ``sac``) and evaluates it beside the continuous baselines (the per-ground
+best clocks of ``results/continuous_ceilings.json``: fixed, true ground, label-driven).
 
 Every (arm, seed) training is a Ray task (a new local Ray instance on this machine,
 ``--address`` for a cluster, e.g. ``auto``), and so is every arm's evaluation and the
@@ -61,16 +66,21 @@ def run_name(arm: str, seed: int) -> str:
     return f"{arm}-s{seed}"
 
 
+SAC_KEYS = ("batch_size", "gamma", "train_freq", "gradient_steps")  # a SAC run's settings
+
+
 def finished_summary(out: Path, cfg: dict) -> dict | None:
     """A finished run's summary (its model has at least the budget's timesteps), else None;
-    a run made with other PPO settings is refused."""
+    a run made with other PPO (or SAC) settings is refused."""
     path = out / "train_summary.json"
     if not ((out / "model.zip").exists() and path.exists()):
         return None
     summary = json.loads(path.read_text())
-    made = {"n_envs": summary.get("n_envs"),
-            **{k: summary.get("ppo", {}).get(k) for k in ("n_steps", "batch_size", "gamma")}}
-    want = {k: cfg[k] for k in made}
+    algo = cfg.get("algo", "ppo")
+    keys = ("n_steps", "batch_size", "gamma") if algo == "ppo" else SAC_KEYS
+    made = {"n_envs": summary.get("n_envs"), "algo": summary.get("algo", "ppo"),
+            **{k: summary.get(algo, {}).get(k) for k in keys}}
+    want = {"algo": algo, **{k: cfg[k] for k in made if k != "algo"}}
     if made != want:
         raise ValueError(f"{out}: trained with {made}, the study asks for {want}; use another "
                          "--runs directory")
@@ -88,13 +98,16 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
     torch.set_num_threads(TORCH_THREADS)
     out = Path(cfg["runs"]) / run_name(arm, seed)
     ppo = {k: cfg[k] for k in ("n_steps", "batch_size", "gamma")}
+    sac = {k: cfg[k] for k in SAC_KEYS if k in cfg}
     summary = finished_summary(out, cfg)
     if summary is None:
         log(f"train {out.name}: start")
         gaits = gait_set(cfg.get("gaits", "v1"))
+        env = {k: v for k, v in (("gaits", gaits), ("action_mode", cfg.get("action_mode")))
+               if v is not None}
         summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
                         progress=False, ppo_kwargs=ppo, procs=cfg["procs"],
-                        env_kwargs=None if gaits is None else {"gaits": gaits})
+                        env_kwargs=env or None, algo=cfg.get("algo", "ppo"), sac_kwargs=sac)
     dest = Path(cfg["results"]) / "rl_runs"
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(out / "train_summary.json", dest / f".{out.name}.json.partial")
@@ -226,11 +239,20 @@ def main(argv: list[str] | None = None) -> dict:
                    help="the action set of every arm and baseline: v1, BipedRHex-v1's nine "
                         "gaits (the stored study's); v2, all twelve (BipedRHex-v2)")
     p.add_argument("--runs", type=Path, default=None,
-                   help="directory of the runs (RUNS/<arm>-s<seed>; default runs/, and "
-                        "runs/rl_v2 with --gaits v2)")
+                   help="directory of the runs (RUNS/<arm>-s<seed>; default runs/, "
+                        "runs/rl_v2 with --gaits v2, runs/continuous_ALGO with --action-mode "
+                        "continuous)")
     p.add_argument("--results", type=Path, default=None,
-                   help="directory of the results (default results/, and results/rl_v2 with "
-                        "--gaits v2)")
+                   help="directory of the results (default results/, results/rl_v2 with "
+                        "--gaits v2, results/continuous_ALGO with --action-mode continuous)")
+    p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
+                   help="discrete: library gaits (--gaits); continuous: every arm sets its own "
+                        "clock per stride, beside the continuous baselines")
+    p.add_argument("--algo", choices=["ppo", "sac"], default="ppo",
+                   help="ppo (either action mode) or sac (continuous only)")
+    p.add_argument("--train-freq", type=int, default=1,
+                   help="SAC: env steps per sub-env between updates [strides]")
+    p.add_argument("--gradient-steps", type=int, default=1, help="SAC: gradient steps per update")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--local", action="store_true",
                        help="run in this process, one task after the other, without Ray")
@@ -238,8 +260,9 @@ def main(argv: list[str] | None = None) -> dict:
                        help="the Ray cluster's address (default: a local Ray instance)")
     a = p.parse_args(argv)
     v2 = a.gaits == "v2"
-    a.runs = a.runs or (ROOT / "runs" / "rl_v2" if v2 else ROOT / "runs")
-    a.results = a.results or (ROOT / "results" / "rl_v2" if v2 else ROOT / "results")
+    sub = f"continuous_{a.algo}" if a.action_mode == "continuous" else "rl_v2" if v2 else None
+    a.runs = a.runs or (ROOT / "runs" / sub if sub else ROOT / "runs")
+    a.results = a.results or (ROOT / "results" / sub if sub else ROOT / "results")
     for name in ("timesteps", "n_envs", "n_steps", "procs", "held_out"):
         if getattr(a, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
@@ -248,6 +271,12 @@ def main(argv: list[str] | None = None) -> dict:
                 f"--ood >= 1 ({a.ood}), --seeds >= 0 ({a.seeds})")
     if a.n_envs % a.procs:
         p.error(f"--n-envs ({a.n_envs}) must be a multiple of --procs ({a.procs})")
+    if a.algo == "sac" and a.action_mode != "continuous":
+        p.error("--algo sac needs a Box action space: add --action-mode continuous")
+    if a.action_mode == "continuous" and a.gaits != "v1":
+        p.error("--gaits chooses the discrete action set; drop it with --action-mode continuous")
+    if a.train_freq < 1 or a.gradient_steps < 1:
+        p.error("--train-freq and --gradient-steps must be >= 1")
     if not a.local:
         try:
             import ray  # noqa: F401
@@ -260,9 +289,14 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,
            "procs": a.procs, **{k: getattr(a, k) for k in STUDY_PPO},
            "eval": eval_config(a.held_out, a.ood, a.eval_seed, a.eval_max_strides,
-                               gait_set(a.gaits))}
+                               gait_set(a.gaits), a.action_mode)}
     if a.gaits != "v1":  # absent for v1, as in the studies stored before the choice
         cfg["gaits"] = a.gaits
+    if a.action_mode != "discrete":  # absent for the discrete studies stored before
+        cfg["action_mode"] = a.action_mode
+    if a.algo != "ppo":
+        cfg.update({"algo": a.algo, "train_freq": a.train_freq,
+                    "gradient_steps": a.gradient_steps})
 
     want = gait_set(a.gaits) or list(STUDY_GAITS)
     for arm, seed in jobs:  # a run of another gait set or preview: refuse before starting

@@ -146,3 +146,24 @@ def test_curves_are_windowed_by_episodes_and_the_budget_check_tells_flat_from_ri
         paths[name] = path
     check = budget_check(paths, 1000)["arms"]
     assert check["flat"]["flattened"] and not check["rising"]["flattened"]
+
+
+def test_a_tiny_continuous_sac_study_trains_evaluates_and_sets_the_ceiling_baselines(tmp_path):
+    out = rl_study.main([
+        "--arms", "proprio", "label", "--seeds", "0", "--timesteps", "24", "--n-envs", "2",
+        "--batch-size", "8", "--procs", "1", "--held-out", "2", "--ood", "1",
+        "--eval-max-strides", "6", "--action-mode", "continuous", "--algo", "sac", "--local",
+        "--runs", str(tmp_path / "runs"), "--results", str(tmp_path / "results")])
+    cfg = json.loads((tmp_path / "runs" / "label-s0" / "config.json").read_text())
+    assert cfg["algo"] == "sac" and cfg["env"]["action_mode"] == "continuous"
+    assert {"proprio", "label", "label shuffled",
+            "baseline: per-ground best clock, true ground",
+            "baseline: per-ground best clock for the label"} <= set(out["table"])
+    assert any(k.startswith("baseline: best fixed clock") for k in out["table"])
+    assert out["config"]["action_mode"] == "continuous"
+
+
+def test_sac_on_discrete_gaits_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        rl_study.main([*TINY, "--algo", "sac", "--local", "--runs", str(tmp_path / "r")])
+    assert "--algo sac needs a Box action space" in capsys.readouterr().err

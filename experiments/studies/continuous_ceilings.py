@@ -14,7 +14,7 @@ clocks that know the true ground earn on the evaluation tracks (``docs/continuou
    the box's best too; its clocks outside the box played through the discrete library
    route).
 2. **Per track**: a player that knows the true ground plays its best clock (the nearest
-   library ground's on out-of-distribution grounds, ``policy_eval.nearest_ground``), without
+   library ground's on out-of-distribution grounds, ``policy_eval.TruthPolicy``), without
    preview (the ground under the body at the stride's start) and with ``--preview`` [m] (the
    ground that far ahead), on the 50 held-out tracks, the mixed track and 20
    out-of-distribution tracks; beside it the same player of the 12 library gaits (the
@@ -37,7 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from experiments.gait_sweep import steady_on_ground  # noqa: E402
-from experiments.policy_eval import eval_tracks, nearest_ground, play  # noqa: E402
+from experiments.policy_eval import TruthPolicy, eval_tracks, play  # noqa: E402
 from rhex_gym.results_io import check_writable, machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gait import Gait  # noqa: E402
 from rhex_gym.world.gaits import (  # noqa: E402
@@ -124,29 +124,6 @@ def search_ground(ground: str, grid: int, starts: int, strides: int, lo, hi,
             "evaluations": len(points) + sum(r[2] for r in found)}
 
 
-class ClockTruthPolicy:
-    """The best clock (``clocks``: ground -> action in [-1, 1]^4) of the true ground
-    ``preview`` [m] ahead of the body at the stride's start (0: under it)."""
-
-    def __init__(self, clocks: dict[str, np.ndarray], preview: float = 0.0):
-        self.clocks, self.preview = clocks, preview
-
-    def reset(self, tracks) -> None:
-        self.tracks = tracks
-
-    def act(self, obs, x):
-        return np.stack([self.clocks[nearest_ground(t.segment_at(float(xi) + self.preview))]
-                         for t, xi in zip(self.tracks, x, strict=True)])
-
-
-class GaitTruthPolicy(ClockTruthPolicy):
-    """The same with library gait indices (``clocks``: ground -> index)."""
-
-    def act(self, obs, x):
-        return np.array([self.clocks[nearest_ground(t.segment_at(float(xi) + self.preview))]
-                         for t, xi in zip(self.tracks, x, strict=True)])
-
-
 def summarise(rows: list[dict]) -> dict:
     """Mean return per set, and the episodes that fell or stalled."""
     out = {}
@@ -209,9 +186,9 @@ def main(argv: list[str] | None = None) -> dict:
     names = list(GAIT_LIBRARY)
     lib_idx = {g: names.index(r["library_best"]) for g, r in per_ground.items()}
     tracks = eval_tracks(a.tracks, a.ood)
-    box_rows = play("proprio", [ClockTruthPolicy(clocks), ClockTruthPolicy(clocks, a.preview)],
+    box_rows = play("proprio", [TruthPolicy(clocks), TruthPolicy(clocks, preview=a.preview)],
                     tracks, action_mode="continuous")
-    lib_rows = play("proprio", [GaitTruthPolicy(lib_idx), GaitTruthPolicy(lib_idx, a.preview)],
+    lib_rows = play("proprio", [TruthPolicy(lib_idx), TruthPolicy(lib_idx, preview=a.preview)],
                     tracks, gaits=names)
     players = {"box clocks, no preview": summarise(box_rows[0]),
                f"box clocks, {a.preview:g} m preview": summarise(box_rows[1]),
