@@ -39,7 +39,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rhex_gym.bridge.arms import ARMS, STUDY_GAITS, arm_preview, make_env, make_vec_arm  # noqa: E402
-from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
+from rhex_gym.results_io import check_writable, machine, write_json_atomic  # noqa: E402
 from rhex_gym.world.gaits import GAIT_LIBRARY  # noqa: E402
 
 PPO_DEFAULTS = {"n_steps": 256, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
@@ -431,7 +431,8 @@ def main(argv: list[str] | None = None) -> dict:
                    help="the observation arm (from rhex_gym/bridge/arms.py)")
     p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
     p.add_argument("--seed", type=int, required=True,
-                   help="seed of PPO and of the sub-envs (sub-env i: seed + i)")
+                   help="seed of the learner (PPO or SAC) and of the sub-envs (sub-env i: "
+                        "seed + i), >= 0")
     p.add_argument("--out", type=Path, required=True,
                    help="run directory (config.json, checkpoints, model.zip)")
     p.add_argument("--n-envs", type=int, default=64,
@@ -465,6 +466,10 @@ def main(argv: list[str] | None = None) -> dict:
                    help="SAC: env steps per sub-env between updates [strides]")
     p.add_argument("--gradient-steps", type=int, default=SAC_DEFAULTS["gradient_steps"],
                    help="SAC: gradient steps per update")
+    p.add_argument("--learning-starts", type=int, default=SAC_DEFAULTS["learning_starts"],
+                   help="SAC: strides collected before the first update")
+    p.add_argument("--buffer-size", type=int, default=SAC_DEFAULTS["buffer_size"],
+                   help="SAC: replay buffer [strides] (held in memory and in each checkpoint)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -474,8 +479,18 @@ def main(argv: list[str] | None = None) -> dict:
             a.checkpoint_every is not None and a.checkpoint_every < 1):
         p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1, "
                 "--batch-size >= 2")
-    if a.train_freq < 1 or a.gradient_steps < 1:
-        p.error("--train-freq and --gradient-steps must be >= 1")
+    if a.train_freq < 1 or a.gradient_steps < 1 or a.buffer_size < 1 or a.learning_starts < 0:
+        p.error("--train-freq, --gradient-steps and --buffer-size must be >= 1, "
+                "--learning-starts >= 0")
+    if a.seed < 0:
+        p.error(f"--seed must be >= 0, got {a.seed}")
+    if a.algo == "sac" and a.timesteps <= a.learning_starts:
+        print(f"warning: --timesteps {a.timesteps} <= --learning-starts {a.learning_starts}: "
+              "SAC collects strides but makes no update", file=sys.stderr)
+    try:
+        check_writable(a.out / "config.json", "--out")
+    except OSError as e:
+        p.error(str(e))
     try:
         algo_class(a.algo, a.action_mode)
     except ValueError as e:
@@ -491,7 +506,9 @@ def main(argv: list[str] | None = None) -> dict:
                           if v is not None},
               algo=a.algo, sac_kwargs={"batch_size": a.batch_size, "gamma": a.gamma,
                                        "train_freq": a.train_freq,
-                                       "gradient_steps": a.gradient_steps})
+                                       "gradient_steps": a.gradient_steps,
+                                       "learning_starts": a.learning_starts,
+                                       "buffer_size": a.buffer_size})
     print(f"{a.arm} seed {a.seed}: {s['timesteps']} timesteps in {s['wall_s']:.0f} s "
           f"({s['strides_per_s']:.0f} env strides/s) -> {a.out}")
     return s

@@ -287,8 +287,12 @@ class BipedRHexEnv(gym.Env):
 
     ## Version History
 
-    * v1: granular sand and viscoplastic mud (resistive force theory; ``grounds.py``), a belly
-      contact, no bog-down termination, stall truncation; the firm grounds are unchanged.
+    * v2: the twelve gaits of the library (``Discrete(12)``): v1's nine and ``wade``,
+      ``trudge`` and ``glide``, the best admitted clocks on sand, mud and ice
+      (``docs/gait_library.md``); the same physics as v1. ``BipedRHex-v1`` stays registered
+      with the first nine gaits, the action set of the nine-gait policies in ``results/``.
+    * v1: granular sand and viscoplastic mud (resistive force theory; ``world/grounds.py``), a
+      belly contact, no bog-down termination, stall truncation; the firm grounds unchanged.
     * v0: initial version (removed: its sand and mud ended an episode at a 5 cm footprint).
     """
 

@@ -61,16 +61,22 @@ def write_json_atomic(path: str | Path, data: Any) -> None:
 
 
 def check_writable(path: str | Path, what: str = "output") -> Path:
-    """Refuse, before any work, an output path that cannot be written: a folder, or a file
-    whose folder cannot be made or written to (tried with a temporary file, removed at once).
-    Missing folders are made. The error names the user's path (``what``: the option that
-    gave it). Returns the path."""
+    """Refuse, before any work, an output path that cannot be written: a folder, a path
+    under a file, or one whose nearest existing folder cannot be written to (tried with a
+    temporary file, removed at once). Nothing is made: the missing folders are made when the
+    result is written. The error names the user's path (``what``: the option that gave it).
+    Returns the path."""
     path = Path(path)
     if path.is_dir():
         raise OSError(f"{what} {str(path)!r} is a folder; give a file name")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OSError(f"{what} {str(path)!r} cannot be written: {str(parent)!r} is a file, "
+                      "not a folder")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
         os.close(fd)
         os.unlink(tmp)
         if path.exists() and not os.access(path, os.W_OK):

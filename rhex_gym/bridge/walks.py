@@ -59,8 +59,9 @@ def print_walk(out: dict) -> None:
         cot = r["cost_of_transport"]
         print(f"{r['segment']:>4}  {r['ground']:<{w}}  {r['strides']:>7}  {r['speed']:>11.3f}"
               f"  {'-' if cot is None else f'{cot:.2f}':>7}  {r['reward']:>6.2f}")
-    speeds = [r["speed"] for r in out["segments"]]
-    print(f"mean speed {sum(speeds) / len(speeds):.3f} m/s")
+    dist = sum(r["distance"] for r in out["segments"])
+    time_s = sum(r["time"] for r in out["segments"])
+    print(f"mean speed {dist / time_s if time_s > 0 else 0.0:.3f} m/s (distance over time)")
 
 
 def classify_walk(track: str, gait: str | None, seed: int, table=None,
