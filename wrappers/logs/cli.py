@@ -72,11 +72,11 @@ def _positive(kind):
 def _format_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("reading another robot's CSV logs")
     g.add_argument("--time-column", default=None,
-                   help=f"the time column (default: the first of {list(TIME_NAMES)} present)")
+                   help=f"the time column (None: the first of {list(TIME_NAMES)} present)")
     g.add_argument("--time-unit", default="s", choices=sorted(TIME_UNITS), help="its unit")
     g.add_argument("--channels", nargs="+", default=None, metavar="NAME_OR_PATTERN",
-                   help="the joint channels (names or patterns such as 'hip_*'; default: "
-                        "every other column)")
+                   help="the joint channels (names or patterns such as 'hip_*'; None: "
+                        "every other numeric column)")
     g.add_argument("--phase-column", default=PHASE, help="the clock phase column, if any")
     g.add_argument("--phase-unit", default="cycles", choices=sorted(PHASE_UNITS),
                    help="its unit")
@@ -99,16 +99,16 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period", type=_period, default=None, metavar="S|consensus",
                    help="gait period [s], or 'consensus': the median of the periods estimated "
                         "for every log, for all of them (one open-loop clock for the whole data "
-                        "set). Default: each log's phase channel, header, or its own estimate, "
+                        "set). None: each log's phase channel, header, or its own estimate, "
                         "the consensus where none is found")
     p.add_argument("--align-channel", type=_align, default=0, metavar="N|start|auto",
                    help="without a phase channel, markers are phased from channel N's peak "
-                        "(from 0; default 0), or from each log's start ('start': every log "
+                        "(from 0), or from each log's start ('start': every log "
                         "starts at its clock's phase 0, as a CPG started with the log), or "
                         "'auto': 'start' when the logs' first channels show them starting at "
                         "one phase of their clock, else 0")
     p.add_argument("--strict", action="store_true",
-                   help="stop at the first log that cannot be used (default: list it, go on)")
+                   help="stop at the first log that cannot be used (else: list it, go on)")
 
 
 def _at_least_two(text: str) -> int:
@@ -178,8 +178,30 @@ def load_table(spec: str):
                        f"shipped marker table: {shipped_tables()}")
     try:
         return LogTable.load(spec)
-    except LogError:
+    except LogError as e:
+        log_error = e
+    try:
         return MarkerTable.load(spec)
+    except TableError as e:
+        if "format_version" in str(e) or "made for another" in str(e):
+            raise  # a marker table, of another format or for another robot: say so
+        raise LogError(f"--table {spec}: not a table (neither a table of `rhex-logs build` "
+                       f"nor a marker table of the wrapper: {_first_reason(log_error, spec)})"
+                       ) from None
+
+
+def _is_npz(path: str) -> bool:
+    """The file is a zip archive (what ``np.savez`` writes)."""
+    import zipfile
+
+    return zipfile.is_zipfile(path)
+
+
+def _first_reason(e: Exception, spec: str) -> str:
+    """Why a file is not a log table, without its path and the numpy pickling advice."""
+    if not _is_npz(spec):
+        return "it is not an .npz archive"
+    return str(e).replace(f"{spec}: ", "").split(" (")[0]
 
 
 def classify_env_one(log, table) -> dict:
@@ -277,14 +299,16 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="rhex-logs", description=" ".join(
         __doc__.split("\n\n")[0].replace("``", "").split()))
     sub = p.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="a table from labelled logs")
+    defaults = argparse.ArgumentDefaultsHelpFormatter  # every option's default in its help
+    b = sub.add_parser("build", help="a table from labelled logs", formatter_class=defaults)
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     b.add_argument("--out", type=Path, required=True, help="the table (.npz)")
     b.add_argument("--json", type=Path, default=None,
                    help="write what was built and the logs left out here")
     _marker_args(b)
     _format_args(b)
-    c = sub.add_parser("classify", help="per-stride and per-log labels of logs")
+    c = sub.add_parser("classify", help="per-stride and per-log labels of logs",
+                       formatter_class=defaults)
     c.add_argument("logs", nargs="+", help=".csv or .npz logs")
     c.add_argument("--table", required=True, help="a table of `rhex-logs build`, or a marker "
                    "table of the wrapper for the env's own logs")
@@ -295,9 +319,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="a PNG per log (LOG's name appended when several logs): labels over "
                         "time against the truth, and a stride's marker against its entry")
     c.add_argument("--strict", action="store_true",
-                   help="stop at the first log that cannot be used (default: list it, go on)")
+                   help="stop at the first log that cannot be used (else: list it, go on)")
     _format_args(c)
-    v = sub.add_parser("crossval", help="accuracy, cross-validated by log")
+    v = sub.add_parser("crossval", help="accuracy, cross-validated by log",
+                       formatter_class=defaults)
     v.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     v.add_argument("--folds", type=int, default=5, help="folds (logs, never strides, split)")
     v.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")

@@ -132,31 +132,37 @@ def validate(log: JointLog) -> None:
 
 
 # -- CSV ---------------------------------------------------------------------------------------
-def _meta_lines(text: str) -> tuple[dict[str, str], list[str]]:
-    meta, body = {}, []
-    for line in text.splitlines():
+def _meta_lines(text: str) -> tuple[dict[str, str], list[str], list[int]]:
+    """The ``# key: value`` header lines, the other non-blank lines, and their line numbers
+    in the file (from 1), so that an error names the line."""
+    meta, body, numbers = {}, [], []
+    for n, line in enumerate(text.splitlines(), 1):
         if line.startswith("#"):
             key, sep, value = line[1:].partition(":")
             if sep:
                 meta[key.strip()] = value.strip()
         elif line.strip():
             body.append(line)
-    return meta, body
+            numbers.append(n)
+    return meta, body, numbers
 
 
 MISSING = ("", "nan", "na", "n/a", "null", "none", "-")  # cells read as a missing value
 
 
-def _float_column(path: str, name: str, values: list[str]) -> np.ndarray:
-    """The column as floats, a missing cell (``MISSING``) as NaN."""
+def _float_column(path: str, name: str, values: list[str],
+                  lines: list[int] | None = None) -> np.ndarray:
+    """The column as floats, a missing cell (``MISSING``) as NaN; a cell that is neither
+    stops it, naming the file, the column, the data row (from 0), its line and the value."""
     out = np.empty(len(values))
     for i, v in enumerate(values):
         try:
             out[i] = float(v)
         except ValueError:
             if v.strip().lower() not in MISSING:
+                where = "" if lines is None else f" (line {lines[i]} of the file)"
                 raise LogError(f"{path}: column {name!r} row {i} is {v!r}, not a "
-                               "number") from None
+                               f"number{where}") from None
             out[i] = np.nan
     return out
 
@@ -168,6 +174,17 @@ def _is_numeric(values: list[str]) -> bool:
         except ValueError:
             if v.strip().lower() not in MISSING:
                 return False
+    return True
+
+
+def _is_text(values: list[str]) -> bool:
+    """A column of words (a status or a note), not a channel: no cell is a number."""
+    for v in values:
+        try:
+            float(v)
+        except ValueError:
+            continue
+        return False
     return True
 
 
@@ -261,12 +278,18 @@ def _time_column(path: str, header: list[str], fmt: LogFormat) -> str:
                    f"time_column / --time-column; columns: {header})")
 
 
-def _pick_channels(path: str, cols: dict[str, list[str]], fmt: LogFormat) -> list[str]:
+def _pick_channels(path: str, cols: dict[str, list[str]], fmt: LogFormat,
+                   lines: list[int] | None = None) -> list[str]:
+    """The channel columns: those ``fmt.channels`` names, else every numeric column. Without
+    ``fmt.channels``, a column of numbers with a cell that is not one stops the read, naming
+    it (it is a channel with a bad cell, not a column to leave out); a column of words
+    only (no cell a number) is left out with a warning."""
     if fmt.channels is None:
         names = [h for h in cols if not h.endswith(REF_SUFFIX)]
         text = [h for h in names if not _is_numeric(cols[h])]
-        if text and len(text) == len(names):  # nothing numeric: say where
-            _float_column(path, text[0], cols[text[0]])
+        for h in text:
+            if not _is_text(cols[h]) or len(text) == len(names):  # say where
+                _float_column(path, h, cols[h], lines)
         if text:
             warnings.warn(f"{path}: columns {text} are not numbers; left out of the channels",
                           UserWarning, stacklevel=4)
@@ -290,7 +313,7 @@ def read_csv_log(path: str | Path, label: str | None = None,
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")  # numbers are ASCII either way; names may be Latin-1
-    meta, body = _meta_lines(text)
+    meta, body, numbers = _meta_lines(text)
     if not body:
         raise LogError(f"{path}: no header row")
     delim = _delimiter(body[0])
@@ -298,15 +321,17 @@ def read_csv_log(path: str | Path, label: str | None = None,
         list(csv.reader(body, delimiter=delim))
     header = [h.strip() for h in rows[0]]
     data = rows[1:]
+    lines = numbers[1:]  # each data row's line in the file
     if not data:
         raise LogError(f"{path}: a header and no data rows: at least 4 samples are needed")
     for i, r in enumerate(data):
         if len(r) != len(header):
-            raise LogError(f"{path}: data row {i} has {len(r)} fields, the header {len(header)}")
+            raise LogError(f"{path}: data row {i} has {len(r)} fields, the header "
+                           f"{len(header)} (line {lines[i]})")
     cols = {h: [r[j].strip() for r in data] for j, h in enumerate(header)}
     tname = _time_column(path, header, fmt)
-    t = _float_column(path, tname, cols.pop(tname)) * TIME_UNITS[fmt.time_unit]
-    phase = _float_column(path, fmt.phase_column, cols.pop(fmt.phase_column)) * \
+    t = _float_column(path, tname, cols.pop(tname), lines) * TIME_UNITS[fmt.time_unit]
+    phase = _float_column(path, fmt.phase_column, cols.pop(fmt.phase_column), lines) * \
         PHASE_UNITS[fmt.phase_unit] if fmt.phase_column in cols else None
     row_labels = np.array(cols.pop(fmt.label_column)) if fmt.label_column in cols else None
     gait = None
@@ -314,19 +339,20 @@ def read_csv_log(path: str | Path, label: str | None = None,
         missing = [g for g in GAIT_COLUMNS if g not in cols]
         if missing:
             raise LogError(f"{path}: gait columns {missing} are missing")
-        gait = np.stack([_float_column(path, g, cols.pop(g)) for g in GAIT_COLUMNS], axis=1)
-    names = _pick_channels(path, cols, fmt)
+        gait = np.stack([_float_column(path, g, cols.pop(g), lines) for g in GAIT_COLUMNS],
+                        axis=1)
+    names = _pick_channels(path, cols, fmt, lines)
     orphans = [h for h in cols if h.endswith(REF_SUFFIX) and h[:-len(REF_SUFFIX)] not in cols]
     if orphans:
         raise LogError(f"{path}: reference columns {orphans} have no channel of their name")
     if len(names) > MAX_CHANNELS:
         raise LogError(f"{path}: {len(names)} channel columns, at most {MAX_CHANNELS}; pick "
                        "the joint channels (channels= / --channels NAME_OR_PATTERN ...)")
-    x = np.stack([_float_column(path, h, cols[h]) for h in names], axis=1) if names else \
+    x = np.stack([_float_column(path, h, cols[h], lines) for h in names], axis=1) if names else \
         np.zeros((len(t), 0))
     refs = present = None
     if any(h + REF_SUFFIX in cols for h in names):
-        refs = np.stack([_float_column(path, h + REF_SUFFIX, cols[h + REF_SUFFIX])
+        refs = np.stack([_float_column(path, h + REF_SUFFIX, cols[h + REF_SUFFIX], lines)
                          if h + REF_SUFFIX in cols else np.full(len(t), np.nan)
                          for h in names], axis=1)
         present = refs[:, [h + REF_SUFFIX in cols for h in names]]

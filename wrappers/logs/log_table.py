@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -165,7 +166,7 @@ class LogTable:
         try:
             z = np.load(path, allow_pickle=False)
             meta = json.loads(str(z["meta"]))
-        except (OSError, ValueError, KeyError) as e:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
             raise LogError(f"{path}: not a log table ({e})") from None
         if meta.get("kind") != "log_table" or meta.get("format") != LOG_TABLE_FORMAT:
             raise LogError(f"{path}: not a log table of format {LOG_TABLE_FORMAT} (kind "
