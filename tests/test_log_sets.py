@@ -261,7 +261,8 @@ def test_crossval_command_with_consensus_start_and_baseline(tmp_path, capsys):
     r = json.loads(out.read_text())
     assert r["period_sources"] == {"consensus": 12} and abs(r["consensus_period"] - 2.4) < 0.05
     printed = capsys.readouterr().out
-    assert "baseline (a net on each log's first 4 s" in printed and "learned" in printed
+    assert "baseline (a net on each log's first 4 s" in printed and "(auto, chose " in printed
+    assert "logistic" in printed.split("baseline")[1] and "mlp" in printed.split("baseline")[1]
     with pytest.raises(SystemExit):
         logs_main(["crossval", str(folder), "--period", "often"])
     with pytest.raises(SystemExit):
@@ -274,7 +275,10 @@ def test_auto_alignment_phases_from_the_start_only_when_logs_start_together():
     runs = dev_set(3, seed=7, grounds=("k30000", "ice", "mud"))  # each from its clock's zero
     cut = stride_logs(runs, align_channel="auto")
     assert cut.align_channel is None and cut.start_concentration > 0.99
-    assert stride_logs(runs).align_channel == 0  # the default: the first channel's peak
+    assert stride_logs(runs, align_channel=0).align_channel == 0  # the first channel's peak
+    cut = stride_logs(runs)  # the default, "auto": one clock, so one period for all
+    assert cut.align_channel is None and set(cut.sources.values()) == {"consensus"}
+    assert abs(cut.consensus - 2.4) < 0.05
     cut = stride_logs(synthetic_logs(8, seed=3, grounds=3), align_channel="auto")
     assert cut.align_channel == 0 and cut.start_concentration < 0.5
     rng = np.random.default_rng(0)

@@ -134,13 +134,17 @@ def steady_flags(log: JointLog, strides: LogStrides, z: float = DEFAULT_Z
     return d, d < threshold, threshold
 
 
-def stride_weights(d: np.ndarray, threshold: float) -> np.ndarray:
+def stride_weights(d: np.ndarray, threshold: float, n_positions: int = 0) -> np.ndarray:
     """(S,) each stride's weight in [0, 1] (module docstring): 1 inside the steady ball,
     (threshold / d)^2 beyond; 0 for the first stride, which has no previous one to show it
-    near the limit cycle (a log from rest starts off it); all ones for a single stride."""
+    near the limit cycle (a log from rest starts off it); all ones for a single stride. The
+    first ``n_positions`` strides, which a positional table matches with a matcher of their
+    own index from the log's start (``log_table``), weigh 1: that matcher has learned what a
+    stride there looks like, transient or not, and its calibrated posterior says how sure."""
     d = np.asarray(d, dtype=np.float64)
     with np.errstate(divide="ignore"):
         w = np.where(d < threshold, 1.0, (threshold / d) ** 2)
+    w[:n_positions] = 1.0
     return w if w.sum() > 0 else np.ones_like(w)
 
 
@@ -168,7 +172,7 @@ def classify_log(log: JointLog, table: LogTable, period: float | None = None,
                                           table.align_channel, cache)
     scores = table.scores_many(st.markers)
     labels = [table.labels[int(i)] for i in np.argmin(scores, axis=1)]
-    w = stride_weights(d, threshold)
+    w = stride_weights(d, threshold, table.n_positions)
     if table.probabilistic:
         log_scores = (w[:, None] * scores).sum(axis=0)
     else:
@@ -184,26 +188,55 @@ def classify_log(log: JointLog, table: LogTable, period: float | None = None,
                      [float(v) for v in w])
 
 
-def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray
-                  ) -> list[tuple[str, np.ndarray]]:
-    """(ground, marker) of the strides a table learns from: the steady ones (every stride
+def table_strides(log: JointLog, st: LogStrides, steady: np.ndarray, n_positions: int = 0
+                  ) -> list[tuple[str, np.ndarray, int]]:
+    """(ground, marker, index from the log's start) of the strides a table learns from: each
+    of the first ``n_positions`` strides, and of the later ones the steady ones (every one
     when none is steady), less strides whose rows carry two grounds."""
-    use = steady if steady.any() else np.ones(len(st), bool)
+    later = np.arange(len(st)) >= n_positions
+    use = later & steady if (later & steady).any() else later.copy()
+    use[:n_positions] = True
     out = []
     for i in np.flatnonzero(use):
         ground = (st.labels[i] if log.row_labels is not None else None) or log.label
         if ground is not None:
-            out.append((ground, st.markers[i]))
+            out.append((ground, st.markers[i], int(i)))
     return out
+
+
+MAX_POSITIONS = 6  # a positional table has at most this many strides from the start
+POSITION_SHARE = 0.9  # ... each of which most logs (this share) have
+
+
+def choose_positions(counts: list[int], align_channel: int | None, matcher: str,
+                     phased: bool) -> int:
+    """How many strides from a log's start get a matcher of their own (``log_table``): none
+    for the template (the paper's method, alone), for logs with a phase channel, or for logs
+    whose markers are not phased from their start (``align_channel`` not None: they do not
+    start together, so a stride's index says nothing of where it is on the way to the limit
+    cycle); none either for long logs (a median of more than ``MAX_POSITIONS`` strides: their
+    steady strides carry the label). Else as many as ``POSITION_SHARE`` of the logs have."""
+    if matcher == "template" or align_channel is not None or phased or not counts:
+        return 0
+    counts = np.asarray(counts)
+    if np.median(counts) > MAX_POSITIONS:
+        return 0
+    p = 0
+    while p < MAX_POSITIONS and np.mean(counts > p) >= POSITION_SHARE:
+        p += 1
+    return p
 
 
 def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = DEFAULT_LOG_K,
                 derivatives: bool = False, period: float | None = None,
-                align_channel: int | str | None = 0, cache: dict | None = None,
-                periods: dict | None = None) -> LogTable:
+                align_channel: int | str | None = AUTO, cache: dict | None = None,
+                periods: dict | None = None, n_positions: int | None = None,
+                seed: int = 0) -> LogTable:
     """A table from labelled logs (``table_strides``). ``periods``: a period [s] per log
     (``id(log)``), as ``stride_logs`` chose them, else ``period`` for all; ``align_channel``
-    "auto": as ``strides.resolve_align`` finds for these logs."""
+    "auto": as ``strides.resolve_align`` finds for these logs; ``n_positions``: strides from
+    a log's start with a matcher of their own (None: ``choose_positions``); ``seed``: of the
+    learned matchers."""
     if not logs:
         raise LogError("build_table: no logs")
     if isinstance(period, str):
@@ -214,9 +247,8 @@ def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = D
                (None if g.phase is not None else estimate_period(g)) for g in logs]
         align_channel, _ = resolve_align(logs, own)
     names = logs[0].names
-    by_label: dict[str, list[np.ndarray]] = {}
-    groups: dict[str, list[int]] = {}
-    for n, log in enumerate(logs):
+    cut = []
+    for log in logs:
         if log.names != names:
             raise LogError(f"{log.source}: channels {list(log.names)} differ from "
                            f"{logs[0].source}'s {list(names)}")
@@ -225,14 +257,28 @@ def build_table(logs: list[JointLog], matcher: str = DEFAULT_MATCHER, k: int = D
                            "header, or a folder named after the ground)")
         p = periods.get(id(log), period) if periods is not None else period
         st, _, steady, _ = strides_of(log, k, p, derivatives, align_channel, cache)
-        for ground, marker in table_strides(log, st, steady):
+        cut.append((st, steady))
+    if n_positions is None:
+        n_positions = choose_positions([len(st) for st, _ in cut], align_channel, matcher,
+                                       any(g.phase is not None for g in logs))
+    by_label: dict[str, list[np.ndarray]] = {}
+    groups: dict[str, list[int]] = {}
+    where: dict[str, list[int]] = {}
+    for n, (log, (st, steady)) in enumerate(zip(logs, cut, strict=True)):
+        for ground, marker, i in table_strides(log, st, steady, n_positions):
             by_label.setdefault(ground, []).append(marker)
             groups.setdefault(ground, []).append(n)
+            where.setdefault(ground, []).append(i)
     if not by_label:
         raise LogError("build_table: no stride of any log carries a ground label")
     labels = sorted(by_label)
+    if n_positions and not all(any(i >= n_positions for i in where[g]) for g in labels):
+        # too few later strides for a pooled matcher of every ground: the last position's
+        where = {g: [min(i, n_positions - 1) for i in where[g]] for g in labels}
     return LogTable(labels, [np.stack(by_label[g]) for g in labels], names, k, derivatives,
-                    align_channel, matcher, [np.array(groups[g]) for g in labels])
+                    align_channel, matcher, [np.array(groups[g]) for g in labels],
+                    positions=[np.array(where[g]) for g in labels], n_positions=n_positions,
+                    seed=seed)
 
 
 def ground_of(log: JointLog) -> str:

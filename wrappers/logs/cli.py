@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -90,8 +91,11 @@ def _format(a: argparse.Namespace) -> LogFormat:
 
 def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matcher", default=DEFAULT_MATCHER, choices=LOG_MATCHERS,
-                   help="Eq. 9 template distance, shrinkage LDA ('learned'), or a small "
-                        "calibrated net ('mlp')")
+                   help="'template': the paper's Eq. 9 distance to each ground's mean "
+                        "marker; 'learned': shrinkage LDA; 'logistic': logistic regression; "
+                        "'mlp': a small net (both trained in torch); 'auto': whichever of "
+                        "learned and logistic labels more of 20%% of the training logs held "
+                        "out right. All but the template give calibrated probabilities")
     p.add_argument("--k", type=_at_least_two, default=DEFAULT_LOG_K, help="marker bins per "
                    "stride (>= 2)")
     p.add_argument("--derivatives", action="store_true",
@@ -101,12 +105,15 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
                         "for every log, for all of them (one open-loop clock for the whole data "
                         "set). None: each log's phase channel, header, or its own estimate, "
                         "the consensus where none is found")
-    p.add_argument("--align-channel", type=_align, default=0, metavar="N|start|auto",
+    p.add_argument("--align-channel", type=_align, default=AUTO, metavar="N|start|auto",
                    help="without a phase channel, markers are phased from channel N's peak "
-                        "(from 0), or from each log's start ('start': every log "
-                        "starts at its clock's phase 0, as a CPG started with the log), or "
-                        "'auto': 'start' when the logs' first channels show them starting at "
-                        "one phase of their clock, else 0")
+                        "(from 0), or from each log's start ('start': every log starts at its "
+                        "clock's phase 0, as a CPG started with the log), or 'auto': 'start' "
+                        "when the logs' first channels show them starting at one phase of "
+                        "their clock, else 0. With 'auto' and no --period, logs that start "
+                        "together and whose estimated periods agree (one open-loop clock) all "
+                        "take their median period, and the first strides from each log's "
+                        "start get a matcher of their own")
     p.add_argument("--strict", action="store_true",
                    help="stop at the first log that cannot be used (else: list it, go on)")
 
@@ -410,7 +417,10 @@ def run_crossval(a: argparse.Namespace) -> None:
                        matcher=a.matcher, k=a.k, derivatives=a.derivatives, period=a.period,
                        align_channel=a.align_channel)
     report_failures([LogFailure(f["log"], f["reason"]) for f in r["failures"]])
-    print(f"{r['logs']} logs in {r['folds']} folds ({a.matcher}): "
+    chosen = Counter(t.get("chosen", a.matcher) for t in r["tables"])
+    how = a.matcher if a.matcher != "auto" else "auto, chose " + ", ".join(
+        f"{m} in {n} of {len(r['tables'])} folds" for m, n in chosen.most_common())
+    print(f"{r['logs']} logs in {r['folds']} folds ({how}): "
           f"{100 * r['per_log_accuracy']:.1f}% of logs right, "
           f"{100 * r['per_stride_accuracy_all']:.1f}% of {r['strides']} strides"
           + ("" if not r["steady_strides"] else
@@ -426,8 +436,10 @@ def run_crossval(a: argparse.Namespace) -> None:
     if base is not None:
         print(f"baseline (a net on each log's first {base['window_s']:g} s of raw samples, "
               f"same folds): " + ("no log long enough" if base["per_log_accuracy"] is None
-                                  else f"{100 * base['per_log_accuracy']:.1f}% of "
-                                       f"{base['logs']} logs right"))
+                                  else ", ".join(
+                                      f"{name} {100 * m['per_log_accuracy']:.1f}%"
+                                      for name, m in base["models"].items()) +
+                                  f" of {base['logs']} logs right"))
     if a.json:
         write_json(a.json, r)
 

@@ -50,6 +50,20 @@ class StridedLogs:
 
 
 CONSENSUS = "consensus"  # period=: every log without a phase channel takes the consensus
+ONE_CLOCK_SPREAD = 0.02  # the estimated periods' interquartile range / median of one clock
+PERIOD_SAMPLE = 256  # logs whose periods are estimated first, to find one clock
+
+
+def one_clock(periods: list[float], start_together: bool) -> bool:
+    """The logs run one open-loop clock: they start at one phase of it (``shared_start``)
+    and their estimated periods agree (interquartile range within ``ONE_CLOCK_SPREAD`` of
+    the median). Each log's own estimate is then worse than their median: a short log from
+    rest holds a start-up transient that pulls its estimate, and one period for every log
+    phases every marker alike."""
+    if not start_together or len(periods) < 8:
+        return False
+    q1, med, q3 = np.percentile(periods, [25, 50, 75])
+    return bool(q3 - q1 <= ONE_CLOCK_SPREAD * med)
 
 
 def check_settings(logs: list[JointLog], k: int, period, align_channel) -> None:
@@ -77,7 +91,7 @@ def majority_channels(logs: list[JointLog]) -> tuple[str, ...] | None:
 
 def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 period: float | str | None = None, derivatives: bool = False,
-                align_channel: int | str | None = 0, cache: dict | None = None,
+                align_channel: int | str | None = AUTO, cache: dict | None = None,
                 strict: bool = False, labelled: bool = False,
                 progress: Callable[[int, int], None] | None = None,
                 fallback_period: float | None = None) -> StridedLogs:
@@ -85,9 +99,13 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
     (phase channel, header, or estimated; the consensus where none is found); "consensus":
     the consensus for every log without a phase channel or a header period (one open-loop
     clock for the whole data set, whose period each short log estimates less well than all
-    of them together). ``align_channel``: a channel, None (from each log's start), or "auto":
-    from each log's start when the logs without a phase channel start at one phase of their
-    clock (``strides.shared_start`` on the first channel), else the first channel.
+    of them together). ``align_channel``: a channel, None (from each log's start), or "auto"
+    (the default): from each log's start when the logs without a phase channel start at one
+    phase of their clock (``strides.shared_start`` on the first channel), else the first
+    channel. With "auto" and no ``period``, logs that run one clock (``one_clock``, judged
+    on the periods of up to ``PERIOD_SAMPLE`` logs spread over the set, estimated first)
+    all take the consensus period (``period_source`` "consensus"); the others estimate
+    theirs.
     Logs whose channels are not the majority's are left out (a table takes one set), and,
     with ``labelled``, logs without a ground. A log whose own period fails to cut is tried
     with the consensus. ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs
@@ -122,6 +140,22 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         return True
 
     pending = []
+    shared = None  # the consensus of one clock, once the sampled logs show one
+    need = [g for g in logs if g.phase is None and g.period is None and g.names == names]
+    if period is None and align_channel == AUTO and not strict and len(need) >= 8:
+        pick = need[::max(1, len(need) // PERIOD_SAMPLE)][:PERIOD_SAMPLE]
+        own = {}
+        for g in pick:
+            try:
+                own[id(g)] = estimate_period(g)
+            except USE_ERRORS:
+                pass
+        if own:
+            known = [g for g in pick if id(g) in own]
+            found, r = resolve_align(known, [own[id(g)] for g in known])
+            if one_clock(list(own.values()), found is None):
+                shared = float(np.median(list(own.values())))
+                align_channel, start_r = None, r
     for i, log in enumerate(logs):
         try:
             if log.names != names:
@@ -136,6 +170,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 periods[id(log)], sources[id(log)] = float(period), "given"
             elif log.period is not None:
                 periods[id(log)], sources[id(log)] = log.period, "header"
+            elif shared is not None:
+                periods[id(log)], sources[id(log)] = shared, CONSENSUS
             else:
                 try:
                     periods[id(log)], sources[id(log)] = estimate_period(log), "estimated"
@@ -148,7 +184,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         if progress is not None:
             progress(i + 1, 2 * n)
     estimated = [periods[id(g)] for g in logs if sources.get(id(g)) == "estimated"]
-    consensus = float(np.median(estimated)) if estimated else fallback_period
+    consensus = shared if shared is not None else \
+        float(np.median(estimated)) if estimated else fallback_period
     for log, e in pending:
         if consensus is None:
             reason = failure(e, log.source).reason.split("; give the gait period")[0]
@@ -160,7 +197,7 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         for log in logs:
             if sources.get(id(log)) == "estimated" and id(log) in periods:
                 periods[id(log)], sources[id(log)] = consensus, CONSENSUS
-    concentration = math.nan
+    concentration = math.nan if shared is None else start_r
     if align_channel == AUTO:
         known = [g for g in logs if id(g) in periods]
         align_channel, concentration = resolve_align(known, [periods[id(g)] for g in known])
@@ -207,7 +244,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     cache: dict = {}
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
-            (("period", None), ("derivatives", False), ("align_channel", 0))}
+            (("period", None), ("derivatives", False), ("align_channel", AUTO))}
     cut = stride_logs(logs, k, cache=cache, strict=strict, labelled=True,
                       progress=None if progress is None else
                       (lambda d, n: progress("strides", d, n)), **args)
@@ -223,7 +260,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     for f, test in enumerate(assignment):
         held = set(test)
         train = [usable[i] for i in range(len(usable)) if i not in held]
-        table = build_table(train, **table_args, cache=cache, periods=cut.periods)
+        table = build_table(train, **table_args, cache=cache, periods=cut.periods, seed=seed)
         tables.append(table.fit_info())
         for i in test:
             log = usable[i]
