@@ -21,6 +21,7 @@ import numpy as np
 from .classify import build_table, classify_log, ground_of, strides_of
 from .failures import FAILURE_KINDS, LogFailure, failure  # noqa: F401
 from .io import JointLog, LogError
+from .log_table import DEFAULT_MATCHER
 from .strides import (
     AUTO,
     DEFAULT_LOG_K,
@@ -215,6 +216,14 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                        concentration)
 
 
+def ground_of_source(source: str) -> str:
+    """The ground folder a lost log sat in (``logs/<ground>/<log>``), for counting it."""
+    parts = source.replace("\\", "/").split("/")
+    if len(parts) < 2 or not parts[-2]:
+        raise LogError(f"{source}: no ground folder")
+    return parts[-2]
+
+
 def folds_by_log(logs: list[JointLog], folds: int, seed: int = 0) -> list[list[int]]:
     """Test-log indices of each fold: every ground's logs shuffled and dealt round the folds,
     so that a log (all its strides) sits in exactly one fold."""
@@ -286,7 +295,25 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     confusion = {t: {p: sum(r["truth"] == t and r["label"] == p for r in rows) for p in grounds}
                  for t in grounds}
     right = sum(r["right"] for r in rows)
+    lost_by = Counter()
+    for x in lost:
+        try:
+            lost_by[ground_of_source(x.source)] += 1
+        except LogError:
+            pass
+    per_ground = {}
+    for g in grounds:
+        mine = [r for r in rows if r["truth"] == g]
+        if mine or lost_by[g]:
+            hit = sum(r["right"] for r in mine)
+            per_ground[g] = {"logs": len(mine), "right": hit, "lost": lost_by[g],
+                             "accuracy": hit / len(mine) if mine else None,
+                             "accuracy_counting_lost": hit / (len(mine) + lost_by[g])}
+    chosen = Counter(t.get("chosen", t["matcher"]) for t in tables)
     return {"logs": len(rows), "folds": len(assignment),
+            "matcher": table_args.get("matcher", DEFAULT_MATCHER), "chosen": dict(chosen),
+            "n_positions": [t.get("n_positions", 0) for t in tables],
+            "per_ground": per_ground,
             "per_log_accuracy": right / len(rows),
             "per_log_accuracy_counting_lost": right / (len(rows) + len(lost)),
             "per_stride_accuracy": stride_right / stride_n if stride_n else None,
