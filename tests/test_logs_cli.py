@@ -73,3 +73,14 @@ def test_a_table_that_is_not_a_table_says_so(tmp_path, capsys):
         assert logs_main(["classify", str(log), "--table", str(bad)]) == 2
         err = capsys.readouterr().err
         assert str(bad) in err and "not a table" in err and "pickled" not in err
+
+
+def test_torch_is_imported_only_to_train():
+    """``wrappers`` and the logs CLI import without torch; the learned matchers import it
+    when they train."""
+    import subprocess
+    import sys
+
+    code = ("import sys, wrappers, wrappers.logs, wrappers.logs.cli, wrappers.logs.baseline; "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -10,14 +10,17 @@ ground's parameters as listed, the runs differing by placement, rough patches an
 noise) and "perturbed" (every ground parameter also drawn within +-10% per run). 5-fold
 cross-validation by log. Rows:
 
-- each matcher (template, learned, mlp) with the defaults, and with ``period="consensus"``;
-- the baseline: a net on each run's first 4 s of raw samples, on the same folds;
-- ablations (learned): every stride weighted alike, the transient first one included (what
-  the weights buy); markers phased from each run's start (``align_channel=None``, which
-  "auto" chooses for these runs); every log's periodic part standardised channel by channel
-  before anything (what per-log standardisation removes); the true period given; the fixed
-  shrinkage 0.2 of the wrapper's tables; and 0.8's ``learned`` (shrinkage 0.2, the mean of
-  the steady strides, phased from channel 0).
+- the defaults (``auto``: one clock found from the data, markers phased from each run's
+  start, a matcher per stride from the start, LDA or logistic regression chosen on held-out
+  training logs), with the raw-window baselines on the same folds;
+- each matcher (learned, logistic, mlp, template) with the other defaults;
+- 0.10.0's defaults (``learned``, each log's own period, phased from channel 0's peak), and
+  the template so;
+- ablations: no matcher per stride position (one for every stride, steadiness-weighted);
+  each log's own period, phased from its start; the true period given; every stride
+  weighted alike (positions kept); every log's periodic part standardised channel by channel
+  before anything; the fixed shrinkage 0.2 of the wrapper's tables (``learned``); and 0.8's
+  ``learned`` (shrinkage 0.2, the mean of the steady strides, phased from channel 0).
 
 ``--write DIR``: also write the clean set as CSV, one folder per ground, for ``rhex-logs``.
 """
@@ -62,13 +65,13 @@ def standardised(logs: list[JointLog]) -> list[JointLog]:
     return out
 
 
-def steady_only(d, threshold):
+def steady_only(d, threshold, n_positions=0):
     """0.8's weights: the steady strides alike, the rest nothing (all when none is steady)."""
     w = (np.asarray(d) < threshold).astype(float)
     return w if w.sum() > 0 else np.ones(len(d))
 
 
-def uniform_weights(d, threshold):
+def uniform_weights(d, threshold, n_positions=0):
     """The ablation: every stride alike, the first included (a log's mean marker)."""
     return np.ones(len(d))
 
@@ -84,12 +87,14 @@ def run(name: str, logs: list[JointLog], **kwargs) -> dict:
            "align_channel": r["align_channel"], "start_concentration": r["start_concentration"],
            "seconds": time.perf_counter() - t0,
            "shrinkage": [t.get("shrinkage") for t in r["tables"]],
-           "temperature": [t.get("temperature") for t in r["tables"]]}
+           "temperature": [t.get("temperature") for t in r["tables"]],
+           "chosen": r.get("chosen"), "n_positions": r.get("n_positions")}
     if r["baseline"] is not None:
         row["baseline"] = {k: r["baseline"][k] for k in ("window_s", "samples", "logs",
-                                                           "per_log_accuracy")}
-    base = f", baseline {100 * row['baseline']['per_log_accuracy']:.1f}%" \
-        if "baseline" in row else ""
+                                                           "per_log_accuracy", "models")}
+    base = ", baseline " + ", ".join(
+        f"{m} {100 * v['per_log_accuracy']:.1f}%" for m, v in row["baseline"]["models"].items()
+    ) if "baseline" in row else ""
     print(f"  {name:28s} logs {100 * row['per_log_accuracy']:5.1f}%  strides "
           f"{100 * row['per_stride_accuracy']:5.1f}% of {row['strides']}{base}  "
           f"({row['seconds']:.0f} s)", flush=True)
@@ -107,22 +112,20 @@ def main() -> None:
     for set_name, perturb in SETS.items():
         logs = dev_set(a.per_ground, a.seed, perturb)
         print(f"{set_name}: {len(logs)} runs", flush=True)
-        rows = [run("template", logs, matcher="template", baseline=4.0)]
-        for matcher in ("learned", "mlp"):
+        rows = [run("defaults (auto)", logs, baseline=4.0)]
+        for matcher in ("learned", "logistic", "mlp", "template"):
             rows.append(run(matcher, logs, matcher=matcher))
-        for matcher in ("template", "learned", "mlp"):
-            rows.append(run(f"{matcher}, consensus period", logs, matcher=matcher,
-                            period="consensus"))
-        rows.append(run("learned, true period", logs, matcher="learned",
-                        period=DEV_GAIT.period))
-        for matcher in ("template", "learned"):
-            rows.append(run(f"{matcher}, phased from start", logs, matcher=matcher,
-                            align_channel=None))
-        rows.append(run("learned, standardised logs", standardised(logs), matcher="learned"))
+        rows.append(run("0.10.0 defaults (learned, channel 0)", logs, matcher="learned",
+                        align_channel=0))
+        rows.append(run("template, channel 0", logs, matcher="template", align_channel=0))
+        rows.append(run("auto, no positions", logs, n_positions=0))
+        rows.append(run("auto, own periods, from start", logs, align_channel=None))
+        rows.append(run("auto, true period", logs, period=DEV_GAIT.period))
+        rows.append(run("auto, standardised logs", standardised(logs)))
         default = log_classify.stride_weights
         log_classify.stride_weights = uniform_weights
         try:
-            rows.append(run("learned, strides alike", logs, matcher="learned"))
+            rows.append(run("auto, strides alike", logs))
         finally:
             log_classify.stride_weights = default
         shrinkage = log_table.LOG_SHRINKAGE

@@ -142,10 +142,10 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
 
     pending = []
     shared = None  # the consensus of one clock, once the sampled logs show one
+    own: dict[int, float] = {}  # the sampled logs' own periods (kept for them)
     need = [g for g in logs if g.phase is None and g.period is None and g.names == names]
     if period is None and align_channel == AUTO and not strict and len(need) >= 8:
         pick = need[::max(1, len(need) // PERIOD_SAMPLE)][:PERIOD_SAMPLE]
-        own = {}
         for g in pick:
             try:
                 own[id(g)] = estimate_period(g)
@@ -173,6 +173,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 periods[id(log)], sources[id(log)] = log.period, "header"
             elif shared is not None:
                 periods[id(log)], sources[id(log)] = shared, CONSENSUS
+            elif id(log) in own:
+                periods[id(log)], sources[id(log)] = own[id(log)], "estimated"
             else:
                 try:
                     periods[id(log)], sources[id(log)] = estimate_period(log), "estimated"
