@@ -214,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--baseline", action="store_true",
                    help="also the raw-window baselines (rhex-logs crossval --baseline) on the "
                         "angle-only sets")
+    p.add_argument("--beside", nargs="*", default=[],
+                   choices=["learned", "logistic", "mlp", "template"],
+                   help="also cross-validate these matchers (--matcher M, the other defaults "
+                        "kept) on the angle-only sets, reported beside the defaults")
     a = p.parse_args(argv)
     counts = diverged = None
     if not a.skip_convert:
@@ -241,6 +245,16 @@ def main(argv: list[str] | None = None) -> int:
         results[name] = summarise(r, wall)
         print(f"{name}: {100 * r['per_log_accuracy_counting_lost']:.1f}% of logs right "
               f"(lost counted wrong), {wall:.1f} s", flush=True)
+        for m in a.beside if "contacts" not in name else []:
+            r, wall = crossval(a.out / SETS[name], a.folds, ["--matcher", m])
+            results[name].setdefault("beside", {})[m] = {
+                "per_log_accuracy_counting_lost": r["per_log_accuracy_counting_lost"],
+                "per_stride_accuracy_all": r["per_stride_accuracy_all"], "lost": r["lost"],
+                "per_ground": {g: v["accuracy_counting_lost"]
+                               for g, v in r["per_ground"].items()},
+                "n_positions": r["n_positions"], "wall_s": wall}
+            print(f"{name}, --matcher {m}: {100 * r['per_log_accuracy_counting_lost']:.1f}% "
+                  f"of logs right, {wall:.1f} s", flush=True)
     if a.json:
         from rhex_gym.results_io import write_json_atomic
 

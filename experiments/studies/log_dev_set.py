@@ -102,11 +102,14 @@ def run(name: str, logs: list[JointLog], **kwargs) -> dict:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--per-ground", type=int, default=200)
-    p.add_argument("--seed", type=int, default=2)
-    p.add_argument("--json", type=Path, default=ROOT / "results" / "log_dev_set.json")
-    p.add_argument("--write", type=Path, default=None)
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--per-ground", type=int, default=200, help="runs per ground and set")
+    p.add_argument("--seed", type=int, default=2, help="seed of the runs")
+    p.add_argument("--json", type=Path, default=ROOT / "results" / "log_dev_set.json",
+                   help="write the results here")
+    p.add_argument("--write", type=Path, default=None,
+                   help="also write the clean set as CSV here, one folder per ground")
     a = p.parse_args()
     out = {"per_ground": a.per_ground, "seed": a.seed, "sets": {}}
     for set_name, perturb in SETS.items():

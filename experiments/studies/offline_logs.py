@@ -104,7 +104,7 @@ def env_as_robot(seeds: int, strides: int) -> list[dict]:
     rows = []
     for rate in (100.0, 20.0):
         logs = [hips_only(log, rate, label) for log, label in walks]
-        for matcher in ("template", "learned"):
+        for matcher in ("template", "learned", "auto"):
             r = cross_validate(logs, 5, 0, matcher=matcher)
             rows.append({"rate_hz": rate, "matcher": matcher, "logs": r["logs"],
                          "per_log_accuracy": r["per_log_accuracy"],
@@ -123,7 +123,7 @@ def synthetic(per_ground: int) -> list[dict]:
     rows = []
     for case in cases:
         logs = synthetic_logs(per_ground, seed=0, strides=(3.0, 3.0), **case)
-        for matcher in ("template", "learned"):
+        for matcher in ("template", "learned", "auto"):
             r = cross_validate(logs, 5, 0, matcher=matcher)
             rows.append({**case, "strides_per_log": 3.0, "matcher": matcher,
                          "logs": r["logs"], "per_log_accuracy": r["per_log_accuracy"],
@@ -151,8 +151,10 @@ def period_accuracy(logs_per_case: int = 200) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0].replace("``", ""))
-    p.add_argument("--out", type=Path, default=ROOT / "results" / "offline_logs.json")
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0].replace("``", ""),
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--out", type=Path, default=ROOT / "results" / "offline_logs.json",
+                   help="write the results here")
     p.add_argument("--seeds", type=int, default=6, help="env logs per Table I ground")
     p.add_argument("--strides", type=int, default=24, help="strides per env log")
     p.add_argument("--per-ground", type=int, default=10, help="synthetic logs per ground")
