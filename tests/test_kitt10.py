@@ -91,6 +91,24 @@ def test_converts_the_judged_layout_and_runs_the_benchmark(tmp_path):
         assert s["period_sources"] == {"consensus": 18}  # one clock, found from the data
 
 
+def test_build_then_classify_one_run_with_the_tables_clock(tmp_path, capsys):
+    from wrappers.logs import LogTable
+    from wrappers.logs.cli import main as logs_main
+
+    repo = tmp_path / "repo"
+    out = tmp_path / "csv"
+    kitt10.convert(repo, make_repo(repo), out)
+    table = tmp_path / "t.npz"
+    assert logs_main(["build", str(out / "no_noise"), "--out", str(table)]) == 0
+    t = LogTable.load(table)
+    assert t.one_clock and t.align_channel is None and t.n_positions == 3
+    res = tmp_path / "one.json"
+    assert logs_main(["classify", str(out / "no_noise" / "mud" / "job00002.csv"), "--table",
+                      str(table), "--json", str(res)]) == 0
+    r = json.loads(res.read_text())
+    assert r["log_label"] == "mud" and r["period"] == t.period and len(r["labels"]) == 3
+
+
 def test_a_run_in_another_format_is_named(tmp_path):
     with pytest.raises(kitt10.ConvertError, match=r"line 2: 3 fields"):
         kitt10.parse_run("1;" + ";".join(["0"] * 24) + ";\n1;2;3;\n", "x.txt")

@@ -276,6 +276,8 @@ def classify_paths(paths: list[str], table, period: float | None, fmt: LogFormat
             failures.append(failure(e, path))
     out = []
     if isinstance(table, LogTable):
+        if period is None and table.one_clock:  # the table's logs ran one clock: its period
+            period = table.period
         cache: dict = {}
         cut = stride_logs([log for _, log in logs], table.k, period, table.derivatives,
                           table.align_channel, cache, strict=strict,
@@ -369,6 +371,9 @@ def run_build(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
                         a.period if isinstance(a.period, float) else None, cut.align_channel,
                         periods=cut.periods)
     table.period = cut.consensus
+    table.one_clock = a.period is None and cut.consensus is not None and all(
+        cut.sources[id(g)] == CONSENSUS for g in cut.logs if g.phase is None and
+        g.period is None)
     table.save(a.out)
     if a.json:
         write_json(a.json, {"table": str(a.out), "logs": len(cut.logs), **table.fit_info(),

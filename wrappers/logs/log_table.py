@@ -138,6 +138,8 @@ class LogTable:
     positions: list[np.ndarray] | None = None  # per ground (S_g,): stride index from start
     n_positions: int = 0  # strides from a log's start with a matcher of their own
     seed: int = 0  # of the learned matchers' start and calibration split
+    one_clock: bool = False  # its logs ran one clock of ``period``: a log classified alone
+    # against it takes that period (the markers of a positional table are phased by it)
 
     def __post_init__(self) -> None:
         if self.matcher not in LOG_MATCHERS:
@@ -282,7 +284,8 @@ class LogTable:
         meta = {"format": LOG_TABLE_FORMAT, "kind": "log_table", "labels": self.labels,
                 "names": list(self.names), "k": self.k, "derivatives": self.derivatives,
                 "align_channel": self.align_channel, "matcher": self.matcher,
-                "period": self.period, "n_positions": self.n_positions, "seed": self.seed}
+                "period": self.period, "n_positions": self.n_positions, "seed": self.seed,
+                "one_clock": self.one_clock}
         buf = io.BytesIO()
         np.savez(buf, meta=np.array(json.dumps(meta)),
                  **{f"samples_{g}": s for g, s in enumerate(self.samples)},
@@ -308,4 +311,4 @@ class LogTable:
         return cls(meta["labels"], samples, tuple(meta["names"]), meta["k"],
                    meta["derivatives"], meta["align_channel"], meta["matcher"], groups,
                    meta.get("period"), positions, meta.get("n_positions", 0),
-                   meta.get("seed", 0))
+                   meta.get("seed", 0), meta.get("one_clock", False))
