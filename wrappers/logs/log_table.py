@@ -11,7 +11,9 @@ by its standard deviation over all the table's markers (``scale``), then
   small net (``mlp.Mlp``, both trained in torch);
 - ``auto`` (the default): whichever of ``learned`` and ``logistic`` labels more of the
   held-out 20% of the table's logs right (``AUTO_CANDIDATES``; ties: the smaller held-out
-  cross-entropy), then refitted on every log; ``fit_info`` says which won.
+  cross-entropy), then refitted on every log; ``fit_info`` says which won. For the choice,
+  ``logistic`` trains on at most ``AUTO_MAX_ROWS`` strides of each slot (a speed cap that
+  kitt10's 4300 per slot do not reach); the winner is refitted on all of them.
 
 Every learned matcher gives calibrated log posteriors: its temperature is fitted on the 20%
 of the table's logs held out (whole logs, per ground), so that a log's strides add
@@ -47,6 +49,7 @@ LOG_TABLE_FORMAT = 2
 LOG_MATCHERS = ("auto", "learned", "logistic", "mlp", "template")
 DEFAULT_MATCHER = "auto"
 AUTO_CANDIDATES = ("learned", "logistic")  # what ``auto`` chooses among
+AUTO_MAX_ROWS = 8000  # strides a torch candidate trains on for ``auto``'s choice (speed)
 LOG_SHRINKAGE = "ledoit-wolf"  # the LDA's shrinkage, as the training markers call for
 
 
@@ -201,7 +204,9 @@ class LogTable:
             for v in slots:
                 rows = slot == v
                 m = _new(kind, self.seed)
-                lp[rows[held]] = m.fit_held(x[rows], y[rows], n, held[rows])
+                cap = {} if kind == "learned" or self.matcher != "auto" else \
+                    {"max_rows": AUTO_MAX_ROWS}
+                lp[rows[held]] = m.fit_held(x[rows], y[rows], n, held[rows], **cap)
                 subs[v] = m
             per_log = np.zeros((len(logs), n))
             np.add.at(per_log, np.searchsorted(logs, hg), lp)

@@ -129,13 +129,18 @@ class Mlp:
         self.scale = x.std(axis=0) + 1e-9
 
     def fit_held(self, x: np.ndarray, y: np.ndarray, n_classes: int,
-                 held: np.ndarray) -> np.ndarray:
-        """Train on the rows not ``held``, fit the temperature on the ``held`` rows; their
-        calibrated log posteriors (held rows, n_classes), for a choice among matchers."""
+                 held: np.ndarray, max_rows: int | None = None) -> np.ndarray:
+        """Train on the rows not ``held`` (at most ``max_rows`` of them, drawn by the seed),
+        fit the temperature on the ``held`` rows; their calibrated log posteriors (held
+        rows, n_classes), for a choice among matchers."""
         self._standardise(x, n_classes)
         z = self._inputs(np.asarray(x, dtype=np.float64))
         y = np.asarray(y, dtype=np.int64)
-        self.params = self._train(z[~held], y[~held], n_classes, self.iterations)
+        train = np.flatnonzero(~held)
+        if max_rows is not None and len(train) > max_rows:
+            train = np.sort(np.random.default_rng(self.seed).choice(train, max_rows,
+                                                                     replace=False))
+        self.params = self._train(z[train], y[train], n_classes, self.iterations)
         logits = self._logits(self.params, z[held])
         self.temperature = best_temperature(logits, y[held])
         return _log_softmax(logits / self.temperature)
