@@ -187,6 +187,47 @@ def crossval(folder: Path, folds: int, extra: list[str]) -> tuple[dict, float]:
     return r, wall
 
 
+ABLATIONS = (  # (name, set, crossval keyword arguments, runs per ground or None: all)
+    ("0.10.0's learned, one period for all", "clean",
+     {"matcher": "learned", "align_channel": 0, "period": "consensus"}, None),
+    ("learned, one matcher for every stride", "clean",
+     {"matcher": "learned", "n_positions": 0}, None),
+    ("auto, one matcher for every stride", "clean", {"n_positions": 0}, None),
+    ("auto, the CPG's true period (2.655 s)", "clean", {"period": 2.655}, None),
+    ("auto, clean, 99 runs per ground (the noisy set's size)", "clean", {}, 99),
+)
+
+
+def ablations(out: Path, folds: int) -> list[dict]:
+    """What each choice of the defaults buys (``ABLATIONS``), in this process."""
+    from wrappers.logs import cross_validate, read_labelled_logs
+
+    rows, cache = [], {}
+    for name, which, kwargs, per_ground in ABLATIONS:
+        if which not in cache:
+            cache[which] = read_labelled_logs([out / SETS[which]])
+        logs = cache[which]
+        if per_ground is not None:
+            seen: dict[str, int] = {}
+            keep = []
+            for log in logs:
+                seen[log.label] = seen.get(log.label, 0) + 1
+                if seen[log.label] <= per_ground:
+                    keep.append(log)
+            logs = keep
+        start = time.perf_counter()
+        r = cross_validate(logs, folds, 0, **kwargs)
+        rows.append({"row": name, "set": which, "kwargs": kwargs, "logs": r["logs"],
+                     "per_log_accuracy_counting_lost": r["per_log_accuracy_counting_lost"],
+                     "per_stride_accuracy_all": r["per_stride_accuracy_all"],
+                     "chosen": r["chosen"], "n_positions": r["n_positions"],
+                     "period_sources": r["period_sources"],
+                     "wall_s": time.perf_counter() - start})
+        print(f"ablation {name}: {100 * rows[-1]['per_log_accuracy_counting_lost']:.1f}% of "
+              f"{r['logs']} logs right", flush=True)
+    return rows
+
+
 def summarise(r: dict, wall: float) -> dict:
     """What results/kitt10.json keeps of one cross-validation (every key the CLI's JSON has
     but the per-log rows and fold lists)."""
@@ -218,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
                    choices=["learned", "logistic", "mlp", "template"],
                    help="also cross-validate these matchers (--matcher M, the other defaults "
                         "kept) on the angle-only sets, reported beside the defaults")
+    p.add_argument("--ablations", action="store_true",
+                   help="also what each default buys (ABLATIONS: in-process crossval runs)")
     a = p.parse_args(argv)
     counts = diverged = None
     if not a.skip_convert:
@@ -255,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
                 "n_positions": r["n_positions"], "wall_s": wall}
             print(f"{name}, --matcher {m}: {100 * r['per_log_accuracy_counting_lost']:.1f}% "
                   f"of logs right, {wall:.1f} s", flush=True)
+    if a.ablations:
+        results["ablations"] = ablations(a.out, a.folds)
     if a.json:
         from rhex_gym.results_io import write_json_atomic
 
