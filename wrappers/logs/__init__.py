@@ -5,7 +5,8 @@ a given period or one estimated from the signal; markers, ``strides``) -> ``buil
 labelled logs and ``classify_log`` (``classify``), ``cross_validate`` by log (``crossval``,
 which lists the logs it cannot use instead of stopping). Logs with the
 env's own channels are classified exactly as the online wrapper does (``env_logs``). The
-console script is ``rhex-logs`` (``cli``). Pure numpy, like the rest of ``wrappers``.
+console script is ``rhex-logs`` (``cli``). numpy; torch only to train the ``logistic`` and
+``mlp`` matchers and the raw-window baselines (``mlp``), imported when they train.
 """
 
 from .classify import LogLabels, build_table, classify_log

@@ -16,10 +16,12 @@ walks, ``experiments/studies/offline_logs.py``, ``results/offline_logs.json``).
 
 Short logs that start from rest have few steady strides, or none, so every stride counts,
 weighted by how near it is to steady (``stride_weights``): 1 inside the steady ball, and
-(threshold / d)^2 beyond. The per-log label is, for a probabilistic table (``learned``,
-``mlp``), the ground of the largest weighted sum of the strides' log posteriors (a product
-of probabilities); for ``template``, the label of the log's weighted mean marker. The
-agreement is the weighted share of strides whose own label is the log's.
+(threshold / d)^2 beyond; a stride that a positional table matches by its index from the
+log's start (``choose_positions``, ``log_table``) weighs 1. The per-log label is, for a
+probabilistic table (every matcher but ``template``), the ground of the largest weighted sum
+of the strides' log posteriors (a product of probabilities); for ``template``, the label of
+the log's weighted mean marker. The agreement is the weighted share of strides whose own
+label is the log's.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """``rhex-logs``: classify the joint logs of a periodic legged robot (installed with the
 package).
 
-    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz [--matcher template|learned|mlp]
-        [--k 32] [--derivatives] [--period S] [--align-channel 0|start] [--strict]
+    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz
+        [--matcher auto|learned|logistic|mlp|template] [--k 32] [--derivatives] [--period S]
+        [--align-channel auto|start|N] [--strict]
     rhex-logs classify LOG... --table TABLE [--period S] [--json OUT] [--plot OUT.png]
     rhex-logs crossval LOGS_OR_FOLDERS... [--folds 5] [--seed 0] [--matcher ...] [--json OUT]
         [--baseline] [--strict]
@@ -12,7 +13,8 @@ folder per ground). ``classify``: per-stride labels, steady flags and the per-lo
 JSON and a plot; ``--table`` is a table made by ``build``, or, for the env's own logs
 (``rhex-gym log-walk``), a marker table of the wrapper (a shipped name such as ``grounds``
 or an ``.npz`` of ``rhex-gym build-table``). ``crossval``: accuracy per log and per stride,
-cross-validated by log, and with ``--baseline`` a raw-window net on the same folds. A log
+cross-validated by log, and with ``--baseline`` raw-window models (logistic regression and
+a small net) on the same folds. A log
 that cannot be used is listed with its reason and the rest go on (``--strict``: stop at the
 first). File format: ``wrappers/logs/io.py``.
 """

@@ -14,10 +14,13 @@ torch is imported only to train (``fit``); the trained weights are numpy arrays,
 ``log_proba`` is numpy, so that a fitted table classifies without torch. Install torch with
 ``pip install "rhex_gym[train]"`` (or any CPU wheel of torch >= 2.3).
 
-Settings (``LOGISTIC_L2`` 1e-4, 100 iterations; the net: 32 tanh units, L2 1e-3) were chosen by
-a few trials on kitt10's clean runs (``experiments/kitt10.py``) and checked on the
-development set (``experiments/studies/log_dev_set.py``); ``docs/offline_logs.md`` has the
-figures.
+Settings: logistic regression's L2 (1e-4) and iterations (100) were chosen by a few trials
+on kitt10's runs (L2 1e-5 to 1e-2, 100 to 300 iterations, by stride position, per log:
+1e-3 lost 1.8 points clean, 1e-2 lost 7.5 on the noisy runs, 1e-5 and 300 iterations gained
+0.3 clean at three times the cost);
+the net's (32 tanh units, L2 1e-3) were not tuned. ``docs/offline_logs.md`` has what they
+give on kitt10's runs (``experiments/kitt10.py``) and the development set
+(``experiments/studies/log_dev_set.py``).
 """
 
 from __future__ import annotations
