@@ -6,13 +6,16 @@ wall time of the command itself on a folder of logs (reading included), as a use
     python experiments/benchmark_logs.py [--logs 7000] [--runs 3] [--matchers auto learned]
         [--cli /work/kitt10_csv/no_noise] [--json results/benchmark_logs.json]
 
-Prints the seconds of each run and their median; the target is under 60 s.
+Prints the seconds of each run (wall, and CPU: on a machine whose cores other jobs share,
+the wall time grows with their load, the CPU time much less) and their median; the target
+is under 60 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -36,15 +39,25 @@ def cli_times(folder: Path, runs: int) -> dict:
     exe = Path(sys.executable).with_name("rhex-logs")
     cmd = [str(exe), "crossval", str(folder), "--folds", "5"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    times, last = [], ""
+    times, cpu, last = [], [], ""
     for run in range(runs):
         t0 = time.perf_counter()
+        c0 = _children_cpu()
         done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
         times.append(time.perf_counter() - t0)
+        cpu.append(_children_cpu() - c0)
         last = done.stdout.strip().splitlines()[0]
-        print(f"cli: run {run + 1}: {times[-1]:.1f} s ({last})", flush=True)
+        print(f"cli: run {run + 1}: {times[-1]:.1f} s wall, {cpu[-1]:.1f} s CPU ({last})",
+              flush=True)
     return {"command": " ".join(["rhex-logs", *cmd[1:]]), "seconds": times,
-            "median_s": statistics.median(times), "printed": last}
+            "median_s": statistics.median(times), "cpu_seconds": cpu,
+            "median_cpu_s": statistics.median(cpu), "printed": last}
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished children."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:
@@ -62,20 +75,23 @@ def main() -> None:
     a = p.parse_args()
     rows = []
     for matcher in a.matchers if a.logs > 0 else []:
-        times, acc = [], None
+        times, cpu, acc = [], [], None
         for run in range(a.runs):
             logs = synthetic_logs(a.logs // GROUNDS, seed=run, grounds=GROUNDS,
                                   strides=(STRIDES, STRIDES), channels=CHANNELS, rate=RATE,
                                   period=PERIOD)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = cross_validate(logs, 5, 0, matcher=matcher)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             acc = r["per_log_accuracy"]
             print(f"{matcher}: run {run + 1}: {len(logs)} logs of {len(logs[0].t)} rows and "
                   f"{logs[0].channels.shape[1]} channels in {times[-1]:.1f} s "
+                  f"({cpu[-1]:.1f} s CPU) "
                   f"({100 * acc:.1f}% of logs right)", flush=True)
         rows.append({"matcher": matcher, "logs": len(logs), "seconds": times,
-                     "median_s": statistics.median(times), "per_log_accuracy": acc})
+                     "median_s": statistics.median(times), "cpu_seconds": cpu,
+                     "median_cpu_s": statistics.median(cpu), "per_log_accuracy": acc})
         print(f"{matcher}: median {statistics.median(times):.1f} s of {a.runs} runs")
     cli = cli_times(a.cli, a.runs) if a.cli is not None else None
     if cli:
