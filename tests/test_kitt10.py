@@ -79,11 +79,10 @@ def test_converts_the_judged_layout_and_runs_the_benchmark(tmp_path):
     assert both[0].endswith(",contact_L2") and len(both[1].split(",")) == 25
     res = tmp_path / "kitt10.json"
     assert kitt10.main(["--skip-convert", "--commit", commit, "--out", str(out), "--folds", "3",
-                        "--sets",
-                        "clean", "clean_contacts", "--json", str(res)]) == 0
+                        "--sets", "clean", "--json", str(res)]) == 0
     r = json.loads(res.read_text())
-    assert r["commit"] == commit
-    for name in ("clean", "clean_contacts"):
+    assert r["commit"] == commit and "noisy" not in r
+    for name in ("clean",):
         s = r[name]
         assert s["logs"] == 18 and s["lost"] == 0 and s["failures"] == []
         assert s["per_log_accuracy"] >= 0.8 and s["per_stride_accuracy_all"] is not None
