@@ -84,3 +84,13 @@ def test_torch_is_imported_only_to_train():
     code = ("import sys, wrappers, wrappers.logs, wrappers.logs.cli, wrappers.logs.baseline; "
             "assert 'torch' not in sys.modules, 'torch imported'")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_auto_without_torch_falls_back_to_lda(monkeypatch):
+    from wrappers.logs import build_table, log_table
+    from wrappers.logs.synthetic import synthetic_logs
+
+    monkeypatch.setattr(log_table, "torch_available", lambda: False)
+    with pytest.warns(UserWarning, match="without torch"):
+        t = build_table(synthetic_logs(4, seed=0, grounds=3), align_channel=0)
+    assert t.fit_info()["chosen"] == "learned"

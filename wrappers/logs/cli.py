@@ -353,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
             run_classify(a)
         else:
             run_crossval(a)
-    except (LogError, TableError, OSError) as e:
+    except (LogError, TableError, OSError, ImportError) as e:
         print(f"rhex-logs: error: {e}", file=sys.stderr)
         return 2
     return 0

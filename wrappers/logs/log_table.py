@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import io
 import json
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,12 +44,13 @@ import numpy as np
 
 from ..core.matchers import LdaMatcher, TemplateMatcher
 from .io import LogError, _write_atomic
-from .mlp import Mlp, _log_softmax, best_temperature, held_groups
+from .mlp import TORCH_HINT, Mlp, _log_softmax, best_temperature, held_groups, torch_available
 
 LOG_TABLE_FORMAT = 2
 LOG_MATCHERS = ("auto", "learned", "logistic", "mlp", "template")
 DEFAULT_MATCHER = "auto"
 AUTO_CANDIDATES = ("learned", "logistic")  # what ``auto`` chooses among
+NUMPY_MATCHERS = ("learned",)  # the candidates that train without torch
 AUTO_MAX_ROWS = 8000  # strides a torch candidate trains on for ``auto``'s choice (speed)
 LOG_SHRINKAGE = "ledoit-wolf"  # the LDA's shrinkage, as the training markers call for
 
@@ -190,6 +192,10 @@ class LogTable:
             len(np.unique(y[(slot == v) & ~held])) == n and (held & (slot == v)).any()
             for v in slots)
         kinds = AUTO_CANDIDATES if self.matcher == "auto" else (self.matcher,)
+        if self.matcher == "auto" and not torch_available():
+            warnings.warn(f"matcher 'auto' without torch chooses among {NUMPY_MATCHERS} only "
+                          f"({TORCH_HINT})", UserWarning, stacklevel=3)
+            kinds = tuple(k for k in kinds if k in NUMPY_MATCHERS)
         if not can_hold:  # too few logs to hold some out: uncalibrated, the first candidate
             kind = kinds[0]
             self.chosen = kind

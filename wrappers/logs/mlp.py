@@ -39,6 +39,13 @@ TEMPERATURES = np.exp(np.linspace(math.log(0.1), math.log(1000.0), 121))
 TORCH_HINT = 'the logistic and mlp matchers are trained in torch: pip install "rhex_gym[train]"'
 
 
+def torch_available() -> bool:
+    """torch can be imported (without importing it)."""
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
 def require_torch():
     """torch, or an ImportError that says how to install it."""
     try:
