@@ -46,6 +46,7 @@ from .strides import (
     resolve_align,
 )
 
+CONSENSUS_SOURCE = "consensus"  # a log given its table's one-clock period
 STEADY_REL = 0.02  # noise-free RMS change of a steady stride, in units of the channel spread
 
 
@@ -168,8 +169,12 @@ def strides_of(log: JointLog, k: int, period: float | None, derivatives: bool,
 def classify_log(log: JointLog, table: LogTable, period: float | None = None,
                  cache: dict | None = None, period_source: str | None = None) -> LogLabels:
     """Per-stride labels, steady flags and the per-log label of one log against ``table``
-    (``period_source``: what to report the period as, when the caller chose it)."""
+    (``period_source``: what to report the period as, when the caller chose it). A log
+    without a period of its own, against a table of logs of one clock (``one_clock``), takes
+    the table's period."""
     table.check_log(log.names, log.source)
+    if period is None and table.one_clock and log.phase is None and log.period is None:
+        period, period_source = table.period, period_source or CONSENSUS_SOURCE
     st, d, steady, threshold = strides_of(log, table.k, period, table.derivatives,
                                           table.align_channel, cache)
     scores = table.scores_many(st.markers)
