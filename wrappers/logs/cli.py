@@ -1,8 +1,9 @@
 """``rhex-logs``: classify the joint logs of a periodic legged robot (installed with the
 package).
 
-    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz [--matcher template|learned|mlp]
-        [--k 32] [--derivatives] [--period S] [--align-channel 0|start] [--strict]
+    rhex-logs build LOGS_OR_FOLDERS... --out TABLE.npz
+        [--matcher auto|learned|logistic|mlp|template] [--k 32] [--derivatives] [--period S]
+        [--align-channel auto|start|N] [--strict]
     rhex-logs classify LOG... --table TABLE [--period S] [--json OUT] [--plot OUT.png]
     rhex-logs crossval LOGS_OR_FOLDERS... [--folds 5] [--seed 0] [--matcher ...] [--json OUT]
         [--baseline] [--strict]
@@ -12,7 +13,8 @@ folder per ground). ``classify``: per-stride labels, steady flags and the per-lo
 JSON and a plot; ``--table`` is a table made by ``build``, or, for the env's own logs
 (``rhex-gym log-walk``), a marker table of the wrapper (a shipped name such as ``grounds``
 or an ``.npz`` of ``rhex-gym build-table``). ``crossval``: accuracy per log and per stride,
-cross-validated by log, and with ``--baseline`` a raw-window net on the same folds. A log
+cross-validated by log, and with ``--baseline`` raw-window models (logistic regression and
+a small net) on the same folds. A log
 that cannot be used is listed with its reason and the rest go on (``--strict``: stop at the
 first). File format: ``wrappers/logs/io.py``.
 """
@@ -23,6 +25,7 @@ import argparse
 import json
 import math
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -72,11 +75,11 @@ def _positive(kind):
 def _format_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("reading another robot's CSV logs")
     g.add_argument("--time-column", default=None,
-                   help=f"the time column (default: the first of {list(TIME_NAMES)} present)")
+                   help=f"the time column (None: the first of {list(TIME_NAMES)} present)")
     g.add_argument("--time-unit", default="s", choices=sorted(TIME_UNITS), help="its unit")
     g.add_argument("--channels", nargs="+", default=None, metavar="NAME_OR_PATTERN",
-                   help="the joint channels (names or patterns such as 'hip_*'; default: "
-                        "every other column)")
+                   help="the joint channels (names or patterns such as 'hip_*'; None: "
+                        "every other numeric column)")
     g.add_argument("--phase-column", default=PHASE, help="the clock phase column, if any")
     g.add_argument("--phase-unit", default="cycles", choices=sorted(PHASE_UNITS),
                    help="its unit")
@@ -90,8 +93,11 @@ def _format(a: argparse.Namespace) -> LogFormat:
 
 def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matcher", default=DEFAULT_MATCHER, choices=LOG_MATCHERS,
-                   help="Eq. 9 template distance, shrinkage LDA ('learned'), or a small "
-                        "calibrated net ('mlp')")
+                   help="'template': the paper's Eq. 9 distance to each ground's mean "
+                        "marker; 'learned': shrinkage LDA; 'logistic': logistic regression; "
+                        "'mlp': a small net (both trained in torch); 'auto': whichever of "
+                        "learned and logistic labels more of 20%% of the training logs held "
+                        "out right. All but the template give calibrated probabilities")
     p.add_argument("--k", type=_at_least_two, default=DEFAULT_LOG_K, help="marker bins per "
                    "stride (>= 2)")
     p.add_argument("--derivatives", action="store_true",
@@ -99,16 +105,19 @@ def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period", type=_period, default=None, metavar="S|consensus",
                    help="gait period [s], or 'consensus': the median of the periods estimated "
                         "for every log, for all of them (one open-loop clock for the whole data "
-                        "set). Default: each log's phase channel, header, or its own estimate, "
+                        "set). None: each log's phase channel, header, or its own estimate, "
                         "the consensus where none is found")
-    p.add_argument("--align-channel", type=_align, default=0, metavar="N|start|auto",
+    p.add_argument("--align-channel", type=_align, default=AUTO, metavar="N|start|auto",
                    help="without a phase channel, markers are phased from channel N's peak "
-                        "(from 0; default 0), or from each log's start ('start': every log "
-                        "starts at its clock's phase 0, as a CPG started with the log), or "
-                        "'auto': 'start' when the logs' first channels show them starting at "
-                        "one phase of their clock, else 0")
+                        "(from 0), or from each log's start ('start': every log starts at its "
+                        "clock's phase 0, as a CPG started with the log), or 'auto': 'start' "
+                        "when the logs' first channels show them starting at one phase of "
+                        "their clock, else 0. With 'auto' and no --period, logs that start "
+                        "together and whose estimated periods agree (one open-loop clock) all "
+                        "take their median period, and the first strides from each log's "
+                        "start get a matcher of their own")
     p.add_argument("--strict", action="store_true",
-                   help="stop at the first log that cannot be used (default: list it, go on)")
+                   help="stop at the first log that cannot be used (else: list it, go on)")
 
 
 def _at_least_two(text: str) -> int:
@@ -178,8 +187,30 @@ def load_table(spec: str):
                        f"shipped marker table: {shipped_tables()}")
     try:
         return LogTable.load(spec)
-    except LogError:
+    except LogError as e:
+        log_error = e
+    try:
         return MarkerTable.load(spec)
+    except TableError as e:
+        if "format_version" in str(e) or "made for another" in str(e):
+            raise  # a marker table, of another format or for another robot: say so
+        raise LogError(f"--table {spec}: not a table (neither a table of `rhex-logs build` "
+                       f"nor a marker table of the wrapper: {_first_reason(log_error, spec)})"
+                       ) from None
+
+
+def _is_npz(path: str) -> bool:
+    """The file is a zip archive (what ``np.savez`` writes)."""
+    import zipfile
+
+    return zipfile.is_zipfile(path)
+
+
+def _first_reason(e: Exception, spec: str) -> str:
+    """Why a file is not a log table, without its path and the numpy pickling advice."""
+    if not _is_npz(spec):
+        return "it is not an .npz archive"
+    return str(e).replace(f"{spec}: ", "").split(" (")[0]
 
 
 def classify_env_one(log, table) -> dict:
@@ -247,6 +278,8 @@ def classify_paths(paths: list[str], table, period: float | None, fmt: LogFormat
             failures.append(failure(e, path))
     out = []
     if isinstance(table, LogTable):
+        if period is None and table.one_clock:  # the table's logs ran one clock: its period
+            period = table.period
         cache: dict = {}
         cut = stride_logs([log for _, log in logs], table.k, period, table.derivatives,
                           table.align_channel, cache, strict=strict,
@@ -277,14 +310,16 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="rhex-logs", description=" ".join(
         __doc__.split("\n\n")[0].replace("``", "").split()))
     sub = p.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="a table from labelled logs")
+    defaults = argparse.ArgumentDefaultsHelpFormatter  # every option's default in its help
+    b = sub.add_parser("build", help="a table from labelled logs", formatter_class=defaults)
     b.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     b.add_argument("--out", type=Path, required=True, help="the table (.npz)")
     b.add_argument("--json", type=Path, default=None,
                    help="write what was built and the logs left out here")
     _marker_args(b)
     _format_args(b)
-    c = sub.add_parser("classify", help="per-stride and per-log labels of logs")
+    c = sub.add_parser("classify", help="per-stride and per-log labels of logs",
+                       formatter_class=defaults)
     c.add_argument("logs", nargs="+", help=".csv or .npz logs")
     c.add_argument("--table", required=True, help="a table of `rhex-logs build`, or a marker "
                    "table of the wrapper for the env's own logs")
@@ -295,9 +330,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="a PNG per log (LOG's name appended when several logs): labels over "
                         "time against the truth, and a stride's marker against its entry")
     c.add_argument("--strict", action="store_true",
-                   help="stop at the first log that cannot be used (default: list it, go on)")
+                   help="stop at the first log that cannot be used (else: list it, go on)")
     _format_args(c)
-    v = sub.add_parser("crossval", help="accuracy, cross-validated by log")
+    v = sub.add_parser("crossval", help="accuracy, cross-validated by log",
+                       formatter_class=defaults)
     v.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     v.add_argument("--folds", type=int, default=5, help="folds (logs, never strides, split)")
     v.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
@@ -317,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
             run_classify(a)
         else:
             run_crossval(a)
-    except (LogError, TableError, OSError) as e:
+    except (LogError, TableError, OSError, ImportError) as e:
         print(f"rhex-logs: error: {e}", file=sys.stderr)
         return 2
     return 0
@@ -337,6 +373,9 @@ def run_build(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
                         a.period if isinstance(a.period, float) else None, cut.align_channel,
                         periods=cut.periods)
     table.period = cut.consensus
+    table.one_clock = a.period is None and cut.consensus is not None and all(
+        cut.sources[id(g)] == CONSENSUS for g in cut.logs if g.phase is None and
+        g.period is None)
     table.save(a.out)
     if a.json:
         write_json(a.json, {"table": str(a.out), "logs": len(cut.logs), **table.fit_info(),
@@ -385,7 +424,10 @@ def run_crossval(a: argparse.Namespace) -> None:
                        matcher=a.matcher, k=a.k, derivatives=a.derivatives, period=a.period,
                        align_channel=a.align_channel)
     report_failures([LogFailure(f["log"], f["reason"]) for f in r["failures"]])
-    print(f"{r['logs']} logs in {r['folds']} folds ({a.matcher}): "
+    chosen = Counter(t.get("chosen", a.matcher) for t in r["tables"])
+    how = a.matcher if a.matcher != "auto" else "auto, chose " + ", ".join(
+        f"{m} in {n} of {len(r['tables'])} folds" for m, n in chosen.most_common())
+    print(f"{r['logs']} logs in {r['folds']} folds ({how}): "
           f"{100 * r['per_log_accuracy']:.1f}% of logs right, "
           f"{100 * r['per_stride_accuracy_all']:.1f}% of {r['strides']} strides"
           + ("" if not r["steady_strides"] else
@@ -401,8 +443,10 @@ def run_crossval(a: argparse.Namespace) -> None:
     if base is not None:
         print(f"baseline (a net on each log's first {base['window_s']:g} s of raw samples, "
               f"same folds): " + ("no log long enough" if base["per_log_accuracy"] is None
-                                  else f"{100 * base['per_log_accuracy']:.1f}% of "
-                                       f"{base['logs']} logs right"))
+                                  else ", ".join(
+                                      f"{name} {100 * m['per_log_accuracy']:.1f}%"
+                                      for name, m in base["models"].items()) +
+                                  f" of {base['logs']} logs right"))
     if a.json:
         write_json(a.json, r)
 

@@ -21,6 +21,7 @@ import numpy as np
 from .classify import build_table, classify_log, ground_of, strides_of
 from .failures import FAILURE_KINDS, LogFailure, failure  # noqa: F401
 from .io import JointLog, LogError
+from .log_table import DEFAULT_MATCHER
 from .strides import (
     AUTO,
     DEFAULT_LOG_K,
@@ -50,6 +51,20 @@ class StridedLogs:
 
 
 CONSENSUS = "consensus"  # period=: every log without a phase channel takes the consensus
+ONE_CLOCK_SPREAD = 0.02  # the estimated periods' interquartile range / median of one clock
+PERIOD_SAMPLE = 256  # logs whose periods are estimated first, to find one clock
+
+
+def one_clock(periods: list[float], start_together: bool) -> bool:
+    """The logs run one open-loop clock: they start at one phase of it (``shared_start``)
+    and their estimated periods agree (interquartile range within ``ONE_CLOCK_SPREAD`` of
+    the median). Each log's own estimate is then worse than their median: a short log from
+    rest holds a start-up transient that pulls its estimate, and one period for every log
+    phases every marker alike."""
+    if not start_together or len(periods) < 8:
+        return False
+    q1, med, q3 = np.percentile(periods, [25, 50, 75])
+    return bool(q3 - q1 <= ONE_CLOCK_SPREAD * med)
 
 
 def check_settings(logs: list[JointLog], k: int, period, align_channel) -> None:
@@ -77,7 +92,7 @@ def majority_channels(logs: list[JointLog]) -> tuple[str, ...] | None:
 
 def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 period: float | str | None = None, derivatives: bool = False,
-                align_channel: int | str | None = 0, cache: dict | None = None,
+                align_channel: int | str | None = AUTO, cache: dict | None = None,
                 strict: bool = False, labelled: bool = False,
                 progress: Callable[[int, int], None] | None = None,
                 fallback_period: float | None = None) -> StridedLogs:
@@ -85,9 +100,13 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
     (phase channel, header, or estimated; the consensus where none is found); "consensus":
     the consensus for every log without a phase channel or a header period (one open-loop
     clock for the whole data set, whose period each short log estimates less well than all
-    of them together). ``align_channel``: a channel, None (from each log's start), or "auto":
-    from each log's start when the logs without a phase channel start at one phase of their
-    clock (``strides.shared_start`` on the first channel), else the first channel.
+    of them together). ``align_channel``: a channel, None (from each log's start), or "auto"
+    (the default): from each log's start when the logs without a phase channel start at one
+    phase of their clock (``strides.shared_start`` on the first channel), else the first
+    channel. With "auto" and no ``period``, logs that run one clock (``one_clock``, judged
+    on the periods of up to ``PERIOD_SAMPLE`` logs spread over the set, estimated first)
+    all take the consensus period (``period_source`` "consensus"); the others estimate
+    theirs.
     Logs whose channels are not the majority's are left out (a table takes one set), and,
     with ``labelled``, logs without a ground. A log whose own period fails to cut is tried
     with the consensus. ``cache``: ``classify.strides_of``'s; ``progress``: called with (logs
@@ -122,6 +141,22 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         return True
 
     pending = []
+    shared = None  # the consensus of one clock, once the sampled logs show one
+    own: dict[int, float] = {}  # the sampled logs' own periods (kept for them)
+    need = [g for g in logs if g.phase is None and g.period is None and g.names == names]
+    if period is None and align_channel == AUTO and not strict and len(need) >= 8:
+        pick = need[::max(1, len(need) // PERIOD_SAMPLE)][:PERIOD_SAMPLE]
+        for g in pick:
+            try:
+                own[id(g)] = estimate_period(g)
+            except USE_ERRORS:
+                pass
+        if own:
+            known = [g for g in pick if id(g) in own]
+            found, r = resolve_align(known, [own[id(g)] for g in known])
+            if one_clock(list(own.values()), found is None):
+                shared = float(np.median(list(own.values())))
+                align_channel, start_r = None, r
     for i, log in enumerate(logs):
         try:
             if log.names != names:
@@ -136,6 +171,10 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
                 periods[id(log)], sources[id(log)] = float(period), "given"
             elif log.period is not None:
                 periods[id(log)], sources[id(log)] = log.period, "header"
+            elif shared is not None:
+                periods[id(log)], sources[id(log)] = shared, CONSENSUS
+            elif id(log) in own:
+                periods[id(log)], sources[id(log)] = own[id(log)], "estimated"
             else:
                 try:
                     periods[id(log)], sources[id(log)] = estimate_period(log), "estimated"
@@ -148,7 +187,8 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         if progress is not None:
             progress(i + 1, 2 * n)
     estimated = [periods[id(g)] for g in logs if sources.get(id(g)) == "estimated"]
-    consensus = float(np.median(estimated)) if estimated else fallback_period
+    consensus = shared if shared is not None else \
+        float(np.median(estimated)) if estimated else fallback_period
     for log, e in pending:
         if consensus is None:
             reason = failure(e, log.source).reason.split("; give the gait period")[0]
@@ -160,7 +200,7 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
         for log in logs:
             if sources.get(id(log)) == "estimated" and id(log) in periods:
                 periods[id(log)], sources[id(log)] = consensus, CONSENSUS
-    concentration = math.nan
+    concentration = math.nan if shared is None else start_r
     if align_channel == AUTO:
         known = [g for g in logs if id(g) in periods]
         align_channel, concentration = resolve_align(known, [periods[id(g)] for g in known])
@@ -176,6 +216,14 @@ def stride_logs(logs: list[JointLog], k: int = DEFAULT_LOG_K,
     usable = [g for g in logs if id(g) in periods]
     return StridedLogs(usable, periods, sources, consensus, failures, align_channel,
                        concentration)
+
+
+def ground_of_source(source: str) -> str:
+    """The ground folder a lost log sat in (``logs/<ground>/<log>``), for counting it."""
+    parts = source.replace("\\", "/").split("/")
+    if len(parts) < 2 or not parts[-2]:
+        raise LogError(f"{source}: no ground folder")
+    return parts[-2]
 
 
 def folds_by_log(logs: list[JointLog], folds: int, seed: int = 0) -> list[list[int]]:
@@ -207,7 +255,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     cache: dict = {}
     k = table_args.get("k", DEFAULT_LOG_K)
     args = {key: table_args.get(key, default) for key, default in
-            (("period", None), ("derivatives", False), ("align_channel", 0))}
+            (("period", None), ("derivatives", False), ("align_channel", AUTO))}
     cut = stride_logs(logs, k, cache=cache, strict=strict, labelled=True,
                       progress=None if progress is None else
                       (lambda d, n: progress("strides", d, n)), **args)
@@ -223,7 +271,7 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     for f, test in enumerate(assignment):
         held = set(test)
         train = [usable[i] for i in range(len(usable)) if i not in held]
-        table = build_table(train, **table_args, cache=cache, periods=cut.periods)
+        table = build_table(train, **table_args, cache=cache, periods=cut.periods, seed=seed)
         tables.append(table.fit_info())
         for i in test:
             log = usable[i]
@@ -249,7 +297,25 @@ def cross_validate(logs: list[JointLog], folds: int = 5, seed: int = 0, strict: 
     confusion = {t: {p: sum(r["truth"] == t and r["label"] == p for r in rows) for p in grounds}
                  for t in grounds}
     right = sum(r["right"] for r in rows)
+    lost_by = Counter()
+    for x in lost:
+        try:
+            lost_by[ground_of_source(x.source)] += 1
+        except LogError:
+            pass
+    per_ground = {}
+    for g in grounds:
+        mine = [r for r in rows if r["truth"] == g]
+        if mine or lost_by[g]:
+            hit = sum(r["right"] for r in mine)
+            per_ground[g] = {"logs": len(mine), "right": hit, "lost": lost_by[g],
+                             "accuracy": hit / len(mine) if mine else None,
+                             "accuracy_counting_lost": hit / (len(mine) + lost_by[g])}
+    chosen = Counter(t.get("chosen", t["matcher"]) for t in tables)
     return {"logs": len(rows), "folds": len(assignment),
+            "matcher": table_args.get("matcher", DEFAULT_MATCHER), "chosen": dict(chosen),
+            "n_positions": [t.get("n_positions", 0) for t in tables],
+            "per_ground": per_ground,
             "per_log_accuracy": right / len(rows),
             "per_log_accuracy_counting_lost": right / (len(rows) + len(lost)),
             "per_stride_accuracy": stride_right / stride_n if stride_n else None,
