@@ -94,3 +94,21 @@ def test_auto_without_torch_falls_back_to_lda(monkeypatch):
     with pytest.warns(UserWarning, match="without torch"):
         t = build_table(synthetic_logs(4, seed=0, grounds=3), align_channel=0)
     assert t.fit_info()["chosen"] == "learned"
+
+
+def test_outputs_are_checked_before_the_work_and_a_negative_seed_is_refused(tmp_path, capsys):
+    log = synthetic_log(1, channels=2, rate=20.0, strides=3.0, rng=np.random.default_rng(0))
+    path = tmp_path / "g0" / "run.csv"
+    path.parent.mkdir()
+    write_log(JointLog(log.t, log.channels, ("hip", "knee")), path)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert logs_main(["build", str(tmp_path / "g0"), "--out", str(blocker / "t.npz")]) == 2
+    err = capsys.readouterr().err
+    assert f"--out '{blocker / 't.npz'}' cannot be written" in err and ".partial" not in err
+    assert logs_main(["classify", str(path), "--table", "grounds", "--json",
+                      str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        logs_main(["crossval", str(tmp_path), "--seed", "-1"])
+    assert "must be a whole number >= 0, got -1" in capsys.readouterr().err

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections import Counter
 from pathlib import Path
@@ -48,6 +49,30 @@ from .io import (
 )
 from .log_table import DEFAULT_MATCHER, LOG_MATCHERS, LogTable
 from .strides import AUTO, DEFAULT_LOG_K
+
+
+def check_output(path: Path, flag: str) -> None:
+    """Refuse an output path that cannot be written, before the work: a folder, a path under
+    a file, a folder that cannot be written to (tried with a temporary file). The error names
+    the user's path. (``rhex_gym.results_io.check_writable`` does the same for the env's
+    commands; the classifier's package cannot import it.)"""
+    import tempfile
+
+    path = Path(path)
+    if path.is_dir():
+        raise LogError(f"{flag} {str(path)!r} is a folder; give a file name")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise LogError(f"{flag} {str(path)!r} cannot be written: {str(parent)!r} is a file, "
+                       "not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        raise LogError(f"{flag} {str(path)!r} cannot be written: {e.strerror or e}") from None
 
 
 def seed_value(value: str) -> int:
@@ -336,7 +361,8 @@ def main(argv: list[str] | None = None) -> int:
                        formatter_class=defaults)
     v.add_argument("paths", nargs="+", help="log files, ground folders, or a folder of them")
     v.add_argument("--folds", type=int, default=5, help="folds (logs, never strides, split)")
-    v.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
+    v.add_argument("--seed", type=seed_value, default=0,
+                   help="seed of the fold assignment, >= 0")
     v.add_argument("--json", type=Path, default=None, help="write the results here")
     v.add_argument("--baseline", action="store_true",
                    help="also cross-validate a net on raw windows of each log, same folds")
@@ -347,6 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         _format(a)  # checks the units before any file is read
+        for flag in ("out", "json", "plot"):  # before any work: a run is not done to be lost
+            if getattr(a, flag, None) is not None:
+                check_output(getattr(a, flag), f"--{flag}")
         if a.cmd == "build":
             run_build(p, a)
         elif a.cmd == "classify":

@@ -521,6 +521,7 @@ def _write_atomic(path: Path, data: bytes) -> None:
     ``path``, not the temporary file."""
     tmp = path.with_name(f".{path.name}.partial")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_bytes(data)
         os.replace(tmp, path)
     except OSError as e:
