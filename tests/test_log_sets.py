@@ -323,12 +323,18 @@ def test_vectorised_harmonic_power_equals_one_fit_per_period():
     assert np.allclose(harmonic_power_chunked(t, z, periods), want, rtol=1e-9)
 
 
-def test_a_write_into_a_missing_folder_names_the_file_not_its_temporary(tmp_path, capsys):
+def test_a_write_into_a_missing_folder_makes_it_and_one_under_a_file_names_the_file(tmp_path,
+                                                                                     capsys):
     logs = synthetic_logs(3, seed=8, grounds=2)
     folder = ground_folders(tmp_path, logs, bad=False)
     target = tmp_path / "no" / "such" / "cv.json"
-    assert logs_main(["crossval", str(folder), "--folds", "2", "--json", str(target)]) == 2
+    assert logs_main(["crossval", str(folder), "--folds", "2", "--json", str(target)]) == 0
+    assert target.exists()  # as the env's commands: the folders are made at the write
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert logs_main(["crossval", str(folder), "--folds", "2", "--json",
+                      str(blocker / "cv.json")]) == 2
     err = capsys.readouterr().err
-    assert f"{target}: cannot write it" in err and ".partial" not in err
+    assert f"'{blocker / 'cv.json'}' cannot be written" in err and ".partial" not in err
     with pytest.raises(LogError, match="cannot write it"):
-        build_table(logs).save(tmp_path / "no" / "t.npz")
+        build_table(logs).save(blocker / "t.npz")
