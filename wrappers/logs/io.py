@@ -525,5 +525,8 @@ def _write_atomic(path: Path, data: bytes) -> None:
         tmp.write_bytes(data)
         os.replace(tmp, path)
     except OSError as e:
-        tmp.unlink(missing_ok=True)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # its folder is not one: nothing was written
+            pass
         raise LogError(f"{path}: cannot write it ({e.strerror or e})") from None
