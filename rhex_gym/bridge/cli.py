@@ -5,13 +5,16 @@
     rhex-gym build-table --out FILE.npz [--stiffness K ...] [--grounds sand mud ...] ...
     rhex-gym log-walk --out FILE.csv [--track table1] [--gait default] [--seed 0]
     rhex-gym calibrate --out FILE.npz [--robot FIELD=VALUE ...] [--sensor default] ...
+    rhex-gym build-clock-model --out FILE.npz [--episodes 6000] [--epochs 40] [--seed 1]
 
 ``walk``: one episode with a fixed gait, per segment. ``classify``: the same walk under the
 terrain-label wrapper, each stride's label against the true ground. ``build-table``: a
 marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` argument.
 ``log-walk``: a walk as a joint log (``walk_logs.py``), the file format of ``rhex-logs``.
 ``calibrate``: a marker table for one robot from its own walks on known grounds
-(``calibration.py``), and what it cost in strides.
+(``calibration.py``), and what it cost in strides. ``build-clock-model``: the clock model
+that labels every stride of any clock sequence (``clock_model_data.build_clock_model``,
+``wrappers.clock_model``), trained with torch on simulated strides.
 """
 
 from __future__ import annotations
@@ -183,9 +186,21 @@ def main(argv: list[str] | None = None) -> int:
                      help="library gaits to calibrate")
     cal.add_argument("--seed", type=seed_value, default=0, help="seed of the walks, >= 0")
     cal.add_argument("--json", type=Path, default=None, help="write the cost here (JSON)")
+    cm = sub.add_parser("build-clock-model", help="train the clock model (any clock sequence)",
+                        formatter_class=fmt)
+    cm.add_argument("--out", type=Path, required=True, help="write the model here (.npz)")
+    cm.add_argument("--episodes", type=int, default=6000, help="training episodes simulated")
+    cm.add_argument("--val-episodes", type=int, default=600,
+                    help="validation episodes (filter settings, unknown threshold)")
+    cm.add_argument("--epochs", type=int, default=40, help="training epochs")
+    cm.add_argument("--hidden", type=int, nargs="+", default=[256, 256],
+                    help="hidden layer widths")
+    cm.add_argument("--seed", type=seed_value, default=1, help="seed of episodes and training")
+    cm.add_argument("--jobs", type=int, default=None,
+                    help="worker processes (None: one per core)")
     a = p.parse_args(argv)
     parser = {"walk": w, "classify": c, "build-table": b, "log-walk": lw,
-              "calibrate": cal}[a.command]
+              "calibrate": cal, "build-clock-model": cm}[a.command]
     try:
         return run(parser, a)
     except (ValueError, TypeError, OSError) as e:  # a user's input the commands refused
@@ -195,6 +210,16 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
     """The chosen command (``p``: its parser, for errors)."""
+    if a.command == "build-clock-model":
+        from .clock_model_data import build_clock_model
+
+        if a.episodes < 1 or a.val_episodes < 1 or a.epochs < 1 or min(a.hidden) < 1:
+            p.error("--episodes, --val-episodes, --epochs and --hidden must be >= 1")
+        model = build_clock_model(a.out, a.episodes, a.val_episodes, a.seed, a.jobs,
+                                  tuple(a.hidden), a.epochs)
+        print(f"validation: {100 * model.metadata['validation']['filtered']:.2f}% right "
+              "from the 3rd stride on a ground")
+        return 0
     if a.command == "calibrate":
         if a.strides < 1:
             p.error(f"--strides must be >= 1, got {a.strides}")

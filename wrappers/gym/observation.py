@@ -14,6 +14,7 @@ from gymnasium.utils import RecordConstructorArgs
 
 from ..core.classifier import UNKNOWN, TerrainClassifier
 from ..core.table import DEFAULT_TABLE, SHIPPED_TABLES, MarkerTable, shipped_tables
+from ..core.clock_model import CombinedLabel, resolve_clock_model
 
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
@@ -232,6 +233,16 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             (``clock_entries.marker_simulation``); True: required; False: never (such
             strides get no label, with a warning). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
+        clock_model: static mode. A label on every stride for any clock sequence
+            (``wrappers.clock_model``, issue 34): where today's path is silent (a stride
+            not steady, or of a clock without entries: a stochastic policy's), the label is
+            the clock model's (a per-stride net over the stride's marker, torques and
+            clocks, filtered over strides); a steady stride matched by the table keeps the
+            table's label. None (default): the shipped model
+            (``wrappers/tables/clock_model.npz``) on a continuous-action env, none on a
+            discrete one; True: the shipped one, required; False: none (the labels of
+            earlier versions); or a path / ``ClockModel``. ``info["terrain_label"]["source"]``
+            says whose label is shown ("table", "clock_model", "held" or "").
 
     Example:
         >>> import gymnasium as gym
@@ -255,11 +266,12 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
                  label_age: bool = True, unknown: bool = False,
-                 simulate_clocks: bool | None = None):
+                 simulate_clocks: bool | None = None, clock_model=None):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
                                        flatten=flatten, max_terrains=max_terrains,
                                        dynamic_memory=dynamic_memory, label_age=label_age,
-                                       unknown=unknown, simulate_clocks=simulate_clocks)
+                                       unknown=unknown, simulate_clocks=simulate_clocks,
+                                       clock_model=clock_model)
         self.clock = LabelClock()
         self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
@@ -281,6 +293,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
+        model = resolve_clock_model(env.unwrapped, clock_model, mode)
+        self.clock_label = None if model is None else CombinedLabel(
+            model, {table.terrain_name(i): i for i in table.terrain_ids}, unknown)
         self.flatten = flatten
         self.terrain_space = label_space(self.n_labels, bool(label_age))
         inner = env.observation_space
@@ -311,6 +326,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 self.classifier.table = MarkerTable(self.classifier.k)
                 self.classifier._matchers.clear()
         self.classifier.reset()
+        if self.clock_label is not None:
+            self.clock_label.reset()
         self.clock.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
         self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
@@ -320,6 +337,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         lab = self.classifier.update(info["stride"])
+        source, cl = ("table" if lab.steady and lab.stride_label != -1 else ""), None
+        if self.clock_label is not None:
+            lab, source, cl = self.clock_label.update(lab, info["stride"])
         self._terrain = self._terrain_vector(lab)
         info = dict(info)
         held = self.terrain_ids.index(lab.held_label) if lab.held_label in self.terrain_ids \
@@ -327,4 +347,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
         info["terrain_label"] = {k: getattr(lab, k) for k in LABEL_INFO}
         info["terrain_label"]["name"] = "" if held is None else self.terrain_names[held]
+        info["terrain_label"]["source"] = source
+        if cl is not None:
+            info["terrain_label"]["clock_model"] = {"name": cl.name, "p": cl.p,
+                                                    "unknown": cl.unknown}
         return self.observation(obs), reward, terminated, truncated, info

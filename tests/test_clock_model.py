@@ -1,0 +1,211 @@
+"""The clock model (issue 34): features, numpy inference, the filter, files, named errors, the
+wrapper's wiring, and one end-to-end check under a stochastic continuous policy."""
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rhex_gym  # noqa: F401
+from rhex_gym.clock_model_data import ACTION_BOX, model_metadata
+from wrappers import TableError, TerrainLabelObservation
+from wrappers.clock_model import (
+    SHIPPED_CLOCK_MODEL,
+    ClockLabeler,
+    ClockModel,
+    ClockOutsideBox,
+    GroundFilter,
+    clock_action,
+    feature_vector,
+    filter_sequence,
+    load_clock_model,
+    pool_bins,
+)
+
+GROUNDS = ["a", "b", "c"]
+
+
+def tiny_model(seed=0, k=4, pool=2, hidden=5, grounds=GROUNDS, **meta):
+    """A random MLP over the features of k bins, pooled by ``pool``."""
+    rng = np.random.default_rng(seed)
+    n_in = 6 * (k // pool) + 8
+    weights = [(rng.normal(size=(n_in, hidden)), rng.normal(size=hidden)),
+               (rng.normal(size=(hidden, len(grounds))), rng.normal(size=len(grounds)))]
+    md = {"k": k, "pool": pool, "grounds": list(grounds), "action_box": ACTION_BOX,
+          "action_mode": "continuous", "switch": 0.05, "beta": 0.5, "floor": 1e-3,
+          "unknown_threshold": 0.4, **meta}
+    return ClockModel(weights, rng.normal(size=n_in), rng.uniform(0.5, 2, n_in), md)
+
+
+def fake_stride(gait=(0.6, 0.6, 0.9, 0.0), n=120, seed=0):
+    rng = np.random.default_rng(seed)
+    z = rng.normal(size=(n, 2))
+    return {"t": np.arange(n) * 1e-3, "hip_angle": z, "ref_angle": 0 * z, "hip_speed": 2 * z,
+            "ref_speed": 0 * z, "torque": 3 * z, "gait": np.array(gait)}
+
+
+def test_clock_action_box_and_named_error():
+    a = clock_action((0.4, 0.75, 1.05, 0.0), ACTION_BOX)
+    np.testing.assert_allclose(a, [-1.0, 1.0, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ClockOutsideBox, match="field 0 = 1.2"):
+        clock_action((1.2, 0.6, 0.9, 0.0), ACTION_BOX)
+    with pytest.raises(ClockOutsideBox, match="field 3"):
+        clock_action((0.6, 0.6, 0.9, 0.5), ACTION_BOX)
+
+
+def test_features_layout_and_pooling():
+    b = np.arange(4 * 6, dtype=float).reshape(4, 6)
+    np.testing.assert_allclose(pool_bins(b, 2), (b[0::2] + b[1::2]) / 2)
+    x = feature_vector(b, np.ones(4), -np.ones(4), pool=1)
+    assert x.shape == (6 * 4 + 8,)
+    np.testing.assert_allclose(x[:4], b[:, 0])  # channel-major: channel 0's bins first
+    np.testing.assert_allclose(x[-8:], [1] * 4 + [-1] * 4)
+
+
+def test_numpy_inference_matches_torch():
+    torch = pytest.importorskip("torch")
+    m = tiny_model()
+    x = np.random.default_rng(1).normal(size=(7, m.n_features))
+    net = torch.nn.Sequential(torch.nn.Linear(m.n_features, 5), torch.nn.ReLU(),
+                              torch.nn.Linear(5, 3)).double()
+    with torch.no_grad():
+        for lin, (w, b) in zip([net[0], net[2]], m.weights, strict=True):
+            lin.weight.copy_(torch.from_numpy(w.T))
+            lin.bias.copy_(torch.from_numpy(b))
+        want = torch.log_softmax(net(torch.from_numpy((x - m.mean) / m.std)), 1).numpy()
+    np.testing.assert_allclose(m.log_proba(x), want, atol=1e-10)
+
+
+def test_filter_persists_and_switches():
+    good = np.log(np.array([0.8, 0.1, 0.1]))
+    other = np.log(np.array([0.1, 0.1, 0.8]))
+    seq = np.array([good] * 10 + [other] + [good] * 5 + [other] * 6)
+    post = filter_sequence(seq, switch=0.05, beta=0.7, floor=1e-3)
+    top = post.argmax(1)
+    assert (top[:10] == 0).all()
+    assert top[10] == 0  # one stride's contrary evidence does not flip it
+    assert (top[-3:] == 2).all()  # a lasting change does, within a few strides
+    np.testing.assert_allclose(post.sum(1), 1.0)
+    with pytest.raises(ValueError, match="switch"):
+        GroundFilter(3, switch=1.5)
+
+
+def test_labeler_answers_every_stride_and_restricts_grounds():
+    m = tiny_model()
+    lab = ClockLabeler(m)
+    out = [lab.update(fake_stride(seed=s)) for s in range(5)]
+    assert all(o.name in GROUNDS + ["unknown"] for o in out)
+    sub = ClockLabeler(m, ["c", "a"])
+    assert sub.names == ["a", "c"]
+    assert all(sub.update(fake_stride(seed=s)).name in ("a", "c", "unknown") for s in range(5))
+    with pytest.raises(ClockOutsideBox):
+        lab.update(fake_stride(gait=(0.2, 0.6, 0.9, 0.0)))
+
+
+def test_save_load_round_trip_and_bad_files(tmp_path):
+    m = tiny_model(robot={"body_mass": 2.5})
+    path = tmp_path / "m.npz"
+    m.save(path)
+    back = load_clock_model(path, {"action_mode": "continuous"})
+    x = np.random.default_rng(2).normal(size=(3, m.n_features))
+    np.testing.assert_allclose(back.log_proba(x), m.log_proba(x), atol=1e-4)  # float32 file
+    assert back.grounds == GROUNDS and back.metadata["format_version"] == 1
+    with pytest.raises(TableError, match="another robot: body_mass"):
+        load_clock_model(path, {"robot": {"body_mass": 3.0}})
+    with pytest.raises(TableError, match="another action_mode"):
+        load_clock_model(path, {"action_mode": "discrete"})
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(TableError, match="not an .npz"):
+        load_clock_model(bad)
+    other = tmp_path / "other.npz"
+    np.savez(other, metadata=np.array(json.dumps({"kind": "marker_table"})))
+    with pytest.raises(TableError, match="kind"):
+        load_clock_model(other)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["w1"] = arrays["w1"][:, :2]  # two outputs for three grounds
+    broken = tmp_path / "broken.npz"
+    np.savez(broken, **arrays)
+    with pytest.raises(TableError, match="do not fit together"):
+        load_clock_model(broken)
+    with pytest.raises(FileNotFoundError):
+        load_clock_model(tmp_path / "absent.npz")
+
+
+def test_train_net_learns_a_separable_problem():
+    pytest.importorskip("torch")
+    from wrappers.clock_model_train import train_net
+
+    rng = np.random.default_rng(0)
+    y = rng.integers(0, 3, 600)
+    x = rng.normal(size=(600, 10)) + 5.0 * np.eye(3, 10)[y]
+    weights, mean, std, hist = train_net(x, y, 3, hidden=(16,), epochs=15, batch=64,
+                                         x_val=x, y_val=y, log=None)
+    n_in = 6 * 0 + 10
+    m = ClockModel.__new__(ClockModel)  # the weights alone (features of another size)
+    m.weights, m.mean, m.std = weights, mean, std
+    assert weights[0][0].shape == (n_in, 16)
+    assert (ClockModel.log_proba(m, x).argmax(1) == y).mean() > 0.9
+    assert hist["val_accuracy"][-1] > 0.9
+
+
+def test_metadata_records_versions():
+    meta = model_metadata(["k30000", "sand"])
+    assert meta["action_mode"] == "continuous" and meta["env_id"] == "BipedRHex-v2"
+    assert meta["numpy_version"] == np.__version__ and "torch_version" in meta
+    assert meta["ground_properties"]["sand"]["bearing"] > 0
+
+
+needs_model = pytest.mark.skipif(not SHIPPED_CLOCK_MODEL.exists(), reason="no shipped model")
+
+
+@needs_model
+def test_wrapper_defaults_by_action_mode():
+    cont = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous"))
+    assert cont.clock_label is not None
+    disc = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"))
+    assert disc.clock_label is None
+    off = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous"),
+                                  clock_model=False)
+    assert off.clock_label is None
+    with pytest.raises(TableError, match="action_mode"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), clock_model=True)
+    with pytest.raises(ValueError, match="clock_model"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2"), clock_model=3)
+
+
+@needs_model
+def test_shipped_model_fits_the_env_and_is_small():
+    m = load_clock_model(SHIPPED_CLOCK_MODEL)
+    assert SHIPPED_CLOCK_MODEL.stat().st_size < 2_000_000
+    assert m.grounds == list(rhex_gym.grounds.GROUNDS)
+    assert 0 < m.metadata["switch"] < 1 and math.isfinite(m.metadata["unknown_threshold"])
+
+
+@needs_model
+def test_end_to_end_stochastic_policy_gets_labels():
+    """A Gaussian policy on the mixed track: the label is there on every stride and mostly
+    right (loose: a silent or random label fails)."""
+    env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous",
+                                           track="mixed"))
+    rng = np.random.default_rng(5)
+    mean = rng.uniform(-0.6, 0.6, 4)
+    env.reset(seed=123)
+    right, n, last, count = 0, 0, None, 0
+    for _ in range(80):
+        a = np.clip(mean + 0.1 * rng.standard_normal(4), -1, 1).astype(np.float32)
+        obs, _, term, trunc, info = env.step(a)
+        assert info["terrain_label"]["name"] != ""
+        assert obs[-14:-6].sum() == 1.0  # the one-hot shows it
+        g = info["ground"]
+        count = count + 1 if g == last else 1
+        last = g
+        if count >= 3:
+            n += 1
+            right += info["terrain_label"]["name"] == g
+        if term or trunc:
+            break
+    assert n > 30 and right / n > 0.7
