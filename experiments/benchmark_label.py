@@ -26,8 +26,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402, F401
-from experiments._common import machine  # noqa: E402
-from rhex_gym.results_io import write_json_atomic  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import rhex_gym  # noqa: F401
-from rhex_gym.clock_model_data import ACTION_BOX, model_metadata
+from rhex_gym.bridge.clock_model_data import ACTION_BOX, model_metadata
 from wrappers import TableError, TerrainLabelObservation
-from wrappers.clock_model import (
+from wrappers.core.clock_model import (
     SHIPPED_CLOCK_MODEL,
     ClockLabeler,
     ClockModel,
@@ -137,7 +137,7 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
 
 def test_train_net_learns_a_separable_problem():
     pytest.importorskip("torch")
-    from wrappers.clock_model_train import train_net
+    from wrappers.core.clock_model_train import train_net
 
     rng = np.random.default_rng(0)
     y = rng.integers(0, 3, 600)
@@ -181,7 +181,7 @@ def test_wrapper_defaults_by_action_mode():
 def test_shipped_model_fits_the_env_and_is_small():
     m = load_clock_model(SHIPPED_CLOCK_MODEL)
     assert SHIPPED_CLOCK_MODEL.stat().st_size < 2_000_000
-    assert m.grounds == list(rhex_gym.grounds.GROUNDS)
+    assert m.grounds == list(rhex_gym.world.grounds.GROUNDS)
     assert 0 < m.metadata["switch"] < 1 and math.isfinite(m.metadata["unknown_threshold"])
 
 

@@ -1,6 +1,6 @@
 """The terrain label under stochastic continuous policies (issue 34): how often it is right.
 
-    python experiments/continuous_label.py [--policies 20] [--seed 777]
+    python experiments/studies/continuous_label.py [--policies 20] [--seed 777]
         [--conditions nominal sensor varied both] [--model FILE]
         [--json results/continuous_label.json]
 
@@ -32,16 +32,15 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rhex_gym  # noqa: E402, F401
-from experiments._common import machine  # noqa: E402
-from rhex_gym.grounds import GROUNDS, ground_segment, heldout_track_seed  # noqa: E402
-from rhex_gym.results_io import write_json_atomic  # noqa: E402
-from rhex_gym.track import Segment, Track  # noqa: E402
+from rhex_gym.results_io import machine, write_json_atomic  # noqa: E402
+from rhex_gym.world.grounds import GROUNDS, ground_segment  # noqa: E402
+from rhex_gym.world.track import Segment, Track, heldout_track_seed  # noqa: E402
 from wrappers import TerrainLabelObservation  # noqa: E402
 
 CONDITIONS = {"nominal": {}, "sensor": {"sensor": "default"},

@@ -1,4 +1,4 @@
-"""Simulated strides for the clock model (issue 34, ``wrappers.clock_model``).
+"""Simulated strides for the clock model (issue 34, ``wrappers.core.clock_model``).
 
 Each episode walks a random track of the model's grounds (``grounds.GROUNDS``) under a
 random continuous policy and records, per stride, what the wrapper will see: the stride's
@@ -22,12 +22,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from wrappers.clock_model import binned_channels, clock_action
+from wrappers.core.clock_model import binned_channels, clock_action
 
-from .env import BipedRHexEnv
-from .gaits import CONTINUOUS_RANGES
-from .grounds import GROUNDS, ground_segment
-from .track import Segment, Track
+from ..env import BipedRHexEnv
+from ..world.gaits import CONTINUOUS_RANGES
+from ..world.grounds import GROUNDS, ground_segment
+from ..world.track import Segment, Track
 
 K_STORE = 40  # phase bins stored per stride (a model may pool them)
 ACTION_BOX = [(lo, hi) for _, lo, hi, _ in CONTINUOUS_RANGES]
@@ -155,10 +155,10 @@ def model_metadata(grounds: list[str]) -> dict:
     import dataclasses
     import importlib.metadata as md
 
-    from . import __version__
-    from .params import RobotParams, SimParams
-    from .sensors import DEFAULT_SENSOR
-    from .variation import DEFAULT_VARIATION
+    from .. import __version__
+    from ..world.params import RobotParams, SimParams
+    from ..world.sensors import DEFAULT_SENSOR
+    from ..world.variation import DEFAULT_VARIATION
 
     try:
         torch_version = md.version("torch")
@@ -179,10 +179,10 @@ def build_clock_model(out=None, episodes: int = 6000, val_episodes: int = 600, s
                       val: dict | None = None, log=print):
     """Simulate ``episodes`` training and ``val_episodes`` validation episodes
     (``draw_specs``, seeds ``seed`` and ``seed + 1000``; or take ``data`` / ``val``), train
-    the net (``wrappers.clock_model_train``, torch), fit the filter on the validation
+    the net (``wrappers.core.clock_model_train``, torch), fit the filter on the validation
     episodes, and save the model to ``out`` (if given). Returns the ``ClockModel``."""
-    from wrappers.clock_model import ClockModel
-    from wrappers.clock_model_train import dataset_features, fit_filter, train_net
+    from wrappers.core.clock_model import ClockModel
+    from wrappers.core.clock_model_train import dataset_features, fit_filter, train_net
 
     start = time.perf_counter()
     grounds = list(GROUNDS)

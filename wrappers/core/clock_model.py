@@ -13,7 +13,7 @@ labels every stride:
 2. **Per-stride classifier** (``ClockModel.log_proba``): a small MLP (ReLU), trained with
    torch on simulated strides of Gaussian policies over random tracks of the model's grounds,
    with and without the sensor model and across ``robot_variation``
-   (``rhex_gym.clock_model_data``, ``clock_model_train``); inference here in numpy.
+   (``rhex_gym.bridge.clock_model_data``, ``clock_model_train``); inference here in numpy.
 3. **Filter over strides** (``GroundFilter``): a hidden Markov model over the grounds with a
    switching probability per stride (grounds persist for metres): the forward recursion of
    the per-stride likelihoods (the net's posteriors over its uniform class prior), tempered
@@ -47,7 +47,7 @@ from .table import TableError, _differences
 
 FORMAT_VERSION = 1
 KIND = "clock_model"
-SHIPPED_CLOCK_MODEL = Path(__file__).resolve().parent / "tables" / "clock_model.npz"
+SHIPPED_CLOCK_MODEL = Path(__file__).resolve().parents[1] / "tables" / "clock_model.npz"
 BOX_TOL = 1e-6  # [action units]: a clock this far outside the box is still in it
 CHANNELS = ("hip_angle_error_1", "hip_angle_error_2", "hip_speed_error_1",
             "hip_speed_error_2", "torque_1", "torque_2")

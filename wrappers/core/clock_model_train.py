@@ -1,7 +1,7 @@
-"""Training the clock model (``wrappers.clock_model``) with torch, and fitting its filter.
+"""Training the clock model (``wrappers.core.clock_model``) with torch, and fitting its filter.
 
 ``train_net`` fits the per-stride MLP with torch (Adam, cross-entropy, cosine learning-rate
-decay, minibatches) on strides simulated by ``rhex_gym.clock_model_data``; ``fit_filter``
+decay, minibatches) on strides simulated by ``rhex_gym.bridge.clock_model_data``; ``fit_filter``
 chooses the filter's switching probability and tempering on held-out *validation* episodes
 (the accuracy from the 3rd stride on each ground), and the unknown threshold as a low
 quantile of the filtered top posterior there. torch is imported only here.

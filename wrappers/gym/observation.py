@@ -13,8 +13,8 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from ..core.classifier import UNKNOWN, TerrainClassifier
-from ..core.table import DEFAULT_TABLE, SHIPPED_TABLES, MarkerTable, shipped_tables
 from ..core.clock_model import CombinedLabel, resolve_clock_model
+from ..core.table import DEFAULT_TABLE, SHIPPED_TABLES, MarkerTable, shipped_tables
 
 DEFAULT_MAX_TERRAINS = 8
 LOG_D_RANGE = (-16.0, 3.0)
