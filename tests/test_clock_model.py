@@ -209,3 +209,29 @@ def test_end_to_end_stochastic_policy_gets_labels():
         if term or trunc:
             break
     assert n > 30 and right / n > 0.7
+
+
+@needs_model
+def test_vector_wrapper_gives_each_sub_env_the_single_wrappers_label():
+    from wrappers.gym.vector_observation import VectorTerrainLabelObservation
+
+    n, kw = 2, {"action_mode": "continuous", "track": "mixed"}
+    venv = VectorTerrainLabelObservation(gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=n,
+                                                      vectorization_mode="vector_entry_point",
+                                                      **kw))
+    assert venv.clock_labels is not None
+    singles = [TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", **kw))
+               for _ in range(n)]
+    venv.reset(seed=3)
+    for i, e in enumerate(singles):
+        e.reset(seed=3 + i)
+    rng = np.random.default_rng(0)
+    means = rng.uniform(-0.6, 0.6, (n, 4))
+    for _ in range(12):
+        act = np.clip(means + 0.1 * rng.standard_normal((n, 4)), -1, 1).astype(np.float32)
+        vobs, *_, vinfo = venv.step(act)
+        for i, e in enumerate(singles):
+            o, *_, info = e.step(act[i])
+            np.testing.assert_allclose(vobs[i], o, rtol=1e-5, atol=1e-5)
+            assert vinfo["terrain_label"]["source"][i] == info["terrain_label"]["source"]
+    assert set(vinfo["terrain_label"]["source"]) <= {"clock_model", "held"}

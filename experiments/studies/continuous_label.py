@@ -5,15 +5,17 @@
         [--json results/continuous_label.json]
 
 A user's setup: ``TerrainLabelObservation(gym.make("BipedRHex-v2", action_mode="continuous",
-track=...))`` with its defaults (the shipped clock model, ``wrappers.clock_model``). Each
+track=...))`` with its defaults (the shipped clock model, ``wrappers.core.clock_model``). Each
 policy is a Gaussian around a mean clock: a new action every stride, mean + sigma N(0, 1),
 clipped to the box. Policy families (``POLICIES``): the issue's (mean uniform in
-[-0.6, 0.6]^4, sigma 0.1), wider means ([-1, 1]^4), more noise (sigma 0.2), and a mean
-that drifts (a random walk of 0.05 per stride). Tracks: ``mixed`` (env seeds from
-9000000 + i), ``random`` (held-out track seeds, ``grounds.heldout_track_seed``) and
+[-0.6, 0.6]^4, sigma 0.1), wider means ([-1, 1]^4), more noise (sigma 0.2), a mean
+that drifts (a random walk of 0.05 per stride), and a clock from the whole box held for the
+walk (``held``: today's table path labels its steady strides). Tracks: ``mixed`` (env seeds from
+9000000 + i), ``random`` (held-out track seeds, ``track.heldout_track_seed``) and
 mixed-like tracks (the eight grounds in a random order, 6-8 m each, drawn from --seed).
-None of these are the training episodes (``rhex_gym.clock_model_data``: their own tracks,
-seeds below 6000000). Conditions: nominal, ``sensor="default"``, ``robot_variation=
+None of these are the training episodes (``rhex_gym.bridge.clock_model_data``: their own
+tracks, env seeds seed * 100003 + i, 100003 on for the shipped model's seed 1, and
+100103003 on for its validation). Conditions: nominal, ``sensor="default"``, ``robot_variation=
 "default"``, both.
 
 A stride counts from the 3rd stride on each ground (``info["ground"]``, the ground under the
@@ -22,7 +24,7 @@ body at the stride's end; strides on the previous ground are not counted); it is
 condition, track and policy family; per ground; the confusion; the share right by region of
 the clock box (each action component in 4 bins) where it loses; and, with ``--ood``, the
 share of strides labelled "unknown" (``unknown=True``) on grounds outside the model's range
-(100000 and 3000 N/m, as ``experiments/unknown_ground.py``) and on the mixed track.
+(100000 and 3000 N/m, as ``experiments/studies/unknown_ground.py``) and on the mixed track.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ CONDITIONS = {"nominal": {}, "sensor": {"sensor": "default"},
               "varied": {"robot_variation": "default"},
               "both": {"sensor": "default", "robot_variation": "default"}}
 POLICIES = {"issue": (0.6, 0.1, 0.0), "wide": (1.0, 0.1, 0.0), "noisy": (0.6, 0.2, 0.0),
-            "drift": (0.6, 0.1, 0.05)}  # (mean spread, sigma, drift per stride)
+            "drift": (0.6, 0.1, 0.05), "held": (1.0, 0.0, 0.0)}
+# (mean spread, sigma, drift per stride); "held": one clock from the whole box per walk
 OOD = {"k100000": 100000.0, "k3000": 3000.0}
 ENV_SEED0 = 9_000_000
 MAX_STRIDES = 600
@@ -65,7 +68,8 @@ def walk(env, policy: tuple, rng: np.random.Generator, seed: int, options=None) 
     spread, sigma, drift = policy
     mean = rng.uniform(-spread, spread, 4)
     env.reset(seed=seed, options=options)
-    rows = {k: [] for k in ("truth", "name", "source", "on_ground", "action", "p")}
+    rows = {k: [] for k in ("truth", "name", "source", "on_ground", "action", "p",
+                            "stride_name")}
     last, count = None, 0
     t0 = time.perf_counter()
     for _ in range(MAX_STRIDES):
@@ -83,6 +87,7 @@ def walk(env, policy: tuple, rng: np.random.Generator, seed: int, options=None) 
         rows["on_ground"].append(count)
         rows["action"].append(a.astype(float))
         rows["p"].append(lab.get("clock_model", {}).get("p", np.nan))
+        rows["stride_name"].append(lab.get("clock_model", {}).get("stride_name", ""))
         if term or trunc:
             break
     rows["seconds"] = time.perf_counter() - t0
@@ -94,9 +99,12 @@ def summarise(walks: list[dict], from_stride: int = 3) -> dict:
     name = np.concatenate([w["name"] for w in walks])
     on = np.concatenate([w["on_ground"] for w in walks])
     act = np.concatenate([np.array(w["action"]).reshape(-1, 4) for w in walks])
+    stride_name = np.concatenate([w["stride_name"] for w in walks])
+    source = np.concatenate([w["source"] for w in walks])
     keep = on >= from_stride
     right = (truth == name)[keep]
     t, n, a = truth[keep], name[keep], act[keep]
+    net_right = (truth == stride_name)[keep]
     per_ground = {g: {"n": int((t == g).sum()),
                       "right": float(right[t == g].mean()) if (t == g).any() else None}
                   for g in GROUNDS if (t == g).any()}
@@ -105,17 +113,28 @@ def summarise(walks: list[dict], from_stride: int = 3) -> dict:
         vals, counts = np.unique(n[t == g], return_counts=True)
         confusion[g] = {str(v if v else "(none)"): int(c) for v, c in zip(vals, counts,
                                                                             strict=True)}
-    edges = np.linspace(-1, 1, 5)
-    by_box = {}
-    for j, field in enumerate(("period", "duty", "sweep", "offset")):
-        b = np.clip(np.digitize(a[:, j], edges) - 1, 0, 3)
-        by_box[field] = [{"bin": [float(edges[i]), float(edges[i + 1])],
-                          "n": int((b == i).sum()),
-                          "right": float(right[b == i].mean()) if (b == i).any() else None}
-                         for i in range(4)]
+    by_ground_box = {g: box_map(a[t == g], right[t == g]) for g, v in per_ground.items()
+                     if v["right"] is not None and v["right"] < 0.99}
+    vals, counts = np.unique(source[keep], return_counts=True)
     return {"n": int(keep.sum()), "right": float(right.mean()) if keep.any() else None,
+            "net_alone_right": float(net_right.mean()) if keep.any() else None,
             "strides_without_label": int((n == "").sum()), "per_ground": per_ground,
-            "confusion": confusion, "by_box": by_box}
+            "sources": {str(v): int(c) for v, c in zip(vals, counts, strict=True)},
+            "confusion": confusion, "by_box": box_map(a, right),
+            "by_box_of_grounds_below_99": by_ground_box}
+
+
+def box_map(a: np.ndarray, right: np.ndarray, bins: int = 4) -> dict:
+    """The share right per bin of each action component (``bins`` equal bins of [-1, 1])."""
+    edges = np.linspace(-1, 1, bins + 1)
+    out = {}
+    for j, field in enumerate(("period", "duty", "sweep", "offset")):
+        b = np.clip(np.digitize(a[:, j], edges) - 1, 0, bins - 1)
+        out[field] = [{"bin": [float(edges[i]), float(edges[i + 1])],
+                       "n": int((b == i).sum()),
+                       "right": float(right[b == i].mean()) if (b == i).any() else None}
+                      for i in range(bins)]
+    return out
 
 
 def make_env(track, cond: dict, model, unknown: bool = False):
@@ -153,7 +172,9 @@ def run(policies: int, seed: int, conditions: list[str], model, families: list[s
                     w["seconds"] for w in walks)
                 out["results"][f"{cname}/{fam}/{track}"] = res
                 print(f"{cname:8s} {fam:6s} {track:8s}: {100 * res['right']:.2f}% right of "
-                      f"{res['n']} strides (3rd on); no label {res['strides_without_label']}; "
+                      f"{res['n']} strides (3rd on; net alone "
+                      f"{100 * res['net_alone_right']:.1f}%); no label "
+                      f"{res['strides_without_label']}; "
                       + ", ".join(f"{g} {100 * v['right']:.0f}" for g, v in
                                   res["per_ground"].items()), flush=True)
     if ood:

@@ -198,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     cm.add_argument("--seed", type=seed_value, default=1, help="seed of episodes and training")
     cm.add_argument("--jobs", type=int, default=None,
                     help="worker processes (None: one per core)")
+    cm.add_argument("--cache", type=Path, default=None,
+                    help="directory of simulated episodes: read if there, else written")
+    cm.add_argument("--threads", type=int, default=1, help="torch threads for the training")
     a = p.parse_args(argv)
     parser = {"walk": w, "classify": c, "build-table": b, "log-walk": lw,
               "calibrate": cal, "build-clock-model": cm}[a.command]
@@ -215,8 +218,10 @@ def run(p: argparse.ArgumentParser, a: argparse.Namespace) -> int:
 
         if a.episodes < 1 or a.val_episodes < 1 or a.epochs < 1 or min(a.hidden) < 1:
             p.error("--episodes, --val-episodes, --epochs and --hidden must be >= 1")
+        if a.jobs is not None and a.jobs < 1 or a.threads < 1:
+            p.error("--jobs and --threads must be >= 1")
         model = build_clock_model(a.out, a.episodes, a.val_episodes, a.seed, a.jobs,
-                                  tuple(a.hidden), a.epochs)
+                                  tuple(a.hidden), a.epochs, cache=a.cache, threads=a.threads)
         print(f"validation: {100 * model.metadata['validation']['filtered']:.2f}% right "
               "from the 3rd stride on a ground")
         return 0

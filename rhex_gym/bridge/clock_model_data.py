@@ -33,6 +33,7 @@ K_STORE = 40  # phase bins stored per stride (a model may pool them)
 ACTION_BOX = [(lo, hi) for _, lo, hi, _ in CONTINUOUS_RANGES]
 EPISODE_STRIDES = 40
 LAST_SEGMENT = 500.0  # [m]: the track never ends inside an episode
+DATA_VERSION = 1  # of the simulated episodes (draw_episode, simulate_episode): a cache key
 
 
 def draw_episode(rng: np.random.Generator, grounds: list[str], seed: int,
@@ -173,25 +174,51 @@ def model_metadata(grounds: list[str]) -> dict:
             "numpy_version": np.__version__, "torch_version": torch_version}
 
 
+def cached_dataset(episodes: int, seed: int, jobs: int | None = None, cache=None,
+                   log=print) -> dict[str, np.ndarray]:
+    """``simulate_dataset(draw_specs(episodes, seed), jobs)``, read from / written to the
+    directory ``cache`` (if given) as ``clock_data_v{DATA_VERSION}_seed{seed}_n{episodes}.npz``
+    (the simulation is deterministic: a cached file holds what a new run would give, as long
+    as the physics has not changed; delete the cache after any change to it)."""
+    from pathlib import Path
+
+    path = None if cache is None else \
+        Path(cache) / f"clock_data_v{DATA_VERSION}_seed{seed}_n{episodes}.npz"
+    if path is not None and path.exists():
+        log(f"reading {episodes} simulated episodes (seed {seed}) from {path}")
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    log(f"simulating {episodes} episodes (seed {seed}) ...")
+    data = simulate_dataset(draw_specs(episodes, seed), jobs)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp.npz")
+        np.savez(tmp, **data)
+        tmp.replace(path)
+        log(f"wrote {path}")
+    return data
+
+
 def build_clock_model(out=None, episodes: int = 6000, val_episodes: int = 600, seed: int = 1,
                       jobs: int | None = None, hidden: tuple[int, ...] = (256, 256),
                       epochs: int = 40, pool: int = 2, data: dict | None = None,
-                      val: dict | None = None, log=print):
+                      val: dict | None = None, cache=None, threads: int = 1,
+                      log=print):
     """Simulate ``episodes`` training and ``val_episodes`` validation episodes
-    (``draw_specs``, seeds ``seed`` and ``seed + 1000``; or take ``data`` / ``val``), train
-    the net (``wrappers.core.clock_model_train``, torch), fit the filter on the validation
-    episodes, and save the model to ``out`` (if given). Returns the ``ClockModel``."""
+    (``draw_specs``, seeds ``seed`` and ``seed + 1000``; or take ``data`` / ``val``; or read
+    them from the directory ``cache``, ``cached_dataset``), train the net
+    (``wrappers.core.clock_model_train``, torch), fit the filter on the validation episodes,
+    and save the model to ``out`` (if given); ``threads``: torch's. Returns the
+    ``ClockModel``."""
     from wrappers.core.clock_model import ClockModel
     from wrappers.core.clock_model_train import dataset_features, fit_filter, train_net
 
     start = time.perf_counter()
     grounds = list(GROUNDS)
     if data is None:
-        log(f"simulating {episodes} training episodes ...")
-        data = simulate_dataset(draw_specs(episodes, seed), jobs)
+        data = cached_dataset(episodes, seed, jobs, cache, log)
     if val is None:
-        log(f"simulating {val_episodes} validation episodes ...")
-        val = simulate_dataset(draw_specs(val_episodes, seed + 1000), jobs)
+        val = cached_dataset(val_episodes, seed + 1000, jobs, cache, log)
     sim_seconds = time.perf_counter() - start
     keep = data["ground"] >= 0
     x = dataset_features(data, pool)[keep]
@@ -199,7 +226,7 @@ def build_clock_model(out=None, episodes: int = 6000, val_episodes: int = 600, s
     vkeep = val["ground"] >= 0
     log(f"training on {len(x)} strides ({x.shape[1]} features) ...")
     weights, mean, std, history = train_net(
-        x, y, len(grounds), hidden, epochs, seed=seed,
+        x, y, len(grounds), hidden, epochs, seed=seed, threads=threads,
         x_val=dataset_features(val, pool)[vkeep], y_val=val["ground"][vkeep], log=log)
     meta = model_metadata(grounds)
     meta.update({"k": K_STORE, "pool": pool, "hidden": list(hidden), "epochs": epochs,

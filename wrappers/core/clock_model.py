@@ -331,18 +331,21 @@ class ClockLabeler:
                           p, margin, int(np.argmax(log_p)), unknown)
 
 
-def resolve_clock_model(base, spec, mode: str) -> ClockModel | None:
+def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
+                        ) -> ClockModel | None:
     """The wrappers' ``clock_model`` argument for env ``base`` (unwrapped): None (default): the
     shipped model when ``base`` is a continuous-action env in static mode and the model was
     made for its robot and simulation parameters (else none, with a warning for another
     robot); False: none; True: the shipped one, required; a path or a ``ClockModel``: that
-    one. A model used is checked against the env (``TableError`` naming the field)."""
+    one. A model used is checked against the env (``TableError`` naming the field).
+    ``action_mode``: the env's (default: ``base.action_mode``)."""
     if spec is False:
         return None
     if spec is not None and not isinstance(spec, (bool, str, Path, ClockModel)):
         raise ValueError(f"clock_model must be None, True, False, a path or a ClockModel, got "
                          f"{spec!r}")
-    action_mode = getattr(base, "action_mode", None)
+    if action_mode is None:
+        action_mode = getattr(base, "action_mode", None)
     if spec is None and (mode != "static" or action_mode != "continuous"
                          or not SHIPPED_CLOCK_MODEL.exists()):
         return None

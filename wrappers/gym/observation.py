@@ -234,7 +234,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             strides get no label, with a warning). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
         clock_model: static mode. A label on every stride for any clock sequence
-            (``wrappers.clock_model``, issue 34): where today's path is silent (a stride
+            (``wrappers.core.clock_model``, issue 34): where today's path is silent (a stride
             not steady, or of a clock without entries: a stochastic policy's), the label is
             the clock model's (a per-stride net over the stride's marker, torques and
             clocks, filtered over strides); a steady stride matched by the table keeps the
@@ -337,7 +337,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         lab = self.classifier.update(info["stride"])
-        source, cl = ("table" if lab.steady and lab.stride_label != -1 else ""), None
+        source, cl = ("table" if lab.steady and lab.stride_label != -1 else
+                      "held" if lab.held_label != -1 else ""), None
         if self.clock_label is not None:
             lab, source, cl = self.clock_label.update(lab, info["stride"])
         self._terrain = self._terrain_vector(lab)
@@ -349,6 +350,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         info["terrain_label"]["name"] = "" if held is None else self.terrain_names[held]
         info["terrain_label"]["source"] = source
         if cl is not None:
-            info["terrain_label"]["clock_model"] = {"name": cl.name, "p": cl.p,
-                                                    "unknown": cl.unknown}
+            info["terrain_label"]["clock_model"] = {
+                "name": cl.name, "p": cl.p, "unknown": cl.unknown,
+                "stride_name": self.clock_label.labeler.names[cl.stride_label]}
         return self.observation(obs), reward, terminated, truncated, info

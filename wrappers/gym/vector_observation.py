@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from ..core.classifier import TerrainClassifier
+from ..core.clock_model import CombinedLabel, resolve_clock_model
 from ..core.features import StrideFeatures, batch_features
 from ..core.table import MarkerTable, gait_key
 from .observation import (
@@ -36,13 +37,15 @@ class VectorTerrainLabelObservation(VectorWrapper):
     """Appends each sub-env's terrain label to its observation (flat ``Box``).
 
     Args are those of ``TerrainLabelObservation`` (``table``, ``mode``, ``matcher``,
-    ``max_terrains``, ``dynamic_memory``, ``label_age``, ``unknown``, ``simulate_clocks``);
-    the observation is always flat.
+    ``max_terrains``, ``dynamic_memory``, ``label_age``, ``unknown``, ``simulate_clocks``,
+    ``clock_model``: one filter per sub-env over one shared model); the observation is
+    always flat.
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
     ``info["terrain_label"]``: a dict of arrays ``held_label``, ``steady``, ``d``, ``margin``,
     ``estimate``, ``stride_label``, ``unknown``, ``extrapolated``, each as the single
-    wrapper's key of that name (``TerrainLabelObservation``), with the mask
+    wrapper's key of that name (``TerrainLabelObservation``), and ``source`` (str: "table",
+    "clock_model", "held" or ""), with the mask
     ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
     In static mode the sub-envs share one table and its fitted matchers.
 
@@ -60,7 +63,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
                  mode: str = "static", matcher: str = "template",
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
                  label_age: bool = True, unknown: bool = False,
-                 simulate_clocks: bool | None = None):
+                 simulate_clocks: bool | None = None, clock_model=None):
         super().__init__(env)
         base = env.unwrapped
         if not hasattr(base, "traces"):
@@ -95,6 +98,12 @@ class VectorTerrainLabelObservation(VectorWrapper):
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         self.terrain_space = label_space(self.n_labels, bool(label_age))
+        model = resolve_clock_model(base, clock_model, mode,
+                                    getattr(getattr(base, "template", None), "action_mode",
+                                            None))
+        ids = {table.terrain_name(i): i for i in table.terrain_ids}
+        self.clock_labels = None if model is None else \
+            [CombinedLabel(model, ids, unknown) for _ in range(n)]
         self.clocks = [LabelClock() for _ in range(n)]
         self.single_observation_space = spaces.Box(
             np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
@@ -114,6 +123,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
                     c.table = MarkerTable(c.k)
                     c._matchers.clear()
             c.reset()
+            if self.clock_labels is not None:
+                self.clock_labels[i].reset()
             self.clocks[i].reset()
             self._terrain[i] = self._empty
 
@@ -159,12 +170,18 @@ class VectorTerrainLabelObservation(VectorWrapper):
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
         out.update({k: np.full(n, -1, np.int64) for k in ("held_label", "stride_label")})
         out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
+        out["source"] = np.full(n, "", dtype=object)
         traces = info.get("stride")
         rows = np.flatnonzero(strode)
         features = self._features(rows, traces)
         labs = []
         for i in rows.tolist():
             lab = self.classifiers[i].update(traces[i], features.get(i))
+            if self.clock_labels is not None:
+                lab, out["source"][i], _ = self.clock_labels[i].update(lab, traces[i])
+            else:
+                out["source"][i] = ("table" if lab.steady and lab.stride_label != -1 else
+                                    "held" if lab.held_label != -1 else "")
             self.clocks[i].update(lab)
             labs.append(lab)
         if labs:
