@@ -104,6 +104,30 @@ def test_labeler_answers_every_stride_and_restricts_grounds():
         lab.update(fake_stride(gait=(0.2, 0.6, 0.9, 0.0)))
 
 
+def test_combined_label_table_wins_and_its_unknown_holds_on_the_same_clock():
+    from wrappers.core.classifier import UNKNOWN, StrideLabel
+    from wrappers.core.clock_model import CombinedLabel
+
+    m = tiny_model(unknown_threshold=0.0)  # the clock model always answers
+    comb = CombinedLabel(m, {"a": 0, "b": 1, "c": 2}, unknown=True)
+
+    def lab(steady, stride_label, held):
+        return StrideLabel(steady, 0.0, 0.01, stride_label, held, 0.5, math.nan, 0.0)
+
+    s = fake_stride()
+    shown, source, cl = comb.update(lab(False, -1, -1), s)  # today's path silent
+    assert source == "clock_model" and shown.held_label == comb.ids[cl.name]
+    shown, source, _ = comb.update(lab(True, 1, 1), s)  # a steady stride the table matched
+    assert source == "table" and shown.held_label == 1
+    shown, source, _ = comb.update(lab(True, UNKNOWN, UNKNOWN), s)  # outside the table
+    assert source == "table" and shown.held_label == UNKNOWN
+    shown, source, _ = comb.update(lab(False, -1, UNKNOWN), s)  # same clock, unsteady
+    assert source == "held" and shown.held_label == UNKNOWN
+    other = fake_stride(gait=(0.7, 0.6, 0.9, 0.0))  # a new clock: the clock model again
+    shown, source, cl = comb.update(lab(False, -1, UNKNOWN), other)
+    assert source == "clock_model" and shown.held_label == comb.ids[cl.name]
+
+
 def test_save_load_round_trip_and_bad_files(tmp_path):
     m = tiny_model(robot={"body_mass": 2.5})
     path = tmp_path / "m.npz"

@@ -186,24 +186,24 @@ def ood_figures(policies: int, seed: int, model, rng) -> dict:
     """Share of strides (3rd on) labelled unknown with ``unknown=True``: on each OOD ground
     (a uniform track of it) and on the mixed track (in range: should be few)."""
     res = {}
-    for cname in ("nominal", "sensor"):
+    for cname, fam in (("nominal", "issue"), ("sensor", "issue"), ("nominal", "held"),
+                       ("sensor", "held")):
         cond = CONDITIONS[cname]
         for gname, k in list(OOD.items()) + [("mixed", None)]:
             track = "mixed" if k is None else Track([Segment(200.0, k)])
             env = make_env(track, cond, model, unknown=True)
-            walks = [walk(env, POLICIES["issue"], rng, ENV_SEED0 + 500 + i)
+            walks = [walk(env, POLICIES[fam], rng, ENV_SEED0 + 500 + i)
                      for i in range(policies)]
             name = np.concatenate([w["name"] for w in walks])
             on = np.concatenate([w["on_ground"] for w in walks])
             keep = on >= 3
             frac = float((name[keep] == "unknown").mean())
             vals, counts = np.unique(name[keep], return_counts=True)
-            res[f"{cname}/{gname}"] = {"n": int(keep.sum()), "unknown": frac,
-                                       "labels": {str(v): int(c) for v, c in
-                                                  zip(vals, counts, strict=True)}}
-            print(f"unknown=True {cname:8s} {gname:8s}: {100 * frac:.1f}% unknown of "
-                  f"{keep.sum()} strides; labels {res[f'{cname}/{gname}']['labels']}",
-                  flush=True)
+            key = f"{cname}/{fam}/{gname}"
+            res[key] = {"n": int(keep.sum()), "unknown": frac,
+                        "labels": {str(v): int(c) for v, c in zip(vals, counts, strict=True)}}
+            print(f"unknown=True {cname:8s} {fam:6s} {gname:8s}: {100 * frac:.1f}% unknown of "
+                  f"{keep.sum()} strides; labels {res[key]['labels']}", flush=True)
     return res
 
 

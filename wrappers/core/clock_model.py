@@ -384,7 +384,11 @@ class CombinedLabel:
 
     ``ids``: the table's terrain id of each ground name; ``unknown``: the wrapper's
     ``unknown`` slot exists (then an unknown clock-model stride is shown as ``UNKNOWN``; else
-    the label held before stays)."""
+    the label held before stays). A table answer of ``UNKNOWN`` (a held clock's steady
+    marker outside the table) is held for as long as the clock stays the same and the clock
+    model's filtered top ground has not changed since: the clock model cannot tell a ground
+    outside its range (it names the nearest), so it does not overwrite the table's unknown
+    on the held clock's unsteady strides."""
 
     def __init__(self, model: ClockModel, ids: Mapping[str, int], unknown: bool):
         self.labeler = ClockLabeler(model, list(ids))
@@ -394,6 +398,7 @@ class CombinedLabel:
     def reset(self) -> None:
         self.labeler.reset()
         self.held = -1
+        self.unknown_clock: tuple | None = None  # (clock, clock-model top) of a table UNKNOWN
 
     def update(self, lab, stride: Mapping[str, np.ndarray]):
         import dataclasses
@@ -403,7 +408,14 @@ class CombinedLabel:
         cl = self.labeler.update(stride)
         if lab.steady and lab.stride_label != -1:  # today's path answered: it wins
             self.held = lab.held_label
+            self.unknown_clock = (tuple(np.asarray(stride["gait"]).tolist()), cl.label) \
+                if lab.held_label == UNKNOWN else None
             return lab, "table", cl
+        if self.unknown_clock is not None:
+            if self.unknown_clock == (tuple(np.asarray(stride["gait"]).tolist()),
+                                      cl.label):
+                return lab, "held", cl  # the table's UNKNOWN stays
+            self.unknown_clock = None
         if not cl.unknown:
             self.held, source = self.ids[cl.name], "clock_model"
         elif self.unknown:
