@@ -1,7 +1,7 @@
 """What the terrain label costs per stride against what the env costs to simulate the stride.
 
     python experiments/benchmark_label.py [--runs 5] [--strides 200] [--seed 0]
-        [--json results/benchmark_label.json]
+        [--json results/continuous_label_benchmark.json]
 
 One run: ``TerrainLabelObservation(gym.make("BipedRHex-v2", action_mode="continuous",
 track="mixed"))`` with its defaults (today's classifier and the clock model), walked by a
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--strides", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", type=Path, default=Path("results/benchmark_label.json"))
+    p.add_argument("--json", type=Path, default=Path("results/continuous_label_benchmark.json"))
     a = p.parse_args(argv)
     runs = [one_run(a.strides, a.seed + r) for r in range(a.runs)]
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}

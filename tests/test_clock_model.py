@@ -232,7 +232,34 @@ def test_end_to_end_stochastic_policy_gets_labels():
             right += info["terrain_label"]["name"] == g
         if term or trunc:
             break
-    assert n > 30 and right / n > 0.7
+    assert n > 30 and right / n > 0.95
+
+
+@needs_model
+@pytest.mark.parametrize("sensor", [None, "default"])
+def test_shipped_model_names_every_ground_under_a_stochastic_policy(sensor):
+    """A few simulated strides per ground (uniform tracks, a Gaussian policy, sigma 0.1): the
+    shipped model names each ground from its 3rd stride on. A broken model (weights, class
+    order, feature scaling, filter settings) fails this."""
+    from rhex_gym.world.grounds import GROUNDS, ground_segment
+    from rhex_gym.world.track import Track
+
+    wrong = {}
+    for j, g in enumerate(GROUNDS):
+        env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2",
+                                               action_mode="continuous", sensor=sensor,
+                                               track=Track([ground_segment(g, 50.0)])))
+        rng = np.random.default_rng(40 + j)
+        mean = rng.uniform(-0.6, 0.6, 4)
+        env.reset(seed=900 + j)
+        names = []
+        for _ in range(8):
+            a = np.clip(mean + 0.1 * rng.standard_normal(4), -1, 1).astype(np.float32)
+            *_, info = env.step(a)
+            assert info["terrain_label"]["source"] == "clock_model"
+            names.append(info["terrain_label"]["name"])
+        wrong[g] = sum(n != g for n in names[2:])
+    assert sum(wrong.values()) <= 2, wrong
 
 
 @needs_model
