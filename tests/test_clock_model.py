@@ -286,3 +286,41 @@ def test_vector_wrapper_gives_each_sub_env_the_single_wrappers_label():
             np.testing.assert_allclose(vobs[i], o, rtol=1e-5, atol=1e-5)
             assert vinfo["terrain_label"]["source"][i] == info["terrain_label"]["source"]
     assert set(vinfo["terrain_label"]["source"]) <= {"clock_model", "held"}
+
+
+def test_robot_range_check_names_the_field():
+    from wrappers.core.clock_model import check_robot_fits
+
+    meta = model_metadata(["k30000"])
+    nominal = dict(meta["robot"])
+    check_robot_fits(meta, nominal)  # the nominal robot
+    check_robot_fits(meta, dict(nominal, body_mass=2.5 * 1.15))  # inside the trained range
+    check_robot_fits(meta, nominal, {"body_mass": (0.8, 1.2), "stall_torque": (0.9, 1.1)})
+    with pytest.raises(TableError, match="body_mass"):
+        check_robot_fits(meta, dict(nominal, body_mass=4.0))
+    with pytest.raises(TableError, match="hip_kp"):  # not varied in training: must be nominal
+        check_robot_fits(meta, dict(nominal, hip_kp=25.0))
+    with pytest.raises(TableError, match="leg_stiffness"):
+        check_robot_fits(meta, nominal, {"leg_stiffness": (0.5, 1.0)})
+
+
+@needs_model
+def test_wrapper_refuses_a_robot_outside_the_trained_range():
+    from rhex_gym.world.params import RobotParams
+    from wrappers import MarkerTable
+    from wrappers.core.table import DEFAULT_TABLE
+
+    table = MarkerTable.load(DEFAULT_TABLE)  # an object: used as it is (a calibrated table)
+    heavy = {"action_mode": "continuous", "robot": RobotParams(body_mass=4.0)}
+    with pytest.warns(RuntimeWarning, match="body_mass"):
+        env = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", **heavy), table=table)
+    assert env.clock_label is None  # default: no clock model, with a warning
+    with pytest.raises(TableError, match="body_mass"):
+        TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", **heavy), table=table,
+                                clock_model=True)
+    inside = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous",
+                                              robot=RobotParams(body_mass=2.8)), table=table)
+    assert inside.clock_label is not None
+    varied = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous",
+                                              robot_variation="default"))
+    assert varied.clock_label is not None and not varied.clock_label.table_first

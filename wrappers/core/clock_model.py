@@ -355,26 +355,64 @@ def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
     import dataclasses
 
     expect: dict[str, Any] = {"action_mode": action_mode}
+    robot = variation = None
     if hasattr(base, "robot") and hasattr(base, "sim_params"):
-        expect.update(robot=dataclasses.asdict(base.robot), sim=dataclasses.asdict(base.sim_params))
-    if isinstance(spec, ClockModel):
-        for key, want in expect.items():
-            if spec.metadata.get(key) != want:
-                raise TableError(f"clock model was made for another {key}: "
-                                 f"{_differences(spec.metadata.get(key), want)}")
-        return spec
+        expect["sim"] = dataclasses.asdict(base.sim_params)
+        robot = dataclasses.asdict(base.robot)
+        variation = getattr(base, "robot_variation", None) or \
+            getattr(getattr(base, "template", None), "robot_variation", None) or {}
     path = SHIPPED_CLOCK_MODEL if spec in (None, True) else Path(spec)
-    if spec is None:
-        try:
-            return load_clock_model(path, expect)
-        except TableError as e:
-            import warnings
+    try:
+        if isinstance(spec, ClockModel):
+            for key, want in expect.items():
+                if spec.metadata.get(key) != want:
+                    raise TableError(f"clock model was made for another {key}: "
+                                     f"{_differences(spec.metadata.get(key), want)}")
+            model = spec
+        else:
+            model = load_clock_model(path, expect)
+        if robot is not None:
+            check_robot_fits(model.metadata, robot, variation)
+    except TableError as e:
+        if spec is not None:
+            raise
+        import warnings
 
-            warnings.warn(f"TerrainLabelObservation: the shipped clock model does not fit this "
-                          f"env, so strides off a limit cycle get no label ({e})",
-                          RuntimeWarning, stacklevel=3)
-            return None
-    return load_clock_model(path, expect)
+        warnings.warn(f"TerrainLabelObservation: the shipped clock model does not fit this "
+                      f"env, so strides off a limit cycle get no label ({e})",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return model
+
+
+def check_robot_fits(meta: Mapping[str, Any], robot: Mapping[str, float],
+                     variation: Mapping[str, Sequence[float]] | None = None) -> None:
+    """Raise ``TableError`` naming the field unless every robot the env can draw lies inside
+    the robots the model was trained on: the env's ``robot`` (``RobotParams`` as a dict),
+    scaled by each of its ``variation`` factors (lo, hi), within the model's nominal robot
+    (``meta["robot"]``) scaled by its ``robot_variation_trained`` factors (a field not varied
+    in training must be the nominal value)."""
+    nominal = meta.get("robot")
+    if not isinstance(nominal, Mapping):
+        raise TableError("clock model: metadata lacks the robot it was made for ('robot')")
+    trained = meta.get("robot_variation_trained") or {}
+    variation = variation or {}
+    for name, value in robot.items():
+        if name not in nominal:
+            raise TableError(f"clock model was made for another robot: field {name!r} is not "
+                             "in the model's robot")
+        lo_t, hi_t = trained.get(name, (1.0, 1.0))
+        lo_e, hi_e = variation.get(name, (1.0, 1.0))
+        ref = float(nominal[name])
+        lo, hi = float(value) * lo_e, float(value) * hi_e
+        tol = 1e-9 * max(abs(ref), 1.0)
+        if lo < ref * lo_t - tol or hi > ref * hi_t + tol:
+            raise TableError(f"clock model was made for another robot: {name} "
+                             f"{lo:g}..{hi:g} (the env's value {float(value):g} x its variation "
+                             f"{lo_e:g}..{hi_e:g}) lies outside the trained range "
+                             f"{ref * lo_t:g}..{ref * hi_t:g} (nominal {ref:g} x {lo_t:g}.."
+                             f"{hi_t:g}); build one for this robot (rhex-gym build-clock-model)"
+                             " or pass clock_model=False")
 
 
 class CombinedLabel:
@@ -388,11 +426,17 @@ class CombinedLabel:
     marker outside the table) is held for as long as the clock stays the same and the clock
     model's filtered top ground has not changed since: the clock model cannot tell a ground
     outside its range (it names the nearest), so it does not overwrite the table's unknown
-    on the held clock's unsteady strides."""
+    on the held clock's unsteady strides.
 
-    def __init__(self, model: ClockModel, ids: Mapping[str, int], unknown: bool):
+    ``table_first=False``: the clock model answers every stride, the table's steady answers
+    too (for an env that draws its robot per episode, ``robot_variation``: the table's
+    entries are the nominal robot's, the clock model was trained across the variation)."""
+
+    def __init__(self, model: ClockModel, ids: Mapping[str, int], unknown: bool,
+                 table_first: bool = True):
         self.labeler = ClockLabeler(model, list(ids))
         self.ids, self.unknown = dict(ids), bool(unknown)
+        self.table_first = bool(table_first)
         self.reset()
 
     def reset(self) -> None:
@@ -406,7 +450,7 @@ class CombinedLabel:
         from .classifier import UNKNOWN
 
         cl = self.labeler.update(stride)
-        if lab.steady and lab.stride_label != -1:  # today's path answered: it wins
+        if self.table_first and lab.steady and lab.stride_label != -1:  # today's path wins
             self.held = lab.held_label
             self.unknown_clock = (tuple(np.asarray(stride["gait"]).tolist()), cl.label) \
                 if lab.held_label == UNKNOWN else None

@@ -295,7 +295,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
         model = resolve_clock_model(env.unwrapped, clock_model, mode)
         self.clock_label = None if model is None else CombinedLabel(
-            model, {table.terrain_name(i): i for i in table.terrain_ids}, unknown)
+            model, {table.terrain_name(i): i for i in table.terrain_ids}, unknown,
+            table_first=not getattr(env.unwrapped, "robot_variation", None))
         self.flatten = flatten
         self.terrain_space = label_space(self.n_labels, bool(label_age))
         inner = env.observation_space

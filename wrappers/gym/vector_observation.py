@@ -102,8 +102,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
                                     getattr(getattr(base, "template", None), "action_mode",
                                             None))
         ids = {table.terrain_name(i): i for i in table.terrain_ids}
+        first = not getattr(getattr(base, "template", None), "robot_variation", None)
         self.clock_labels = None if model is None else \
-            [CombinedLabel(model, ids, unknown) for _ in range(n)]
+            [CombinedLabel(model, ids, unknown, table_first=first) for _ in range(n)]
         self.clocks = [LabelClock() for _ in range(n)]
         self.single_observation_space = spaces.Box(
             np.concatenate([inner.low, self.terrain_space.low]).astype(np.float32),
