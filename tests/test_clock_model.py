@@ -78,6 +78,37 @@ def test_numpy_inference_matches_torch():
     np.testing.assert_allclose(m.log_proba(x), want, atol=1e-10)
 
 
+def test_fast_path_equals_the_reference_features_and_net():
+    from wrappers.core.clock_model import binned_channels, binned_channels_fast
+
+    m = tiny_model(k=8, pool=2)
+    for n, seed in ((120, 0), (97, 1), (8, 2), (5, 3)):  # n < k: upsampled as markers does
+        s = fake_stride(gait=(0.55, 0.6, 1.2, -0.1), n=n, seed=seed)
+        np.testing.assert_allclose(binned_channels_fast(s, 8, 2),
+                                   pool_bins(binned_channels(s, 8), 2), rtol=1e-12, atol=1e-12)
+        prev = clock_action((0.9, 0.7, 0.7, 0.15), ACTION_BOX)
+        got, clock = m.stride_log_proba(s, prev.tolist())
+        x, want_clock = m.features(s, prev)
+        np.testing.assert_allclose(clock, want_clock, atol=1e-12)
+        np.testing.assert_allclose(got, m.log_proba(x), atol=1e-4)  # float32
+    with pytest.raises(ClockOutsideBox, match="field 1"):
+        m.stride_log_proba(fake_stride(gait=(0.6, 0.9, 0.9, 0.0)), None)
+
+
+def test_filter_equals_the_hmm_forward_recursion():
+    rng = np.random.default_rng(3)
+    seq = np.log(rng.dirichlet(np.ones(4), size=12))
+    switch, beta, floor = 0.05, 0.7, 1e-3
+    post, want = np.full(4, 0.25), []
+    for lp in seq:
+        prior = (1 - switch) * post + switch * (1 - post) / 3
+        w = np.log(prior) + beta * np.maximum(lp, np.log(floor))
+        post = np.exp(w - w.max())
+        post /= post.sum()
+        want.append(post)
+    np.testing.assert_allclose(filter_sequence(seq, switch, beta, floor), want, rtol=1e-12)
+
+
 def test_filter_persists_and_switches():
     good = np.log(np.array([0.8, 0.1, 0.1]))
     other = np.log(np.array([0.1, 0.1, 0.8]))
@@ -324,3 +355,19 @@ def test_wrapper_refuses_a_robot_outside_the_trained_range():
     varied = TerrainLabelObservation(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous",
                                               robot_variation="default"))
     assert varied.clock_label is not None and not varied.clock_label.table_first
+
+
+def test_label_vector_is_label_rows_row_bit_for_bit():
+    from wrappers.core.classifier import UNKNOWN, StrideLabel
+    from wrappers.gym.observation import LabelClock, label_rows, label_space, label_vector
+
+    ids = [0, 1, 2, UNKNOWN]
+    for age in (True, False):
+        space = label_space(len(ids), age)
+        for held, d, margin, est in ((1, 0.02, 0.3, 8000.0), (-1, math.inf, math.nan, math.nan),
+                                     (UNKNOWN, 0.0, 2.0, -1.0), (7, 1e-30, 0.5, 1e12)):
+            lab = StrideLabel(True, d, 0.01, held, held, margin, est, 0.0)
+            clock = LabelClock()
+            clock.update(lab)
+            np.testing.assert_array_equal(label_vector(lab, ids, space, clock),
+                                          label_rows([lab], ids, space, [clock])[0])

@@ -32,6 +32,8 @@ pymunk or rhex_gym.
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import math
 import zipfile
@@ -82,6 +84,36 @@ def binned_channels(stride: Mapping[str, np.ndarray], k: int) -> np.ndarray:
     x[:, :4] = stride_errors(stride)
     x[:, 4:] = stride["torque"]
     return resample_bins(x, k)
+
+
+@functools.lru_cache(maxsize=4096)
+def _pooled_bins(n: int, k: int, pool: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first sample of each pooled bin, (n, 1) weight of each sample): the mean over ``pool``
+    consecutive bins of k equal bins of n samples (``markers.resample_bins``, ``pool_bins``)
+    as one weighted sum per pooled bin. A stochastic policy's strides have many lengths, so
+    the cache is large (about 2 KB each)."""
+    edges = (np.arange(k) * n) // k
+    per_bin = np.diff(np.append(edges, n)).astype(np.float64)
+    weight = np.repeat(1.0 / (pool * per_bin), per_bin.astype(np.int64)).reshape(n, 1)
+    first = np.ascontiguousarray(edges[::pool])
+    first.flags.writeable = weight.flags.writeable = False
+    return first, weight
+
+
+def binned_channels_fast(stride: Mapping[str, np.ndarray], k: int, pool: int = 1
+                         ) -> np.ndarray:
+    """``pool_bins(binned_channels(stride, k), pool)`` in a few numpy calls (the wrappers'
+    path; equal to rounding)."""
+    n = len(stride["hip_angle"])
+    if n < k:
+        return pool_bins(binned_channels(stride, k), pool)
+    x = np.empty((n, 6))
+    np.subtract(stride["hip_angle"], stride["ref_angle"], out=x[:, 0:2])
+    np.subtract(stride["hip_speed"], stride["ref_speed"], out=x[:, 2:4])
+    x[:, 4:6] = stride["torque"]
+    first, weight = _pooled_bins(n, k, pool)
+    x *= weight
+    return np.add.reduceat(x, first, axis=0)
 
 
 def pool_bins(binned: np.ndarray, pool: int) -> np.ndarray:
@@ -138,6 +170,18 @@ class ClockModel:
         self.grounds = list(self.metadata["grounds"])
         self.box = [tuple(map(float, b)) for b in self.metadata["action_box"]]
         self._check_shapes("ClockModel")
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """The run-time form: the feature scaling folded into the first layer, float32."""
+        w0, b0 = self.weights[0]
+        w_fold = w0 / self.std[:, None]
+        b_fold = b0 - (self.mean / self.std) @ w0
+        self._fast = [(w_fold.astype(np.float32), b_fold.astype(np.float32))] + \
+            [(w.astype(np.float32), b.astype(np.float32)) for w, b in self.weights[1:]]
+        self._box_lo = [b[0] for b in self.box]
+        self._box_scale = [2.0 / (b[1] - b[0]) for b in self.box]
+        self._x = np.empty(self.n_features, np.float32)
 
     def _check_shapes(self, where: str) -> None:
         n_in = 6 * (self.k // self.pool) + 8
@@ -167,6 +211,40 @@ class ClockModel:
             if i < last:
                 np.maximum(h, 0.0, out=h)
         return _log_softmax(h)
+
+    def log_proba_one(self, x: np.ndarray) -> list[float]:
+        """``log_proba`` of one stride's features (n_features,), as a list: float32 and with
+        the scaling folded into the first layer (the wrappers' path; equal to float32
+        rounding)."""
+        h = x
+        last = len(self._fast) - 1
+        for i, (w, b) in enumerate(self._fast):
+            h = h @ w
+            h += b
+            if i < last:
+                np.maximum(h, 0.0, out=h)
+        z = h.tolist()
+        top = max(z)
+        lse = top + math.log(sum(math.exp(v - top) for v in z))
+        return [v - lse for v in z]
+
+    def stride_log_proba(self, stride: Mapping[str, np.ndarray], prev_clock: list | None
+                         ) -> tuple[list[float], list[float]]:
+        """(log posteriors, this stride's clock in action units) of one stride, as lists:
+        ``features`` then ``log_proba`` in the wrappers' fast form. ``ClockOutsideBox`` for
+        a clock outside the box."""
+        g = stride["gait"]
+        clock = [(float(v) - lo) * sc - 1.0
+                 for v, lo, sc in zip(g, self._box_lo, self._box_scale, strict=True)]
+        if not all(abs(c) <= 1.0 + BOX_TOL for c in clock):
+            clock_action(g, self.box)  # raises ClockOutsideBox naming the field
+        clock = [min(1.0, max(-1.0, c)) for c in clock]
+        b = binned_channels_fast(stride, self.k, self.pool)
+        x, nb = self._x, b.size
+        x[:nb] = b.T.ravel()
+        x[nb:nb + 4] = clock
+        x[nb + 4:] = clock if prev_clock is None else prev_clock
+        return self.log_proba_one(x), clock
 
     def features(self, stride: Mapping[str, np.ndarray], prev_clock: np.ndarray | None
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -273,18 +351,33 @@ class GroundFilter:
         self.reset()
 
     def reset(self) -> None:
-        self.post = np.full(self.n, 1.0 / self.n)
+        self._post = [1.0 / self.n] * self.n
 
-    def update(self, log_p: np.ndarray) -> np.ndarray:
-        s = self.switch
-        prior = (1.0 - s) * self.post + s * (1.0 - self.post) / max(self.n - 1, 1) \
-            if self.n > 1 else self.post
-        ll = self.beta * np.maximum(np.asarray(log_p, np.float64), self.log_floor)
-        w = np.log(np.maximum(prior, 1e-300)) + ll
-        w -= w.max()
-        p = np.exp(w)
-        self.post = p / p.sum()
-        return self.post
+    def update(self, log_p) -> np.ndarray:
+        """The filtered posterior (G,) after a stride of log posteriors ``log_p`` (G,)."""
+        return np.array(self.update_list([float(v) for v in np.ravel(log_p)]))
+
+    def update_list(self, log_p: list[float]) -> list[float]:
+        """``update`` on plain floats (G is small: a list is faster than numpy here)."""
+        post, s, n = self._post, self.switch, self.n
+        if n > 1:  # (1 - s) post + s (1 - post) / (n - 1)
+            c = s / (n - 1)
+            a = 1.0 - s - c
+            prior = [p * a + c for p in post]
+        else:
+            prior = post
+        beta, lf = self.beta, self.log_floor
+        w = [math.log(max(p, 1e-300)) + beta * (v if v > lf else lf)
+             for p, v in zip(prior, log_p, strict=True)]
+        top = max(w)
+        e = [math.exp(v - top) for v in w]
+        total = sum(e)
+        self._post = [v / total for v in e]
+        return self._post
+
+    @property
+    def post(self) -> np.ndarray:
+        return np.array(self._post)
 
 
 def filter_sequence(log_p: np.ndarray, switch: float, beta: float, floor: float) -> np.ndarray:
@@ -314,21 +407,21 @@ class ClockLabeler:
 
     def reset(self) -> None:
         self.filter.reset()
-        self.prev_clock: np.ndarray | None = None
+        self.prev_clock: list[float] | None = None
 
     def update(self, stride: Mapping[str, np.ndarray]) -> ClockLabel:
-        x, clock = self.model.features(stride, self.prev_clock)
+        log_p, clock = self.model.stride_log_proba(stride, self.prev_clock)
         self.prev_clock = clock
-        log_p = self.model.log_proba(x)
         if len(self.index) < len(self.model.grounds):
-            log_p = _log_softmax(log_p[self.index])
-        post = self.filter.update(log_p)
-        order = np.argsort(post)[::-1]
-        top, p = int(order[0]), float(post[order[0]])
-        margin = p - (float(post[order[1]]) if len(order) > 1 else 0.0)
+            log_p = _log_softmax(np.array(log_p)[self.index]).tolist()
+        values = self.filter.update_list(log_p)
+        top = max(range(len(values)), key=values.__getitem__)
+        p = values[top]
+        margin = p - (max(v for i, v in enumerate(values) if i != top)
+                      if len(values) > 1 else 0.0)
         unknown = p < self.unknown_threshold
         return ClockLabel(-1 if unknown else top, "unknown" if unknown else self.names[top],
-                          p, margin, int(np.argmax(log_p)), unknown)
+                          p, margin, max(range(len(log_p)), key=log_p.__getitem__), unknown)
 
 
 def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
@@ -445,8 +538,6 @@ class CombinedLabel:
         self.unknown_clock: tuple | None = None  # (clock, clock-model top) of a table UNKNOWN
 
     def update(self, lab, stride: Mapping[str, np.ndarray]):
-        import dataclasses
-
         from .classifier import UNKNOWN
 
         cl = self.labeler.update(stride)
@@ -466,6 +557,7 @@ class CombinedLabel:
             self.held, source = UNKNOWN, "clock_model"
         else:
             source = "held"
-        return dataclasses.replace(lab, held_label=self.held, margin=cl.margin,
-                                   unknown=lab.unknown or (cl.unknown and self.unknown)), \
-            source, cl
+        shown = copy.copy(lab)  # dataclasses.replace, without its __init__ (a hot path)
+        shown.held_label, shown.margin = self.held, cl.margin
+        shown.unknown = lab.unknown or (cl.unknown and self.unknown)
+        return shown, source, cl

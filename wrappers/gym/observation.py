@@ -67,8 +67,21 @@ def empty_label(space: spaces.Box, n_labels: int) -> np.ndarray:
 def label_vector(lab, terrain_ids: list[int], space: spaces.Box,
                  clock: LabelClock | None = None) -> np.ndarray:
     """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``), with the
-    ages of ``clock`` (already updated with ``lab``) when the space has them."""
-    return label_rows([lab], terrain_ids, space, None if clock is None else [clock])[0]
+    ages of ``clock`` (already updated with ``lab``) when the space has them: the row of
+    ``label_rows``, in fewer calls (once per stride)."""
+    n = len(terrain_ids)
+    v = np.zeros(space.shape[0], np.float64)
+    if lab.held_label in terrain_ids:
+        v[terrain_ids.index(lab.held_label)] = 1.0  # the first slot of an id
+    d, margin, est = lab.d, lab.margin, lab.estimate
+    v[n] = float(lab.steady)
+    v[n + 1] = math.log10(d) if 0 < d < math.inf else \
+        (LOG_D_RANGE[0] if d == 0 else LOG_D_RANGE[1])
+    v[n + 2] = margin if math.isfinite(margin) else 0.0
+    v[n + 3] = math.log10(est) if math.isfinite(est) and est > 0 else 0.0
+    if clock is not None and space.shape[0] > n + len(EXTRA_FIELDS):
+        v[n + 4], v[n + 5] = clock.age, clock.since_steady
+    return np.clip(v, space.low, space.high).astype(np.float32)
 
 
 def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
