@@ -44,9 +44,9 @@ class Timed(gym.Wrapper):
         return out
 
 
-def one_run(strides: int, seed: int) -> dict:
+def one_run(strides: int, seed: int, model: Path | None = None) -> dict:
     timed = Timed(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous", track="mixed"))
-    env = TerrainLabelObservation(timed)
+    env = TerrainLabelObservation(timed, **({} if model is None else {"clock_model": model}))
     clock_times: list[float] = []
     inner_update = env.clock_label.update
 
@@ -81,9 +81,11 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--strides", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", type=Path, default=None,
+                   help="clock model file (default: the shipped one)")
     p.add_argument("--json", type=Path, default=Path("results/continuous_label_benchmark.json"))
     a = p.parse_args(argv)
-    runs = [one_run(a.strides, a.seed + r) for r in range(a.runs)]
+    runs = [one_run(a.strides, a.seed + r, a.model) for r in range(a.runs)]
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     out = {"runs": runs, "median": med, "ratio": med["label_ms"] / med["env_stride_ms"],
            "target_met": med["label_ms"] <= 0.25 * med["env_stride_ms"],

@@ -79,13 +79,14 @@ def test_numpy_inference_matches_torch():
 
 
 def test_fast_path_equals_the_reference_features_and_net():
-    from wrappers.core.clock_model import binned_channels, binned_channels_fast
+    from wrappers.core.clock_model import binned_channels, pooled_channel_rows
 
     m = tiny_model(k=8, pool=2)
     for n, seed in ((120, 0), (97, 1), (8, 2), (5, 3)):  # n < k: upsampled as markers does
         s = fake_stride(gait=(0.55, 0.6, 1.2, -0.1), n=n, seed=seed)
-        np.testing.assert_allclose(binned_channels_fast(s, 8, 2),
-                                   pool_bins(binned_channels(s, 8), 2), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(pooled_channel_rows(s, 8, 2),
+                                   pool_bins(binned_channels(s, 8), 2).T, rtol=1e-12,
+                                   atol=1e-12)
         prev = clock_action((0.9, 0.7, 0.7, 0.15), ACTION_BOX)
         got, clock = m.stride_log_proba(s, prev.tolist())
         x, want_clock = m.features(s, prev)

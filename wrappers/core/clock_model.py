@@ -88,32 +88,32 @@ def binned_channels(stride: Mapping[str, np.ndarray], k: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=4096)
 def _pooled_bins(n: int, k: int, pool: int) -> tuple[np.ndarray, np.ndarray]:
-    """(first sample of each pooled bin, (n, 1) weight of each sample): the mean over ``pool``
+    """(first sample of each pooled bin, (n,) weight of each sample): the mean over ``pool``
     consecutive bins of k equal bins of n samples (``markers.resample_bins``, ``pool_bins``)
     as one weighted sum per pooled bin. A stochastic policy's strides have many lengths, so
-    the cache is large (about 2 KB each)."""
+    the cache is large (about 6 KB each)."""
     edges = (np.arange(k) * n) // k
     per_bin = np.diff(np.append(edges, n)).astype(np.float64)
-    weight = np.repeat(1.0 / (pool * per_bin), per_bin.astype(np.int64)).reshape(n, 1)
+    weight = np.repeat(1.0 / (pool * per_bin), per_bin.astype(np.int64))
     first = np.ascontiguousarray(edges[::pool])
     first.flags.writeable = weight.flags.writeable = False
     return first, weight
 
 
-def binned_channels_fast(stride: Mapping[str, np.ndarray], k: int, pool: int = 1
-                         ) -> np.ndarray:
-    """``pool_bins(binned_channels(stride, k), pool)`` in a few numpy calls (the wrappers'
-    path; equal to rounding)."""
+def pooled_channel_rows(stride: Mapping[str, np.ndarray], k: int, pool: int = 1
+                        ) -> np.ndarray:
+    """``pool_bins(binned_channels(stride, k), pool).T``, (6, k // pool) channel-major, in a
+    few numpy calls over contiguous rows (the wrappers' path; equal to rounding)."""
     n = len(stride["hip_angle"])
     if n < k:
-        return pool_bins(binned_channels(stride, k), pool)
-    x = np.empty((n, 6))
-    np.subtract(stride["hip_angle"], stride["ref_angle"], out=x[:, 0:2])
-    np.subtract(stride["hip_speed"], stride["ref_speed"], out=x[:, 2:4])
-    x[:, 4:6] = stride["torque"]
+        return pool_bins(binned_channels(stride, k), pool).T
+    x = np.empty((6, n))
+    np.subtract(stride["hip_angle"].T, stride["ref_angle"].T, out=x[0:2])
+    np.subtract(stride["hip_speed"].T, stride["ref_speed"].T, out=x[2:4])
+    x[4:6] = stride["torque"].T
     first, weight = _pooled_bins(n, k, pool)
     x *= weight
-    return np.add.reduceat(x, first, axis=0)
+    return np.add.reduceat(x, first, axis=1)
 
 
 def pool_bins(binned: np.ndarray, pool: int) -> np.ndarray:
@@ -239,9 +239,9 @@ class ClockModel:
         if not all(abs(c) <= 1.0 + BOX_TOL for c in clock):
             clock_action(g, self.box)  # raises ClockOutsideBox naming the field
         clock = [min(1.0, max(-1.0, c)) for c in clock]
-        b = binned_channels_fast(stride, self.k, self.pool)
+        b = pooled_channel_rows(stride, self.k, self.pool)
         x, nb = self._x, b.size
-        x[:nb] = b.T.ravel()
+        x[:nb] = b.ravel()
         x[nb:nb + 4] = clock
         x[nb + 4:] = clock if prev_clock is None else prev_clock
         return self.log_proba_one(x), clock
