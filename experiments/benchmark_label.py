@@ -1,7 +1,7 @@
 """What the terrain label costs per stride against what the env costs to simulate the stride.
 
     python experiments/benchmark_label.py [--runs 5] [--strides 200] [--seed 0]
-        [--json results/continuous_label_benchmark.json]
+        [--model FILE] [--no-clock-model] [--json results/continuous_label_benchmark.json]
 
 One run: ``TerrainLabelObservation(gym.make("BipedRHex-v2", action_mode="continuous",
 track="mixed"))`` with its defaults (today's classifier and the clock model), walked by a
@@ -10,6 +10,9 @@ layer between the wrapper and the env measures the env's step (the stride's simu
 its info); the label's cost is the wrapper's step less that. Also the clock model's own part
 (``CombinedLabel.update``). Each figure is the median over strides of a run, then the median
 over ``--runs`` runs (all in this one process). Target: label <= a quarter of the env's.
+``--no-clock-model``: today's label alone, for comparison. The figures move with the load
+of a shared machine (the Python part more than the compiled stride): compare runs made
+side by side.
 """
 
 from __future__ import annotations
@@ -44,19 +47,23 @@ class Timed(gym.Wrapper):
         return out
 
 
-def one_run(strides: int, seed: int, model: Path | None = None) -> dict:
+def one_run(strides: int, seed: int, model: Path | bool | None = None) -> dict:
+    """One run; ``model``: the clock model (None: the shipped one; False: none, today's
+    label alone)."""
     timed = Timed(gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous", track="mixed"))
     env = TerrainLabelObservation(timed, **({} if model is None else {"clock_model": model}))
-    clock_times: list[float] = []
-    inner_update = env.clock_label.update
+    clock_times: list[float] = [0.0]
+    if env.clock_label is not None:
+        inner_update = env.clock_label.update
 
-    def timed_update(lab, stride):
-        t0 = time.perf_counter()
-        out = inner_update(lab, stride)
-        clock_times.append(time.perf_counter() - t0)
-        return out
+        def timed_update(lab, stride):
+            t0 = time.perf_counter()
+            out = inner_update(lab, stride)
+            clock_times.append(time.perf_counter() - t0)
+            return out
 
-    env.clock_label.update = timed_update
+        env.clock_label.update = timed_update
+        clock_times.clear()
     rng = np.random.default_rng(seed)
     mean = rng.uniform(-0.6, 0.6, 4)
     env.reset(seed=seed)
@@ -83,9 +90,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", type=Path, default=None,
                    help="clock model file (default: the shipped one)")
+    p.add_argument("--no-clock-model", action="store_true",
+                   help="today's label alone (clock_model=False), for comparison")
     p.add_argument("--json", type=Path, default=Path("results/continuous_label_benchmark.json"))
     a = p.parse_args(argv)
-    runs = [one_run(a.strides, a.seed + r, a.model) for r in range(a.runs)]
+    model = False if a.no_clock_model else a.model
+    runs = [one_run(a.strides, a.seed + r, model) for r in range(a.runs)]
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     out = {"runs": runs, "median": med, "ratio": med["label_ms"] / med["env_stride_ms"],
            "target_met": med["label_ms"] <= 0.25 * med["env_stride_ms"],
