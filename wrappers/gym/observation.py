@@ -247,15 +247,21 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             strides get no label, with a warning). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
         clock_model: static mode. A label on every stride for any clock sequence
-            (``wrappers.core.clock_model``, issue 34): where today's path is silent (a stride
-            not steady, or of a clock without entries: a stochastic policy's), the label is
-            the clock model's (a per-stride net over the stride's marker, torques and
-            clocks, filtered over strides); a steady stride matched by the table keeps the
-            table's label. None (default): the shipped model
-            (``wrappers/tables/clock_model.npz``) on a continuous-action env, none on a
-            discrete one; True: the shipped one, required; False: none (the labels of
-            earlier versions); or a path / ``ClockModel``. ``info["terrain_label"]["source"]``
-            says whose label is shown ("table", "clock_model", "held" or "").
+            (``wrappers.core.clock_model``, ``docs/continuous_label.md``): where today's path
+            is silent (a stride not steady, or of a clock without entries: a stochastic
+            policy's), the label is the clock model's (a per-stride net over the stride's
+            marker, torques and clocks, filtered over strides); a steady stride matched by
+            the table keeps the table's label, unless the env draws its robot per episode
+            (``robot_variation``: then the clock model answers every stride). None
+            (default): the shipped model (``wrappers/tables/clock_model.npz``) on a
+            continuous-action env whose robots lie in its trained range (else none, with a
+            warning), none on a discrete one; True: the shipped one, required; False: none
+            (the labels of earlier versions); or a path / ``ClockModel``. A model that does
+            not fit the env (action mode, simulation, robot range) raises ``TableError``
+            naming the field; a clock outside its box raises ``ClockOutsideBox``.
+            ``info["terrain_label"]["source"]`` says whose label is shown ("table",
+            "clock_model", "held": the label held before, or "": none yet), and
+            ``info["terrain_label"]["clock_model"]`` holds the clock model's own answer.
 
     Example:
         >>> import gymnasium as gym
