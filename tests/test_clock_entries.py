@@ -163,7 +163,7 @@ def test_wrapper_labels_every_steady_stride_of_a_clock_outside_the_table():
 
 def test_wrapper_without_simulation_gives_no_label_and_warns():
     base = gym.make("rhex_gym:BipedRHex-v2", track="uniform:8000", action_mode="continuous")
-    env = TerrainLabelObservation(base, table="table1", simulate_clocks=False)
+    env = TerrainLabelObservation(base, table="table1", simulate_clocks=False, clock_model=False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         labels = continuous_walk(env, Gait(0.7, 0.62, 1.0, 0.05), 8)

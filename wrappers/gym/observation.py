@@ -244,7 +244,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             labelled.
             None (default): when the env's robot can be simulated
             (``clock_entries.marker_simulation``); True: required; False: never (such
-            strides get no label, with a warning). The new entries join the
+            strides get no label from the table, with a warning; the clock model, when on,
+            still labels them). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
         clock_model: static mode. A label on every stride for any clock sequence
             (``wrappers.core.clock_model``, ``docs/continuous_label.md``): where today's path
@@ -259,9 +260,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             (the labels of earlier versions); or a path / ``ClockModel``. A model that does
             not fit the env (action mode, simulation, robot range) raises ``TableError``
             naming the field; a clock outside its box raises ``ClockOutsideBox``.
-            ``info["terrain_label"]["source"]`` says whose label is shown ("table",
-            "clock_model", "held": the label held before, or "": none yet), and
-            ``info["terrain_label"]["clock_model"]`` holds the clock model's own answer.
+            With a clock model, ``info["terrain_label"]`` has two more keys: ``source``,
+            whose label is shown ("table", "clock_model", or "held": the label held before),
+            and ``clock_model``, the clock model's own answer (``name``, ``p``: its
+            filtered posterior, ``unknown``, ``stride_name``: the net alone on this stride).
 
     Example:
         >>> import gymnasium as gym
@@ -357,8 +359,7 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         lab = self.classifier.update(info["stride"])
-        source, cl = ("table" if lab.steady and lab.stride_label != -1 else
-                      "held" if lab.held_label != -1 else ""), None
+        cl = None
         if self.clock_label is not None:
             lab, source, cl = self.clock_label.update(lab, info["stride"])
         self._terrain = self._terrain_vector(lab)
@@ -368,8 +369,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
         info["terrain_label"] = {k: getattr(lab, k) for k in LABEL_INFO}
         info["terrain_label"]["name"] = "" if held is None else self.terrain_names[held]
-        info["terrain_label"]["source"] = source
-        if cl is not None:
+        if cl is not None:  # with a clock model only: the keys of earlier versions otherwise
+            info["terrain_label"]["source"] = source
             info["terrain_label"]["clock_model"] = {
                 "name": cl.name, "p": cl.p, "unknown": cl.unknown,
                 "stride_name": self.clock_label.labeler.names[cl.stride_label]}

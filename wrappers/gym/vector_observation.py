@@ -44,8 +44,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
     nothing else).
     ``info["terrain_label"]``: a dict of arrays ``held_label``, ``steady``, ``d``, ``margin``,
     ``estimate``, ``stride_label``, ``unknown``, ``extrapolated``, each as the single
-    wrapper's key of that name (``TerrainLabelObservation``), and ``source`` (str: "table",
-    "clock_model", "held" or ""), with the mask
+    wrapper's key of that name (``TerrainLabelObservation``), and with a clock model
+    ``source`` (str per sub-env: "table", "clock_model", "held", or "" where it did not
+    stride), with the mask
     ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
     In static mode the sub-envs share one table and its fitted matchers.
 
@@ -171,7 +172,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
         out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
         out.update({k: np.full(n, -1, np.int64) for k in ("held_label", "stride_label")})
         out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
-        out["source"] = np.full(n, "", dtype=object)
+        if self.clock_labels is not None:
+            out["source"] = np.full(n, "", dtype=object)
         traces = info.get("stride")
         rows = np.flatnonzero(strode)
         features = self._features(rows, traces)
@@ -180,9 +182,6 @@ class VectorTerrainLabelObservation(VectorWrapper):
             lab = self.classifiers[i].update(traces[i], features.get(i))
             if self.clock_labels is not None:
                 lab, out["source"][i], _ = self.clock_labels[i].update(lab, traces[i])
-            else:
-                out["source"][i] = ("table" if lab.steady and lab.stride_label != -1 else
-                                    "held" if lab.held_label != -1 else "")
             self.clocks[i].update(lab)
             labs.append(lab)
         if labs:
