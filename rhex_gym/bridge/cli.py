@@ -14,7 +14,7 @@ marker table by simulation (``marker_tables.py``), for the wrapper's ``table=`` 
 ``calibrate``: a marker table for one robot from its own walks on known grounds
 (``calibration.py``), and what it cost in strides. ``build-clock-model``: the clock model
 that labels every stride of any clock sequence (``clock_model_data.build_clock_model``,
-``wrappers.clock_model``), trained with torch on simulated strides.
+``wrappers.core.clock_model``), trained with torch on simulated strides.
 """
 
 from __future__ import annotations

@@ -5,10 +5,11 @@ and matches it against the table's entries of its clock, so a stochastic policy,
 a new clock every stride, never reaches a limit cycle and gets no label. The clock model
 labels every stride:
 
-1. **Features** (``stride_features``): the stride's marker of Eq. 8 (hip-angle error and
-   hip-speed error of both legs) and the motor torques, resampled to ``k`` phase bins
-   (``markers.resample_bins``, then pooled by ``pool``), with this stride's clock and the
-   previous stride's clock in action units (the continuous action box, ``action_box``).
+1. **Features** (``binned_channels``, ``feature_vector``): the stride's marker of Eq. 8
+   (hip-angle error and hip-speed error of both legs) and the motor torques, resampled to
+   ``k`` phase bins (``markers.resample_bins``, then pooled by ``pool``), with this
+   stride's clock and the previous stride's clock in action units (the continuous action
+   box, ``action_box``).
    Torque is the motor driver's command, which the sensor model leaves as it is.
 2. **Per-stride classifier** (``ClockModel.log_proba``): a small MLP (ReLU), trained with
    torch on simulated strides of Gaussian policies over random tracks of the model's grounds,
@@ -20,14 +21,19 @@ labels every stride:
    by ``beta`` (neighbouring strides' errors are correlated, so each counts for less than
    an independent observation) and floored (one confident wrong stride cannot lock it).
 4. **Unknown**: a stride whose filtered top posterior stays below ``unknown_threshold`` is
-   "unknown" (``ClockLabel.unknown``); the model's ``ood_score`` gives the measured share.
+   "unknown" (``ClockLabel.unknown``). It does not flag a ground beyond the model's range
+   under a stochastic policy (the net names the nearest ground); a held clock keeps the
+   table's test (``CombinedLabel``). ``docs/continuous_label.md`` has the figures.
 
 ``ClockLabeler`` keeps one walk's state (previous clock, filter) and gives a ``ClockLabel``
 per stride. The model file (``.npz``) holds the weights, the feature scaling and a JSON
 metadata record (format version, the robot, sensor models, grounds, action box and env id it
 was trained for, the versions of torch and numpy, its validation figures); ``load_clock_model``
-checks all of it and raises ``TableError`` naming the field. Nothing here imports torch,
-pymunk or rhex_gym.
+checks all of it and raises ``TableError`` naming the field; ``check_robot_fits`` checks an
+env's robots against the trained range. ``CombinedLabel`` joins the clock model to today's
+label in the wrappers. ``ClockModel.stride_log_proba`` is the wrappers' fast path (float32,
+the scaling folded in, pooled bins in one weighted sum), pinned against ``features`` and
+``log_proba`` by the tests. Nothing here imports torch, pymunk or rhex_gym.
 """
 
 from __future__ import annotations
