@@ -14,6 +14,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from ..core.classifier import UNKNOWN, TerrainClassifier
+from ..core.clock_model import CombinedLabel, resolve_clock_model
 from ..core.table import (
     DEFAULT_TABLE,
     SHIPPED_TABLES,
@@ -74,8 +75,21 @@ def empty_label(space: spaces.Box, n_labels: int) -> np.ndarray:
 def label_vector(lab, terrain_ids: list[int], space: spaces.Box,
                  clock: LabelClock | None = None) -> np.ndarray:
     """The terrain part for the classifier's answer ``lab`` (a ``StrideLabel``), with the
-    ages of ``clock`` (already updated with ``lab``) when the space has them."""
-    return label_rows([lab], terrain_ids, space, None if clock is None else [clock])[0]
+    ages of ``clock`` (already updated with ``lab``) when the space has them: the row of
+    ``label_rows``, in fewer calls (once per stride)."""
+    n = len(terrain_ids)
+    v = np.zeros(space.shape[0], np.float64)
+    if lab.held_label in terrain_ids:
+        v[terrain_ids.index(lab.held_label)] = 1.0  # the first slot of an id
+    d, margin, est = lab.d, lab.margin, lab.estimate
+    v[n] = float(lab.steady)
+    v[n + 1] = math.log10(d) if 0 < d < math.inf else \
+        (LOG_D_RANGE[0] if d == 0 else LOG_D_RANGE[1])
+    v[n + 2] = margin if math.isfinite(margin) else 0.0
+    v[n + 3] = math.log10(est) if math.isfinite(est) and est > 0 else 0.0
+    if clock is not None and space.shape[0] > n + len(EXTRA_FIELDS):
+        v[n + 4], v[n + 5] = clock.age, clock.since_steady
+    return np.clip(v, space.low, space.high).astype(np.float32)
 
 
 def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
@@ -256,8 +270,26 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
             labelled.
             None (default): when the env's robot can be simulated
             (``clock_entries.marker_simulation``); True: required; False: never (such
-            strides get no label, with a warning). The new entries join the
+            strides get no label from the table, with a warning; the clock model, when on,
+            still labels them). The new entries join the
             table (a ``MarkerTable`` passed in grows); ``clock_entries`` counts the work.
+        clock_model: static mode. A label on every stride for any clock sequence
+            (``wrappers.core.clock_model``, ``docs/continuous_label.md``): where today's path
+            is silent (a stride not steady, or of a clock without entries: a stochastic
+            policy's), the label is the clock model's (a per-stride net over the stride's
+            marker, torques and clocks, filtered over strides); a steady stride matched by
+            the table keeps the table's label, unless the env draws its robot per episode
+            (``robot_variation``: then the clock model answers every stride). None
+            (default): the shipped model (``wrappers/tables/clock_model.npz``) on a
+            continuous-action env whose robots lie in its trained range (else none, with a
+            warning), none on a discrete one; True: the shipped one, required; False: none
+            (the labels of earlier versions); or a path / ``ClockModel``. A model that does
+            not fit the env (action mode, simulation, robot range) raises ``TableError``
+            naming the field; a clock outside its box raises ``ClockOutsideBox``.
+            With a clock model, ``info["terrain_label"]`` has two more keys: ``source``,
+            whose label is shown ("table", "clock_model", or "held": the label held before),
+            and ``clock_model``, the clock model's own answer (``name``, ``p``: its
+            filtered posterior, ``unknown``, ``stride_name``: the net alone on this stride).
 
     Example:
         >>> import gymnasium as gym
@@ -281,11 +313,12 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                  mode: str = "static", matcher: str = "template", flatten: bool = True,
                  max_terrains: int = DEFAULT_MAX_TERRAINS, dynamic_memory: bool = False,
                  label_age: bool = True, unknown: bool = False,
-                 simulate_clocks: bool | None = None):
+                 simulate_clocks: bool | None = None, clock_model=None):
         RecordConstructorArgs.__init__(self, table=table, mode=mode, matcher=matcher,
                                        flatten=flatten, max_terrains=max_terrains,
                                        dynamic_memory=dynamic_memory, label_age=label_age,
-                                       unknown=unknown, simulate_clocks=simulate_clocks)
+                                       unknown=unknown, simulate_clocks=simulate_clocks,
+                                       clock_model=clock_model)
         self.clock = LabelClock()
         self.dynamic_memory = bool(dynamic_memory)
         gym.ObservationWrapper.__init__(self, env)
@@ -311,6 +344,10 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
+        model = resolve_clock_model(env.unwrapped, clock_model, mode)
+        self.clock_label = None if model is None else CombinedLabel(
+            model, {table.terrain_name(i): i for i in table.terrain_ids}, unknown,
+            table_first=not getattr(env.unwrapped, "robot_variation", None))
         self.flatten = flatten
         self.terrain_space = label_space(self.n_labels, bool(label_age))
         inner = env.observation_space
@@ -341,6 +378,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
                 self.classifier.table = MarkerTable(self.classifier.k)
                 self.classifier._matchers.clear()
         self.classifier.reset()
+        if self.clock_label is not None:
+            self.clock_label.reset()
         self.clock.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
         self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
@@ -352,6 +391,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         lab = self.classifier.update(info["stride"])
+        cl = None
+        if self.clock_label is not None:
+            lab, source, cl = self.clock_label.update(lab, info["stride"])
         self._terrain = self._terrain_vector(lab)
         info = dict(info)
         held = self.terrain_ids.index(lab.held_label) if lab.held_label in self.terrain_ids \
@@ -359,4 +401,9 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.env.unwrapped.render_label = "" if held is None else self.terrain_names[held]
         info["terrain_label"] = {k: getattr(lab, k) for k in LABEL_INFO}
         info["terrain_label"]["name"] = "" if held is None else self.terrain_names[held]
+        if cl is not None:  # with a clock model only: the keys of earlier versions otherwise
+            info["terrain_label"]["source"] = source
+            info["terrain_label"]["clock_model"] = {
+                "name": cl.name, "p": cl.p, "unknown": cl.unknown,
+                "stride_name": self.clock_label.labeler.names[cl.stride_label]}
         return self.observation(obs), reward, terminated, truncated, info
