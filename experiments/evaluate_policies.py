@@ -333,6 +333,13 @@ def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = No
     return out
 
 
+def clock_model_hash() -> str:
+    """The shipped clock model's hash: what labels a continuous env's strides."""
+    from wrappers.core.clock_model import SHIPPED_CLOCK_MODEL
+
+    return file_hash(SHIPPED_CLOCK_MODEL)
+
+
 def file_hash(path: Path) -> str:
     import hashlib
 
@@ -346,6 +353,8 @@ def arm_evaluation(run_dirs: list[Path], out: Path, config: dict) -> list[dict]:
     arm = json.loads((run_dirs[0] / "config.json").read_text())["arm"]
     key = {**config, "runs": [d.name for d in run_dirs],
            "model_sha256": [file_hash(d / "model.zip") for d in run_dirs]}
+    if config.get("action_mode") == "continuous":  # the label arm's clock model labels too
+        key["clock_model_sha256"] = clock_model_hash()
     return cached(out / f"{arm}.json", key, lambda: {"runs": evaluate_arm(
         run_dirs, tracks, config["seed"], config["max_strides"])})["runs"]
 
@@ -355,7 +364,8 @@ def baselines_evaluation(out: Path, config: dict) -> dict:
     library)."""
     tracks = eval_tracks(config["held_out"], config["ood"])
     if config.get("action_mode") == "continuous":
-        key = {**config, "ceilings_sha256": file_hash(CEILINGS) if CEILINGS.exists() else None}
+        key = {**config, "ceilings_sha256": file_hash(CEILINGS) if CEILINGS.exists() else None,
+               "clock_model_sha256": clock_model_hash()}
         return cached(out / "baselines.json", key, lambda: evaluate_continuous_baselines(
             tracks, config["seed"], config["max_strides"]))
     gaits = config.get("gaits", GAITS)

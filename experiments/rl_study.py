@@ -79,8 +79,10 @@ def finished_summary(out: Path, cfg: dict) -> dict | None:
     algo = cfg.get("algo", "ppo")
     keys = ("n_steps", "batch_size", "gamma") if algo == "ppo" else SAC_KEYS
     made = {"n_envs": summary.get("n_envs"), "algo": summary.get("algo", "ppo"),
+            "action_mode": summary.get("env", {}).get("action_mode", "discrete"),
             **{k: summary.get(algo, {}).get(k) for k in keys}}
-    want = {"algo": algo, **{k: cfg[k] for k in made if k != "algo"}}
+    want = {"algo": algo, "action_mode": cfg.get("action_mode", "discrete"),
+            **{k: cfg[k] for k in made if k not in ("algo", "action_mode")}}
     if made != want:
         raise ValueError(f"{out}: trained with {made}, the study asks for {want}; use another "
                          "--runs directory")

@@ -343,6 +343,13 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
               **({"ppo": hyper} if algo == "ppo" else {"algo": algo, algo: hyper}),
               "machine": machine()}
     config["gait_params"] = gait_params(config["gaits"])
+    if mode == "continuous" and arm.startswith("label"):  # what labels its strides
+        import hashlib
+
+        from wrappers.core.clock_model import SHIPPED_CLOCK_MODEL
+
+        config["clock_model_sha256"] = hashlib.sha256(
+            SHIPPED_CLOCK_MODEL.read_bytes()).hexdigest()[:16]
     if env_kwargs:
         config["env"] = dict(env_kwargs)
     if checkpoint_every % rollout:

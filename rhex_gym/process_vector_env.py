@@ -164,6 +164,8 @@ class ProcessVectorEnv(VectorEnv):
                 opts["reset_mask"] = mask[sl].copy()
             if opts.get("track_seeds") is not None:  # one per sub-env: this worker's share
                 opts["track_seeds"] = list(opts["track_seeds"])[sl]
+            if isinstance(opts.get("robot"), (list, tuple)):  # the same for robots
+                opts["robot"] = list(opts["robot"])[sl]
             self._pipes[k].send(("reset", {"seed": s, "options": opts or None}))
             asked.append(k)
         results = dict(zip(asked, self._gather([self._pipes[k] for k in asked]), strict=True))

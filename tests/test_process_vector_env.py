@@ -57,3 +57,12 @@ def test_worker_errors_reach_the_parent():
             procs.step(np.array([0, 99]))
     finally:
         procs.close()
+
+
+def test_a_robot_per_sub_env_goes_to_the_worker_that_holds_it():
+    procs = ProcessVectorEnv([partial(native, 2), partial(native, 1)])
+    try:
+        _, info = procs.reset(seed=0, options={"robot": [None, {"body_mass": 3.0}, None]})
+        assert info["robot"]["body_mass"].tolist() == [2.5, 3.0, 2.5]
+    finally:
+        procs.close()

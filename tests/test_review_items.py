@@ -167,3 +167,49 @@ def test_a_log_table_given_to_the_wrapper_is_named_for_what_it_is(tmp_path):
     build_table(synthetic_logs(2, grounds=2)).save(path)
     with pytest.raises(TableError, match=r"is a log table \(made by rhex-logs build\)"):
         TerrainLabelObservation(gym.make(ENV_ID), table=str(path))
+
+
+def test_a_named_segment_round_trips_through_toml_with_its_physics(tmp_path):
+    from rhex_gym.world.track import make_segment
+
+    segs = [make_segment(0, {"ground": "ice", "friction": None}),  # never slips: not ice
+            make_segment(1, {"ground": "mud", "viscosity": 2.0}),
+            make_segment(2, {"ground": "sand", "bearing": None, "hardening": 0.0,
+                             "drag_hardening": 0.0})]
+    path = tmp_path / "t.toml"
+    path.write_text(Track(segs).to_toml())
+    back = load_track_toml(path).segments
+    assert back == tuple(segs)  # the same contact laws
+    assert [ground_name(s) for s in back] == [ground_name(s) for s in segs]
+    assert ground_label(make_segment(0, {"ground": "mud", "friction": None,
+                                         "viscosity": 2.0})) == "mud (viscosity=2)"
+
+
+def test_a_refused_reset_keeps_the_wrappers_state_and_robot_lists_are_checked():
+    from rhex_gym.vector_env import BipedRHexVectorEnv
+    from wrappers import VectorTerrainLabelObservation
+
+    env = TerrainLabelObservation(gym.make(ENV_ID, track="uniform:30000"))
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(1)
+    before = len(env.classifier.history)
+    with pytest.raises(TableError):
+        env.reset(options={"robot": {"body_mass": 3.0}})
+    assert len(env.classifier.history) == before > 0
+    venv = VectorTerrainLabelObservation(BipedRHexVectorEnv(num_envs=2, track="table1"),
+                                         table="grounds")
+    with pytest.raises(TableError, match="body_mass"):
+        venv.reset(seed=0, options={"robot": [None, {"body_mass": 3.0}]})
+
+
+def test_the_study_refuses_a_finished_run_of_the_other_action_mode(tmp_path):
+    from experiments.rl_study import finished_summary
+
+    (tmp_path / "model.zip").write_text("")
+    (tmp_path / "train_summary.json").write_text(json.dumps(
+        {"n_envs": 8, "timesteps": 64, "ppo": {"n_steps": 8, "batch_size": 32, "gamma": 0.95}}))
+    cfg = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "gamma": 0.95, "timesteps": 64}
+    assert finished_summary(tmp_path, cfg)["timesteps"] == 64
+    with pytest.raises(ValueError, match="action_mode"):
+        finished_summary(tmp_path, {**cfg, "action_mode": "continuous"})

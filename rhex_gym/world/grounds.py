@@ -146,12 +146,18 @@ def ground_label(seg: Segment) -> str:
     (``"mud (viscosity=2)"``); a custom ground with its stiffness and the fields it sets
     (``"custom (stiffness=30000, friction=0.8)"``)."""
     name = ground_name(seg)
-    extra = ground_overrides(seg)
+    extra = ground_overrides(seg) if name == seg.ground else {}
     if name == "custom":
         plain = Segment(seg.length, seg.stiffness).as_dict()
         extra = {"stiffness": seg.stiffness} | {
             k: v for k, v in seg.as_dict().items() if v != plain[k] and v is not None}
-    return name if not extra else f"{name} ({', '.join(f'{k}={v:g}' for k, v in extra.items())})"
+    if not extra:
+        return name
+    return f"{name} ({', '.join(f'{k}={_value(v)}' for k, v in extra.items())})"
+
+
+def _value(v) -> str:
+    return "None" if v is None else f"{v:g}"
 
 
 def privileged_values(seg) -> tuple[float, float, float, float]:

@@ -167,9 +167,9 @@ class Track:
     def to_toml(self) -> str:
         lines = ["# lengths in m, stiffness in N/m, damping in N*s/m, friction: Coulomb"]
         for s in self.segments:
-            lines += ["[[segment]]"] + ([f"ground = {s.ground!r}"] if s.ground else []) + [
-                f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
-                f"damping = {s.damping!r}"]
+            lines += ["[[segment]]"] + ([f"ground = {s.ground!r}"] if toml_keeps_name(s) else [])
+            lines += [f"length = {s.length!r}", f"stiffness = {s.stiffness!r}",
+                      f"damping = {s.damping!r}"]
             if s.friction is not None:
                 lines.append(f"friction = {s.friction!r}")
             if s.bearing is not None:
@@ -186,6 +186,16 @@ class Track:
 
     def __repr__(self) -> str:
         return f"Track({len(self.segments)} segments, {self.length:g} m)"
+
+
+def toml_keeps_name(seg: Segment) -> bool:
+    """Whether ``Track.to_toml`` may write the segment's ground name: TOML has no None, so a
+    field left out is filled from the named ground on reload; the name is written only where
+    that fills nothing the segment does not have."""
+    if seg.ground not in GROUNDS:
+        return False
+    return all(GROUNDS[seg.ground].get(k) is None for k in ("friction", "bearing")
+               if getattr(seg, k) is None)
 
 
 def table1_track() -> Track:

@@ -187,6 +187,11 @@ def check_episode_robot(base, table: MarkerTable, fixed: Any) -> None:
     options fix must be the table's too (as ``gym.make(..., robot=...)`` must), or
     ``TableError`` names the fields that differ. ``base``: the unwrapped env."""
     made_for = table.metadata.get("robot")
+    if isinstance(fixed, (list, tuple)):  # the vector env: one mapping (or None) per sub-env
+        for one in fixed:
+            if one is not None:
+                check_episode_robot(base, table, one)
+        return
     if made_for is None or not hasattr(base, "robot") or not isinstance(fixed, Mapping):
         return  # no robot recorded, or options the env itself refuses, naming the field
     try:
@@ -371,6 +376,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         return {"observation": observation, "terrain": self._terrain.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self._check_robot and options and "robot" in options:  # before any state is lost
+            check_episode_robot(self.env.unwrapped, self.classifier.table, options["robot"])
         if self.classifier.mode == "dynamic":
             if self.dynamic_memory:
                 self.classifier.finish()  # keep the ground collected at the end of the episode
@@ -383,8 +390,6 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
         self.clock.reset()
         self._terrain = empty_label(self.terrain_space, self.n_labels)
         self.env.unwrapped.render_label = ""  # the renderer's overlay shows the label
-        if self._check_robot and options and "robot" in options:
-            check_episode_robot(self.env.unwrapped, self.classifier.table, options["robot"])
         obs, info = self.env.reset(seed=seed, options=options)
         return self.observation(obs), info
 
