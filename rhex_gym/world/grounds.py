@@ -110,8 +110,9 @@ def ground_name(ground: Segment | Mapping[str, Any]) -> str:
     ``ground``: a ``Segment``, or the env's ``info["terrain"]`` (the fields as the contact law
     uses them, ``Segment.ground_info``). Two grounds with the same contact law have the same
     name (a friction of inf is a foothold that never slips). A segment made from a library
-    ground with some fields overridden (``Segment.ground``) keeps that ground's name
-    (``ground_overrides`` gives what differs); a mapping has no such name.
+    ground with some fields overridden (``Segment.ground``) keeps that ground's name, however
+    far the overrides go: the name is the user's (``ground_overrides`` gives what differs). A
+    mapping carries no name, so ``info["terrain"]`` of an overridden ground reads 'custom'.
 
     >>> ground_name({"stiffness": 30000.0, "damping": 100.0, "friction": math.inf,
     ...              "bearing": math.inf, "hardening": 0.0, "drag_hardening": 0.0,
