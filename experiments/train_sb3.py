@@ -1,7 +1,7 @@
 """Train a gait policy (SB3, MlpPolicy: PPO, or SAC on the continuous clock) on random tracks.
 
     python experiments/train_sb3.py --arm proprio|history|label|label-dynamic|oracle
-        --timesteps N --seed S --out DIR [--n-envs 64] [--n-steps 256]
+        [--timesteps 163840] [--seed 0] [--out DIR] [--n-envs 64] [--n-steps 256]
         [--procs 1] [--checkpoint-every N] [--resume] [--sb3-make-vec-env]
         [--action-mode discrete|continuous] [--algo ppo|sac]
 
@@ -436,14 +436,17 @@ def main(argv: list[str] | None = None) -> dict:
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--arm", choices=ARMS, required=True,
                    help="the observation arm (from rhex_gym/bridge/arms.py)")
-    p.add_argument("--timesteps", type=int, required=True, help="env steps (strides)")
-    p.add_argument("--seed", type=int, required=True,
+    p.add_argument("--timesteps", type=int, default=163840,
+                   help="env steps (strides); the default is the RL study's budget")
+    p.add_argument("--seed", type=int, default=0,
                    help="seed of the learner (PPO or SAC) and of the sub-envs (sub-env i: "
                         "seed + i), >= 0")
-    p.add_argument("--out", type=Path, required=True,
-                   help="run directory (config.json, checkpoints, model.zip)")
-    p.add_argument("--n-envs", type=int, default=64,
-                   help="sub-envs stepped together")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (config.json, checkpoints, model.zip; None: "
+                        "runs/<arm>-<algo>-<action mode>-s<seed>, which git ignores)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="sub-envs stepped together (None: 64 for PPO, 8 for SAC, whose "
+                        "learner takes a gradient step per --train-freq strides of each)")
     p.add_argument("--n-steps", type=int, default=PPO_DEFAULTS["n_steps"],
                    help="PPO rollout length per sub-env [strides]")
     p.add_argument("--batch-size", type=int, default=PPO_DEFAULTS["batch_size"],
@@ -480,6 +483,11 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
+    if a.n_envs is None:
+        a.n_envs = 8 if a.algo == "sac" else 64
+    if a.out is None:
+        a.out = Path(__file__).resolve().parents[1] / "runs" / \
+            f"{a.arm}-{a.algo}-{a.action_mode}-s{a.seed}"
     if not 0.0 < a.gamma <= 1.0:
         p.error(f"--gamma must be in (0, 1], got {a.gamma}")
     if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or a.batch_size < 2 or (
