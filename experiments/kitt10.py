@@ -236,6 +236,13 @@ def summarise(r: dict, wall: float) -> dict:
     return out
 
 
+def package_of(module) -> str:
+    """``module``'s version and its ``__init__.py`` relative to the folder holding it (a
+    results file carries no absolute path of this machine)."""
+    path = Path(getattr(module, "__file__", "") or ".")
+    return f"{getattr(module, '__version__', '?')}: {path.parent.name}/{path.name}"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -280,7 +287,9 @@ def main(argv: list[str] | None = None) -> int:
 
     results = {"commit": a.commit, "repo": "kitt10/master_thesis_2016", "runs": counts,
                "diverged_runs": diverged, "diverged_rad": DIVERGED,
-               "package": getattr(wrappers, "__file__", None),
+               # which classifier ran, without this machine's paths: the package's
+               # version and its file inside its own checkout
+               "package": package_of(wrappers),
                "protocol": f"rhex-logs crossval DIR --folds {a.folds} (defaults, no --period)"}
     for name in a.sets:
         extra = ["--baseline"] if a.baseline and "contacts" not in name else []
