@@ -26,6 +26,7 @@ from wrappers.core.table import MarkerTable, TableEntry
 from ..env import BipedRHexEnv
 from ..world.grounds import GROUNDS
 from ..world.params import RobotParams, SimParams
+from ..world.variation import fixed_values
 from .marker_tables import resolve_gait, table_metadata
 
 CALIBRATION_LENGTH = 1000.0  # [m] of each ground: never reached in max_strides
@@ -62,12 +63,8 @@ def calibration_robot(robot: Any) -> RobotParams | None:
     if not isinstance(robot, dict):
         raise TypeError(f"calibrate: robot must be a RobotParams, a dict of its fields or "
                         f"None, got {type(robot).__name__}")
-    names = {f.name for f in dataclasses.fields(RobotParams)}
-    unknown = sorted(str(k) for k in robot if k not in names)
-    if unknown:
-        raise ValueError(f"calibrate: robot: {unknown} are not RobotParams fields; fields: "
-                         f"{sorted(names)}")
-    return dataclasses.replace(RobotParams(), **robot)
+    nominal = RobotParams()
+    return dataclasses.replace(nominal, **fixed_values(robot, nominal, "calibrate: robot"))
 
 
 def terrain_id(name: str, names: list[str]) -> int:

@@ -86,15 +86,17 @@ def check_variation(spec: Any) -> dict[str, tuple[float, float]]:
     return {k: out[k] for k in ROBOT_FIELDS if k in out}  # RobotParams' order: the draw order
 
 
-def fixed_values(values: Any, nominal: RobotParams) -> dict[str, float]:
+def fixed_values(values: Any, nominal: RobotParams,
+                 what: str = "options['robot']") -> dict[str, float]:
     """``reset(options={"robot": {...}})``: fields of ``RobotParams`` and their values, checked
-    (a field it does not have, or a value ``RobotParams`` refuses, names the field)."""
+    (a field it does not have, or a value ``RobotParams`` refuses, names the field; ``what``:
+    the argument the errors name)."""
     if not isinstance(values, Mapping):
-        raise ValueError(f"options['robot']: must be a mapping of RobotParams field -> value, "
+        raise ValueError(f"{what}: must be a mapping of RobotParams field -> value, "
                          f"got {type(values).__name__}")
     unknown = [k for k in values if k not in ROBOT_FIELDS]
     if unknown:
-        raise ValueError(f"options['robot']: {unknown} are not RobotParams fields; fields: "
+        raise ValueError(f"{what}: {unknown} are not RobotParams fields; fields: "
                          f"{list(ROBOT_FIELDS)}")
     dataclasses.replace(nominal, **values)  # RobotParams' own checks, naming the field
     return dict(values)
