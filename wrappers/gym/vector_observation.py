@@ -101,6 +101,9 @@ class VectorTerrainLabelObservation(VectorWrapper):
         self.terrain_ids = slot_ids(table, mode, max_terrains, unknown)
         self.n_labels = len(self.terrain_ids)
         self.terrain_names = terrain_names(table, self.terrain_ids, mode)
+        self._slot_names: dict[int, str] = {}  # id -> the name of its first slot, as the
+        for t, name in zip(self.terrain_ids, self.terrain_names, strict=True):  # single wrapper
+            self._slot_names.setdefault(t, name)
         self.terrain_space = label_space(self.n_labels, bool(label_age))
         model = resolve_clock_model(base, clock_model, mode,
                                     getattr(getattr(base, "template", None), "action_mode",
@@ -195,11 +198,8 @@ class VectorTerrainLabelObservation(VectorWrapper):
                                              [self.clocks[i] for i in rows.tolist()])
             for key in LABEL_INFO:  # StrideLabel's fields
                 out[key][rows] = [getattr(lab, key) for lab in labs]
-            slot: dict[int, str] = {}
-            for t, name in zip(self.terrain_ids, self.terrain_names, strict=True):
-                slot.setdefault(t, name)  # the first slot of an id, as the single wrapper
             for i, lab in zip(rows.tolist(), labs, strict=True):
-                names[i] = slot.get(lab.held_label, "")
+                names[i] = self._slot_names.get(lab.held_label, "")
         out["name"] = np.asarray(names, dtype=str)  # a str array: comparable, NaN-free
         info = dict(info)
         info["terrain_label"], info["_terrain_label"] = out, strode.copy()
