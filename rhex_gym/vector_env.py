@@ -176,6 +176,12 @@ class BipedRHexVectorEnv(VectorEnv):
         self.sensor = t.sensor
         self._fixed: list[dict | None] = [None] * n  # options["robot"] of each sub-env
         self._offsets = np.zeros((n, 2))  # each sub-env's hip zero offsets this episode [rad]
+        self._all_rows = np.arange(n)
+        self._length = np.full(n, np.nan)  # each sub-env's track length [m]
+        self._weight = np.empty(n)  # each sub-env's robot weight [N]
+        self._robot_table = {k: np.empty(n) for k in robot_info(t.robot)}
+        for i in range(n):
+            self._set_robot_row(i)
 
     # -- reset ----------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -240,6 +246,8 @@ class BipedRHexVectorEnv(VectorEnv):
         robot = draw_robot(t.robot, t.robot_variation, rng, self._fixed[i])
         if robot != self.vsim.robots[i]:
             self.vsim.set_robot(i, robot)
+            self._set_robot_row(i)
+        self._length[i] = track.length
         gait = t.gait_library[t.default_action][1]
         self._gaits[i] = gait
         self.vsim.reset_robot(i, track, gait, rng, t.reset_noise_scale)
@@ -264,7 +272,7 @@ class BipedRHexVectorEnv(VectorEnv):
         for i in rows:
             obs[i] = self._observation_one(i, None, poincare[i], self._gaits[i], x[i])
         info = {"x": x.copy(), "_x": mask.copy(), "poincare": poincare, "_poincare": mask.copy(),
-                "track_length": np.array([t.length for t in self.tracks]),
+                "track_length": self._length.copy(),
                 "_track_length": mask.copy(), "track_seed": self.track_seeds.copy(),
                 "_track_seed": mask.copy(), "terrain": self._terrain_info(x),
                 "_terrain": mask.copy(), "ground": self._ground_names(x),
@@ -286,17 +294,29 @@ class BipedRHexVectorEnv(VectorEnv):
         return self._finish_obs(obs, i, x)
 
     def _robot_info(self) -> dict[str, np.ndarray]:
-        """Each sub-env's robot parameters in force, (N,) per RobotParams field."""
-        rows = [robot_info(r) for r in self.vsim.robots]
-        return {k: np.array([row[k] for row in rows]) for k in rows[0]}
+        """Each sub-env's robot parameters in force, (N,) per RobotParams field (kept by
+        ``_set_robot_row``: a robot changes only at a reset)."""
+        return {k: v.copy() for k, v in self._robot_table.items()}
 
-    def _ground_names(self, x: np.ndarray) -> np.ndarray:
-        """The library name of the ground under each body (object array of str)."""
-        return self.vsim.tracks.at(self.vsim.tracks.names, x).copy()
+    def _set_robot_row(self, i: int) -> None:
+        """Sub-env i's row of the per-step robot arrays (its info, weight [N])."""
+        for k, v in robot_info(self.vsim.robots[i]).items():
+            self._robot_table[k][i] = v
+        self._weight[i] = self.vsim.robots[i].total_mass * GRAVITY
 
-    def _terrain_info(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def _ground_names(self, x: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+        """The library name of the ground under each body (object array of str); ``index``:
+        the segment under each body, if known (``TrackArrays.segment_under``)."""
+        tracks = self.vsim.tracks
+        index = tracks.segment_under(x) if index is None else index
+        return tracks.names[self._all_rows, index]
+
+    def _terrain_info(self, x: np.ndarray, index: np.ndarray | None = None
+                      ) -> dict[str, np.ndarray]:
         """The true segment under each body (``Segment.ground_info``)."""
-        values = self.vsim.tracks.at(self.vsim.tracks.fields, x)
+        tracks = self.vsim.tracks
+        index = tracks.segment_under(x) if index is None else index
+        values = tracks.fields[self._all_rows, index]
         return {k: values[:, j].copy() for j, k in enumerate(TERRAIN_FIELDS)}
 
     def _privileged(self, obs: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> None:
@@ -392,7 +412,7 @@ class BipedRHexVectorEnv(VectorEnv):
         t = self.template
         dt = self.sim_params.dt
         duration = rec.n_done * dt
-        weight = np.array([r.total_mass for r in self.vsim.robots]) * GRAVITY
+        weight = self._weight
         dx = rec.x_end - rec.x_start
         bad = rec.diverged | ~np.isfinite(dx)
         dx = np.where(bad, 0.0, dx)
@@ -405,18 +425,15 @@ class BipedRHexVectorEnv(VectorEnv):
         stalled = np.zeros(n, bool)
         for i in np.flatnonzero(stepping & ~terminated):
             stalled[i] = self._stalled(i, float(x[i]))
-        length = np.array([tr.length for tr in self.tracks])
-        truncated = stepping & ~terminated & ((x >= length) | stalled)
+        truncated = stepping & ~terminated & ((x >= self._length) | stalled)
         if self.max_episode_steps is not None:
             truncated |= stepping & (self._steps + 1 >= self.max_episode_steps)
         obs, poincare, strides, true_strides = self._stride_observations(rec, stepping, gaits)
         sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
                         0.0)
         e_total = rec.energy + t.idle_power * duration
-        with np.errstate(all="ignore"):
-            cot = np.where(dx > 1e-9, e_total / (weight * dx), np.inf)
-            speed = np.where(duration > 0, dx / duration, 0.0)
-        state = self.vsim.state()
+        cot = np.divide(e_total, weight * dx, out=np.full(n, np.inf), where=dx > 1e-9)
+        speed = np.divide(dx, duration, out=np.zeros(n), where=duration > 0)
         values = {
             "x": x, "forward_speed": speed, "energy": rec.energy, "energy_total": e_total,
             "cost_of_transport": cot, "reward_forward": reward_forward,
@@ -425,7 +442,7 @@ class BipedRHexVectorEnv(VectorEnv):
             "fell": rec.fell & stepping, "stalled": stalled,
             "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
             "belly_fraction": rec.belly_substeps / np.maximum(1, rec.n_done),
-            "body_height": state[0, :, 1].copy(), "diverged": rec.diverged & stepping,
+            "body_height": self.vsim.state()[0, :, 1], "diverged": rec.diverged & stepping,
             "poincare": poincare, "sim_time": duration,
         }
         info: dict[str, Any] = {}
@@ -440,9 +457,10 @@ class BipedRHexVectorEnv(VectorEnv):
         info["gait"] = {"index": index, "period": g[:, 0], "duty": g[:, 1], "sweep": g[:, 2],
                         "offset": g[:, 3]}
         info["_gait"] = stepping.copy()
-        info["terrain"] = self._terrain_info(x)
+        under = self.vsim.tracks.segment_under(x)
+        info["terrain"] = self._terrain_info(x, under)
         info["_terrain"] = stepping.copy()
-        info["ground"] = self._ground_names(x)
+        info["ground"] = self._ground_names(x, under)
         info["_ground"] = stepping.copy()
         info["robot"] = self._robot_info()
         info["_robot"] = stepping.copy()
@@ -472,8 +490,11 @@ class BipedRHexVectorEnv(VectorEnv):
             table = self.vsim.clock_table(gait)
             m = table.sample_angle.shape[1] - 1  # samples per stride
             full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
-            short += rows[~full].tolist()
-            rows = rows[full]
+            if not full.all():
+                short += rows[~full].tolist()
+                rows = rows[full]
+                if not len(rows):
+                    continue
             ref = table.sample_angle.T[:, :, None]  # (m + 1, 2, 1)
             ref_speed = np.diff(ref, axis=0) / period
             common = {"t": np.arange(m) * period, "phase": table.phase,
@@ -484,8 +505,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 self._full_strides(rec, rows[lo:lo + OBS_CHUNK], m, ref, ref_speed, gait,
                                    common, obs64, poincare, strides, true_strides)
         self._privileged(obs64, x)
-        obs = np.clip(np.nan_to_num(obs64, nan=0.0, posinf=0.0, neginf=0.0), self._low,
-                      self._high).astype(np.float32)
+        obs = np.clip(finite_or_zero(obs64), self._low, self._high).astype(np.float32)
         for i in short:
             n_valid = int(rec.n_done[i]) // every
             st = true_st = stride_trace(self.vsim.clock_table(gaits[i]),
@@ -497,7 +517,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 if true_strides is not None:
                     true_strides[i] = true_st
             p = BipedSim.poincare_sample(st)
-            poincare[i] = np.nan_to_num(p)
+            poincare[i] = finite_or_zero(p)
             obs[i] = 0.0 if rec.diverged[i] else self._observation_one(
                 i, st, p, gaits[i], float(x[i]), float(rec.energy[i]))
             if strides is not None:
@@ -528,9 +548,11 @@ class BipedRHexVectorEnv(VectorEnv):
                 angle[:, :, g], hip_speed[:, :, g] = measure(
                     self.sensor, true_angle[:, :, g], period, self._offsets[i], self._rngs[i])
         o = np.zeros((len(rows), obs64.shape[1]))
-        for j, chan in enumerate((angle[:-1] - ref[:-1], hip_speed - ref_speed,
-                                  samples[:, 2:4])):  # RMS over the stride, (m, 2, G) each
-            o[:, 2 * j:2 * j + 2] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
+        chan = np.empty((m, 6, len(rows)))  # the RMS channels, as proprio_observation's
+        np.subtract(angle[:-1], ref[:-1], out=chan[:, 0:2])
+        np.subtract(hip_speed, ref_speed, out=chan[:, 2:4])
+        chan[:, 4:6] = samples[:, 2:4]
+        o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
         o[:, sl["motor_energy"]] = rec.energy[rows, None]
         p = np.empty((len(rows), 4))
         p[:, 0:2] = (angle[-1] - (ref[-2] + ref_speed[-1] * period)).T
@@ -539,7 +561,7 @@ class BipedRHexVectorEnv(VectorEnv):
         o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
         o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         obs64[rows] = o
-        poincare[rows] = np.nan_to_num(p)
+        poincare[rows] = finite_or_zero(p)
         if strides is not None:
             block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
             for g, i in enumerate(rows.tolist()):
@@ -586,6 +608,12 @@ class BipedRHexVectorEnv(VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def finite_or_zero(a: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(a, nan=0, posinf=0, neginf=0)``, at a fraction of its cost on small
+    arrays."""
+    return np.where(np.isfinite(a), a, 0.0)
 
 
 def _masked(info: dict, rows: np.ndarray) -> dict:

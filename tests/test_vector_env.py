@@ -135,6 +135,23 @@ def test_vector_env_follows_the_single_env_with_continuous_actions():
     assert worst == 0.0, worst
 
 
+@pytest.mark.parametrize("kw", [{"track": "mixed"},
+                                {"track": "mixed", "sensor": "default",
+                                 "robot_variation": "default"}])
+def test_a_gait_of_several_sub_envs_follows_the_single_env(kw):
+    """Five sub-envs on one gait (their observations computed together) beside one on
+    another, with and without the sensor model: bit for bit."""
+    rng = np.random.default_rng(4)
+    plan = rng.integers(0, 9, (40, 2))
+
+    def actions(k):
+        a, b = plan[k // 3]
+        return np.array([a] * 5 + [b])
+
+    worst, *_ = compare(kw, 6, 20, 8, actions)
+    assert worst == 0.0, worst
+
+
 @pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
 def test_autoreset_matches_single_envs_reset_at_the_end(autoreset):
     worst, ended, _ = compare({"track": short_track(), "action_mode": "continuous"}, 4, 24, 3,

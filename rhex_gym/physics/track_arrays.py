@@ -93,6 +93,12 @@ class TrackArrays:
         idx = np.count_nonzero(self.ends[rows] <= x[:, None], axis=1)
         return np.minimum(idx, self.last[rows])
 
+    def segment_under(self, x: np.ndarray) -> np.ndarray:
+        """The segment index under x [m] of every robot (a non-finite x reads the first
+        segment), for reading several tables at one position."""
+        x = np.where(np.isfinite(x), x, 0.0)
+        return np.minimum(np.count_nonzero(self.ends <= x[:, None], axis=1), self.last)
+
     def at(self, table: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """Rows of ``table`` (``laws``, ``ground``, ``fields`` or ``names``) of the segment under x
         [m] of each robot of ``rows`` (None: every robot); a non-finite x reads the first
