@@ -219,9 +219,10 @@ def check_run(run_dir: Path, config: dict) -> None:
                          f"{config['arm']!r} arm now has {arm_preview(config['arm'])} m")
 
 
-def load_batch_policy(run_dir: Path):
+def load_batch_policy(run_dir: Path, model_path: Path | None = None):
     """``act(obs batch) -> gait indices`` of a finished run (deterministic), with its
-    observation normalisation applied."""
+    observation normalisation applied; ``model_path``: one of its checkpoints instead of its
+    ``model.zip`` (with the statistics saved beside it)."""
     import pickle
 
     import numpy as np
@@ -229,8 +230,8 @@ def load_batch_policy(run_dir: Path):
     config = json.loads((run_dir / "config.json").read_text())
     check_run(run_dir, config)
     mode = config.get("env", {}).get("action_mode", "discrete")
-    model = algo_class(config.get("algo", "ppo"), mode).load(run_dir / "model.zip",
-                                                              device="cpu")
+    model_path = run_dir / "model.zip" if model_path is None else Path(model_path)
+    model = algo_class(config.get("algo", "ppo"), mode).load(model_path, device="cpu")
     now = make_env(config["arm"], track="uniform:15000", gaits=run_gaits(config),
                    **({"action_mode": mode} if mode != "discrete" else {})
                    ).observation_space.shape
@@ -239,7 +240,7 @@ def load_batch_policy(run_dir: Path):
                          f"{model.observation_space.shape}, but the {config['arm']!r} arm now "
                          f"gives {now} (the label wrappers gained label_age and since_steady "
                          "in 0.3.0); retrain it in a new directory")
-    stats = stats_path(run_dir / "model.zip")
+    stats = stats_path(model_path)
     norm = None
     if config.get("normalize_observations"):
         if not stats.exists():

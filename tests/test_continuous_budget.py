@@ -1,0 +1,53 @@
+"""The budget criterion of the continuous study (experiments/studies/continuous_budget.py)."""
+
+import pytest
+
+from experiments.studies.continuous_budget import by_arm, checkpoints, first_reaching, main
+
+
+def test_first_reaching_is_the_first_checkpoint_at_the_target():
+    assert first_reaching([10, 20, 30], [1.0, 5.0, 4.0], 4.5) == 20
+    assert first_reaching([10, 20, 30], [1.0, 2.0, 3.0], 4.5) is None
+    assert first_reaching([10, 20], [4.5, 1.0], 4.5) == 10
+
+
+def test_arms_average_their_seeds_on_the_checkpoints_all_seeds_have():
+    curves = [{"arm": "label", "run": "label-s0", "timesteps": [10, 20, 30],
+               "mean_return": [1.0, 3.0, 5.0]},
+              {"arm": "label", "run": "label-s1", "timesteps": [10, 30],
+               "mean_return": [3.0, 1.0]},
+              {"arm": "proprio", "run": "proprio-s0", "timesteps": [10, 20],
+               "mean_return": [0.0, 4.0]}]
+    out = by_arm(curves, 3.0)
+    assert out["label"]["timesteps"] == [10, 30]
+    assert out["label"]["seed_mean_return"] == [2.0, 3.0]
+    assert out["label"]["strides_to_target"] == 30  # the seed mean, not the best seed
+    assert out["label"]["per_seed_strides_to_target"] == {"label-s0": 20, "label-s1": 10}
+    assert out["proprio"]["strides_to_target"] == 20 and out["proprio"]["seeds"] == 1
+
+
+def test_checkpoints_every_kth_and_the_final_model(tmp_path):
+    run = tmp_path / "label-s0"
+    (run / "checkpoints").mkdir(parents=True)
+    for t in (100, 200, 300, 400):
+        (run / "checkpoints" / f"ckpt_{t}_steps.zip").write_bytes(b"")
+    (run / "model.zip").write_bytes(b"")
+    (run / "train_summary.json").write_text('{"timesteps": 450}')
+    assert [t for t, _ in checkpoints(run)] == [100, 200, 300, 400, 450]
+    assert [t for t, _ in checkpoints(run, 2)] == [200, 400, 450]
+    assert checkpoints(run, 2)[-1][1].name == "model.zip"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--tracks", "0"], "--tracks must be >= 1"), (["--every", "0"], "--every must be >= 1"),
+    (["--fraction", "1.5"], "--fraction in (0, 1]")])
+def test_bad_arguments_are_named(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit):
+        main(["--runs", str(tmp_path), *args])
+    assert message in capsys.readouterr().err
+
+
+def test_a_folder_without_runs_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--runs", str(tmp_path)])
+    assert "no runs" in capsys.readouterr().err
