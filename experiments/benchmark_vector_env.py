@@ -1,9 +1,16 @@
-"""Measurements of the native vector env for ``benchmark_env.py`` (robot-s per wall-s)."""
+"""Measurements of the native vector env for ``benchmark_env.py`` (robot-s per wall-s), and
+the vector env at small N against single envs in the same run:
+
+    python experiments/benchmark_vector_env.py [--sizes 1 2 4 8] [--blocks 15]
+        [--action-mode discrete|continuous] [--json FILE]
+"""
 
 from __future__ import annotations
 
 import multiprocessing
+import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -195,7 +202,6 @@ def ppo_rate_sb3(seed: int, n_envs: int = 4, rollouts: int = 2) -> float:
 def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool = True) -> dict:
     """Every figure of the vector env's benchmark, each the median of ``runs`` runs (PPO:
     one run per arm), measured in this one process run."""
-    import statistics
 
     med = statistics.median
     probe = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point")
@@ -236,3 +242,103 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
                           setting["rollouts"], seed) for arm in ("proprio", "label")}}
         out["ppo"]["sb3_make_vec_env_4_proprio"] = ppo_rate_sb3(seed)
     return out
+
+
+def _vector_block(env, act, steps: int) -> tuple[float, float, float]:
+    """(robot-s, CPU s, wall s) of ``steps`` vector steps."""
+    c, w, sim = time.process_time(), time.perf_counter(), 0.0
+    for _ in range(steps):
+        *_, info = env.step(act)
+        sim += float(info["sim_time"][info["_sim_time"]].sum())
+    return sim, time.process_time() - c, time.perf_counter() - w
+
+
+def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
+                   action_mode: str = "discrete") -> dict:
+    """The vector env of N sub-envs against N single envs on the same tracks (the mixed
+    track rotated by i for sub-env i), in alternating blocks of about 40 robot-strides each,
+    in this one process: per N, the median over blocks of the ratio of robot-seconds per
+    second (vector / single), by CPU time and by wall time. ``action_mode="continuous"``: a
+    new clock every stride, the same for both (as a stochastic policy draws)."""
+    out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode, "N": {}}
+    kw = {"action_mode": action_mode} if action_mode != "discrete" else {}
+    for n in sizes:
+        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                            **kw, **track_kwargs("mixed", n))
+        singles = [gym.make(ENV_ID, track=tr, **kw) for tr in _single_tracks("mixed", n)]
+        venv.reset(seed=seed)
+        for i, e in enumerate(singles):
+            e.reset(seed=seed + i)
+        rng = np.random.default_rng(seed)
+        steps = max(5, 40 // n)
+
+        def actions():
+            if action_mode == "discrete":
+                return np.full(n, DEFAULT_ACTION)
+            return rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+
+        def single_acts(a):
+            return a[0] if action_mode == "discrete" else a
+
+        _vector_block(venv, actions(), 1)  # warm-up: clock tables, caches
+        cpu, wall = [], []
+        for _ in range(blocks):
+            a = actions()
+            v = _vector_block(venv, a, steps)
+            s = _single_block_per_env(singles, a, steps, action_mode)
+            cpu.append((v[0] / v[1]) / (s[0] / s[1]))
+            wall.append((v[0] / v[2]) / (s[0] / s[2]))
+        venv.close()
+        out["N"][str(n)] = {"cpu_ratio_median": statistics.median(cpu),
+                            "wall_ratio_median": statistics.median(wall),
+                            "cpu_ratio_range": [min(cpu), max(cpu)]}
+    return out
+
+
+def _single_block_per_env(envs, actions, steps: int, action_mode: str):
+    """As ``_single_block``, sub-env i's single env playing actions[i]."""
+    c, w, sim = time.process_time(), time.perf_counter(), 0.0
+    for _ in range(steps):
+        for i, e in enumerate(envs):
+            a = int(actions[i]) if action_mode == "discrete" else actions[i]
+            *_, term, trunc, info = e.step(a)
+            sim += info["sim_time"]
+            if term or trunc:
+                e.reset()
+    return sim, time.process_time() - c, time.perf_counter() - w
+
+
+def main(argv: list[str] | None = None) -> dict:
+    import argparse
+
+    from rhex_gym.results_io import check_writable, machine, write_json_atomic
+
+    p = argparse.ArgumentParser(
+        description="The vector env at small N against single envs in the same run "
+                    "(the full vector figures: benchmark_env.py)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8], help="N [-]")
+    p.add_argument("--blocks", type=int, default=15, help="alternating blocks per N [-]")
+    p.add_argument("--seed", type=int, default=0, help="reset seed")
+    p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
+                   help="discrete: every robot plays the default gait; continuous: a new "
+                        "random clock every stride")
+    p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    a = p.parse_args(argv)
+    if min(a.sizes) < 1 or a.blocks < 1:
+        p.error(f"--sizes must be >= 1 ({a.sizes}), --blocks >= 1 ({a.blocks})")
+    if a.json:
+        check_writable(a.json)
+    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode)
+    out["machine"] = machine()
+    for n, r in out["N"].items():
+        print(f"N = {n}: vector / single robot-s per s = {r['cpu_ratio_median']:.3f} (CPU "
+              f"time), {r['wall_ratio_median']:.3f} (wall); CPU range "
+              f"{r['cpu_ratio_range'][0]:.2f}-{r['cpu_ratio_range'][1]:.2f}")
+    if a.json:
+        write_json_atomic(a.json, out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
