@@ -272,13 +272,10 @@ def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
         rng = np.random.default_rng(seed)
         steps = max(5, 40 // n)
 
-        def actions():
+        def actions(n=n, rng=rng):
             if action_mode == "discrete":
                 return np.full(n, DEFAULT_ACTION)
             return rng.uniform(-1, 1, (n, 4)).astype(np.float32)
-
-        def single_acts(a):
-            return a[0] if action_mode == "discrete" else a
 
         _vector_block(venv, actions(), 1)  # warm-up: clock tables, caches
         cpu, wall = [], []

@@ -4,8 +4,9 @@
         [--tracks 10] [--every 1] [--fraction 0.95] [--seed 0] [--json FILE] [--png FILE]
 
 Every checkpoint of every run in RUNS (``<arm>-s<seed>/checkpoints/ckpt_<steps>_steps.zip``,
-and the final ``model.zip``; with ``--every K`` every K-th checkpoint and the final model) plays the first TRACKS held-out random tracks deterministically
-(``policy_eval.play``, the same tracks and reset seeds for every policy). The ceiling is the
+and the final ``model.zip``; with ``--every K``, every K-th checkpoint and the final) plays
+the first TRACKS held-out random tracks deterministically (``policy_eval.play``, the same
+tracks and reset seeds for every policy). The ceiling is the
 true-ground player of the per-ground best clocks (``results/continuous_ceilings.json``) on
 the same tracks. Per arm: the seed-mean return at each checkpoint, and the first checkpoint
 at which it reaches FRACTION of the ceiling (the budget criterion), with each seed's own.
@@ -137,7 +138,9 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{d.name}: " + ", ".join(f"{t}: {v:.2f}" for t, v in zip(
             curves[-1]["timesteps"], curves[-1]["mean_return"], strict=True)), flush=True)
     target = a.fraction * ceiling
-    result = {"runs": str(a.runs.relative_to(ROOT) if a.runs.is_relative_to(ROOT) else a.runs),
+    runs_name = a.runs.resolve()
+    runs_name = runs_name.relative_to(ROOT) if runs_name.is_relative_to(ROOT) else runs_name
+    result = {"runs": str(runs_name),
               "tracks": a.tracks, "every": a.every, "seed": a.seed, "fraction": a.fraction, "ceiling": ceiling,
               "target": target, "arms": by_arm(curves, target), "curves": curves,
               "machine": machine()}
