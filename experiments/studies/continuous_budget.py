@@ -141,7 +141,8 @@ def main(argv: list[str] | None = None) -> dict:
     runs_name = a.runs.resolve()
     runs_name = runs_name.relative_to(ROOT) if runs_name.is_relative_to(ROOT) else runs_name
     result = {"runs": str(runs_name),
-              "tracks": a.tracks, "every": a.every, "seed": a.seed, "fraction": a.fraction, "ceiling": ceiling,
+              "tracks": a.tracks, "every": a.every, "seed": a.seed, "fraction": a.fraction,
+              "ceiling": ceiling,
               "target": target, "arms": by_arm(curves, target), "curves": curves,
               "machine": machine()}
     for arm, r in result["arms"].items():
