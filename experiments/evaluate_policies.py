@@ -193,9 +193,10 @@ def terrain_layout(arm: str, **env_kwargs) -> tuple[int, int, np.ndarray, list[s
 
 
 def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
-                 max_strides: int | None = None) -> list[dict]:
+                 max_strides: int | None = None, env: dict | None = None) -> list[dict]:
     """The runs of one arm (and, for ``label`` runs, their ablations) on ``tracks``, all in
-    one vector env: a vector step costs about the same for 70 sub-envs as for 700. Returns
+    one vector env: a vector step costs about the same for 70 sub-envs as for 700. ``env``:
+    more env arguments (``robot_variation``, ``sensor``: the shifted condition). Returns
     one dict per run: arm, run, policies (name -> episodes)."""
     from experiments.train_sb3 import load_batch_policy
 
@@ -204,7 +205,7 @@ def evaluate_arm(run_dirs: list[Path], tracks: list[tuple], seed: int,
         raise ValueError(f"evaluate_arm: runs of one arm, got arms {sorted(arms)}")
     arm = arms.pop()
     acts = [load_batch_policy(d) for d in run_dirs]
-    mode = mode_kwargs(runs_action_mode(run_dirs))
+    mode = {**mode_kwargs(runs_action_mode(run_dirs)), **(env or {})}
     # the env of the runs' gaits and action mode
     play = partial(play_policies, gaits=runs_gaits(run_dirs), **mode)
 
@@ -283,14 +284,15 @@ def ceiling_clocks(path: Path = CEILINGS) -> dict[str, np.ndarray]:
 
 def evaluate_continuous_baselines(tracks: list[tuple], seed: int,
                                   max_strides: int | None = None,
-                                  path: Path = CEILINGS) -> dict:
+                                  path: Path = CEILINGS, env: dict | None = None) -> dict:
     """The continuous task's baselines, from the per-ground best clocks (``ceiling_clocks``):
     each ground's clock held on every track (the better on the held-out tracks is the best
     fixed clock), the true-ground player of the clocks (now and ``LAG`` strides late), and
-    the label-driven player (the clock of the held label's ground)."""
+    the label-driven player (the clock of the held label's ground); ``env``: more env
+    arguments (the shifted condition)."""
     clocks = ceiling_clocks(path)
     names = list(clocks)
-    play = partial(play_policies, action_mode="continuous")
+    play = partial(play_policies, action_mode="continuous", **(env or {}))
     fixed = play("proprio", [FixedGait(clocks[g]) for g in names] +
                  [TruthPolicy(clocks), TruthPolicy(clocks, LAG)], tracks, seed, max_strides)
     means = [np.mean([e["return"] for e in eps if e["set"] == "held_out"])
@@ -321,15 +323,19 @@ def cached(path: Path, config: dict, compute) -> dict:
 
 
 def eval_config(held_out: int, ood: int, seed: int, max_strides: int | None = None,
-                gaits: list[str] | None = None, action_mode: str = "discrete") -> dict:
+                gaits: list[str] | None = None, action_mode: str = "discrete",
+                env: dict | None = None) -> dict:
     """What an evaluation depends on (a stored one is reused only when this matches);
     ``gaits``: the baselines' gait set when not the study's (``GAITS``); ``action_mode``
-    recorded when continuous."""
+    recorded when continuous; ``env``: the shifted condition's env arguments
+    (``robot_variation``, ``sensor``), recorded when given."""
     out = {"held_out": held_out, "ood": ood, "seed": seed, "max_strides": max_strides}
     if gaits is not None and list(gaits) != list(GAITS):
         out["gaits"] = list(gaits)
     if action_mode != "discrete":
         out["action_mode"] = action_mode
+    if env:
+        out["env"] = dict(env)
     return out
 
 
@@ -356,7 +362,7 @@ def arm_evaluation(run_dirs: list[Path], out: Path, config: dict) -> list[dict]:
     if config.get("action_mode") == "continuous":  # the label arm's clock model labels too
         key["clock_model_sha256"] = clock_model_hash()
     return cached(out / f"{arm}.json", key, lambda: {"runs": evaluate_arm(
-        run_dirs, tracks, config["seed"], config["max_strides"])})["runs"]
+        run_dirs, tracks, config["seed"], config["max_strides"], config.get("env"))})["runs"]
 
 
 def baselines_evaluation(out: Path, config: dict) -> dict:
@@ -367,7 +373,7 @@ def baselines_evaluation(out: Path, config: dict) -> dict:
         key = {**config, "ceilings_sha256": file_hash(CEILINGS) if CEILINGS.exists() else None,
                "clock_model_sha256": clock_model_hash()}
         return cached(out / "baselines.json", key, lambda: evaluate_continuous_baselines(
-            tracks, config["seed"], config["max_strides"]))
+            tracks, config["seed"], config["max_strides"], env=config.get("env")))
     gaits = config.get("gaits", GAITS)
     key = {**config, "gaits": gaits, "gait_sweep_sha256": file_hash(sweep_of(gaits))}
     if list(gaits) != list(GAITS):  # absent for the study's gaits: their stored key

@@ -3,6 +3,7 @@
     python experiments/rl_study.py [--arms ...] [--seeds 0 1 2 3 4] [--timesteps 163840]
         [--local | --address ADDR] [--runs runs] [--results results]
         [--action-mode discrete|continuous] [--algo ppo|sac]
+        [--robot-variation default] [--sensor default]
 
 ``--action-mode continuous`` trains every arm on the continuous clock (``--algo ppo``: a
 Gaussian policy; ``sac``) and evaluates it beside the continuous baselines (the per-ground
@@ -67,6 +68,7 @@ def run_name(arm: str, seed: int) -> str:
 
 
 SAC_KEYS = ("batch_size", "gamma", "train_freq", "gradient_steps")  # a SAC run's settings
+SHIFT_KEYS = ("robot_variation", "sensor")  # the env arguments of the shifted condition
 
 
 def finished_summary(out: Path, cfg: dict) -> dict | None:
@@ -78,11 +80,14 @@ def finished_summary(out: Path, cfg: dict) -> dict | None:
     summary = json.loads(path.read_text())
     algo = cfg.get("algo", "ppo")
     keys = ("n_steps", "batch_size", "gamma") if algo == "ppo" else SAC_KEYS
+    trained = summary.get("env", {})
     made = {"n_envs": summary.get("n_envs"), "algo": summary.get("algo", "ppo"),
-            "action_mode": summary.get("env", {}).get("action_mode", "discrete"),
+            "action_mode": trained.get("action_mode", "discrete"),
+            "shift": {k: trained[k] for k in SHIFT_KEYS if trained.get(k) is not None},
             **{k: summary.get(algo, {}).get(k) for k in keys}}
     want = {"algo": algo, "action_mode": cfg.get("action_mode", "discrete"),
-            **{k: cfg[k] for k in made if k not in ("algo", "action_mode")}}
+            "shift": cfg.get("env", {}),
+            **{k: cfg[k] for k in made if k not in ("algo", "action_mode", "shift")}}
     if made != want:
         raise ValueError(f"{out}: trained with {made}, the study asks for {want}; use another "
                          "--runs directory")
@@ -107,6 +112,7 @@ def train_task(arm: str, seed: int, cfg: dict) -> dict:
         gaits = gait_set(cfg.get("gaits", "v1"))
         env = {k: v for k, v in (("gaits", gaits), ("action_mode", cfg.get("action_mode")))
                if v is not None}
+        env.update(cfg.get("env", {}))  # the shifted condition
         summary = train(arm, cfg["timesteps"], seed, out, n_envs=cfg["n_envs"], resume=True,
                         progress=False, ppo_kwargs=ppo, procs=cfg["procs"],
                         env_kwargs=env or None, algo=cfg.get("algo", "ppo"), sac_kwargs=sac)
@@ -243,10 +249,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--runs", type=Path, default=None,
                    help="directory of the runs (RUNS/<arm>-s<seed>; default runs/, "
                         "runs/rl_v2 with --gaits v2, runs/continuous_ALGO with --action-mode "
-                        "continuous)")
+                        "continuous, runs/continuous_ALGO_shift with --robot-variation or "
+                        "--sensor)")
     p.add_argument("--results", type=Path, default=None,
                    help="directory of the results (default results/, results/rl_v2 with "
-                        "--gaits v2, results/continuous_ALGO with --action-mode continuous)")
+                        "--gaits v2, results/continuous_ALGO with --action-mode continuous, "
+                        "results/continuous_ALGO_shift with --robot-variation or --sensor)")
     p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
                    help="discrete: library gaits (--gaits); continuous: every arm sets its own "
                         "clock per stride, beside the continuous baselines")
@@ -255,6 +263,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--train-freq", type=int, default=1,
                    help="SAC: env steps per sub-env between updates [strides]")
     p.add_argument("--gradient-steps", type=int, default=1, help="SAC: gradient steps per update")
+    p.add_argument("--robot-variation", choices=["default"], default=None,
+                   help="continuous only: train and evaluate on robots that vary "
+                        "(variation.DEFAULT_VARIATION), the shifted condition")
+    p.add_argument("--sensor", choices=["default"], default=None,
+                   help="continuous only: train and evaluate with the default hip-encoder "
+                        "model (sensors.DEFAULT_SENSOR)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--local", action="store_true",
                        help="run in this process, one task after the other, without Ray")
@@ -263,6 +277,8 @@ def main(argv: list[str] | None = None) -> dict:
     a = p.parse_args(argv)
     v2 = a.gaits == "v2"
     sub = f"continuous_{a.algo}" if a.action_mode == "continuous" else "rl_v2" if v2 else None
+    if sub and (a.robot_variation or a.sensor):
+        sub += "_shift"
     a.runs = a.runs or (ROOT / "runs" / sub if sub else ROOT / "runs")
     a.results = a.results or (ROOT / "results" / sub if sub else ROOT / "results")
     for name in ("timesteps", "n_envs", "n_steps", "procs", "held_out"):
@@ -277,6 +293,11 @@ def main(argv: list[str] | None = None) -> dict:
         p.error("--algo sac needs a Box action space: add --action-mode continuous")
     if a.action_mode == "continuous" and a.gaits != "v1":
         p.error("--gaits chooses the discrete action set; drop it with --action-mode continuous")
+    shift = {k: v for k, v in (("robot_variation", a.robot_variation), ("sensor", a.sensor))
+             if v is not None}
+    if shift and a.action_mode != "continuous":
+        p.error("--robot-variation and --sensor are of the continuous study; the discrete "
+                "one's shift is experiments/studies/shift_eval.py")
     if a.train_freq < 1 or a.gradient_steps < 1:
         p.error("--train-freq and --gradient-steps must be >= 1")
     if not a.local:
@@ -291,7 +312,9 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = {"runs": str(a.runs), "results": str(a.results), "timesteps": a.timesteps,
            "procs": a.procs, **{k: getattr(a, k) for k in STUDY_PPO},
            "eval": eval_config(a.held_out, a.ood, a.eval_seed, a.eval_max_strides,
-                               gait_set(a.gaits), a.action_mode)}
+                               gait_set(a.gaits), a.action_mode, shift)}
+    if shift:
+        cfg["env"] = shift
     if a.gaits != "v1":  # absent for v1, as in the studies stored before the choice
         cfg["gaits"] = a.gaits
     if a.action_mode != "discrete":  # absent for the discrete studies stored before

@@ -167,3 +167,23 @@ def test_sac_on_discrete_gaits_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         rl_study.main([*TINY, "--algo", "sac", "--local", "--runs", str(tmp_path / "r")])
     assert "--algo sac needs a Box action space" in capsys.readouterr().err
+
+
+def test_the_shifted_continuous_study_trains_and_evaluates_under_the_shift(tmp_path, capsys):
+    args = ["--arms", "proprio", "--seeds", "0", "--timesteps", "16", "--n-envs", "2",
+            "--n-steps", "8", "--batch-size", "8", "--procs", "1", "--held-out", "1",
+            "--ood", "1", "--eval-max-strides", "4", "--action-mode", "continuous", "--local",
+            "--runs", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    out = rl_study.main([*args, "--robot-variation", "default", "--sensor", "default"])
+    cfg = json.loads((tmp_path / "runs" / "proprio-s0" / "config.json").read_text())
+    assert cfg["env"]["robot_variation"] == "default" and cfg["env"]["sensor"] == "default"
+    assert out["config"]["env"] == {"robot_variation": "default", "sensor": "default"}
+    base = json.loads((tmp_path / "results" / "rl_eval" / "baselines.json").read_text())
+    assert base["config"]["env"] == out["config"]["env"]
+    with pytest.raises(ValueError, match="shift"):  # the nominal study in the same folder
+        rl_study.main(args)
+    with pytest.raises(SystemExit):
+        rl_study.main([*TINY, "--sensor", "default", "--local",
+                       "--runs", str(tmp_path / "r")])
+    assert "--robot-variation and --sensor are of the continuous study" in \
+        capsys.readouterr().err
