@@ -244,12 +244,24 @@ def vector_figures(runs: int, seed: int, sizes=(1, 8, 32, 128, 512), ppo: bool =
     return out
 
 
-def _vector_block(env, act, steps: int) -> tuple[float, float, float]:
-    """(robot-s, CPU s, wall s) of ``steps`` vector steps."""
+def _vector_block(env, plan: np.ndarray) -> tuple[float, float, float]:
+    """(robot-s, CPU s, wall s) of one vector step per row of ``plan`` (its actions)."""
     c, w, sim = time.process_time(), time.perf_counter(), 0.0
-    for _ in range(steps):
+    for act in plan:
         *_, info = env.step(act)
         sim += float(info["sim_time"][info["_sim_time"]].sum())
+    return sim, time.process_time() - c, time.perf_counter() - w
+
+
+def _single_block(envs, plan: np.ndarray, discrete: bool) -> tuple[float, float, float]:
+    """(robot-s, CPU s, wall s) of single env i playing plan[:, i] (reset at an end)."""
+    c, w, sim = time.process_time(), time.perf_counter(), 0.0
+    for act in plan:
+        for i, e in enumerate(envs):
+            *_, term, trunc, info = e.step(int(act[i]) if discrete else act[i])
+            sim += info["sim_time"]
+            if term or trunc:
+                e.reset()
     return sim, time.process_time() - c, time.perf_counter() - w
 
 
@@ -259,9 +271,11 @@ def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
     track rotated by i for sub-env i), in alternating blocks of about 40 robot-strides each,
     in this one process: per N, the median over blocks of the ratio of robot-seconds per
     second (vector / single), by CPU time and by wall time. ``action_mode="continuous"``: a
-    new clock every stride, the same for both (as a stochastic policy draws)."""
+    new random clock every stride and robot, the same for both (as a stochastic policy
+    draws)."""
     out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode, "N": {}}
-    kw = {"action_mode": action_mode} if action_mode != "discrete" else {}
+    discrete = action_mode == "discrete"
+    kw = {} if discrete else {"action_mode": action_mode}
     for n in sizes:
         venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                             **kw, **track_kwargs("mixed", n))
@@ -272,17 +286,19 @@ def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
         rng = np.random.default_rng(seed)
         steps = max(5, 40 // n)
 
-        def actions(n=n, rng=rng):
-            if action_mode == "discrete":
-                return np.full(n, DEFAULT_ACTION)
-            return rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        def plan(k: int, n: int = n, rng=rng) -> np.ndarray:
+            if discrete:
+                return np.full((k, n), DEFAULT_ACTION)
+            return rng.uniform(-1, 1, (k, n, 4)).astype(np.float32)
 
-        _vector_block(venv, actions(), 1)  # warm-up: clock tables, caches
+        warm = plan(1)  # warm-up: clock tables, caches; both at the same stride after it
+        _vector_block(venv, warm)
+        _single_block(singles, warm, discrete)
         cpu, wall = [], []
         for _ in range(blocks):
-            a = actions()
-            v = _vector_block(venv, a, steps)
-            s = _single_block_per_env(singles, a, steps, action_mode)
+            p = plan(steps)
+            v = _vector_block(venv, p)
+            s = _single_block(singles, p, discrete)
             cpu.append((v[0] / v[1]) / (s[0] / s[1]))
             wall.append((v[0] / v[2]) / (s[0] / s[2]))
         venv.close()
@@ -290,19 +306,6 @@ def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
                             "wall_ratio_median": statistics.median(wall),
                             "cpu_ratio_range": [min(cpu), max(cpu)]}
     return out
-
-
-def _single_block_per_env(envs, actions, steps: int, action_mode: str):
-    """As ``_single_block``, sub-env i's single env playing actions[i]."""
-    c, w, sim = time.process_time(), time.perf_counter(), 0.0
-    for _ in range(steps):
-        for i, e in enumerate(envs):
-            a = int(actions[i]) if action_mode == "discrete" else actions[i]
-            *_, term, trunc, info = e.step(a)
-            sim += info["sim_time"]
-            if term or trunc:
-                e.reset()
-    return sim, time.process_time() - c, time.perf_counter() - w
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -266,6 +266,9 @@ def evaluate_baselines(tracks: list[tuple], seed: int, max_strides: int | None =
             "best_gait_per_ground": {g: gait_names[i] for g, i in best.items()}}
 
 
+SHIFT_KEYS = ("robot_variation", "sensor")  # the env arguments of a shifted condition
+
+
 def mode_kwargs(action_mode: str) -> dict:
     """The env arguments of an action mode ({} for the discrete default)."""
     return {} if action_mode == "discrete" else {"action_mode": action_mode}
@@ -546,12 +549,24 @@ def runs_action_mode(run_dirs: list[Path]) -> str:
     return modes.pop()
 
 
+def runs_shift(run_dirs: list[Path]) -> dict:
+    """The one training condition of ``run_dirs``: their ``robot_variation`` and ``sensor``
+    env arguments ({} for the nominal one); runs of two conditions are refused."""
+    shifts = {json.dumps({k: v for k, v in json.loads((d / "config.json").read_text()).get(
+        "env", {}).items() if k in SHIFT_KEYS and v is not None}, sort_keys=True)
+        for d in run_dirs}
+    if len(shifts) != 1:
+        raise ValueError(f"runs of one condition only (robot_variation, sensor), got "
+                         f"{sorted(shifts)}")
+    return json.loads(shifts.pop())
+
+
 def evaluate(run_dirs: list[Path], out: Path, config: dict) -> dict:
-    """Every run's arm and the baselines, with the runs' gait set (``runs_gaits``) and action
-    mode (``runs_action_mode``)."""
+    """Every run's arm and the baselines, with the runs' gait set (``runs_gaits``), action
+    mode (``runs_action_mode``) and condition (``runs_shift``)."""
     config = {**config, **eval_config(config["held_out"], config["ood"], config["seed"],
                                       config["max_strides"], runs_gaits(run_dirs),
-                                      runs_action_mode(run_dirs))}
+                                      runs_action_mode(run_dirs), runs_shift(run_dirs))}
     by_arm: dict[str, list[Path]] = {}
     for d in run_dirs:
         by_arm.setdefault(json.loads((d / "config.json").read_text())["arm"], []).append(d)

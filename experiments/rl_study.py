@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from experiments.evaluate_policies import (  # noqa: E402
+    SHIFT_KEYS,
     arm_evaluation,
     baselines_evaluation,
     eval_config,
@@ -68,7 +69,6 @@ def run_name(arm: str, seed: int) -> str:
 
 
 SAC_KEYS = ("batch_size", "gamma", "train_freq", "gradient_steps")  # a SAC run's settings
-SHIFT_KEYS = ("robot_variation", "sensor")  # the env arguments of the shifted condition
 
 
 def finished_summary(out: Path, cfg: dict) -> dict | None:

@@ -517,7 +517,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 if true_strides is not None:
                     true_strides[i] = true_st
             p = BipedSim.poincare_sample(st)
-            poincare[i] = finite_or_zero(p)
+            poincare[i] = np.nan_to_num(p)
             obs[i] = 0.0 if rec.diverged[i] else self._observation_one(
                 i, st, p, gaits[i], float(x[i]), float(rec.energy[i]))
             if strides is not None:
@@ -561,7 +561,7 @@ class BipedRHexVectorEnv(VectorEnv):
         o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
         o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         obs64[rows] = o
-        poincare[rows] = finite_or_zero(p)
+        poincare[rows] = np.nan_to_num(p)
         if strides is not None:
             block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
             for g, i in enumerate(rows.tolist()):

@@ -51,3 +51,27 @@ def test_a_folder_without_runs_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--runs", str(tmp_path)])
     assert "no runs" in capsys.readouterr().err
+
+
+def _fake_run(root, name, env):
+    import json
+
+    d = root / name
+    d.mkdir()
+    (d / "config.json").write_text(json.dumps({"arm": name.split("-s")[0], "env": env}))
+
+
+def test_runs_of_two_conditions_or_of_discrete_gaits_are_refused(tmp_path, capsys):
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    _fake_run(mixed, "label-s0", {"action_mode": "continuous"})
+    _fake_run(mixed, "label-s1", {"action_mode": "continuous", "sensor": "default"})
+    with pytest.raises(SystemExit):
+        main(["--runs", str(mixed)])
+    assert "runs of one condition only" in capsys.readouterr().err
+    discrete = tmp_path / "discrete"
+    discrete.mkdir()
+    _fake_run(discrete, "proprio-s0", {})
+    with pytest.raises(SystemExit):
+        main(["--runs", str(discrete)])
+    assert "runs of discrete gaits" in capsys.readouterr().err

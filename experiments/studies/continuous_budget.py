@@ -6,10 +6,12 @@
 Every checkpoint of every run in RUNS (``<arm>-s<seed>/checkpoints/ckpt_<steps>_steps.zip``,
 and the final ``model.zip``; with ``--every K``, every K-th checkpoint and the final) plays
 the first TRACKS held-out random tracks deterministically (``policy_eval.play``, the same
-tracks and reset seeds for every policy). The ceiling is the
+tracks and reset seeds for every policy), under the runs' condition (nominal, or
+``rl_study.py --robot-variation/--sensor``'s; one per folder). The ceiling is the
 true-ground player of the per-ground best clocks (``results/continuous_ceilings.json``) on
-the same tracks. Per arm: the seed-mean return at each checkpoint, and the first checkpoint
-at which it reaches FRACTION of the ceiling (the budget criterion), with each seed's own.
+the same tracks under the same condition. Per arm: the seed-mean return at each
+checkpoint, and the first checkpoint at which it reaches FRACTION of the ceiling (the budget
+criterion), with each seed's own.
 A training curve (``curve.csv``) is of the stochastic policy on training tracks; this is of
 the deterministic policy on held-out ones, the measure the ceiling is of.
 """
@@ -27,7 +29,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from experiments.evaluate_policies import ceiling_clocks  # noqa: E402
+from experiments.evaluate_policies import (  # noqa: E402
+    ceiling_clocks,
+    runs_action_mode,
+    runs_shift,
+)
 from experiments.policy_eval import LearnedPolicy, TruthPolicy, eval_tracks  # noqa: E402
 from experiments.policy_eval import play as play_policies  # noqa: E402
 from rhex_gym.results_io import check_writable, machine, write_json_atomic  # noqa: E402
@@ -47,8 +53,10 @@ def checkpoints(run_dir: Path, every: int = 1) -> list[tuple[int, Path]]:
     return sorted(out.items())
 
 
-def run_curve(run_dir: Path, tracks: list[tuple], seed: int, every: int = 1) -> dict:
-    """Mean held-out return of each checkpoint of one run (all played in one vector env)."""
+def run_curve(run_dir: Path, tracks: list[tuple], seed: int, every: int = 1,
+              env: dict | None = None) -> dict:
+    """Mean held-out return of each checkpoint of one run (all played in one vector env;
+    ``env``: the runs' condition, ``robot_variation`` and ``sensor``)."""
     from experiments.train_sb3 import load_batch_policy
 
     arm = json.loads((run_dir / "config.json").read_text())["arm"]
@@ -56,7 +64,8 @@ def run_curve(run_dir: Path, tracks: list[tuple], seed: int, every: int = 1) -> 
     if not points:
         raise ValueError(f"{run_dir}: no checkpoints and no finished model.zip")
     policies = [LearnedPolicy(load_batch_policy(run_dir, path)) for _, path in points]
-    played = play_policies(arm, policies, tracks, seed, action_mode="continuous")
+    played = play_policies(arm, policies, tracks, seed, action_mode="continuous",
+                           **(env or {}))
     return {"arm": arm, "run": run_dir.name, "timesteps": [t for t, _ in points],
             "mean_return": [float(np.mean([e["return"] for e in eps])) for eps in played],
             "falls": [int(sum(e["fell"] for e in eps)) for eps in played]}
@@ -125,28 +134,37 @@ def main(argv: list[str] | None = None) -> dict:
     runs = sorted(d for d in a.runs.glob("*-s*") if (d / "config.json").exists())
     if not runs:
         p.error(f"--runs {a.runs}: no runs (<arm>-s<seed>/config.json) there")
+    try:
+        if runs_action_mode(runs) != "continuous":
+            p.error(f"--runs {a.runs}: runs of discrete gaits; the budget is of the continuous "
+                    "study (its ceiling is of the continuous clocks)")
+        shift = runs_shift(runs)
+    except ValueError as e:
+        p.error(f"--runs {a.runs}: {e}")
     for path in (a.json, a.png):
         if path is not None:
             check_writable(path)
     tracks = eval_tracks(a.tracks, 0)[:a.tracks]  # the held-out tracks only
     truth = play_policies("proprio", [TruthPolicy(ceiling_clocks())], tracks, a.seed,
-                          action_mode="continuous")[0]
+                          action_mode="continuous", **shift)[0]
     ceiling = float(np.mean([e["return"] for e in truth]))
     curves = []
     for d in runs:
-        curves.append(run_curve(d, tracks, a.seed, a.every))
+        curves.append(run_curve(d, tracks, a.seed, a.every, shift))
         print(f"{d.name}: " + ", ".join(f"{t}: {v:.2f}" for t, v in zip(
             curves[-1]["timesteps"], curves[-1]["mean_return"], strict=True)), flush=True)
     target = a.fraction * ceiling
     runs_name = a.runs.resolve()
     runs_name = runs_name.relative_to(ROOT) if runs_name.is_relative_to(ROOT) else runs_name
     result = {"runs": str(runs_name),
-              "tracks": a.tracks, "every": a.every, "seed": a.seed, "fraction": a.fraction,
-              "ceiling": ceiling,
+              "condition": shift, "tracks": a.tracks, "every": a.every, "seed": a.seed,
+              "fraction": a.fraction, "ceiling": ceiling,
               "target": target, "arms": by_arm(curves, target), "curves": curves,
               "machine": machine()}
     for arm, r in result["arms"].items():
-        print(f"{arm}: {r['seeds']} seeds, final {r['final_seed_mean_return']:.2f}, "
+        final = r["final_seed_mean_return"]
+        print(f"{arm}: {r['seeds']} seeds, final "
+              f"{'none in common' if final is None else f'{final:.2f}'}, "
               f"{a.fraction:.0%} of the ceiling {ceiling:.2f} at "
               f"{r['strides_to_target']} strides (seeds: {r['per_seed_strides_to_target']})")
     if a.json:

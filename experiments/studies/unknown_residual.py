@@ -14,7 +14,8 @@ log-likelihood over the eight grounds; a threshold at a quantile of the validati
 scores (3rd stride on a ground on) flags the strides above it. The grounds outside: uniform
 tracks of 100000 and 3000 N/m (``unknown_ground.py``), walked by the policies of the
 training episodes (``clock_model_data.draw_episode``). Also the mean score over 8
-consecutive strides (a ground lasts metres). Not shipped as a detector: it is the
+consecutive counted strides of an episode (a ground lasts metres). The net trains on strides
+from the 2nd on a ground (the first straddles the change). Not shipped as a detector: it is the
 measurement of whether one would work.
 """
 
@@ -81,8 +82,11 @@ def main(argv: list[str] | None = None) -> dict:
     if a.ood_episodes < 1 or a.train < 1000 or a.epochs < 1:
         p.error(f"--ood-episodes >= 1 ({a.ood_episodes}), --train >= 1000 ({a.train}), "
                 f"--epochs >= 1 ({a.epochs})")
-    train_file = sorted(a.cache.glob("clock_data_v1_seed1_n*.npz"))
-    val_file = sorted(a.cache.glob("clock_data_v1_seed1001_n*.npz"))
+    def by_size(pattern: str) -> list[Path]:  # the largest cache last (n parsed, not sorted)
+        return sorted(a.cache.glob(pattern), key=lambda f: int(f.stem.rsplit("_n", 1)[1]))
+
+    train_file = by_size("clock_data_v1_seed1_n*.npz")
+    val_file = by_size("clock_data_v1_seed1001_n*.npz")
     if not train_file or not val_file:
         p.error(f"--cache {a.cache}: no clock_data_v1_seed1_n*.npz and seed1001 files there "
                 "(rhex-gym build-clock-model --cache DIR writes them)")
