@@ -40,7 +40,7 @@ def test_checkpoints_every_kth_and_the_final_model(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--tracks", "0"], "--tracks must be >= 1"), (["--every", "0"], "--every must be >= 1"),
-    (["--fraction", "1.5"], "--fraction in (0, 1]")])
+    (["--fraction", "1.5"], "--fraction and --also in (0, 1]")])
 def test_bad_arguments_are_named(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit):
         main(["--runs", str(tmp_path), *args])
@@ -75,3 +75,18 @@ def test_runs_of_two_conditions_or_of_discrete_gaits_are_refused(tmp_path, capsy
     with pytest.raises(SystemExit):
         main(["--runs", str(discrete)])
     assert "runs of discrete gaits" in capsys.readouterr().err
+
+
+def test_stored_curves_give_the_targets_without_playing(tmp_path):
+    import json
+
+    stored = {"runs": "runs/x", "condition": {}, "tracks": 2, "every": 1, "seed": 0,
+              "ceiling": 10.0, "machine": {},
+              "curves": [{"arm": "label", "run": "label-s0", "timesteps": [10, 20],
+                          "mean_return": [8.6, 9.6], "falls": [0, 0]}]}
+    path = tmp_path / "b.json"
+    path.write_text(json.dumps(stored))
+    out = main(["--curves", str(path), "--also", "0.85", "--json", str(tmp_path / "o.json")])
+    assert out["arms"]["label"]["strides_to_target"] == 20  # 95% of 10
+    assert out["more_targets"]["0.85"]["label"]["strides_to_target"] == 10
+    assert json.loads((tmp_path / "o.json").read_text())["target"] == 9.5

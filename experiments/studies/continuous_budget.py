@@ -1,7 +1,8 @@
 """The budget criterion of the continuous study: strides to reach 95% of the ceiling.
 
     python experiments/studies/continuous_budget.py --runs runs/continuous_ppo \
-        [--tracks 10] [--every 1] [--fraction 0.95] [--seed 0] [--json FILE] [--png FILE]
+        [--tracks 10] [--every 1] [--fraction 0.95] [--also 0.9 0.85 0.8] [--seed 0]
+        [--curves STORED.json] [--json FILE] [--png FILE]
 
 Every checkpoint of every run in RUNS (``<arm>-s<seed>/checkpoints/ckpt_<steps>_steps.zip``,
 and the final ``model.zip``; with ``--every K``, every K-th checkpoint and the final) plays
@@ -115,22 +116,38 @@ def plot(result: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--runs", type=Path, required=True,
+    p.add_argument("--runs", type=Path, default=None,
                    help="a folder of runs <arm>-s<seed> (rl_study.py --action-mode continuous)")
     p.add_argument("--tracks", type=int, default=10, help="held-out tracks played [-]")
     p.add_argument("--every", type=int, default=1,
                    help="play every EVERY-th checkpoint (and the final model) [-]")
     p.add_argument("--fraction", type=float, default=0.95,
                    help="the budget's target, a fraction of the ceiling [-]")
+    p.add_argument("--also", type=float, nargs="*", default=[0.9, 0.85, 0.8],
+                   help="more fractions of the ceiling, each with its strides [-]")
+    p.add_argument("--curves", type=Path, default=None,
+                   help="a stored result of this script: its curves and ceiling are used as "
+                        "they are (nothing is played), the targets recomputed")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes (track j: seed + j)")
     p.add_argument("--json", type=Path, default=None, help="write the result here")
     p.add_argument("--png", type=Path, default=None, help="draw the curves here")
     a = p.parse_args(argv)
     if a.every < 1:
         p.error(f"--every must be >= 1, got {a.every}")
-    if a.tracks < 1 or not 0.0 < a.fraction <= 1.0 or a.seed < 0:
-        p.error(f"--tracks must be >= 1 ({a.tracks}), --fraction in (0, 1] ({a.fraction}), "
-                f"--seed >= 0 ({a.seed})")
+    if a.tracks < 1 or not all(0.0 < f <= 1.0 for f in [a.fraction, *a.also]) or a.seed < 0:
+        p.error(f"--tracks must be >= 1 ({a.tracks}), --fraction and --also in (0, 1] "
+                f"({a.fraction}, {a.also}), --seed >= 0 ({a.seed})")
+    for path in (a.json, a.png):
+        if path is not None:
+            check_writable(path)
+    if a.curves is not None:
+        stored = json.loads(a.curves.read_text())
+        result = {k: stored[k] for k in ("runs", "condition", "tracks", "every", "seed",
+                                         "ceiling", "curves")}
+        result["played_by"] = stored.get("played_by", stored.get("machine"))
+        return finish(result, a)
+    if a.runs is None:
+        p.error("give --runs (a folder of runs to play) or --curves (a stored result)")
     runs = sorted(d for d in a.runs.glob("*-s*") if (d / "config.json").exists())
     if not runs:
         p.error(f"--runs {a.runs}: no runs (<arm>-s<seed>/config.json) there")
@@ -141,9 +158,6 @@ def main(argv: list[str] | None = None) -> dict:
         shift = runs_shift(runs)
     except ValueError as e:
         p.error(f"--runs {a.runs}: {e}")
-    for path in (a.json, a.png):
-        if path is not None:
-            check_writable(path)
     tracks = eval_tracks(a.tracks, 0)[:a.tracks]  # the held-out tracks only
     truth = play_policies("proprio", [TruthPolicy(ceiling_clocks())], tracks, a.seed,
                           action_mode="continuous", **shift)[0]
@@ -153,20 +167,33 @@ def main(argv: list[str] | None = None) -> dict:
         curves.append(run_curve(d, tracks, a.seed, a.every, shift))
         print(f"{d.name}: " + ", ".join(f"{t}: {v:.2f}" for t, v in zip(
             curves[-1]["timesteps"], curves[-1]["mean_return"], strict=True)), flush=True)
-    target = a.fraction * ceiling
     runs_name = a.runs.resolve()
     runs_name = runs_name.relative_to(ROOT) if runs_name.is_relative_to(ROOT) else runs_name
-    result = {"runs": str(runs_name),
-              "condition": shift, "tracks": a.tracks, "every": a.every, "seed": a.seed,
-              "fraction": a.fraction, "ceiling": ceiling,
-              "target": target, "arms": by_arm(curves, target), "curves": curves,
-              "machine": machine()}
+    result = {"runs": str(runs_name), "condition": shift, "tracks": a.tracks,
+              "every": a.every, "seed": a.seed, "ceiling": ceiling, "curves": curves,
+              "played_by": machine()}
+    return finish(result, a)
+
+
+def finish(result: dict, a: argparse.Namespace) -> dict:
+    """The targets of ``result``'s curves and ceiling; printed, written, drawn."""
+    ceiling, curves = result["ceiling"], result["curves"]
+    target = a.fraction * ceiling
+    result.update({"fraction": a.fraction, "target": target, "arms": by_arm(curves, target),
+                   "more_targets": {str(f): {arm: {
+                       "strides_to_target": r["strides_to_target"],
+                       "per_seed_strides_to_target": r["per_seed_strides_to_target"]}
+                       for arm, r in by_arm(curves, f * ceiling).items()} for f in a.also},
+                   "machine": machine()})
     for arm, r in result["arms"].items():
         final = r["final_seed_mean_return"]
+        more = ", ".join(f"{float(f):.0%}: {m[arm]['strides_to_target']}"
+                         for f, m in result["more_targets"].items())
         print(f"{arm}: {r['seeds']} seeds, final "
               f"{'none in common' if final is None else f'{final:.2f}'}, "
               f"{a.fraction:.0%} of the ceiling {ceiling:.2f} at "
-              f"{r['strides_to_target']} strides (seeds: {r['per_seed_strides_to_target']})")
+              f"{r['strides_to_target']} strides (seeds: {r['per_seed_strides_to_target']}); "
+              f"{more}")
     if a.json:
         write_json_atomic(a.json, result)
     if a.png:
