@@ -90,3 +90,12 @@ def test_stored_curves_give_the_targets_without_playing(tmp_path):
     assert out["arms"]["label"]["strides_to_target"] == 20  # 95% of 10
     assert out["more_targets"]["0.85"]["label"]["strides_to_target"] == 10
     assert json.loads((tmp_path / "o.json").read_text())["target"] == 9.5
+
+
+def test_a_bad_stored_result_is_refused_by_name(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"runs": "x"}')
+    for path in (bad, tmp_path / "missing.json"):
+        with pytest.raises(SystemExit):
+            main(["--curves", str(path)])
+        assert f"--curves {path}: not a stored result" in capsys.readouterr().err

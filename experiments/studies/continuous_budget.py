@@ -141,9 +141,13 @@ def main(argv: list[str] | None = None) -> dict:
         if path is not None:
             check_writable(path)
     if a.curves is not None:
-        stored = json.loads(a.curves.read_text())
-        result = {k: stored[k] for k in ("runs", "condition", "tracks", "every", "seed",
-                                         "ceiling", "curves")}
+        keys = ("runs", "condition", "tracks", "every", "seed", "ceiling", "curves")
+        try:
+            stored = json.loads(a.curves.read_text())
+            result = {k: stored[k] for k in keys}
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            p.error(f"--curves {a.curves}: not a stored result of this script ({e!r}; it "
+                    f"needs {', '.join(keys)})")
         result["played_by"] = stored.get("played_by", stored.get("machine"))
         return finish(result, a)
     if a.runs is None:
