@@ -49,7 +49,9 @@ def cli_times(folder: Path, runs: int) -> dict:
         last = done.stdout.strip().splitlines()[0]
         print(f"cli: run {run + 1}: {times[-1]:.1f} s wall, {cpu[-1]:.1f} s CPU ({last})",
               flush=True)
-    return {"command": " ".join(["rhex-logs", *cmd[1:]]), "seconds": times,
+    # the folder by its name only: a results file holds no path of this machine
+    return {"command": "rhex-logs crossval DIR --folds 5", "folder": folder.name,
+            "seconds": times,
             "median_s": statistics.median(times), "cpu_seconds": cpu,
             "median_cpu_s": statistics.median(cpu), "printed": last}
 
