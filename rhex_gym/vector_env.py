@@ -179,7 +179,9 @@ class BipedRHexVectorEnv(VectorEnv):
         self._all_rows = np.arange(n)
         self._length = np.full(n, np.nan)  # each sub-env's track length [m]
         self._weight = np.empty(n)  # each sub-env's robot weight [N]
-        self._robot_table = {k: np.empty(n) for k in robot_info(t.robot)}
+        self._robot_keys = tuple(robot_info(t.robot))
+        self._robot_table = np.empty((len(self._robot_keys), n))  # one row per field
+        self._clocks: dict[Gait, tuple] = {}  # per gait: what _stride_observations reads
         for i in range(n):
             self._set_robot_row(i)
 
@@ -296,12 +298,11 @@ class BipedRHexVectorEnv(VectorEnv):
     def _robot_info(self) -> dict[str, np.ndarray]:
         """Each sub-env's robot parameters in force, (N,) per RobotParams field (kept by
         ``_set_robot_row``: a robot changes only at a reset)."""
-        return {k: v.copy() for k, v in self._robot_table.items()}
+        return dict(zip(self._robot_keys, self._robot_table.copy(), strict=True))
 
     def _set_robot_row(self, i: int) -> None:
         """Sub-env i's row of the per-step robot arrays (its info, weight [N])."""
-        for k, v in robot_info(self.vsim.robots[i]).items():
-            self._robot_table[k][i] = v
+        self._robot_table[:, i] = list(robot_info(self.vsim.robots[i]).values())
         self._weight[i] = self.vsim.robots[i].total_mass * GRAVITY
 
     def _ground_names(self, x: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
@@ -316,17 +317,20 @@ class BipedRHexVectorEnv(VectorEnv):
         """The true segment under each body (``Segment.ground_info``)."""
         tracks = self.vsim.tracks
         index = tracks.segment_under(x) if index is None else index
-        values = tracks.fields[self._all_rows, index]
-        return {k: values[:, j].copy() for j, k in enumerate(TERRAIN_FIELDS)}
+        values = tracks.fields[self._all_rows, index].T.copy()  # one row per field
+        return dict(zip(TERRAIN_FIELDS, values, strict=True))
 
-    def _privileged(self, obs: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> None:
+    def _privileged(self, obs: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None,
+                    under: np.ndarray | None = None) -> None:
         """The privileged fields (float64) of the rows of ``obs``, the sub-envs ``rows``
-        (None: all) with bodies at x [m]; as ``BipedRHexEnv._write_ground``."""
+        (None: all) with bodies at x [m]; as ``BipedRHexEnv._write_ground``. ``under``: the
+        segment under each body of all sub-envs, if known (``TrackArrays.segment_under``)."""
         t, tracks, sl = self.template, self.vsim.tracks, self.obs_slices
         for on, suffix, dx in ((t.privileged, "", 0.0),
                                (t.privileged_preview > 0.0, "_ahead", t.privileged_preview)):
             if on:
-                g = tracks.at(tracks.ground, x + dx if dx else x, rows)
+                g = tracks.ground[self._all_rows, under] if under is not None and not dx \
+                    and rows is None else tracks.at(tracks.ground, x + dx if dx else x, rows)
                 for j, name in enumerate(("log10_stiffness", "bearing", "hardening",
                                           "friction")):
                     obs[:, sl[name + suffix]] = g[:, j:j + 1]
@@ -338,13 +342,15 @@ class BipedRHexVectorEnv(VectorEnv):
         n = self.num_envs
         t = self.template
         resetting = self._needs_reset.copy()
+        any_reset = bool(resetting.any())
         stepping = ~resetting
+        rows = np.flatnonzero(stepping).tolist() if any_reset else range(n)
         actions = np.asarray(actions)
         if actions.shape[:1] != (n,):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got "
                              f"{actions.shape}")
         gaits: list[Gait | None] = [None] * n
-        for i in np.flatnonzero(stepping):  # every action is checked before anything moves
+        for i in rows:  # every action is checked before anything moves
             a = actions[i]
             if t.action_mode == "discrete":
                 a = a.item() if isinstance(a, np.generic) or getattr(a, "shape", None) == () \
@@ -353,21 +359,21 @@ class BipedRHexVectorEnv(VectorEnv):
                 gaits[i] = t.gait_for(a)
             except ValueError as e:
                 raise ValueError(f"sub-env {i}: {e}") from None
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and resetting.any():
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and any_reset:
             for i in np.flatnonzero(resetting):
                 self._reset_one(int(i))
         rec = self.vsim.run_stride(gaits)
         self.last_stride = rec
-        for i in np.flatnonzero(stepping):
+        for i in rows:
             self._gaits[i] = gaits[i]
         obs, rewards, terminated, truncated, info = self._stride_results(rec, stepping, gaits,
-                                                                         actions)
-        if resetting.any():  # NEXT_STEP: the sub-envs reset in this step
+                                                                         actions, not any_reset)
+        if any_reset:  # NEXT_STEP: the sub-envs reset in this step
             r_obs, r_info = self._reset_obs_info(resetting)
             obs[resetting] = r_obs[resetting]
             info = self._merge(info, r_info, resetting)
         ended = terminated | truncated
-        self._steps[stepping] += 1
+        self._steps += stepping
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.full(n, None, object)
             for i in np.flatnonzero(ended):
@@ -407,7 +413,10 @@ class BipedRHexVectorEnv(VectorEnv):
             out["_" + k] = out.get("_" + k, np.zeros(len(rows), bool)) | mask
         return out
 
-    def _stride_results(self, rec: BatchStride, stepping: np.ndarray, gaits, actions):
+    def _stride_results(self, rec: BatchStride, stepping: np.ndarray, gaits, actions,
+                        every: bool):
+        """Observations, rewards, ends and info of the stride; ``every``: all sub-envs
+        stepped (``stepping`` all True)."""
         n = self.num_envs
         t = self.template
         dt = self.sim_params.dt
@@ -415,23 +424,32 @@ class BipedRHexVectorEnv(VectorEnv):
         weight = self._weight
         dx = rec.x_end - rec.x_start
         bad = rec.diverged | ~np.isfinite(dx)
-        dx = np.where(bad, 0.0, dx)
-        reward_forward = np.where(bad, 0.0, t.forward_reward_weight * dx)
-        reward_energy = np.where(bad, 0.0, -t.energy_cost_weight
-                                 * (rec.energy + t.idle_power * duration) / weight)
-        rewards = np.where(stepping, reward_forward + reward_energy, 0.0)
+        e_total = rec.energy + t.idle_power * duration
+        reward_forward = t.forward_reward_weight * dx
+        reward_energy = -t.energy_cost_weight * e_total / weight
+        if bad.any():
+            dx[bad], reward_forward[bad], reward_energy[bad] = 0.0, 0.0, 0.0
+        rewards = reward_forward + reward_energy
         x = rec.x_end
-        terminated = stepping & (rec.fell | rec.diverged)
+        terminated = rec.fell | rec.diverged
+        if not every:
+            rewards[~stepping] = 0.0
+            terminated &= stepping
         stalled = np.zeros(n, bool)
-        for i in np.flatnonzero(stepping & ~terminated):
-            stalled[i] = self._stalled(i, float(x[i]))
-        truncated = stepping & ~terminated & ((x >= self._length) | stalled)
-        if self.max_episode_steps is not None:
-            truncated |= stepping & (self._steps + 1 >= self.max_episode_steps)
-        obs, poincare, strides, true_strides = self._stride_observations(rec, stepping, gaits)
+        for i, (go, x_i) in enumerate(zip((stepping & ~terminated).tolist(), x.tolist(),
+                                         strict=True)):
+            if go:
+                stalled[i] = self._stalled(i, x_i)
+        truncated = ((x >= self._length) | stalled) & ~terminated
+        if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating stride
+            truncated |= self._steps + 1 >= self.max_episode_steps
+        if not every:
+            truncated &= stepping
+        under = self.vsim.tracks.segment_under(x)
+        obs, poincare, strides, true_strides = self._stride_observations(rec, stepping, gaits,
+                                                                         under)
         sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
                         0.0)
-        e_total = rec.energy + t.idle_power * duration
         cot = np.divide(e_total, weight * dx, out=np.full(n, np.inf), where=dx > 1e-9)
         speed = np.divide(dx, duration, out=np.zeros(n), where=duration > 0)
         values = {
@@ -439,41 +457,44 @@ class BipedRHexVectorEnv(VectorEnv):
             "cost_of_transport": cot, "reward_forward": reward_forward,
             "reward_energy": reward_energy, "touchdowns": rec.touchdowns.T.copy(),
             "max_sink": sink, "slip_fraction": rec.slip_substeps / np.maximum(1, rec.n_done),
-            "fell": rec.fell & stepping, "stalled": stalled,
+            "fell": rec.fell if every else rec.fell & stepping, "stalled": stalled,
             "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
             "belly_fraction": rec.belly_substeps / np.maximum(1, rec.n_done),
-            "body_height": self.vsim.state()[0, :, 1], "diverged": rec.diverged & stepping,
+            "body_height": self.vsim.state()[0, :, 1],
+            "diverged": rec.diverged if every else rec.diverged & stepping,
             "poincare": poincare, "sim_time": duration,
         }
         info: dict[str, Any] = {}
+        masks = iter(np.repeat(stepping[None], len(values) + 5, axis=0))  # one row per key
         for k, v in values.items():
             info[k] = v
-            info["_" + k] = stepping.copy()
+            info["_" + k] = next(masks)
         index = np.full(n, -1, np.int64)
         if t.action_mode == "discrete":
             index[stepping] = np.asarray(actions)[stepping].astype(np.int64)
-        g = np.array([[gg.period, gg.duty, gg.sweep, gg.offset] if gg is not None else
-                      [np.nan] * 4 for gg in gaits])
-        info["gait"] = {"index": index, "period": g[:, 0], "duty": g[:, 1], "sweep": g[:, 2],
-                        "offset": g[:, 3]}
-        info["_gait"] = stepping.copy()
-        under = self.vsim.tracks.segment_under(x)
+        g = np.array([(gg.period, gg.duty, gg.sweep, gg.offset) if gg is not None else _NO_GAIT
+                      for gg in gaits]).T
+        info["gait"] = {"index": index, "period": g[0], "duty": g[1], "sweep": g[2],
+                        "offset": g[3]}
+        info["_gait"] = next(masks)
         info["terrain"] = self._terrain_info(x, under)
-        info["_terrain"] = stepping.copy()
+        info["_terrain"] = next(masks)
         info["ground"] = self._ground_names(x, under)
-        info["_ground"] = stepping.copy()
+        info["_ground"] = next(masks)
         info["robot"] = self._robot_info()
-        info["_robot"] = stepping.copy()
+        info["_robot"] = next(masks)
         if strides is not None:
             info["stride"], info["_stride"] = strides, stepping.copy()
         if true_strides is not None:
             info["stride_true"], info["_stride_true"] = true_strides, stepping.copy()
         return obs, rewards, terminated, truncated, info
 
-    def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits):
+    def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits,
+                             under: np.ndarray):
         """(observations, Poincare samples (N, 4), StrideTraces or None) of the stride,
         computed for all sub-envs of one gait at once; a stride cut short (a fall) or a
-        diverged one goes through the single env's functions."""
+        diverged one goes through the single env's functions. ``under``: the segment under
+        each body."""
         n = self.num_envs
         period = self.sim_params.trace_period
         every = self.sim_params.substeps_per_sample
@@ -483,29 +504,25 @@ class BipedRHexVectorEnv(VectorEnv):
         true_strides = np.full(n, None, object) if self.traces and self.sensor else None
         x = rec.x_end
         short = []
-        for gait, rows in group_by_gait([g if s else None for g, s in zip(
-                gaits, stepping, strict=True)]).items():
+        for gait, rows in group_by_gait(gaits).items():  # a sub-env that did not step: None
             if gait is None:
                 continue
-            table = self.vsim.clock_table(gait)
-            m = table.sample_angle.shape[1] - 1  # samples per stride
+            clock = self._clock(gait)
+            m = clock.m
             full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
             if not full.all():
                 short += rows[~full].tolist()
                 rows = rows[full]
                 if not len(rows):
                     continue
-            ref = table.sample_angle.T[:, :, None]  # (m + 1, 2, 1)
-            ref_speed = np.diff(ref, axis=0) / period
-            common = {"t": np.arange(m) * period, "phase": table.phase,
-                      "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
-                      "n_valid": m, "gait": gait.as_array().astype(np.float64)} \
-                if strides is not None else {}
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
-                self._full_strides(rec, rows[lo:lo + OBS_CHUNK], m, ref, ref_speed, gait,
-                                   common, obs64, poincare, strides, true_strides)
-        self._privileged(obs64, x)
-        obs = np.clip(finite_or_zero(obs64), self._low, self._high).astype(np.float32)
+                self._full_strides(rec, rows[lo:lo + OBS_CHUNK], clock, obs64, poincare,
+                                   strides, true_strides)
+        self._privileged(obs64, x, under=under)
+        obs64 = finite_or_zero(obs64)
+        np.maximum(obs64, self._low, out=obs64)  # np.clip: obs64 holds no NaN
+        np.minimum(obs64, self._high, out=obs64)
+        obs = obs64.astype(np.float32)
         for i in short:
             n_valid = int(rec.n_done[i]) // every
             st = true_st = stride_trace(self.vsim.clock_table(gaits[i]),
@@ -517,30 +534,30 @@ class BipedRHexVectorEnv(VectorEnv):
                 if true_strides is not None:
                     true_strides[i] = true_st
             p = BipedSim.poincare_sample(st)
-            poincare[i] = np.nan_to_num(p)
+            poincare[i] = nan_to_num(p)
             obs[i] = 0.0 if rec.diverged[i] else self._observation_one(
                 i, st, p, gaits[i], float(x[i]), float(rec.energy[i]))
             if strides is not None:
                 strides[i] = st
         return obs, poincare, strides, true_strides
 
-    def _full_strides(self, rec: BatchStride, rows: np.ndarray, m: int, ref: np.ndarray,
-                      ref_speed: np.ndarray, gait: Gait, common: dict, obs64: np.ndarray,
-                      poincare: np.ndarray, strides: np.ndarray | None,
+    def _full_strides(self, rec: BatchStride, rows: np.ndarray, clock: _Clock,
+                      obs64: np.ndarray, poincare: np.ndarray, strides: np.ndarray | None,
                       true_strides: np.ndarray | None = None) -> None:
         """Observations, Poincare samples and traces of the sub-envs ``rows``, which played
-        ``gait`` for its whole stride of m samples (clock ``ref``, ``ref_speed``); with a
-        sensor model, of what each sub-env's encoders measured (``sensors.measure``, with its
-        generator, as the single env)."""
+        ``clock``'s gait for its whole stride of m samples; with a sensor model, of what each
+        sub-env's encoders measured (``sensors.measure``, with its generator, as the single
+        env)."""
         period = self.sim_params.trace_period
         sl = self.obs_slices
+        m, ref, ref_speed, common = clock.m, clock.ref, clock.ref_speed, clock.common
         cols = slice(int(rows[0]), int(rows[-1]) + 1) \
             if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
         samples = rec.samples[:m, :, cols]  # (m, 4, G)
         errors = np.concatenate([rec.start_errors[None, :, cols], samples[:, 0:2]])
         true_angle = angle = ref + errors
         if self.sensor is None:
-            hip_speed = np.diff(angle, axis=0) / period
+            hip_speed = np.subtract(angle[1:], angle[:-1]) / period  # np.diff(angle, axis=0)
         else:
             angle = np.empty_like(true_angle)
             hip_speed = np.empty((m, 2, len(rows)))
@@ -555,13 +572,13 @@ class BipedRHexVectorEnv(VectorEnv):
         o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
         o[:, sl["motor_energy"]] = rec.energy[rows, None]
         p = np.empty((len(rows), 4))
-        p[:, 0:2] = (angle[-1] - (ref[-2] + ref_speed[-1] * period)).T
-        p[:, 2:4] = (hip_speed[-1] - ref_speed[-1]).T
+        p[:, 0:2] = (angle[-1] - clock.end_ref).T
+        p[:, 2:4] = (hip_speed[-1] - clock.end_speed).T
         o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
         o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
-        o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
-        obs64[rows] = o
-        poincare[rows] = np.nan_to_num(p)
+        o[:, sl["gait"]] = clock.gait_row
+        obs64[cols] = o
+        poincare[rows] = nan_to_num(p)
         if strides is not None:
             block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
             for g, i in enumerate(rows.tolist()):
@@ -575,6 +592,17 @@ class BipedRHexVectorEnv(VectorEnv):
                     **common, "hip_angle": true_angle[:-1, :, g],
                     "hip_speed": true_speed[:, :, g], "torque": samples[:, 2:4, g],
                     "end_angle": true_angle[-1, :, g]})
+
+    def _clock(self, gait: Gait) -> _Clock:
+        """What a stride's observation reads of ``gait``'s clock, cached as the clock tables
+        (at most 1024 gaits)."""
+        clock = self._clocks.get(gait)
+        if clock is None:
+            if len(self._clocks) >= 1024:
+                self._clocks.clear()
+            clock = self._clocks[gait] = _Clock(self.vsim.clock_table(gait), gait,
+                                                self.sim_params.trace_period)
+        return clock
 
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""
@@ -608,6 +636,37 @@ class BipedRHexVectorEnv(VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+_NO_GAIT = (np.nan,) * 4  # info["gait"] of a sub-env that did not step
+
+
+class _Clock:
+    """What a stride's observation reads of a gait's clock (``ClockArrays``), sampled every
+    ``period`` [s]: samples per stride ``m``, the clock at the samples ``ref`` (m + 1, 2, 1)
+    [rad] and its speed ``ref_speed`` (m, 2, 1) [rad/s], as ``sim.stride_trace``; the
+    clock extrapolated to the reset ``end_ref`` (2, 1) [rad] and its last speed ``end_speed``,
+    as ``BipedSim.poincare_sample``; the observation's gait fields ``gait_row``; the fields
+    ``common`` that every trace of the gait shares."""
+
+    def __init__(self, table, gait: Gait, period: float):
+        self.m = m = table.sample_angle.shape[1] - 1
+        self.ref = ref = table.sample_angle.T[:, :, None]
+        self.ref_speed = ref_speed = np.diff(ref, axis=0) / period
+        self.end_ref = ref[-2] + ref_speed[-1] * period
+        self.end_speed = ref_speed[-1]
+        self.gait_row = np.array([gait.period, gait.duty, gait.sweep, gait.offset])
+        self.common = {"t": np.arange(m) * period, "phase": table.phase,
+                       "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
+                       "n_valid": m, "gait": gait.as_array().astype(np.float64)}
+        for v in self.common.values():  # shared by every trace of the gait: read-only
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+
+
+def nan_to_num(a: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(a)`` (its defaults), at a fraction of its cost when ``a`` is finite."""
+    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
 
 
 def finite_or_zero(a: np.ndarray) -> np.ndarray:

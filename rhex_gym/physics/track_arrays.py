@@ -97,7 +97,8 @@ class TrackArrays:
         """The segment index under x [m] of every robot (a non-finite x reads the first
         segment), for reading several tables at one position."""
         x = np.where(np.isfinite(x), x, 0.0)
-        return np.minimum(np.count_nonzero(self.ends <= x[:, None], axis=1), self.last)
+        return np.minimum(np.add.reduce(self.ends <= x[:, None], axis=1, dtype=np.intp),
+                          self.last)  # np.count_nonzero(axis=1), at less cost
 
     def at(self, table: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """Rows of ``table`` (``laws``, ``ground``, ``fields`` or ``names``) of the segment under x
