@@ -232,14 +232,9 @@ class TerrainClassifier:
         if features is None:
             errors = stride_errors(stride)
             st = self.detector.update(stride, errors, self._period)
-            marker = resample_bins(errors, self.k)
         else:
             st = self.detector.update(stride, None, self._period, features.sample,
                                       features.sigma)
-            marker = features.marker
-        self._recent.append(marker)
-        if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle
-            marker = np.mean(list(self._recent)[-st.period:], axis=0)
         label, margin, est, best = -1, 0.0, math.nan, math.inf
         new_entry = unknown = extrapolated = False
         dist = limit_u = math.nan
@@ -251,6 +246,15 @@ class TerrainClassifier:
             for entry in self.complete_gait(key):  # a clock the table lacks, simulated once
                 self.table.add(entry)
             idx, matcher, markers, stiff, spreads, pairs = self._matcher_for(key)
+        # the stride's marker (Eq. 8), which only a match, a dynamic run or a later stride's
+        # mean over a cycle reads: a static stride of a clock the table lacks skips it
+        if matcher is not None or self.mode == "dynamic" or self.detector.max_period > 1:
+            marker = resample_bins(errors, self.k) if features is None else features.marker
+        else:
+            marker = None
+        self._recent.append(marker)
+        if st.period > 1 and len(self._recent) >= st.period:  # the mean over one cycle
+            marker = np.mean(list(self._recent)[-st.period:], axis=0)
         if matcher is None and self.mode == "static" and self.complete_gait is None and \
                 not self._warned:
             self._warned.add(key)

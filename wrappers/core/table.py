@@ -86,6 +86,7 @@ class MarkerTable:
         self.k = int(k)
         self.metadata = dict(metadata or {})
         self.entries: list[TableEntry] = []
+        self._indexed, self._index_ids = -1, 0  # entries_for's index: of how many, which list
         for e in entries or []:
             self.add(e)
 
@@ -101,8 +102,15 @@ class MarkerTable:
         return len(self.entries) - 1
 
     def entries_for(self, gait) -> list[int]:
+        """Indices of the entries of ``gait`` (a new list)."""
         key = gait_key(gait)
-        return [i for i, e in enumerate(self.entries) if e.gait == key]
+        if getattr(self, "_indexed", -1) != len(self.entries) or \
+                self._index_ids != id(self.entries):
+            self._by_gait: dict[tuple, list[int]] = {}
+            for i, e in enumerate(self.entries):
+                self._by_gait.setdefault(e.gait, []).append(i)
+            self._indexed, self._index_ids = len(self.entries), id(self.entries)
+        return list(self._by_gait.get(key, ()))
 
     @property
     def terrain_ids(self) -> list[int]:
