@@ -17,6 +17,7 @@ INFO_COMPARED = ("x", "forward_speed", "energy", "energy_total", "cost_of_transp
                  "reward_forward", "reward_energy", "touchdowns", "max_sink", "slip_fraction",
                  "fell", "stalled", "max_footprint_depth", "belly_fraction", "body_height",
                  "diverged", "poincare", "sim_time")
+INFO_DICTS = ("gait", "terrain", "robot")
 
 
 def make_vec(n, **kw):
@@ -75,6 +76,12 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
                     worst = max(worst, float(np.max(np.abs(a[fin] - b[fin])
                                                     / np.maximum(np.abs(a[fin]), 1.0),
                                                     initial=0.0)))
+                for key in INFO_DICTS:  # dicts of fields, and the ground's name
+                    assert vi["_" + key][i] and info[key].keys() == vi[key].keys(), key
+                    for f, v in info[key].items():
+                        assert np.array_equal(np.asarray(v, float), vi[key][f][i],
+                                              equal_nan=True), (key, f, v, vi[key][f][i])
+                assert vi["_ground"][i] and info["ground"] == vi["ground"][i], (k, i)
                 if autoreset == "same_step" and (te or tr):
                     assert np.array_equal(vinfo["final_obs"][i], o)
                     o, _ = e.reset()
