@@ -181,7 +181,7 @@ class BipedRHexVectorEnv(VectorEnv):
         self._weight = np.empty(n)  # each sub-env's robot weight [N]
         self._robot_keys = tuple(robot_info(t.robot))
         self._robot_table = np.empty((len(self._robot_keys), n))  # one row per field
-        self._clocks: dict[Gait, tuple] = {}  # per gait: what _stride_observations reads
+        self._clocks: dict[Gait, _Clock] = {}  # per gait: what _stride_observations reads
         for i in range(n):
             self._set_robot_row(i)
 
@@ -457,15 +457,15 @@ class BipedRHexVectorEnv(VectorEnv):
             "cost_of_transport": cot, "reward_forward": reward_forward,
             "reward_energy": reward_energy, "touchdowns": rec.touchdowns.T.copy(),
             "max_sink": sink, "slip_fraction": rec.slip_substeps / np.maximum(1, rec.n_done),
-            "fell": rec.fell if every else rec.fell & stepping, "stalled": stalled,
+            "fell": rec.fell.copy() if every else rec.fell & stepping, "stalled": stalled,
             "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
             "belly_fraction": rec.belly_substeps / np.maximum(1, rec.n_done),
             "body_height": self.vsim.state()[0, :, 1],
-            "diverged": rec.diverged if every else rec.diverged & stepping,
+            "diverged": rec.diverged.copy() if every else rec.diverged & stepping,
             "poincare": poincare, "sim_time": duration,
         }
         info: dict[str, Any] = {}
-        masks = iter(np.repeat(stepping[None], len(values) + 5, axis=0))  # one row per key
+        masks = iter(np.repeat(stepping[None], len(values) + 4, axis=0))  # one row per key
         for k, v in values.items():
             info[k] = v
             info["_" + k] = next(masks)

@@ -206,3 +206,16 @@ def test_a_clock_at_a_gait_bound_is_simulated():
     assert key[3] > math.pi / 2
     res = simulate_marker(key, {"stiffness": 30000.0}, 10, 2)  # clipped, not a ValueError
     assert res is None or res[0].shape == (10, 4)
+
+
+def test_a_period_2_cycle_of_a_clock_completed_on_the_walk_is_matched():
+    """With ``max_period`` 2, the marker of a stride of a clock the table lacks is kept for the
+    cycle's mean once the clock's entries are simulated (the classifier skips it only when
+    nothing can read it)."""
+    from wrappers.core.poincare import SteadyDetector
+
+    table = grounds_table()
+    clf = TerrainClassifier(table, detector=SteadyDetector(max_period=2),
+                            complete_gait=ClockEntries(FakeSimulation(), table))
+    out = [clf.update(make_stride(shape(0.7 if i % 2 else 1.3), OTHER)) for i in range(10)]
+    assert [o.stride_label for o in out if o.steady] == [1] * 8

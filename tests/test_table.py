@@ -74,3 +74,26 @@ def test_shipped_tables_cover_every_library_gait():
                for i in t.terrain_ids
                if not any(t.entries[j].terrain_id == i for j in t.entries_for(gait.as_array()))}
     assert missing == set(t.metadata["no_entry"])  # only where the gait bogs down
+
+
+def test_entries_for_follows_the_entries_however_they_are_given():
+    """The index behind ``entries_for`` follows ``add`` (also on a deep copy or an unpickled
+    table) and a replaced ``entries`` list, even one of the same length."""
+    import copy
+    import pickle
+
+    from tests.synthetic import GAIT
+    from wrappers.core.table import TableEntry, gait_key
+
+    other = (0.8, 0.65, 1.1, 0.05)
+    t = synthetic_table()  # 4 entries of GAIT
+    assert t.entries_for(GAIT) == [0, 1, 2, 3]
+    for u in (copy.deepcopy(t), pickle.loads(pickle.dumps(t))):
+        u.add(TableEntry(t.entries[0].marker, other, 9, "x"))
+        assert u.entries_for(other) == [4] and u.entries_for(GAIT) == [0, 1, 2, 3]
+    assert t.entries_for(other) == []
+    renamed = [TableEntry(e.marker, gait_key(other), e.terrain_id, e.name)
+               for e in synthetic_table().entries]
+    t.entries = []  # the indexed list is freed, and a new one of 4 may take its address
+    t.entries = renamed
+    assert t.entries_for(GAIT) == [] and t.entries_for(other) == [0, 1, 2, 3]

@@ -94,6 +94,8 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
             assert np.array_equal(vobs[i], o), (k, i)
             if not pending[i] and not (autoreset == "same_step" and (te or tr)):
                 assert info["stride"] == vinfo["stride"][i], (k, i)
+            elif not pending[i]:  # SAME_STEP: the ended stride's trace is in final_info
+                assert info["stride"] == vinfo["final_info"]["stride"][i], (k, i)
             worst = max(worst, float(np.max(np.abs(vs - ss) / np.maximum(np.abs(ss), 1.0))))
             worst = max(worst, abs(r - float(vrew[i])) / max(1.0, abs(r)))
         pending = (vterm | vtrunc) if autoreset == "next_step" else np.zeros(n, bool)
@@ -345,3 +347,32 @@ def test_vector_track_seeds_match_the_single_env_and_can_be_chosen():
     _, info = env.reset(seed=4, options={"track_seeds": [held[0], None, held[2]]})
     assert info["track_seed"][0] == held[0] and info["track_seed"][2] == held[2]
     assert env.tracks[2] == track_from_seed("random", held[2])
+
+
+@pytest.mark.parametrize("autoreset", ["next_step", "same_step"])
+def test_a_fall_on_the_last_allowed_stride_is_terminated_and_truncated(autoreset):
+    """As Gymnasium's TimeLimit: truncated at max_episode_steps even on a terminating stride."""
+    from rhex_gym.world.params import RobotParams
+
+    env = BipedRHexVectorEnv(num_envs=1, track="table1", robot=RobotParams(stall_torque=0.4),
+                             max_episode_steps=2, autoreset_mode=autoreset)
+    env.reset(seed=0)
+    _, _, term, trunc, _ = env.step(np.array([1]))
+    assert not term.any() and not trunc.any()
+    _, _, term, trunc, _ = env.step(np.array([1]))
+    assert term.all() and trunc.all()
+
+
+def test_an_earlier_strides_traces_are_not_changed_by_later_strides():
+    """The clock fields that traces of one gait share are cached read-only across steps."""
+    import copy
+
+    env = BipedRHexVectorEnv(num_envs=3, track="table1", traces=True)
+    env.reset(seed=0)
+    first = env.step(np.array([1, 1, 4]))[4]["stride"]
+    kept = copy.deepcopy(list(first))
+    for a in ([1, 1, 4], [4, 1, 1], [1, 1, 4]):
+        env.step(np.array(a))
+    assert list(first) == kept
+    with pytest.raises(ValueError):
+        first[0]["ref_angle"][0, 0] = 1.0

@@ -168,7 +168,7 @@ class TerrainClassifier:
         self._carry: int | None = None
         self._run: _Run | None = None
         self._noise_distance = 0.0
-        self._recent: deque[np.ndarray] = deque(maxlen=self.detector.max_period)
+        self._recent: deque[np.ndarray | None] = deque(maxlen=self.detector.max_period)
         self.history: list[StrideLabel] = []
 
     def _matcher_for(self, key: tuple):

@@ -86,7 +86,7 @@ class MarkerTable:
         self.k = int(k)
         self.metadata = dict(metadata or {})
         self.entries: list[TableEntry] = []
-        self._indexed, self._index_ids = -1, 0  # entries_for's index: of how many, which list
+        self._indexed_list, self._indexed = None, -1  # entries_for's index: which list, how many
         for e in entries or []:
             self.add(e)
 
@@ -102,14 +102,15 @@ class MarkerTable:
         return len(self.entries) - 1
 
     def entries_for(self, gait) -> list[int]:
-        """Indices of the entries of ``gait`` (a new list)."""
+        """Indices of the entries of ``gait`` (a new list). Entries are added with ``add``
+        (or ``entries`` replaced by another list); an entry changed in place is not seen."""
         key = gait_key(gait)
-        if getattr(self, "_indexed", -1) != len(self.entries) or \
-                self._index_ids != id(self.entries):
+        if getattr(self, "_indexed_list", None) is not self.entries or \
+                self._indexed != len(self.entries):
             self._by_gait: dict[tuple, list[int]] = {}
             for i, e in enumerate(self.entries):
                 self._by_gait.setdefault(e.gait, []).append(i)
-            self._indexed, self._index_ids = len(self.entries), id(self.entries)
+            self._indexed_list, self._indexed = self.entries, len(self.entries)
         return list(self._by_gait.get(key, ()))
 
     @property
