@@ -550,7 +550,8 @@ class BipedRHexVectorEnv(VectorEnv):
         env)."""
         period = self.sim_params.trace_period
         sl = self.obs_slices
-        m, ref, ref_speed, common = clock.m, clock.ref, clock.ref_speed, clock.common
+        m, ref, ref_speed = clock.m, clock.ref, clock.ref_speed
+        common = clock.common if strides is not None else None
         cols = slice(int(rows[0]), int(rows[-1]) + 1) \
             if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
         samples = rec.samples[:m, :, cols]  # (m, 4, G)
@@ -650,18 +651,28 @@ class _Clock:
     ``common`` that every trace of the gait shares."""
 
     def __init__(self, table, gait: Gait, period: float):
-        self.m = m = table.sample_angle.shape[1] - 1
+        self.m = table.sample_angle.shape[1] - 1
         self.ref = ref = table.sample_angle.T[:, :, None]
         self.ref_speed = ref_speed = np.diff(ref, axis=0) / period
         self.end_ref = ref[-2] + ref_speed[-1] * period
         self.end_speed = ref_speed[-1]
         self.gait_row = np.array([gait.period, gait.duty, gait.sweep, gait.offset])
-        self.common = {"t": np.arange(m) * period, "phase": table.phase,
-                       "ref_angle": ref[:-1, :, 0], "ref_speed": ref_speed[:, :, 0],
-                       "n_valid": m, "gait": gait.as_array().astype(np.float64)}
-        for v in self.common.values():  # shared by every trace of the gait: read-only
-            if isinstance(v, np.ndarray):
-                v.setflags(write=False)
+        self._table, self._gait, self._period = table, gait, period
+        self._common: dict | None = None
+
+    @property
+    def common(self) -> dict:
+        """The trace fields (read-only arrays), made on the first trace of the gait."""
+        if self._common is None:
+            m, period = self.m, self._period
+            self._common = {"t": np.arange(m) * period, "phase": self._table.phase,
+                            "ref_angle": self.ref[:-1, :, 0],
+                            "ref_speed": self.ref_speed[:, :, 0], "n_valid": m,
+                            "gait": self._gait.as_array().astype(np.float64)}
+            for v in self._common.values():  # shared by every trace of the gait
+                if isinstance(v, np.ndarray):
+                    v.setflags(write=False)
+        return self._common
 
 
 def nan_to_num(a: np.ndarray) -> np.ndarray:
