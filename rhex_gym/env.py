@@ -17,7 +17,7 @@ from .physics import kernel
 from .physics.sim import BipedSim, StrideRecord, check_stiffness
 from .physics.stride_sim import check_robot
 from .world.gait import Gait
-from .world.gaits import CONTINUOUS_RANGES, DEFAULT_GAIT, gait_from_continuous, library
+from .world.gaits import DEFAULT_GAIT, check_clock_box, gait_from_continuous, library
 from .world.grounds import ground_name
 from .world.params import GRAVITY, RobotParams, SimParams
 from .world.sensors import check_sensor, draw_offsets, measure_reset, measured_trace
@@ -179,7 +179,9 @@ class BipedRHexEnv(gym.Env):
     For t_c, duty and phi_s the smallest ranges holding every library gait (phi_0: twice the
     library's +-0.1 rad); ``rhex_gym.world.gaits.continuous_from_gait`` gives the action of a
     library gait. Not every clock in it crosses every ground well: fast clocks swim slowly
-    on sand and mud, some are faster than the motors can follow.
+    on sand and mud, some are faster than the motors can follow. ``clock_box`` sets other
+    ranges (``gaits.WIDE_CLOCK_BOX``: t_c from 0.35 s, duty from 0.45, phi_s to 1.65 rad,
+    phi_0 within +-0.30 rad); ``env.unwrapped.clock_ranges`` holds the ranges in force.
 
     Actions outside the space (or NaN) raise ``ValueError``.
 
@@ -242,6 +244,7 @@ class BipedRHexEnv(gym.Env):
     | robot | RobotParams | default | the nominal robot's parameters |
     | robot_variation | None, str, dict | None | per-episode ranges of robot parameters (below) |
     | sensor | None, str, dict | None | the hip encoders' model (below; None: perfect) |
+    | clock_box | dict or None | None | {field: (lo, hi)} [s, -, rad, rad]: the box (None: above) |
     | sim | SimParams | default | substep dt and trace rate |
     | engine | str or None | None | "kernel", "reference" or "auto" (None: $RHEX_GYM_ENGINE) |
     | render_mode | str or None | None | "human", "rgb_array" or "rgb_array_list" |
@@ -308,9 +311,14 @@ class BipedRHexEnv(gym.Env):
                  stall_distance: float = 0.05, stall_time: float = 10.0,
                  robot: RobotParams | None = None, sim: SimParams | None = None,
                  render_mode: str | None = None, engine: str | None = None,
-                 robot_variation: Any = None, sensor: Any = None):
+                 robot_variation: Any = None, sensor: Any = None, clock_box: Any = None):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
+        if clock_box is not None and action_mode != "continuous":
+            raise ValueError(f"clock_box is the continuous action's box: it needs "
+                             f"action_mode='continuous', got action_mode={action_mode!r}")
+        # the clock ranges that the continuous action's [-1, 1]^4 maps onto (gaits.py)
+        self.clock_ranges = check_clock_box(clock_box)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -361,7 +369,7 @@ class BipedRHexEnv(gym.Env):
         if action_mode == "discrete":
             self.action_space = spaces.Discrete(len(self.gait_library))
         else:
-            self.action_space = spaces.Box(-1.0, 1.0, (len(CONTINUOUS_RANGES),), np.float32)
+            self.action_space = spaces.Box(-1.0, 1.0, (len(self.clock_ranges),), np.float32)
 
         if isinstance(self._track_spec, Track):
             check_stiffness(self._track_spec, stiffest_case(self.robot, self.robot_variation),
@@ -395,7 +403,7 @@ class BipedRHexEnv(gym.Env):
                 np.any(np.abs(a) > 1.0 + 1e-6):
             raise ValueError(f"action must be a finite array of shape {self.action_space.shape} "
                              f"in [-1, 1], got {action!r}")
-        return gait_from_continuous(np.clip(a, -1.0, 1.0))
+        return gait_from_continuous(np.clip(a, -1.0, 1.0), self.clock_ranges)
 
     def _terrain(self, x: float) -> dict[str, float]:
         return self.track.segment_at(x).ground_info()

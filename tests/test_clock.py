@@ -100,3 +100,52 @@ def test_motor_envelope():
     assert electrical_power(6.0, 0.0, r) == pytest.approx(6.0 * 31.0)
     # at no load the mechanical output equals the input minus nothing: P = tau w with tau = 0
     assert electrical_power(0.0, 31.0, r) == 0.0
+
+
+def test_a_clock_box_maps_the_action_onto_its_ranges_and_refuses_bad_boxes():
+    from rhex_gym.world.gaits import CONTINUOUS_RANGES, WIDE_CLOCK_BOX, check_clock_box
+
+    assert check_clock_box(None) == CONTINUOUS_RANGES
+    wide = check_clock_box(WIDE_CLOCK_BOX)
+    assert [(lo, hi) for _, lo, hi, _ in wide] == list(WIDE_CLOCK_BOX.values())
+    part = check_clock_box({"sweep": (0.5, 1.7)})  # the other fields keep the default box
+    assert part[2][1:3] == (0.5, 1.7) and part[0] == CONTINUOUS_RANGES[0]
+    g = gait_from_continuous(np.array([-1.0, -1.0, 1.0, 1.0]), wide)
+    assert (g.period, g.duty, g.sweep, g.offset) == (0.35, 0.45, 1.65, 0.30)
+    clock = Gait(0.36, 0.47, 1.6, 0.25)  # outside the default box, inside the wide one
+    back = gait_from_continuous(continuous_from_gait(clock, wide), wide)
+    assert np.allclose([back.period, back.duty, back.sweep, back.offset],
+                       [0.36, 0.47, 1.6, 0.25], atol=1e-6)
+    with pytest.raises(ValueError, match="'period'"):  # the first field outside the box
+        continuous_from_gait(clock)
+    for bad, field in (({"period": (1.0, 0.4)}, "period"), ({"duty": 0.5}, "duty"),
+                       ({"sweep": (0.5, 9.0)}, "sweep"), ({"tempo": (1, 2)}, "tempo"),
+                       ({"offset": (float("nan"), 0.1)}, "offset"), ([1, 2], "mapping")):
+        with pytest.raises(ValueError, match=field):
+            check_clock_box(bad)
+
+
+def test_an_env_with_a_wider_clock_box_plays_its_clocks_and_the_label_refuses_the_v2_model():
+    import warnings
+
+    import gymnasium as gym
+
+    import rhex_gym  # noqa: F401
+    from rhex_gym.world.gaits import WIDE_CLOCK_BOX
+    from wrappers import TerrainLabelObservation
+    from wrappers.core.table import TableError
+
+    env = gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous", track="mixed",
+                   clock_box=WIDE_CLOCK_BOX)
+    env.reset(seed=0)
+    info = env.step(np.array([-1.0, -1.0, 1.0, 1.0], np.float32))[4]
+    assert np.allclose([info["gait"][k] for k in ("period", "duty", "sweep", "offset")],
+                       [0.35, 0.45, 1.65, 0.30], atol=1e-6)
+    with pytest.raises(ValueError, match="action_mode='continuous'"):
+        gym.make("rhex_gym:BipedRHex-v2", clock_box=WIDE_CLOCK_BOX)
+    with pytest.raises(TableError, match="action_box"):
+        TerrainLabelObservation(env, clock_model=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert TerrainLabelObservation(env).clock_label is None  # the default: warned, none
+    assert any("action_box" in str(w.message) for w in caught)

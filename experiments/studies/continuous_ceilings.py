@@ -18,7 +18,8 @@ clocks that know the true ground earn on the evaluation tracks (``docs/continuou
    preview (the ground under the body at the stride's start) and with ``--preview`` [m] (the
    ground that far ahead), on the 50 held-out tracks, the mixed track and 20
    out-of-distribution tracks; beside it the same player of the 12 library gaits (the
-   discrete ceiling, ``results/rl_v2``'s 33.69).
+   discrete ceiling, ``results/rl_v2``'s 33.69), and of the wider box's clocks (no preview)
+   in an env of that box (``clock_box``).
 
 Writes ``--json`` atomically. About 10 minutes on one core.
 """
@@ -190,10 +191,18 @@ def main(argv: list[str] | None = None) -> dict:
                     tracks, action_mode="continuous")
     lib_rows = play("proprio", [TruthPolicy(lib_idx), TruthPolicy(lib_idx, preview=a.preview)],
                     tracks, gaits=names)
+    # the wider box's clocks, played by an env whose action box is the wider one
+    wide_box = {r[0]: (float(lo_), float(hi_))
+                for r, lo_, hi_ in zip(CONTINUOUS_RANGES, wide_lo, wide_hi, strict=True)}
+    wide_clocks = {g: np.asarray(r["wide_box"]["action"], np.float32)
+                   for g, r in per_ground.items()}
+    wide_rows = play("proprio", [TruthPolicy(wide_clocks)], tracks, action_mode="continuous",
+                     clock_box=wide_box)
     players = {"box clocks, no preview": summarise(box_rows[0]),
                f"box clocks, {a.preview:g} m preview": summarise(box_rows[1]),
                "library gaits, no preview": summarise(lib_rows[0]),
-               f"library gaits, {a.preview:g} m preview": summarise(lib_rows[1])}
+               f"library gaits, {a.preview:g} m preview": summarise(lib_rows[1]),
+               "wide-box clocks, no preview (clock_box)": summarise(wide_rows[0])}
     for k, v in players.items():
         print(f"{k:>32}: held-out {v['held_out']:.2f}, mixed {v['mixed']:.2f}, ood "
               f"{v['ood']:.2f}, fell {v['fell']}, stalled {v['stalled']}")

@@ -40,9 +40,11 @@ first nine (``V1_GAITS``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .gait import Gait
+from .gait import GAIT_BOUNDS, Gait
 
 DEFAULT_GAIT = "default"
 
@@ -83,6 +85,42 @@ CONTINUOUS_RANGES = (
     ("offset", -0.20, 0.20, "rad"),
 )
 
+# A wider clock box (``clock_box=WIDE_CLOCK_BOX``): the one
+# ``experiments/studies/continuous_ceilings.py`` searches beside CONTINUOUS_RANGES, where
+# the best held clock of every ground but mud earns more (``docs/continuous_control.md``).
+WIDE_CLOCK_BOX = {"period": (0.35, 1.00), "duty": (0.45, 0.75), "sweep": (0.60, 1.65),
+                  "offset": (-0.30, 0.30)}
+
+
+def check_clock_box(box) -> tuple[tuple[str, float, float, str], ...]:
+    """The env's ``clock_box`` as ranges in CONTINUOUS_RANGES' form: None gives
+    CONTINUOUS_RANGES; a mapping {field: (lo, hi)} sets some of period [s], duty [-], sweep
+    [rad] and offset [rad] (the others keep CONTINUOUS_RANGES'), each lo < hi inside
+    ``gait.GAIT_BOUNDS``. Anything else raises ValueError naming the field."""
+    if box is None:
+        return CONTINUOUS_RANGES
+    if not hasattr(box, "items"):
+        raise ValueError(f"clock_box must be None or a mapping {{field: (lo, hi)}} over "
+                         f"{[r[0] for r in CONTINUOUS_RANGES]}, got {box!r}")
+    fields = {r[0]: r for r in CONTINUOUS_RANGES}
+    unknown = sorted(set(box) - set(fields))
+    if unknown:
+        raise ValueError(f"clock_box: unknown field(s) {unknown}; fields: {list(fields)}")
+    out = []
+    for name, lo, hi, unit in CONTINUOUS_RANGES:
+        if name in box:
+            try:
+                lo, hi = (float(v) for v in box[name])
+            except (TypeError, ValueError):
+                raise ValueError(f"clock_box[{name!r}] must be a pair (lo, hi) in {unit}, got "
+                                 f"{box[name]!r}") from None
+            b_lo, b_hi = GAIT_BOUNDS[name]
+            if not (math.isfinite(lo) and math.isfinite(hi) and b_lo <= lo < hi <= b_hi):
+                raise ValueError(f"clock_box[{name!r}] = {box[name]!r} {unit}: need finite "
+                                 f"lo < hi within [{b_lo}, {b_hi}]")
+        out.append((name, lo, hi, unit))
+    return tuple(out)
+
 
 def library(names: tuple[str, ...] | list[str] | None = None) -> tuple[tuple[str, Gait], ...]:
     """(name, Gait) pairs for ``names`` (all library gaits when None); unknown names raise."""
@@ -98,17 +136,18 @@ def library(names: tuple[str, ...] | list[str] | None = None) -> tuple[tuple[str
     return tuple(out)
 
 
-def gait_from_continuous(action: np.ndarray) -> Gait:
-    """Map a in [-1, 1]^4 to a Gait over CONTINUOUS_RANGES (t_c, duty, phi_s, phi_0)."""
+def gait_from_continuous(action: np.ndarray, ranges=CONTINUOUS_RANGES) -> Gait:
+    """Map a in [-1, 1]^4 to a Gait over ``ranges`` (t_c, duty, phi_s, phi_0; default
+    CONTINUOUS_RANGES, or ``check_clock_box``'s)."""
     values = [lo + (float(a) + 1.0) * 0.5 * (hi - lo)
-              for a, (_, lo, hi, _) in zip(action, CONTINUOUS_RANGES, strict=True)]
+              for a, (_, lo, hi, _) in zip(action, ranges, strict=True)]
     return Gait(*values)
 
 
-def continuous_from_gait(gait: Gait | str) -> np.ndarray:
+def continuous_from_gait(gait: Gait | str, ranges=CONTINUOUS_RANGES) -> np.ndarray:
     """The continuous action (float32, in [-1, 1]^4) that plays ``gait`` (a ``Gait`` or the
-    name of a library gait): the inverse of ``gait_from_continuous`` (to float32 rounding). A
-    clock outside CONTINUOUS_RANGES raises ValueError naming the field.
+    name of a library gait): the inverse of ``gait_from_continuous`` over ``ranges`` (to
+    float32 rounding). A clock outside the ranges raises ValueError naming the field.
 
     >>> [round(float(a), 3) for a in continuous_from_gait("default")]
     [-0.333, -0.5, -0.333, 0.0]
@@ -122,7 +161,7 @@ def continuous_from_gait(gait: Gait | str) -> np.ndarray:
                         f"{type(gait).__name__}")
     out = []
     values = (gait.period, gait.duty, gait.sweep, gait.offset)  # Python floats, not float32
-    for value, (name, lo, hi, unit) in zip(values, CONTINUOUS_RANGES, strict=True):
+    for value, (name, lo, hi, unit) in zip(values, ranges, strict=True):
         tol = 1e-9 * (hi - lo)
         if not lo - tol <= value <= hi + tol:
             raise ValueError(f"gait field {name!r} = {value!r} {unit} is outside the "

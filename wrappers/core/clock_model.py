@@ -454,6 +454,10 @@ def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
     import dataclasses
 
     expect: dict[str, Any] = {"action_mode": action_mode}
+    ranges = getattr(base, "clock_ranges", None) or \
+        getattr(getattr(base, "template", None), "clock_ranges", None)
+    if ranges is not None and action_mode == "continuous":  # the env's clock box
+        expect["action_box"] = [[float(lo), float(hi)] for _, lo, hi, _ in ranges]
     robot = variation = None
     if hasattr(base, "robot") and hasattr(base, "sim_params"):
         expect["sim"] = dataclasses.asdict(base.sim_params)
