@@ -38,7 +38,6 @@ the scaling folded in, pooled bins in one weighted sum), pinned against ``featur
 
 from __future__ import annotations
 
-import copy
 import functools
 import json
 import math
@@ -50,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from .classifier import UNKNOWN
 from .markers import resample_bins, stride_errors
 from .table import TableError, _differences
 
@@ -548,8 +548,6 @@ class CombinedLabel:
         self.unknown_clock: tuple | None = None  # (clock, clock-model top) of a table UNKNOWN
 
     def update(self, lab, stride: Mapping[str, np.ndarray]):
-        from .classifier import UNKNOWN
-
         cl = self.labeler.update(stride)
         if self.table_first and lab.steady and lab.stride_label != -1:  # today's path wins
             self.held = lab.held_label
@@ -567,7 +565,8 @@ class CombinedLabel:
             self.held, source = UNKNOWN, "clock_model"
         else:
             source = "held"
-        shown = copy.copy(lab)  # dataclasses.replace, without its __init__ (a hot path)
+        shown = object.__new__(type(lab))  # copy.copy(lab), at a third of its cost
+        shown.__dict__.update(lab.__dict__)
         shown.held_label, shown.margin = self.held, cl.margin
         shown.unknown = lab.unknown or (cl.unknown and self.unknown)
         return shown, source, cl

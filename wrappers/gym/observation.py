@@ -89,7 +89,8 @@ def label_vector(lab, terrain_ids: list[int], space: spaces.Box,
     v[n + 3] = math.log10(est) if math.isfinite(est) and est > 0 else 0.0
     if clock is not None and space.shape[0] > n + len(EXTRA_FIELDS):
         v[n + 4], v[n + 5] = clock.age, clock.since_steady
-    return np.clip(v, space.low, space.high).astype(np.float32)
+    np.maximum(v, space.low, out=v)  # np.clip: v holds no NaN
+    return np.minimum(v, space.high, out=v).astype(np.float32)
 
 
 def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
