@@ -208,9 +208,7 @@ def main(argv: list[str] | None = None) -> dict:
               f"{v['ood']:.2f}, fell {v['fell']}, stalled {v['stalled']}")
     out = {"per_ground": per_ground, "players": players,
            "box": {r[0]: [r[1], r[2], r[3]] for r in CONTINUOUS_RANGES},
-           "wide_box": {r[0]: [float(lo_), float(hi_), r[3]]
-                        for r, lo_, hi_ in zip(CONTINUOUS_RANGES, wide_lo, wide_hi,
-                                               strict=True)},
+           "wide_box": {r[0]: [*wide_box[r[0]], r[3]] for r in CONTINUOUS_RANGES},
            "clock_actions": {g: c.tolist() for g, c in clocks.items()},
            "evaluations": len(cache), "wall_s": time.perf_counter() - t0,
            "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(a).items()},

@@ -454,16 +454,14 @@ def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
     import dataclasses
 
     expect: dict[str, Any] = {"action_mode": action_mode}
-    ranges = getattr(base, "clock_ranges", None) or \
-        getattr(getattr(base, "template", None), "clock_ranges", None)
+    ranges = _env_setting(base, "clock_ranges")
     if ranges is not None and action_mode == "continuous":  # the env's clock box
         expect["action_box"] = [[float(lo), float(hi)] for _, lo, hi, _ in ranges]
     robot = variation = None
     if hasattr(base, "robot") and hasattr(base, "sim_params"):
         expect["sim"] = dataclasses.asdict(base.sim_params)
         robot = dataclasses.asdict(base.robot)
-        variation = getattr(base, "robot_variation", None) or \
-            getattr(getattr(base, "template", None), "robot_variation", None) or {}
+        variation = _env_setting(base, "robot_variation") or {}
     path = SHIPPED_CLOCK_MODEL if spec in (None, True) else Path(spec)
     try:
         if isinstance(spec, ClockModel):
@@ -486,6 +484,11 @@ def resolve_clock_model(base, spec, mode: str, action_mode: str | None = None
                       RuntimeWarning, stacklevel=3)
         return None
     return model
+
+
+def _env_setting(base, name: str):
+    """The env's attribute ``name``, or its template's (a vector env), or None."""
+    return getattr(base, name, None) or getattr(getattr(base, "template", None), name, None)
 
 
 def check_robot_fits(meta: Mapping[str, Any], robot: Mapping[str, float],
