@@ -16,6 +16,7 @@ from . import observation as obs_spec
 from .physics import kernel
 from .physics.sim import BipedSim, StrideRecord, check_stiffness
 from .physics.stride_sim import check_robot
+from .stride_outcome import OUTCOME_FIELDS, RewardWeights, stride_outcome
 from .world.gait import Gait
 from .world.gaits import DEFAULT_GAIT, check_clock_box, gait_from_continuous, library
 from .world.grounds import ground_name
@@ -405,6 +406,11 @@ class BipedRHexEnv(gym.Env):
                              f"in [-1, 1], got {action!r}")
         return gait_from_continuous(np.clip(a, -1.0, 1.0), self.clock_ranges)
 
+    def reward_weights(self) -> RewardWeights:
+        """The reward's weights in force (``stride_outcome``)."""
+        return RewardWeights(self.forward_reward_weight, self.energy_cost_weight,
+                             self.idle_power, self.sim_params.dt)
+
     def _terrain(self, x: float) -> dict[str, float]:
         return self.track.segment_at(x).ground_info()
 
@@ -488,16 +494,10 @@ class BipedRHexEnv(gym.Env):
             stride = measured_trace(self.sensor, true_stride, self.sim_params.trace_period,
                                     self._offsets, self.np_random)
         poincare = self.sim.poincare_sample(stride)
-        dx = rec.x_end - rec.x_start
-        duration = log.n_done * self.sim_params.dt
-        weight = self.sim.robot.total_mass * GRAVITY
-        if diverged or not math.isfinite(dx):
-            dx, reward_forward, reward_energy = 0.0, 0.0, 0.0
-        else:
-            reward_forward = self.forward_reward_weight * dx
-            reward_energy = -self.energy_cost_weight * (log.energy + self.idle_power * duration) \
-                / weight
-        reward = reward_forward + reward_energy
+        out = dict(zip(OUTCOME_FIELDS, stride_outcome(
+            self.reward_weights(), rec.x_start, rec.x_end, log.n_done, log.energy,
+            log.min_foot_height, log.slip_substeps, log.belly_substeps, diverged,
+            self.sim.robot.total_mass * GRAVITY), strict=True))
         x = rec.x_end
         terminated = bool(log.fell or diverged)
         stalled = not terminated and self._stalled(x)
@@ -513,29 +513,27 @@ class BipedRHexEnv(gym.Env):
             "gait": {"index": int(action) if self.action_mode == "discrete" else -1,
                      "period": gait.period, "duty": gait.duty, "sweep": gait.sweep,
                      "offset": gait.offset},
-            "forward_speed": dx / duration if duration > 0 else 0.0,
-            "sim_time": duration,
-            "energy": log.energy,
-            "energy_total": log.energy + self.idle_power * duration,
-            "cost_of_transport": (log.energy + self.idle_power * duration) / (weight * dx)
-            if dx > 1e-9 else math.inf,
-            "reward_forward": reward_forward,
-            "reward_energy": reward_energy,
+            "forward_speed": out["forward_speed"],
+            "sim_time": out["sim_time"],
+            "energy": out["energy"],
+            "energy_total": out["energy_total"],
+            "cost_of_transport": out["cost_of_transport"],
+            "reward_forward": out["reward_forward"],
+            "reward_energy": out["reward_energy"],
             "touchdowns": np.array(rec.touchdowns, np.int64),
-            "max_sink": max(0.0, -log.min_foot_height) if math.isfinite(
-                log.min_foot_height) else 0.0,
-            "slip_fraction": log.slip_substeps / max(1, log.n_done),
+            "max_sink": out["max_sink"],
+            "slip_fraction": out["slip_fraction"],
             "fell": bool(log.fell),
             "stalled": bool(stalled),
             "max_footprint_depth": self.sim.footprint_depth(),
-            "belly_fraction": log.belly_substeps / max(1, log.n_done),
+            "belly_fraction": out["belly_fraction"],
             "body_height": float(self.sim.body.position.y),
             "diverged": bool(diverged),
             "robot": robot_info(self.sim.robot),
         }
         if self.sensor is not None:
             info["stride_true"] = true_stride
-        return obs, float(reward), terminated, truncated, info
+        return obs, out["reward"], terminated, truncated, info
 
     def _stalled(self, x: float) -> bool:
         """Record the stride's end; True when the body advanced less than stall_distance [m]

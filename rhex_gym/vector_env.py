@@ -20,6 +20,7 @@ from .env import BipedRHexEnv, check_options, draw_track, proprio_observation
 from .physics.sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
 from .physics.stride_sim import BatchStride, StrideSim, group_by_gait
 from .physics.track_arrays import TERRAIN_FIELDS
+from .stride_outcome import OUTCOME_FIELDS, stride_outcome
 from .world.gait import Gait
 from .world.params import GRAVITY
 from .world.sensors import draw_offsets, measure, measure_reset, measured_trace
@@ -317,7 +318,7 @@ class BipedRHexVectorEnv(VectorEnv):
         """The true segment under each body (``Segment.ground_info``)."""
         tracks = self.vsim.tracks
         index = tracks.segment_under(x) if index is None else index
-        values = tracks.fields[self._all_rows, index].T.copy()  # one row per field
+        values = tracks.fields[:, self._all_rows, index]  # one row per field
         return dict(zip(TERRAIN_FIELDS, values, strict=True))
 
     def _privileged(self, obs: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None,
@@ -419,17 +420,14 @@ class BipedRHexVectorEnv(VectorEnv):
         stepped (``stepping`` all True)."""
         n = self.num_envs
         t = self.template
-        dt = self.sim_params.dt
-        duration = rec.n_done * dt
-        weight = self._weight
-        dx = rec.x_end - rec.x_start
-        bad = rec.diverged | ~np.isfinite(dx)
-        e_total = rec.energy + t.idle_power * duration
-        reward_forward = t.forward_reward_weight * dx
-        reward_energy = -t.energy_cost_weight * e_total / weight
-        if bad.any():
-            dx[bad], reward_forward[bad], reward_energy[bad] = 0.0, 0.0, 0.0
-        rewards = reward_forward + reward_energy
+        w = t.reward_weights()
+        per_field = np.array(list(zip(*[stride_outcome(w, *row) for row in zip(  # (fields, N)
+            rec.x_start.tolist(), rec.x_end.tolist(), rec.n_done.tolist(), rec.energy.tolist(),
+            rec.min_foot_height.tolist(), rec.slip_substeps.tolist(),
+            rec.belly_substeps.tolist(), rec.diverged.tolist(), self._weight.tolist(),
+            strict=True)], strict=True)))
+        out = dict(zip(OUTCOME_FIELDS, per_field, strict=True))  # (N,) per field
+        rewards = out.pop("reward")
         x = rec.x_end
         terminated = rec.fell | rec.diverged
         if not every:
@@ -448,24 +446,17 @@ class BipedRHexVectorEnv(VectorEnv):
         under = self.vsim.tracks.segment_under(x)
         obs, poincare, strides, true_strides = self._stride_observations(rec, stepping, gaits,
                                                                          under)
-        sink = np.where(np.isfinite(rec.min_foot_height), np.maximum(0.0, -rec.min_foot_height),
-                        0.0)
-        cot = np.divide(e_total, weight * dx, out=np.full(n, np.inf), where=dx > 1e-9)
-        speed = np.divide(dx, duration, out=np.zeros(n), where=duration > 0)
         values = {
-            "x": x, "forward_speed": speed, "energy": rec.energy, "energy_total": e_total,
-            "cost_of_transport": cot, "reward_forward": reward_forward,
-            "reward_energy": reward_energy, "touchdowns": rec.touchdowns.T.copy(),
-            "max_sink": sink, "slip_fraction": rec.slip_substeps / np.maximum(1, rec.n_done),
+            "x": x, **out, "touchdowns": rec.touchdowns.T.copy(),
             "fell": rec.fell.copy() if every else rec.fell & stepping, "stalled": stalled,
             "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
-            "belly_fraction": rec.belly_substeps / np.maximum(1, rec.n_done),
             "body_height": self.vsim.state()[0, :, 1],
             "diverged": rec.diverged.copy() if every else rec.diverged & stepping,
-            "poincare": poincare, "sim_time": duration,
+            "poincare": poincare,
         }
         info: dict[str, Any] = {}
-        masks = iter(np.repeat(stepping[None], len(values) + 4, axis=0))  # one row per key
+        k = len(values) + 4  # one mask per key
+        masks = iter(np.ones((k, n), bool) if every else np.repeat(stepping[None], k, axis=0))
         for k, v in values.items():
             info[k] = v
             info["_" + k] = next(masks)
@@ -498,21 +489,24 @@ class BipedRHexVectorEnv(VectorEnv):
         n = self.num_envs
         period = self.sim_params.trace_period
         every = self.sim_params.substeps_per_sample
-        obs64 = self._obs.astype(np.float64)
+        # a sub-env that does not step resets in this step: its row is replaced
+        obs64 = np.zeros((n, self._obs.shape[1]))
         poincare = np.zeros((n, 4))
         strides = np.full(n, None, object) if self.traces else None
         true_strides = np.full(n, None, object) if self.traces and self.sensor else None
         x = rec.x_end
+        n_samples = (rec.n_done // every).tolist()
+        diverged = rec.diverged.tolist()
         short = []
         for gait, rows in group_by_gait(gaits).items():  # a sub-env that did not step: None
             if gait is None:
                 continue
             clock = self._clock(gait)
             m = clock.m
-            full = (rec.n_done[rows] // every == m) & ~rec.diverged[rows]
-            if not full.all():
-                short += rows[~full].tolist()
-                rows = rows[full]
+            cut = [i for i in rows.tolist() if n_samples[i] != m or diverged[i]]
+            if cut:
+                short += cut
+                rows = np.setdiff1d(rows, cut)
                 if not len(rows):
                     continue
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
@@ -555,8 +549,9 @@ class BipedRHexVectorEnv(VectorEnv):
         cols = slice(int(rows[0]), int(rows[-1]) + 1) \
             if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
         samples = rec.samples[:m, :, cols]  # (m, 4, G)
-        errors = np.concatenate([rec.start_errors[None, :, cols], samples[:, 0:2]])
-        true_angle = angle = ref + errors
+        true_angle = angle = np.empty((m + 1, 2, len(rows)))  # ref + the errors since the reset
+        np.add(ref[0], rec.start_errors[:, cols], out=angle[0])
+        np.add(ref[1:], samples[:, 0:2], out=angle[1:])
         if self.sensor is None:
             hip_speed = np.subtract(angle[1:], angle[:-1]) / period  # np.diff(angle, axis=0)
         else:
@@ -571,7 +566,7 @@ class BipedRHexVectorEnv(VectorEnv):
         np.subtract(hip_speed, ref_speed, out=chan[:, 2:4])
         chan[:, 4:6] = samples[:, 2:4]
         o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
-        o[:, sl["motor_energy"]] = rec.energy[rows, None]
+        o[:, sl["motor_energy"]] = rec.energy[cols, None]
         p = np.empty((len(rows), 4))
         p[:, 0:2] = (angle[-1] - clock.end_ref).T
         p[:, 2:4] = (hip_speed[-1] - clock.end_speed).T
@@ -579,7 +574,7 @@ class BipedRHexVectorEnv(VectorEnv):
         o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
         o[:, sl["gait"]] = clock.gait_row
         obs64[cols] = o
-        poincare[rows] = nan_to_num(p)
+        poincare[cols] = p if np.isfinite(p).all() else np.nan_to_num(p)
         if strides is not None:
             block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
             for g, i in enumerate(rows.tolist()):
@@ -651,9 +646,9 @@ class _Clock:
     ``common`` that every trace of the gait shares."""
 
     def __init__(self, table, gait: Gait, period: float):
-        self.m = table.sample_angle.shape[1] - 1
-        self.ref = ref = table.sample_angle.T[:, :, None]
-        self.ref_speed = ref_speed = np.diff(ref, axis=0) / period
+        self.m = table.sample_ref.shape[0] - 1
+        self.ref = ref = table.sample_ref[:, :, None]
+        self.ref_speed = ref_speed = np.subtract(ref[1:], ref[:-1]) / period  # np.diff
         self.end_ref = ref[-2] + ref_speed[-1] * period
         self.end_speed = ref_speed[-1]
         self.gait_row = np.array([gait.period, gait.duty, gait.sweep, gait.offset])
@@ -682,8 +677,8 @@ def nan_to_num(a: np.ndarray) -> np.ndarray:
 
 def finite_or_zero(a: np.ndarray) -> np.ndarray:
     """``np.nan_to_num(a, nan=0, posinf=0, neginf=0)``, at a fraction of its cost on small
-    arrays."""
-    return np.where(np.isfinite(a), a, 0.0)
+    arrays (``a`` itself when it is finite)."""
+    return a if np.isfinite(a).all() else np.where(np.isfinite(a), a, 0.0)
 
 
 def _masked(info: dict, rows: np.ndarray) -> dict:

@@ -72,13 +72,13 @@ def stride_trace(table: ClockArrays, samples: np.ndarray, start_errors, gait: Ga
     ``samples`` (n_valid, 4): (e_1, e_2, tau_1, tau_2) at each sample time after the start;
     ``start_errors``: the hip angle errors at the starting reset; ``period``: T [s].
     """
-    n = table.sample_angle.shape[1] - 1
+    n = table.sample_ref.shape[0] - 1
     n_valid = len(samples)
     if n_valid < n:
         pad = samples[-1:] if n_valid else np.array([[*start_errors, 0.0, 0.0]])
         samples = np.concatenate([samples, np.repeat(pad, n - n_valid, 0)])
     errors = np.concatenate([np.asarray(start_errors)[None, :], samples[:, 0:2]])
-    ref = table.sample_angle.T  # (n + 1, 2)
+    ref = table.sample_ref  # (n + 1, 2)
     angle = ref + errors
     return StrideTrace({
         "t": np.arange(n) * period,

@@ -19,8 +19,8 @@ class TrackArrays:
     """The tracks of N robots as padded arrays, for vectorised ground look-ups.
 
     ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
-    ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (N, S, 7) its
-    ``TERRAIN_FIELDS`` (``Segment.ground_info``), ``names`` (N, S) its library name
+    ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (7, N, S) its
+    ``TERRAIN_FIELDS`` (``Segment.ground_info``, one table per field), ``names`` (N, S) its library name
     (``grounds.ground_name``), ``belly_lo``/``belly_hi``
     (N, S) the open intervals of body x over which the belly is over penetrable ground
     (``Track.penetrable_near``; padding never contains x).
@@ -41,7 +41,7 @@ class TrackArrays:
         self.last = np.zeros(n, np.int64)
         self.laws = np.zeros((n, s, N_LAW))
         self.ground = np.zeros((n, s, 4))
-        self.fields = np.full((n, s, len(TERRAIN_FIELDS)), np.nan)
+        self.fields = np.full((len(TERRAIN_FIELDS), n, s), np.nan)
         self.names = np.full((n, s), "custom", object)  # grounds.ground_name of each
         self.length = np.zeros(n)
         self.belly_lo = np.full((n, s), INF)
@@ -80,7 +80,7 @@ class TrackArrays:
         for k, (seg, lo, hi) in enumerate(zip(track.segments, track.starts, track.ends,
                                               strict=True)):
             self.laws[i, k] = seg.contact_law()
-            self.fields[i, k] = list(seg.ground_info().values())
+            self.fields[:, i, k] = list(seg.ground_info().values())
             self.names[i, k] = ground_name(seg)
             self.ground[i, k] = privileged_values(seg)
             if seg.penetrable:
@@ -95,13 +95,13 @@ class TrackArrays:
 
     def segment_under(self, x: np.ndarray) -> np.ndarray:
         """The segment index under x [m] of every robot (a non-finite x reads the first
-        segment), for reading several tables at one position."""
-        x = np.where(np.isfinite(x), x, 0.0)
-        return np.minimum(np.add.reduce(self.ends <= x[:, None], axis=1, dtype=np.intp),
-                          self.last)  # np.count_nonzero(axis=1), at less cost
+        segment), for reading several tables at one position: ``Track.segment_index`` of
+        each robot's track (every robot has one)."""
+        return np.array([t.segment_index(v if math.isfinite(v) else 0.0)
+                         for t, v in zip(self.tracks, x.tolist(), strict=True)], np.intp)
 
     def at(self, table: np.ndarray, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-        """Rows of ``table`` (``laws``, ``ground``, ``fields`` or ``names``) of the segment under x
+        """Rows of ``table`` (``laws``, ``ground`` or ``names``) of the segment under x
         [m] of each robot of ``rows`` (None: every robot); a non-finite x reads the first
         segment."""
         rows = np.arange(self.n) if rows is None else rows

@@ -116,16 +116,21 @@ class ClockArrays:
     ``angle[i, j]`` (wrapped to [-pi, pi)) is leg j's reference angle at t = (i + 1) dt and
     ``speed[i, j]`` its reference speed over the substep (the clock switches phase on substep
     boundaries, so this is one phase's rate); both (n_substeps, 2). For traces:
-    ``sample_angle`` (2, n_samples + 1), the continuous reference at the sample times
-    t_k = k T, k = 0 .. n_samples (the last is the next clock reset), and ``phase``
-    (n_samples,) the clock phase at t_k.
+    ``sample_ref`` (n_samples + 1, 2), the continuous reference at the sample times
+    t_k = k T, k = 0 .. n_samples (the last is the next clock reset; ``sample_angle`` is
+    the same, per leg: (2, n_samples + 1)), and ``phase`` (n_samples,) the clock phase at t_k.
     """
 
     n_substeps: int
     angle: np.ndarray
     speed: np.ndarray
-    sample_angle: np.ndarray
+    sample_ref: np.ndarray
     phase: np.ndarray
+
+    @property
+    def sample_angle(self) -> np.ndarray:
+        """``sample_ref`` per leg, (2, n_samples + 1) [rad]."""
+        return self.sample_ref.T
 
 
 def clock_arrays(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockArrays:
@@ -146,4 +151,4 @@ def clock_arrays(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockAr
         speeds.append(spd)
         samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
     return ClockArrays(n, np.stack(angles, axis=1), np.stack(speeds, axis=1),
-                       np.stack(samples), ks[:-1] / n)
+                       np.stack(samples, axis=1), ks[:-1] / n)
