@@ -17,6 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .env import BipedRHexEnv, check_options, draw_track, proprio_observation
+from .physics import kernel
 from .physics.sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
 from .physics.stride_sim import BatchStride, StrideSim, group_by_gait
 from .physics.track_arrays import TERRAIN_FIELDS
@@ -483,9 +484,9 @@ class BipedRHexVectorEnv(VectorEnv):
     def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits,
                              under: np.ndarray):
         """(observations, Poincare samples (N, 4), StrideTraces or None) of the stride,
-        computed for all sub-envs of one gait at once; a stride cut short (a fall) or a
-        diverged one goes through the single env's functions. ``under``: the segment under
-        each body."""
+        computed for all sub-envs of one gait at once (without traces or a sensor model, by
+        the kernel's ``rhex_stride_obs``); a stride cut short (a fall) or a diverged one goes
+        through the single env's functions. ``under``: the segment under each body."""
         n = self.num_envs
         period = self.sim_params.trace_period
         every = self.sim_params.substeps_per_sample
@@ -498,17 +499,22 @@ class BipedRHexVectorEnv(VectorEnv):
         n_samples = (rec.n_done // every).tolist()
         diverged = rec.diverged.tolist()
         short = []
+        compiled = self.vsim.module if strides is None and self.sensor is None else None
         for gait, rows in group_by_gait(gaits).items():  # a sub-env that did not step: None
             if gait is None:
                 continue
-            clock = self._clock(gait)
-            m = clock.m
+            table = self.vsim.clock_table(gait)
+            m = table.sample_ref.shape[0] - 1
             cut = [i for i in rows.tolist() if n_samples[i] != m or diverged[i]]
             if cut:
                 short += cut
                 rows = np.setdiff1d(rows, cut)
                 if not len(rows):
                     continue
+            if compiled is not None:
+                self._compiled_strides(compiled, rec, rows, table, gait, obs64, poincare)
+                continue
+            clock = self._clock(gait)
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
                 self._full_strides(rec, rows[lo:lo + OBS_CHUNK], clock, obs64, poincare,
                                    strides, true_strides)
@@ -534,6 +540,23 @@ class BipedRHexVectorEnv(VectorEnv):
             if strides is not None:
                 strides[i] = st
         return obs, poincare, strides, true_strides
+
+    def _compiled_strides(self, module, rec: BatchStride, rows: np.ndarray, table, gait: Gait,
+                          obs64: np.ndarray, poincare: np.ndarray) -> None:
+        """``_full_strides`` without traces or a sensor model, in the kernel
+        (``kernel.stride_observations``); the same values bit for bit."""
+        sl = self.obs_slices
+        m = table.sample_ref.shape[0] - 1
+        rms, p = kernel.stride_observations(module, rec.samples, m, rows, rec.start_errors,
+                                            table.sample_ref, self.sim_params.trace_period)
+        o = np.zeros((len(rows), obs64.shape[1]))
+        o[:, 0:6] = rms
+        o[:, sl["motor_energy"]] = rec.energy[rows, None]
+        o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
+        o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
+        o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
+        obs64[rows] = o
+        poincare[rows] = p if np.isfinite(p).all() else np.nan_to_num(p)
 
     def _full_strides(self, rec: BatchStride, rows: np.ndarray, clock: _Clock,
                       obs64: np.ndarray, poincare: np.ndarray, strides: np.ndarray | None,

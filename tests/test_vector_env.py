@@ -41,13 +41,15 @@ def state_of(single):
 
 
 def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000,
-            engine="kernel"):
+            engine="kernel", traces=True):
     """Step a vector env (on ``engine``) and n single envs (on the kernel) with the same seeds
     and actions; they must agree bit for bit (states, rewards, info, observations, traces).
-    Returns the worst relative difference of state, reward and info values (0), how many
-    episodes ended and how many of those by termination."""
+    ``traces=False``: without them (the observations then come from the kernel's
+    ``rhex_stride_obs`` when no sensor model is on). Returns the worst relative difference of
+    state, reward and info values (0), how many episodes ended and how many of those by
+    termination."""
     venv = make_vec(n, autoreset_mode=autoreset, max_episode_steps=max_steps, engine=engine,
-                    traces=True, **kw)
+                    traces=traces, **kw)
     singles = [gym.make(ENV_ID, max_episode_steps=max_steps, **kw) for _ in range(n)]
     vobs, _ = venv.reset(seed=seed)
     sobs = np.array([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
@@ -92,7 +94,9 @@ def compare(kw, n, strides, seed, actions, autoreset="next_step", max_steps=1000
             ss = state_of(e)
             assert np.array_equal(vs, ss, equal_nan=True) and r == float(vrew[i]), (k, i)
             assert np.array_equal(vobs[i], o), (k, i)
-            if not pending[i] and not (autoreset == "same_step" and (te or tr)):
+            if not traces:
+                assert "stride" not in vinfo
+            elif not pending[i] and not (autoreset == "same_step" and (te or tr)):
                 assert info["stride"] == vinfo["stride"][i], (k, i)
             elif not pending[i]:  # SAME_STEP: the ended stride's trace is in final_info
                 assert info["stride"] == vinfo["final_info"]["stride"][i], (k, i)
@@ -141,6 +145,31 @@ def test_vector_env_follows_the_single_env_with_gait_switches(track, engine):
 def test_vector_env_follows_the_single_env_with_continuous_actions():
     worst, *_ = compare({"track": "random", "action_mode": "continuous"}, 4, 30, 2,
                         continuous_random(4))
+    assert worst == 0.0, worst
+
+
+@pytest.mark.parametrize("n, kw, actions", [
+    (1, {"track": "mixed"}, discrete_switching(1, 2)),
+    (3, {"track": "random", "privileged": True}, discrete_switching(3, 3)),
+    (1, {"track": "mixed", "action_mode": "continuous"}, continuous_random(1, 4)),
+    (4, {"track": "random", "action_mode": "continuous"}, continuous_random(4, 5))])
+def test_without_traces_the_kernels_observations_follow_the_single_env(n, kw, actions):
+    """Without traces (and no sensor model) the stride's observation comes from the kernel's
+    rhex_stride_obs: bit for bit the single env's numpy, at N = 1 and above."""
+    worst, *_ = compare(kw, n, 40, 6, actions, traces=False)
+    assert worst == 0.0, worst
+
+
+def test_the_kernels_observation_of_a_gait_shared_by_several_sub_envs():
+    """Five sub-envs on one gait beside one on another, without traces: bit for bit."""
+    rng = np.random.default_rng(9)
+    plan = rng.integers(0, 9, (40, 2))
+
+    def actions(k):
+        a, b = plan[k // 3]
+        return np.array([b] + [a] * 5)
+
+    worst, *_ = compare({"track": "mixed"}, 6, 20, 8, actions, traces=False)
     assert worst == 0.0, worst
 
 

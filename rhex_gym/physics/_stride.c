@@ -11,6 +11,8 @@
  * the robot's stride as diverged at the same point.
  *
  * Built at install by rhex_gym/_stride_build.py (cffi); driven by rhex_gym/stride_sim.py.
+ * A second, short loop (rhex_stride_obs) turns a stride's trace samples into the proprioceptive
+ * observation for the vector env, as the numpy of env.py and sim.py does (the oracle).
  * Arrays: legs (2, N), leg j of robot r at j * N + r; body k of the 3N bodies: 0..N-1 the
  * bodies, N..2N-1 the first feet, 2N..3N-1 the second feet; body[k] points at its cpBody's
  * p.x, followed by p.y, v.x, v.y, f.x, f.y. Bools are numpy's one-byte bools.
@@ -334,4 +336,43 @@ int64_t rhex_run(rhex_batch *b, int64_t i0, int64_t i1) {
 void rhex_read_state(const rhex_batch *b, double *out) {
     for (int64_t k = 0; k < 3 * b->n; k++)
         for (int c = 0; c < 4; c++) out[4 * k + c] = b->body[k][c];
+}
+
+/* The proprioceptive observation of robots cols[0..g_n) (ascending), which played one gait for
+ * its whole stride of m trace samples, as env.proprio_observation, sim.stride_trace and
+ * BipedSim.poincare_sample compute it in numpy, operation for operation: the hip angle at
+ * sample k is the clock's sample_ref[k] plus the error (start_errors at k = 0, then samples),
+ * speeds are differences over period, and the sums of squares run in sample order (as numpy's
+ * einsum over the samples). samples (M, 4, n), M >= m; start_errors (2, n); sample_ref
+ * (m + 1, 2). Out: rms (g_n, 6), the RMS of each leg's angle error [rad], speed error [rad/s]
+ * and torque [N m]; poincare (g_n, 4), the errors at the reset ending the stride. */
+void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
+                     int64_t g_n, const double *start_errors, const double *sample_ref,
+                     double period, double *rms, double *poincare) {
+    for (int64_t g = 0; g < g_n; g++) {
+        const int64_t c = cols[g];
+        double angle[2], speed[2] = {0.0, 0.0}, ref_speed[2] = {0.0, 0.0};
+        double sum[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (int j = 0; j < 2; j++) angle[j] = sample_ref[j] + start_errors[j * n + c];
+        for (int64_t k = 0; k < m; k++) {
+            for (int j = 0; j < 2; j++) {
+                const double ref = sample_ref[2 * k + j], ref_next = sample_ref[2 * k + 2 + j];
+                const double next = ref_next + samples[(4 * k + j) * n + c];
+                const double torque = samples[(4 * k + 2 + j) * n + c];
+                speed[j] = (next - angle[j]) / period;
+                ref_speed[j] = (ref_next - ref) / period;
+                const double e_angle = angle[j] - ref, e_speed = speed[j] - ref_speed[j];
+                sum[j] = sum[j] + e_angle * e_angle;
+                sum[2 + j] = sum[2 + j] + e_speed * e_speed;
+                sum[4 + j] = sum[4 + j] + torque * torque;
+                angle[j] = next;
+            }
+        }
+        for (int j = 0; j < 6; j++) rms[6 * g + j] = sqrt(sum[j] / (double)m);
+        for (int j = 0; j < 2; j++) {
+            const double end_ref = sample_ref[2 * (m - 1) + j] + ref_speed[j] * period;
+            poincare[4 * g + j] = angle[j] - end_ref;
+            poincare[4 * g + 2 + j] = speed[j] - ref_speed[j];
+        }
+    }
 }

@@ -89,6 +89,31 @@ def pointer(module, name: str, arr: np.ndarray):
     return module.ffi.from_buffer(ctype[:-2] + "[]", arr, require_writable=False)
 
 
+def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
+                        start_errors: np.ndarray, sample_ref: np.ndarray,
+                        period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(RMS channels (G, 6), Poincare samples (G, 4)) of the robots ``rows`` (ascending) that
+    played one gait for its whole stride of m samples (``rhex_stride_obs``): the stride's
+    ``samples`` (M, 4, N), the hip angle errors at its start ``start_errors`` (2, N) [rad], the
+    clock at the samples ``sample_ref`` (m + 1, 2) [rad], ``period`` [s]. The checks here are
+    the ones the C lacks."""
+    n = samples.shape[2] if samples.ndim == 3 else -1
+    g_n = len(rows)
+    if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 1 or \
+            start_errors.shape != (2, n) or sample_ref.shape != (m + 1, 2) or not g_n or \
+            rows[0] < 0 or rows[-1] >= n:
+        raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
+                         f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
+                         f"{g_n} robots")
+    rms, poincare = np.empty((g_n, 6)), np.empty((g_n, 4))
+    module.lib.rhex_stride_obs(
+        pointer(module, "samples", samples), n, m, pointer(module, "rows", rows), g_n,
+        pointer(module, "start_errors", start_errors),
+        pointer(module, "sample_ref", sample_ref), period, pointer(module, "rms", rms),
+        pointer(module, "poincare", poincare))
+    return rms, poincare
+
+
 @functools.cache
 def field_types(module) -> dict[str, str]:
     """The C type of each field of the kernel's struct, without ``const``."""
