@@ -20,10 +20,10 @@ class TrackArrays:
 
     ``ends`` (N, S) segment ends [m] (padded with inf), ``laws`` (N, S, 7) contact laws,
     ``ground`` (N, S, 4) the privileged observation of each segment, ``fields`` (7, N, S) its
-    ``TERRAIN_FIELDS`` (``Segment.ground_info``, one table per field), ``names`` (N, S) its library name
-    (``grounds.ground_name``), ``belly_lo``/``belly_hi``
-    (N, S) the open intervals of body x over which the belly is over penetrable ground
-    (``Track.penetrable_near``; padding never contains x).
+    ``TERRAIN_FIELDS`` (``Segment.ground_info``, one table per field), ``names`` (N, S) its
+    library name (``grounds.ground_name``), ``belly_lo``/``belly_hi`` (N, S) the open intervals
+    of body x over which the belly is over penetrable ground (``Track.penetrable_near``;
+    padding never contains x).
     """
 
     def __init__(self, n: int, reach: float | np.ndarray):
