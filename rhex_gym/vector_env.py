@@ -422,11 +422,11 @@ class BipedRHexVectorEnv(VectorEnv):
         n = self.num_envs
         t = self.template
         w = t.reward_weights()
-        per_field = np.array(list(zip(*[stride_outcome(w, *row) for row in zip(  # (fields, N)
+        per_field = np.array([stride_outcome(w, *row) for row in zip(
             rec.x_start.tolist(), rec.x_end.tolist(), rec.n_done.tolist(), rec.energy.tolist(),
             rec.min_foot_height.tolist(), rec.slip_substeps.tolist(),
             rec.belly_substeps.tolist(), rec.diverged.tolist(), self._weight.tolist(),
-            strict=True)], strict=True)))
+            strict=True)]).T  # (fields, N)
         out = dict(zip(OUTCOME_FIELDS, per_field, strict=True))  # (N,) per field
         rewards = out.pop("reward")
         x = rec.x_end
@@ -461,9 +461,12 @@ class BipedRHexVectorEnv(VectorEnv):
         for k, v in values.items():
             info[k] = v
             info["_" + k] = next(masks)
-        index = np.full(n, -1, np.int64)
-        if t.action_mode == "discrete":
-            index[stepping] = np.asarray(actions)[stepping].astype(np.int64)
+        if t.action_mode == "discrete" and every:
+            index = np.asarray(actions).astype(np.int64)
+        else:
+            index = np.full(n, -1, np.int64)
+            if t.action_mode == "discrete":
+                index[stepping] = np.asarray(actions)[stepping].astype(np.int64)
         g = np.array([(gg.period, gg.duty, gg.sweep, gg.offset) if gg is not None else _NO_GAIT
                       for gg in gaits]).T
         info["gait"] = {"index": index, "period": g[0], "duty": g[1], "sweep": g[2],
