@@ -2,7 +2,7 @@
 the vector env at small N against single envs in the same run:
 
     python experiments/benchmark_vector_env.py [--sizes 1 2 4 8] [--blocks 15]
-        [--action-mode discrete|continuous] [--json FILE]
+        [--action-mode discrete|continuous] [--traces] [--json FILE]
 """
 
 from __future__ import annotations
@@ -266,19 +266,21 @@ def _single_block(envs, plan: np.ndarray, discrete: bool) -> tuple[float, float,
 
 
 def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
-                   action_mode: str = "discrete") -> dict:
+                   action_mode: str = "discrete", traces: bool = False) -> dict:
     """The vector env of N sub-envs against N single envs on the same tracks (the mixed
     track rotated by i for sub-env i), in alternating blocks of about 40 robot-strides each,
     in this one process: per N, the median over blocks of the ratio of robot-seconds per
     second (vector / single), by CPU time and by wall time. ``action_mode="continuous"``: a
     new random clock every stride and robot, the same for both (as a stochastic policy
-    draws)."""
-    out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode, "N": {}}
+    draws). ``traces``: the vector env also gives each sub-env's stride trace, as the single
+    env always does (what the label wrapper turns on)."""
+    out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode,
+                 "traces": traces, "N": {}}
     discrete = action_mode == "discrete"
     kw = {} if discrete else {"action_mode": action_mode}
     for n in sizes:
         venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                            **kw, **track_kwargs("mixed", n))
+                            traces=traces, **kw, **track_kwargs("mixed", n))
         singles = [gym.make(ENV_ID, track=tr, **kw) for tr in _single_tracks("mixed", n)]
         venv.reset(seed=seed)
         for i, e in enumerate(singles):
@@ -323,13 +325,15 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
                    help="discrete: every robot plays the default gait; continuous: a new "
                         "random clock every stride")
+    p.add_argument("--traces", action="store_true",
+                   help="the vector env gives stride traces too (the single env always does)")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     a = p.parse_args(argv)
     if min(a.sizes) < 1 or a.blocks < 1:
         p.error(f"--sizes must be >= 1 ({a.sizes}), --blocks >= 1 ({a.blocks})")
     if a.json:
         check_writable(a.json)
-    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode)
+    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces)
     out["machine"] = machine()
     for n, r in out["N"].items():
         print(f"N = {n}: vector / single robot-s per s = {r['cpu_ratio_median']:.3f} (CPU "

@@ -487,9 +487,9 @@ class BipedRHexVectorEnv(VectorEnv):
     def _stride_observations(self, rec: BatchStride, stepping: np.ndarray, gaits,
                              under: np.ndarray):
         """(observations, Poincare samples (N, 4), StrideTraces or None) of the stride,
-        computed for all sub-envs of one gait at once (without traces or a sensor model, by
-        the kernel's ``rhex_stride_obs``); a stride cut short (a fall) or a diverged one goes
-        through the single env's functions. ``under``: the segment under each body."""
+        computed for all sub-envs of one gait at once (without a sensor model, by the kernel's
+        ``rhex_stride_obs``); a stride cut short (a fall) or a diverged one goes through the
+        single env's functions. ``under``: the segment under each body."""
         n = self.num_envs
         period = self.sim_params.trace_period
         every = self.sim_params.substeps_per_sample
@@ -502,7 +502,7 @@ class BipedRHexVectorEnv(VectorEnv):
         n_samples = (rec.n_done // every).tolist()
         diverged = rec.diverged.tolist()
         short = []
-        compiled = self.vsim.module if strides is None and self.sensor is None else None
+        compiled = self.vsim.module if self.sensor is None else None
         for gait, rows in group_by_gait(gaits).items():  # a sub-env that did not step: None
             if gait is None:
                 continue
@@ -514,13 +514,13 @@ class BipedRHexVectorEnv(VectorEnv):
                 rows = np.setdiff1d(rows, cut)
                 if not len(rows):
                     continue
-            if compiled is not None:
-                self._compiled_strides(compiled, rec, rows, table, gait, obs64, poincare)
-                continue
-            clock = self._clock(gait)
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
-                self._full_strides(rec, rows[lo:lo + OBS_CHUNK], clock, obs64, poincare,
-                                   strides, true_strides)
+                if compiled is not None:
+                    self._compiled_strides(compiled, rec, rows[lo:lo + OBS_CHUNK], table, gait,
+                                           obs64, poincare, strides)
+                else:
+                    self._full_strides(rec, rows[lo:lo + OBS_CHUNK], self._clock(gait), obs64,
+                                       poincare, strides, true_strides)
         self._privileged(obs64, x, under=under)
         obs64 = finite_or_zero(obs64)
         np.maximum(obs64, self._low, out=obs64)  # np.clip: obs64 holds no NaN
@@ -545,13 +545,15 @@ class BipedRHexVectorEnv(VectorEnv):
         return obs, poincare, strides, true_strides
 
     def _compiled_strides(self, module, rec: BatchStride, rows: np.ndarray, table, gait: Gait,
-                          obs64: np.ndarray, poincare: np.ndarray) -> None:
-        """``_full_strides`` without traces or a sensor model, in the kernel
+                          obs64: np.ndarray, poincare: np.ndarray,
+                          strides: np.ndarray | None) -> None:
+        """``_full_strides`` without a sensor model, in the kernel
         (``kernel.stride_observations``); the same values bit for bit."""
         sl = self.obs_slices
         m = table.sample_ref.shape[0] - 1
-        rms, p = kernel.stride_observations(module, rec.samples, m, rows, rec.start_errors,
-                                            table.sample_ref, self.sim_params.trace_period)
+        rms, p, angle, hip_speed = kernel.stride_observations(
+            module, rec.samples, m, rows, rec.start_errors, table.sample_ref,
+            self.sim_params.trace_period, traces=strides is not None)
         o = np.zeros((len(rows), obs64.shape[1]))
         o[:, 0:6] = rms
         o[:, sl["motor_energy"]] = rec.energy[rows, None]
@@ -560,6 +562,22 @@ class BipedRHexVectorEnv(VectorEnv):
         o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
         obs64[rows] = o
         poincare[rows] = p if np.isfinite(p).all() else np.nan_to_num(p)
+        if strides is not None:
+            cols = slice(int(rows[0]), int(rows[-1]) + 1) \
+                if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
+            self._traces(rows, self._clock(gait), angle, hip_speed, rec.samples[:m, :, cols],
+                         strides)
+
+    def _traces(self, rows: np.ndarray, clock: _Clock, angle: np.ndarray, hip_speed: np.ndarray,
+                samples: np.ndarray, strides: np.ndarray) -> None:
+        """Each sub-env's ``StrideTrace`` of a gait's stride: hip angles (m + 1, 2, G) [rad],
+        speeds (m, 2, G) [rad/s], trace samples (m, 4, G), into ``strides[rows]``."""
+        common = clock.common
+        block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
+        for g, i in enumerate(rows.tolist()):
+            strides[i] = StrideTrace({
+                **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
+                "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]}, (block, g))
 
     def _full_strides(self, rec: BatchStride, rows: np.ndarray, clock: _Clock,
                       obs64: np.ndarray, poincare: np.ndarray, strides: np.ndarray | None,
@@ -602,11 +620,7 @@ class BipedRHexVectorEnv(VectorEnv):
         obs64[cols] = o
         poincare[cols] = p if np.isfinite(p).all() else np.nan_to_num(p)
         if strides is not None:
-            block = StrideBlock(angle[:-1], hip_speed, common["ref_angle"], common["ref_speed"])
-            for g, i in enumerate(rows.tolist()):
-                strides[i] = StrideTrace({
-                    **common, "hip_angle": angle[:-1, :, g], "hip_speed": hip_speed[:, :, g],
-                    "torque": samples[:, 2:4, g], "end_angle": angle[-1, :, g]}, (block, g))
+            self._traces(rows, clock, angle, hip_speed, samples, strides)
         if true_strides is not None:
             true_speed = np.diff(true_angle, axis=0) / period
             for g, i in enumerate(rows.tolist()):

@@ -291,8 +291,8 @@ def test_gym_make_loads_neither_the_classifier_nor_the_wrappers():
 @pytest.mark.parametrize("gait_name", ["default", "run", "crawl"])
 def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
     """rhex_stride_obs against sim.stride_trace, proprio_observation and
-    BipedSim.poincare_sample on random errors and torques of several robots: every RMS channel
-    and Poincare component equal in float64."""
+    BipedSim.poincare_sample on random errors and torques of several robots: every RMS channel,
+    Poincare component, hip angle and speed of the trace equal in float64."""
     from rhex_gym.env import proprio_observation
     from rhex_gym.physics.sim import stride_trace
     from rhex_gym.world.gait import clock_arrays
@@ -305,8 +305,9 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
     samples = rng.normal(0.0, [[0.2], [0.2], [3.0], [3.0]], (m + 7, 4, n))  # longer than m
     start = rng.normal(0.0, 0.2, (2, n))
     rows = np.array([0, 2, 3, 4])
-    rms, p = kernel.stride_observations(module, samples, m, rows, start, table.sample_ref,
-                                        params.trace_period)
+    rms, p, angle, speed = kernel.stride_observations(module, samples, m, rows, start,
+                                                      table.sample_ref, params.trace_period,
+                                                      traces=True)
     sl = {"motor_energy": slice(6, 7), "hip_angle_error_reset": slice(7, 9),
           "hip_speed_error_reset": slice(9, 11), "gait": slice(11, 15)}
     for g, i in enumerate(rows):
@@ -314,6 +315,11 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
         want = proprio_observation((15,), sl, st, 0.0, BipedSim.poincare_sample(st), gait)
         assert np.array_equal(rms[g], want[0:6]), (g, rms[g] - want[0:6])
         assert np.array_equal(p[g], BipedSim.poincare_sample(st))
+        assert np.array_equal(angle[:-1, :, g], st["hip_angle"])
+        assert np.array_equal(angle[-1, :, g], st["end_angle"])
+        assert np.array_equal(speed[:, :, g], st["hip_speed"])
+    assert kernel.stride_observations(module, samples, m, rows, start, table.sample_ref,
+                                      params.trace_period)[2:] == (None, None)
     with pytest.raises(ValueError, match="observation shapes"):
         kernel.stride_observations(module, samples, m, np.array([0, n]), start,
                                    table.sample_ref, params.trace_period)

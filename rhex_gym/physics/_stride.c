@@ -345,15 +345,20 @@ void rhex_read_state(const rhex_batch *b, double *out) {
  * speeds are differences over period, and the sums of squares run in sample order (as numpy's
  * einsum over the samples). samples (M, 4, n), M >= m; start_errors (2, n); sample_ref
  * (m + 1, 2). Out: rms (g_n, 6), the RMS of each leg's angle error [rad], speed error [rad/s]
- * and torque [N m]; poincare (g_n, 4), the errors at the reset ending the stride. */
+ * and torque [N m]; poincare (g_n, 4), the errors at the reset ending the stride; unless NULL,
+ * the trace's hip angles angle_out (m + 1, 2, g_n) [rad] and speeds speed_out (m, 2, g_n). */
 void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
                      int64_t g_n, const double *start_errors, const double *sample_ref,
-                     double period, double *rms, double *poincare) {
+                     double period, double *rms, double *poincare, double *angle_out,
+                     double *speed_out) {
     for (int64_t g = 0; g < g_n; g++) {
         const int64_t c = cols[g];
         double angle[2], speed[2] = {0.0, 0.0}, ref_speed[2] = {0.0, 0.0};
         double sum[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        for (int j = 0; j < 2; j++) angle[j] = sample_ref[j] + start_errors[j * n + c];
+        for (int j = 0; j < 2; j++) {
+            angle[j] = sample_ref[j] + start_errors[j * n + c];
+            if (angle_out) angle_out[j * g_n + g] = angle[j];
+        }
         for (int64_t k = 0; k < m; k++) {
             for (int j = 0; j < 2; j++) {
                 const double ref = sample_ref[2 * k + j], ref_next = sample_ref[2 * k + 2 + j];
@@ -366,6 +371,8 @@ void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t 
                 sum[2 + j] = sum[2 + j] + e_speed * e_speed;
                 sum[4 + j] = sum[4 + j] + torque * torque;
                 angle[j] = next;
+                if (angle_out) angle_out[(2 * k + 2 + j) * g_n + g] = next;
+                if (speed_out) speed_out[(2 * k + j) * g_n + g] = speed[j];
             }
         }
         for (int j = 0; j < 6; j++) rms[6 * g + j] = sqrt(sum[j] / (double)m);

@@ -90,13 +90,14 @@ def pointer(module, name: str, arr: np.ndarray):
 
 
 def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
-                        start_errors: np.ndarray, sample_ref: np.ndarray,
-                        period: float) -> tuple[np.ndarray, np.ndarray]:
-    """(RMS channels (G, 6), Poincare samples (G, 4)) of the robots ``rows`` (ascending) that
-    played one gait for its whole stride of m samples (``rhex_stride_obs``): the stride's
-    ``samples`` (M, 4, N), the hip angle errors at its start ``start_errors`` (2, N) [rad], the
-    clock at the samples ``sample_ref`` (m + 1, 2) [rad], ``period`` [s]. The checks here are
-    the ones the C lacks."""
+                        start_errors: np.ndarray, sample_ref: np.ndarray, period: float,
+                        traces: bool = False):
+    """(RMS channels (G, 6), Poincare samples (G, 4), hip angles (m + 1, 2, G) [rad], hip
+    speeds (m, 2, G) [rad/s]) of the robots ``rows`` (ascending) that played one gait for its
+    whole stride of m samples (``rhex_stride_obs``); the last two only with ``traces``, else
+    None. From the stride's ``samples`` (M, 4, N), the hip angle errors at its start
+    ``start_errors`` (2, N) [rad], the clock at the samples ``sample_ref`` (m + 1, 2) [rad],
+    ``period`` [s]. The checks here are the ones the C lacks."""
     n = samples.shape[2] if samples.ndim == 3 else -1
     g_n = len(rows)
     if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 1 or \
@@ -106,12 +107,17 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
                          f"{g_n} robots")
     rms, poincare = np.empty((g_n, 6)), np.empty((g_n, 4))
+    angle = np.empty((m + 1, 2, g_n)) if traces else None
+    speed = np.empty((m, 2, g_n)) if traces else None
+    null = module.ffi.NULL
     module.lib.rhex_stride_obs(
         pointer(module, "samples", samples), n, m, pointer(module, "rows", rows), g_n,
         pointer(module, "start_errors", start_errors),
         pointer(module, "sample_ref", sample_ref), period, pointer(module, "rms", rms),
-        pointer(module, "poincare", poincare))
-    return rms, poincare
+        pointer(module, "poincare", poincare),
+        null if angle is None else pointer(module, "angle", angle),
+        null if speed is None else pointer(module, "speed", speed))
+    return rms, poincare, angle, speed
 
 
 @functools.cache
