@@ -4,10 +4,12 @@ valgrind's callgrind counts them: a count, unlike a timing, does not move with t
 load.
 
     python experiments/instructions_per_step.py [--steps 100] [--action-mode discrete|continuous]
+        [--traces]
 
 Each env walks the mixed track (``default`` gait, or a uniform random clock in [-0.6, 0.6]^4
-every stride); a step's count is (count of 2 x steps - count of steps) / steps, so imports
-and set-up cancel. Needs ``valgrind`` on the PATH; takes a few minutes.
+every stride); with ``--traces`` the vector env gives stride traces, as the single env always
+does (the label wrappers' path). A step's count is (count of 2 x steps - count of steps) /
+steps, so imports and set-up cancel. Needs ``valgrind`` on the PATH; takes a few minutes.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import sys
 ENV_ID = "rhex_gym:BipedRHex-v2"
 
 
-def walk(kind: str, mode: str, steps: int) -> None:
+def walk(kind: str, mode: str, steps: int, traces: bool = False) -> None:
     """The counted program: one env of ``kind`` ("vector" or "single"), ``steps`` steps after
     one warm-up step."""
     import gymnasium as gym
@@ -35,7 +37,7 @@ def walk(kind: str, mode: str, steps: int) -> None:
     rng = np.random.default_rng(0)
     if kind == "vector":
         env = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point",
-                           tracks=[segs], action_mode=mode)
+                           tracks=[segs], action_mode=mode, traces=traces)
     else:
         env = gym.make(ENV_ID, track=segs, action_mode=mode)
     env.reset(seed=0)
@@ -53,10 +55,11 @@ def walk(kind: str, mode: str, steps: int) -> None:
             env.reset()
 
 
-def count(kind: str, mode: str, steps: int) -> int:
-    """Instructions callgrind collects for ``walk(kind, mode, steps)`` in a child process."""
+def count(kind: str, mode: str, steps: int, traces: bool = False) -> int:
+    """Instructions callgrind collects for ``walk(kind, mode, steps, traces)`` in a child
+    process."""
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable,
-           __file__, "--child", kind, mode, str(steps)]
+           __file__, "--child", kind, mode, str(steps), str(int(traces))]
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
     m = re.search(r"Collected : (\d+)", out.stderr)
@@ -72,10 +75,12 @@ def main(argv: list[str] | None = None) -> dict:
                    "runs of 2 x steps and steps)")
     p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
                    help="discrete: the default gait held; continuous: a new clock every stride")
-    p.add_argument("--child", nargs=3, metavar=("KIND", "MODE", "STEPS"), help=argparse.SUPPRESS)
+    p.add_argument("--traces", action="store_true",
+                   help="the vector env gives stride traces too (the single env always does)")
+    p.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
-        walk(args.child[0], args.child[1], int(args.child[2]))
+        walk(args.child[0], args.child[1], int(args.child[2]), bool(int(args.child[3])))
         return {}
     if args.steps < 1:
         p.error(f"--steps must be at least 1, got {args.steps}")
@@ -83,10 +88,12 @@ def main(argv: list[str] | None = None) -> dict:
         p.error("valgrind is not on the PATH (Debian: apt install valgrind)")
     per_step = {}
     for kind in ("vector", "single"):
-        n1, n2 = (count(kind, args.action_mode, s) for s in (args.steps, 2 * args.steps))
+        n1, n2 = (count(kind, args.action_mode, s, args.traces)
+                  for s in (args.steps, 2 * args.steps))
         per_step[kind] = (n2 - n1) / args.steps
-        print(f"{kind} env (N = 1), {args.action_mode}: {per_step[kind] / 1e6:.2f} million "
-              f"instructions per step", flush=True)
+        what = " with traces" if args.traces and kind == "vector" else ""
+        print(f"{kind} env (N = 1){what}, {args.action_mode}: {per_step[kind] / 1e6:.2f} "
+              f"million instructions per step", flush=True)
     print(f"vector / single: {per_step['vector'] / per_step['single']:.3f}")
     return per_step
 

@@ -7,6 +7,7 @@ returns it. See :class:`BipedRHexVectorEnv`.
 
 from __future__ import annotations
 
+import functools
 from types import SimpleNamespace
 from typing import Any
 
@@ -551,22 +552,27 @@ class BipedRHexVectorEnv(VectorEnv):
         (``kernel.stride_observations``); the same values bit for bit."""
         sl = self.obs_slices
         m = table.sample_ref.shape[0] - 1
-        rms, p, angle, hip_speed = kernel.stride_observations(
+        rms, p, angle, hip_speed, ref_speed = kernel.stride_observations(
             module, rec.samples, m, rows, rec.start_errors, table.sample_ref,
             self.sim_params.trace_period, traces=strides is not None)
-        o = np.zeros((len(rows), obs64.shape[1]))
+        whole = len(rows) == len(obs64)  # every sub-env, in order: write in place
+        o = obs64 if whole else np.zeros((len(rows), obs64.shape[1]))
         o[:, 0:6] = rms
         o[:, sl["motor_energy"]] = rec.energy[rows, None]
         o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
         o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
         o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
-        obs64[rows] = o
-        poincare[rows] = p if np.isfinite(p).all() else np.nan_to_num(p)
+        p_finite = p if np.isfinite(p).all() else np.nan_to_num(p)
+        if whole:
+            poincare[:] = p_finite
+        else:
+            obs64[rows] = o
+            poincare[rows] = p_finite
         if strides is not None:
             cols = slice(int(rows[0]), int(rows[-1]) + 1) \
                 if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
-            self._traces(rows, self._clock(gait), angle, hip_speed, rec.samples[:m, :, cols],
-                         strides)
+            self._traces(rows, self._clock(gait, ref_speed), angle, hip_speed,
+                         rec.samples[:m, :, cols], strides)
 
     def _traces(self, rows: np.ndarray, clock: _Clock, angle: np.ndarray, hip_speed: np.ndarray,
                 samples: np.ndarray, strides: np.ndarray) -> None:
@@ -629,15 +635,16 @@ class BipedRHexVectorEnv(VectorEnv):
                     "hip_speed": true_speed[:, :, g], "torque": samples[:, 2:4, g],
                     "end_angle": true_angle[-1, :, g]})
 
-    def _clock(self, gait: Gait) -> _Clock:
+    def _clock(self, gait: Gait, ref_speed: np.ndarray | None = None) -> _Clock:
         """What a stride's observation reads of ``gait``'s clock, cached as the clock tables
-        (at most 1024 gaits)."""
+        (``StrideSim.clock_cache_size`` gaits, the oldest dropped first); ``ref_speed``: its
+        speed at the samples (m, 2) [rad/s] if known (the kernel's)."""
         clock = self._clocks.get(gait)
         if clock is None:
-            if len(self._clocks) >= 1024:
-                self._clocks.clear()
+            if len(self._clocks) >= self.vsim.clock_cache_size:
+                del self._clocks[next(iter(self._clocks))]
             clock = self._clocks[gait] = _Clock(self.vsim.clock_table(gait), gait,
-                                                self.sim_params.trace_period)
+                                                self.sim_params.trace_period, ref_speed)
         return clock
 
     def _stalled(self, i: int, x: float) -> bool:
@@ -683,31 +690,56 @@ class _Clock:
     [rad] and its speed ``ref_speed`` (m, 2, 1) [rad/s], as ``sim.stride_trace``; the
     clock extrapolated to the reset ``end_ref`` (2, 1) [rad] and its last speed ``end_speed``,
     as ``BipedSim.poincare_sample``; the observation's gait fields ``gait_row``; the fields
-    ``common`` that every trace of the gait shares."""
+    ``common`` that every trace of the gait shares. Each is made when first read (the
+    compiled path reads only ``common``); ``ref_speed`` (m, 2), if given, is the kernel's
+    (``rhex_stride_obs``: the same numbers)."""
 
-    def __init__(self, table, gait: Gait, period: float):
+    def __init__(self, table, gait: Gait, period: float, ref_speed: np.ndarray | None = None):
         self.m = table.sample_ref.shape[0] - 1
-        self.ref = ref = table.sample_ref[:, :, None]
-        self.ref_speed = ref_speed = np.subtract(ref[1:], ref[:-1]) / period  # np.diff
-        self.end_ref = ref[-2] + ref_speed[-1] * period
-        self.end_speed = ref_speed[-1]
-        self.gait_row = np.array([gait.period, gait.duty, gait.sweep, gait.offset])
+        self.ref = table.sample_ref[:, :, None]
         self._table, self._gait, self._period = table, gait, period
-        self._common: dict | None = None
+        if ref_speed is not None:  # fills the cached property
+            self.__dict__["ref_speed"] = ref_speed[:, :, None]
 
-    @property
+    @functools.cached_property
+    def ref_speed(self) -> np.ndarray:
+        return np.subtract(self.ref[1:], self.ref[:-1]) / self._period  # np.diff
+
+    @functools.cached_property
+    def end_ref(self) -> np.ndarray:
+        return self.ref[-2] + self.ref_speed[-1] * self._period
+
+    @functools.cached_property
+    def end_speed(self) -> np.ndarray:
+        return self.ref_speed[-1]
+
+    @functools.cached_property
+    def gait_row(self) -> np.ndarray:
+        g = self._gait
+        return np.array([g.period, g.duty, g.sweep, g.offset])
+
+    @functools.cached_property
     def common(self) -> dict:
         """The trace fields (read-only arrays), made on the first trace of the gait."""
-        if self._common is None:
-            m, period = self.m, self._period
-            self._common = {"t": np.arange(m) * period, "phase": self._table.phase,
-                            "ref_angle": self.ref[:-1, :, 0],
-                            "ref_speed": self.ref_speed[:, :, 0], "n_valid": m,
-                            "gait": self._gait.as_array().astype(np.float64)}
-            for v in self._common.values():  # shared by every trace of the gait
-                if isinstance(v, np.ndarray):
-                    v.setflags(write=False)
-        return self._common
+        common = {"t": _sample_times(self.m, self._period), "phase": self._table.phase,
+                  "ref_angle": self.ref[:-1, :, 0], "ref_speed": self.ref_speed[:, :, 0],
+                  "n_valid": self.m, "gait": self._gait.as_array().astype(np.float64)}
+        for k in ("phase", "ref_angle", "ref_speed", "gait"):  # shared by the gait's traces
+            common[k].setflags(write=False)
+        return common
+
+
+_SAMPLE_TIMES: dict[float, np.ndarray] = {}
+
+
+def _sample_times(m: int, period: float) -> np.ndarray:
+    """A trace's sample times ``np.arange(m) * period`` [s], as ``sim.stride_trace``'s
+    (each element the same product), as a read-only view of one array per period."""
+    t = _SAMPLE_TIMES.get(period)
+    if t is None or len(t) < m:
+        t = _SAMPLE_TIMES[period] = np.arange(max(m, 4096)) * period
+        t.setflags(write=False)
+    return t[:m]
 
 
 def nan_to_num(a: np.ndarray) -> np.ndarray:

@@ -305,9 +305,8 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
     samples = rng.normal(0.0, [[0.2], [0.2], [3.0], [3.0]], (m + 7, 4, n))  # longer than m
     start = rng.normal(0.0, 0.2, (2, n))
     rows = np.array([0, 2, 3, 4])
-    rms, p, angle, speed = kernel.stride_observations(module, samples, m, rows, start,
-                                                      table.sample_ref, params.trace_period,
-                                                      traces=True)
+    rms, p, angle, speed, ref_speed = kernel.stride_observations(
+        module, samples, m, rows, start, table.sample_ref, params.trace_period, traces=True)
     sl = {"motor_energy": slice(6, 7), "hip_angle_error_reset": slice(7, 9),
           "hip_speed_error_reset": slice(9, 11), "gait": slice(11, 15)}
     for g, i in enumerate(rows):
@@ -318,8 +317,17 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
         assert np.array_equal(angle[:-1, :, g], st["hip_angle"])
         assert np.array_equal(angle[-1, :, g], st["end_angle"])
         assert np.array_equal(speed[:, :, g], st["hip_speed"])
+        assert np.array_equal(ref_speed, st["ref_speed"])
     assert kernel.stride_observations(module, samples, m, rows, start, table.sample_ref,
-                                      params.trace_period)[2:] == (None, None)
-    with pytest.raises(ValueError, match="observation shapes"):
-        kernel.stride_observations(module, samples, m, np.array([0, n]), start,
-                                   table.sample_ref, params.trace_period)
+                                      params.trace_period)[2:] == (None, None, None)
+    for bad_rows in ([0, n], [0, n + 2, 2], [-1, 1]):  # out of range, in any order
+        with pytest.raises(ValueError, match="rows must lie in"):
+            kernel.stride_observations(module, samples, m, np.array(bad_rows), start,
+                                       table.sample_ref, params.trace_period)
+    for bad in ({"rows": rows.astype(np.int32)}, {"period": 0.0}, {"m": 1},
+                {"rows": rows[None]}):
+        args = {"rows": rows, "period": params.trace_period, "m": m, **bad}
+        sample_ref = table.sample_ref[:args["m"] + 1]
+        with pytest.raises(ValueError, match="observation shapes"):
+            kernel.stride_observations(module, samples, args["m"], args["rows"], start,
+                                       sample_ref, args["period"])

@@ -338,7 +338,8 @@ void rhex_read_state(const rhex_batch *b, double *out) {
         for (int c = 0; c < 4; c++) out[4 * k + c] = b->body[k][c];
 }
 
-/* The proprioceptive observation of robots cols[0..g_n) (ascending), which played one gait for
+/* The proprioceptive observation of robots cols[0..g_n) (each in [0, n), else -1 and nothing
+ * read or written; 0 when done), which played one gait for
  * its whole stride of m trace samples, as env.proprio_observation, sim.stride_trace and
  * BipedSim.poincare_sample compute it in numpy, operation for operation: the hip angle at
  * sample k is the clock's sample_ref[k] plus the error (start_errors at k = 0, then samples),
@@ -346,11 +347,14 @@ void rhex_read_state(const rhex_batch *b, double *out) {
  * einsum over the samples). samples (M, 4, n), M >= m; start_errors (2, n); sample_ref
  * (m + 1, 2). Out: rms (g_n, 6), the RMS of each leg's angle error [rad], speed error [rad/s]
  * and torque [N m]; poincare (g_n, 4), the errors at the reset ending the stride; unless NULL,
- * the trace's hip angles angle_out (m + 1, 2, g_n) [rad] and speeds speed_out (m, 2, g_n). */
-void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
-                     int64_t g_n, const double *start_errors, const double *sample_ref,
-                     double period, double *rms, double *poincare, double *angle_out,
-                     double *speed_out) {
+ * the trace's hip angles angle_out (m + 1, 2, g_n) [rad] and speeds speed_out (m, 2, g_n), and
+ * the clock's speed at the samples ref_speed_out (m, 2) [rad/s] (sim.stride_trace's ref_speed). */
+int64_t rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
+                        int64_t g_n, const double *start_errors, const double *sample_ref,
+                        double period, double *rms, double *poincare, double *angle_out,
+                        double *speed_out, double *ref_speed_out) {
+    for (int64_t g = 0; g < g_n; g++)
+        if (cols[g] < 0 || cols[g] >= n) return -1; /* a robot outside the arrays: nothing read */
     for (int64_t g = 0; g < g_n; g++) {
         const int64_t c = cols[g];
         double angle[2], speed[2] = {0.0, 0.0}, ref_speed[2] = {0.0, 0.0};
@@ -373,6 +377,7 @@ void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t 
                 angle[j] = next;
                 if (angle_out) angle_out[(2 * k + 2 + j) * g_n + g] = next;
                 if (speed_out) speed_out[(2 * k + j) * g_n + g] = speed[j];
+                if (ref_speed_out && g == 0) ref_speed_out[2 * k + j] = ref_speed[j];
             }
         }
         for (int j = 0; j < 6; j++) rms[6 * g + j] = sqrt(sum[j] / (double)m);
@@ -382,4 +387,5 @@ void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t 
             poincare[4 * g + 2 + j] = speed[j] - ref_speed[j];
         }
     }
+    return 0;
 }

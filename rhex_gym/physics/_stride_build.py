@@ -25,10 +25,10 @@ PUBLIC_TYPES = ("rhex_robot", "rhex_space_step", "rhex_batch")
 ENTRY_POINTS = """
 int64_t rhex_run(rhex_batch *b, int64_t i0, int64_t i1);
 void rhex_read_state(const rhex_batch *b, double *out);
-void rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
-                     int64_t g_n, const double *start_errors, const double *sample_ref,
-                     double period, double *rms, double *poincare, double *angle_out,
-                     double *speed_out);
+int64_t rhex_stride_obs(const double *samples, int64_t n, int64_t m, const int64_t *cols,
+                        int64_t g_n, const double *start_errors, const double *sample_ref,
+                        double period, double *rms, double *poincare, double *angle_out,
+                        double *speed_out, double *ref_speed_out);
 const char *rhex_source_sha256(void);
 """
 

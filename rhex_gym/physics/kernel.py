@@ -93,31 +93,45 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
                         start_errors: np.ndarray, sample_ref: np.ndarray, period: float,
                         traces: bool = False):
     """(RMS channels (G, 6), Poincare samples (G, 4), hip angles (m + 1, 2, G) [rad], hip
-    speeds (m, 2, G) [rad/s]) of the robots ``rows`` (ascending) that played one gait for its
-    whole stride of m samples (``rhex_stride_obs``); the last two only with ``traces``, else
-    None. From the stride's ``samples`` (M, 4, N), the hip angle errors at its start
-    ``start_errors`` (2, N) [rad], the clock at the samples ``sample_ref`` (m + 1, 2) [rad],
-    ``period`` [s]. The checks here are the ones the C lacks."""
+    speeds (m, 2, G) [rad/s], the clock's speed at the samples (m, 2) [rad/s]) of the robots
+    ``rows`` (int64, each in [0, N)) that played one gait for its whole stride of m >= 2
+    samples (``rhex_stride_obs``); the last three only with ``traces``, else None. From the
+    stride's ``samples`` (M, 4, N), the hip angle errors at its start ``start_errors`` (2, N)
+    [rad], the clock at the samples ``sample_ref`` (m + 1, 2) [rad], the sample period
+    ``period`` > 0 [s]. The checks here are the ones the C lacks; the outputs are views of
+    one new array."""
     n = samples.shape[2] if samples.ndim == 3 else -1
     g_n = len(rows)
-    if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 1 or \
+    if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 2 or \
             start_errors.shape != (2, n) or sample_ref.shape != (m + 1, 2) or not g_n or \
-            rows[0] < 0 or rows[-1] >= n:
+            rows.ndim != 1 or rows.dtype != np.int64 or not period > 0.0:
         raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
-                         f"{g_n} robots")
-    rms, poincare = np.empty((g_n, 6)), np.empty((g_n, 4))
-    angle = np.empty((m + 1, 2, g_n)) if traces else None
-    speed = np.empty((m, 2, g_n)) if traces else None
-    null = module.ffi.NULL
-    module.lib.rhex_stride_obs(
-        pointer(module, "samples", samples), n, m, pointer(module, "rows", rows), g_n,
-        pointer(module, "start_errors", start_errors),
-        pointer(module, "sample_ref", sample_ref), period, pointer(module, "rms", rms),
-        pointer(module, "poincare", poincare),
-        null if angle is None else pointer(module, "angle", angle),
-        null if speed is None else pointer(module, "speed", speed))
-    return rms, poincare, angle, speed
+                         f"rows {rows.shape} of {rows.dtype} (int64), period {period!r}")
+    # one array: rms, poincare, then with traces the angles, speeds and the clock's speeds
+    a, b = 6 * g_n, 10 * g_n
+    if traces:
+        c = b + (m + 1) * 2 * g_n
+        d = c + m * 2 * g_n
+        out = np.empty(d + 2 * m)
+        parts = (out[:a], out[a:b], out[b:c], out[c:d], out[d:])
+    else:
+        out = np.empty(b)
+        parts = (out[:a], out[a:b])
+    from_buffer = module.ffi.from_buffer  # ``out`` is ours: C-contiguous float64
+    pointers = [from_buffer("double[]", v) for v in parts]
+    if not traces:
+        pointers += [module.ffi.NULL] * 3
+    if module.lib.rhex_stride_obs(
+            pointer(module, "samples", samples), n, m, pointer(module, "rows", rows), g_n,
+            pointer(module, "start_errors", start_errors),
+            pointer(module, "sample_ref", sample_ref), period, *pointers):
+        raise ValueError(f"stride kernel: rows must lie in [0, {n}), got {rows.tolist()}")
+    rms, poincare = parts[0].reshape(g_n, 6), parts[1].reshape(g_n, 4)
+    if not traces:
+        return rms, poincare, None, None, None
+    return (rms, poincare, parts[2].reshape(m + 1, 2, g_n), parts[3].reshape(m, 2, g_n),
+            parts[4].reshape(m, 2))
 
 
 @functools.cache

@@ -265,15 +265,24 @@ class StrideSim:
         self.time[i] = 0.0
 
     def clock_table(self, gait: Gait) -> ClockArrays:
-        """The clock of ``gait`` (``gait.clock_arrays``), cached (at most 1024 gaits, about
-        70 MB; continuous actions bring a new gait per sub-env and stride)."""
+        """The clock of ``gait`` (``gait.clock_arrays``), cached for ``clock_cache_size``
+        gaits, the oldest dropped first. Continuous actions bring a new gait per robot and
+        stride, which no later stride reuses: a cache that only grows would take fresh
+        memory, and its page faults, on every stride."""
         table = self._tables.get(gait)
         if table is None:
-            if len(self._tables) >= 1024:
-                self._tables.clear()
+            if len(self._tables) >= self.clock_cache_size:
+                del self._tables[next(iter(self._tables))]
             table = clock_arrays(gait, self.params.dt, self.params.substeps_per_sample)
             self._tables[gait] = table
         return table
+
+    @property
+    def clock_cache_size(self) -> int:
+        """Gaits whose clocks are kept: max(64, 2 N), so that a stride's clocks (at most N
+        gaits, about 70 KB each at 0.5 ms substeps) stay cached from its plan to its
+        observation."""
+        return max(64, 2 * self.n)
 
     # -- read-outs ------------------------------------------------------------------------
     def body_x(self, i: int) -> float:
