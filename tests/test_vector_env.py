@@ -405,3 +405,23 @@ def test_an_earlier_strides_traces_are_not_changed_by_later_strides():
     assert list(first) == kept
     with pytest.raises(ValueError):
         first[0]["ref_angle"][0, 0] = 1.0
+
+
+def test_the_clock_caches_stay_bounded_under_a_new_clock_every_stride():
+    """Continuous actions bring a new gait per sub-env and stride: the clock caches keep at
+    most StrideSim.clock_cache_size of them, the newest (a cache that only grew took fresh
+    memory on every stride)."""
+    env = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=2, vectorization_mode="vector_entry_point",
+                       action_mode="continuous", track="mixed", traces=True)
+    env.reset(seed=0)
+    vsim = env.unwrapped.vsim
+    size = vsim.clock_cache_size
+    assert size == 64
+    rng = np.random.default_rng(0)
+    for _ in range(size // 2 + 8):  # 2 new gaits a stride: past the bound
+        actions = rng.uniform(-0.5, 0.5, (2, 4)).astype(np.float32)
+        env.step(actions)
+        assert len(vsim._tables) <= size and len(env.unwrapped._clocks) <= size
+    assert len(vsim._tables) == size
+    newest = [env.unwrapped.template.gait_for(a) for a in actions]
+    assert all(g in vsim._tables and g in env.unwrapped._clocks for g in newest)
