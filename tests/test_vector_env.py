@@ -416,7 +416,7 @@ def test_the_clock_caches_stay_bounded_under_a_new_clock_every_stride():
     env.reset(seed=0)
     vsim = env.unwrapped.vsim
     size = vsim.clock_cache_size
-    assert size == 64
+    assert size == 2 + 64
     rng = np.random.default_rng(0)
     for _ in range(size // 2 + 8):  # 2 new gaits a stride: past the bound
         actions = rng.uniform(-0.5, 0.5, (2, 4)).astype(np.float32)

@@ -279,10 +279,10 @@ class StrideSim:
 
     @property
     def clock_cache_size(self) -> int:
-        """Gaits whose clocks are kept: max(64, 2 N), so that a stride's clocks (at most N
-        gaits, about 70 KB each at 0.5 ms substeps) stay cached from its plan to its
-        observation."""
-        return max(64, 2 * self.n)
+        """Gaits whose clocks are kept: N + 64, so that a stride's clocks (at most N gaits,
+        40-70 KB each at 0.5 ms substeps) stay cached from its plan to its observation, and
+        a gait library's besides."""
+        return self.n + 64
 
     # -- read-outs ------------------------------------------------------------------------
     def body_x(self, i: int) -> float:
