@@ -2,7 +2,7 @@
 the vector env at small N against single envs in the same run:
 
     python experiments/benchmark_vector_env.py [--sizes 1 2 4 8] [--blocks 15]
-        [--action-mode discrete|continuous] [--traces] [--json FILE]
+        [--action-mode discrete|continuous] [--traces | --label] [--json FILE]
 """
 
 from __future__ import annotations
@@ -266,22 +266,30 @@ def _single_block(envs, plan: np.ndarray, discrete: bool) -> tuple[float, float,
 
 
 def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
-                   action_mode: str = "discrete", traces: bool = False) -> dict:
+                   action_mode: str = "discrete", traces: bool = False,
+                   label: bool = False) -> dict:
     """The vector env of N sub-envs against N single envs on the same tracks (the mixed
     track rotated by i for sub-env i), in alternating blocks of about 40 robot-strides each,
     in this one process: per N, the median over blocks of the ratio of robot-seconds per
     second (vector / single), by CPU time and by wall time. ``action_mode="continuous"``: a
     new random clock every stride and robot, the same for both (as a stochastic policy
     draws). ``traces``: the vector env also gives each sub-env's stride trace, as the single
-    env always does (what the label wrapper turns on)."""
+    env always does (what the label wrapper turns on). ``label``: both with their terrain
+    label wrappers and defaults (``VectorTerrainLabelObservation``, ``TerrainLabelObservation``)."""
     out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode,
-                 "traces": traces, "N": {}}
+                 "traces": traces or label, "label": label, "N": {}}
     discrete = action_mode == "discrete"
     kw = {} if discrete else {"action_mode": action_mode}
     for n in sizes:
         venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                             traces=traces, **kw, **track_kwargs("mixed", n))
         singles = [gym.make(ENV_ID, track=tr, **kw) for tr in _single_tracks("mixed", n)]
+        if label:
+            from wrappers import TerrainLabelObservation
+            from wrappers.gym.vector_observation import VectorTerrainLabelObservation
+
+            venv = VectorTerrainLabelObservation(venv)
+            singles = [TerrainLabelObservation(e) for e in singles]
         venv.reset(seed=seed)
         for i, e in enumerate(singles):
             e.reset(seed=seed + i)
@@ -327,13 +335,15 @@ def main(argv: list[str] | None = None) -> dict:
                         "random clock every stride")
     p.add_argument("--traces", action="store_true",
                    help="the vector env gives stride traces too (the single env always does)")
+    p.add_argument("--label", action="store_true",
+                   help="both envs in their terrain label wrappers (defaults)")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     a = p.parse_args(argv)
     if min(a.sizes) < 1 or a.blocks < 1:
         p.error(f"--sizes must be >= 1 ({a.sizes}), --blocks >= 1 ({a.blocks})")
     if a.json:
         check_writable(a.json)
-    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces)
+    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces, a.label)
     out["machine"] = machine()
     for n, r in out["N"].items():
         print(f"N = {n}: vector / single robot-s per s = {r['cpu_ratio_median']:.3f} (CPU "
