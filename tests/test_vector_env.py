@@ -425,3 +425,24 @@ def test_the_clock_caches_stay_bounded_under_a_new_clock_every_stride():
     assert len(vsim._tables) == size
     newest = [env.unwrapped.template.gait_for(a) for a in actions]
     assert all(g in vsim._tables and g in env.unwrapped._clocks for g in newest)
+
+
+def test_a_cached_clock_keeps_none_of_a_strides_arrays():
+    """The clock's entry made at a gait's first traced stride keeps its own arrays, not views
+    of that stride's (which at large N would stay in memory as long as the gait is cached)."""
+    env = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=4, vectorization_mode="vector_entry_point",
+                       traces=True)
+    env.reset(seed=0)
+    *_, info = env.step(np.full(4, 1))
+    (clock,) = env.unwrapped._clocks.values()
+
+    def owner(a: np.ndarray) -> np.ndarray:  # the array whose memory a views
+        while isinstance(a.base, np.ndarray):
+            a = a.base
+        return a
+
+    strides = {id(owner(info["stride"][i][k])) for i in range(4)
+               for k in ("hip_angle", "hip_speed", "torque")}
+    for key, value in clock.common.items():
+        if isinstance(value, np.ndarray):
+            assert id(owner(value)) not in strides, key

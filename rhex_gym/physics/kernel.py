@@ -98,8 +98,8 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
     samples (``rhex_stride_obs``); the last three only with ``traces``, else None. From the
     stride's ``samples`` (M, 4, N), the hip angle errors at its start ``start_errors`` (2, N)
     [rad], the clock at the samples ``sample_ref`` (m + 1, 2) [rad], the sample period
-    ``period`` > 0 [s]. The checks here are the ones the C lacks; the outputs are views of
-    one new array."""
+    ``period`` > 0 [s]. The checks here are the ones the C lacks; the outputs but the last
+    are views of one new array (the clock's speed has its own: a cache may keep it)."""
     n = samples.shape[2] if samples.ndim == 3 else -1
     g_n = len(rows)
     if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 2 or \
@@ -108,13 +108,12 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
         raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
                          f"rows {rows.shape} of {rows.dtype} (int64), period {period!r}")
-    # one array: rms, poincare, then with traces the angles, speeds and the clock's speeds
+    # one array: rms, poincare, then with traces the angles and speeds
     a, b = 6 * g_n, 10 * g_n
     if traces:
         c = b + (m + 1) * 2 * g_n
-        d = c + m * 2 * g_n
-        out = np.empty(d + 2 * m)
-        parts = (out[:a], out[a:b], out[b:c], out[c:d], out[d:])
+        out = np.empty(c + m * 2 * g_n)
+        parts = (out[:a], out[a:b], out[b:c], out[c:], np.empty(2 * m))
     else:
         out = np.empty(b)
         parts = (out[:a], out[a:b])
