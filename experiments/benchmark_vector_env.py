@@ -333,10 +333,13 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--action-mode", choices=["discrete", "continuous"], default="discrete",
                    help="discrete: every robot plays the default gait; continuous: a new "
                         "random clock every stride")
-    p.add_argument("--traces", action="store_true",
-                   help="the vector env gives stride traces too (the single env always does)")
-    p.add_argument("--label", action="store_true",
-                   help="both envs in their terrain label wrappers (defaults)")
+    with_traces = p.add_mutually_exclusive_group()
+    with_traces.add_argument("--traces", action="store_true",
+                             help="the vector env gives stride traces too (the single env "
+                                  "always does)")
+    with_traces.add_argument("--label", action="store_true",
+                             help="both envs in their terrain label wrappers (defaults; "
+                                  "traces on)")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     a = p.parse_args(argv)
     if min(a.sizes) < 1 or a.blocks < 1:

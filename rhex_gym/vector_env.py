@@ -637,14 +637,15 @@ class BipedRHexVectorEnv(VectorEnv):
 
     def _clock(self, gait: Gait, ref_speed: np.ndarray | None = None) -> _Clock:
         """What a stride's observation reads of ``gait``'s clock, cached as the clock tables
-        (``StrideSim.clock_cache_size`` gaits, the oldest dropped first); ``ref_speed``: its
-        speed at the samples (m, 2) [rad/s] if known (the kernel's)."""
-        clock = self._clocks.get(gait)
+        (``StrideSim.clock_cache_size`` gaits, the least recently used dropped first);
+        ``ref_speed``: its speed at the samples (m, 2) [rad/s] if known (the kernel's)."""
+        clock = self._clocks.pop(gait, None)  # re-inserted: the newest
         if clock is None:
             if len(self._clocks) >= self.vsim.clock_cache_size:
                 del self._clocks[next(iter(self._clocks))]
-            clock = self._clocks[gait] = _Clock(self.vsim.clock_table(gait), gait,
-                                                self.sim_params.trace_period, ref_speed)
+            clock = _Clock(self.vsim.clock_table(gait), gait, self.sim_params.trace_period,
+                           ref_speed)
+        self._clocks[gait] = clock
         return clock
 
     def _stalled(self, i: int, x: float) -> bool:

@@ -425,24 +425,45 @@ def test_the_clock_caches_stay_bounded_under_a_new_clock_every_stride():
     assert len(vsim._tables) == size
     newest = [env.unwrapped.template.gait_for(a) for a in actions]
     assert all(g in vsim._tables and g in env.unwrapped._clocks for g in newest)
+    # least recently used first: a clock held by one sub-env stays while the other's churn
+    held = rng.uniform(-0.5, 0.5, 4).astype(np.float32)
+    env.step(np.stack([held, rng.uniform(-0.5, 0.5, 4).astype(np.float32)]))
+    gait = env.unwrapped.template.gait_for(held)
+    table = vsim._tables[gait]
+    for _ in range(2 * size):
+        *_, info = env.step(np.stack([held, rng.uniform(-0.5, 0.5, 4).astype(np.float32)]))
+        if info["_stride"][0]:
+            assert vsim._tables[gait] is table
 
 
-def test_a_cached_clock_keeps_none_of_a_strides_arrays():
-    """The clock's entry made at a gait's first traced stride keeps its own arrays, not views
-    of that stride's (which at large N would stay in memory as long as the gait is cached)."""
+@pytest.mark.parametrize("kw", [{}, {"action_mode": "continuous"},
+                                {"action_mode": "continuous", "sensor": "default"}])
+def test_a_cached_clock_keeps_none_of_a_strides_arrays(kw):
+    """The clock's entry made at a gait's first traced stride keeps its own arrays and views of
+    the clock's table, not views of that stride's (which at large N would stay in memory as
+    long as the gait is cached): one gait for all, and a gait per sub-env, with and without
+    the sensor model (the numpy path)."""
     env = gym.make_vec("rhex_gym:BipedRHex-v2", num_envs=4, vectorization_mode="vector_entry_point",
-                       traces=True)
+                       traces=True, **kw)
     env.reset(seed=0)
-    *_, info = env.step(np.full(4, 1))
-    (clock,) = env.unwrapped._clocks.values()
+    continuous = kw.get("action_mode") == "continuous"
+    actions = np.random.default_rng(0).uniform(-0.5, 0.5, (4, 4)).astype(np.float32) \
+        if continuous else np.full(4, 1)
+    *_, info = env.step(actions)
+    clocks = list(env.unwrapped._clocks.values())
+    assert len(clocks) == (4 if continuous else 1)
 
     def owner(a: np.ndarray) -> np.ndarray:  # the array whose memory a views
         while isinstance(a.base, np.ndarray):
             a = a.base
         return a
 
-    strides = {id(owner(info["stride"][i][k])) for i in range(4)
-               for k in ("hip_angle", "hip_speed", "torque")}
-    for key, value in clock.common.items():
-        if isinstance(value, np.ndarray):
-            assert id(owner(value)) not in strides, key
+    strides = {id(owner(tr[k])) for tr in info["stride"] for k in ("hip_angle", "hip_speed",
+                                                                   "torque", "end_angle")}
+    for clock in clocks:
+        for name in ("ref", "ref_speed", "end_ref", "end_speed", "gait_row"):
+            getattr(clock, name)  # every lazy field made
+        held = {**vars(clock), **{"common." + k: v for k, v in clock.common.items()}}
+        for key, value in held.items():
+            if isinstance(value, np.ndarray):
+                assert id(owner(value)) not in strides, key

@@ -100,6 +100,8 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
     [rad], the clock at the samples ``sample_ref`` (m + 1, 2) [rad], the sample period
     ``period`` > 0 [s]. The checks here are the ones the C lacks; the outputs but the last
     are views of one new array (the clock's speed has its own: a cache may keep it)."""
+    if not isinstance(rows, np.ndarray):
+        raise ValueError(f"stride kernel: rows must be an int64 array, got {type(rows).__name__}")
     n = samples.shape[2] if samples.ndim == 3 else -1
     g_n = len(rows)
     if samples.ndim != 3 or samples.shape[1] != 4 or samples.shape[0] < m or m < 2 or \

@@ -266,21 +266,21 @@ class StrideSim:
 
     def clock_table(self, gait: Gait) -> ClockArrays:
         """The clock of ``gait`` (``gait.clock_arrays``), cached for ``clock_cache_size``
-        gaits, the oldest dropped first. Continuous actions bring a new gait per robot and
-        stride, which no later stride reuses: a cache that only grows would take fresh
-        memory, and its page faults, on every stride."""
-        table = self._tables.get(gait)
+        gaits, the least recently used dropped first. Continuous actions bring a new gait per
+        robot and stride, which no later stride reuses: a cache that only grows would take
+        fresh memory, and its page faults, on every stride."""
+        table = self._tables.pop(gait, None)  # re-inserted: the newest
         if table is None:
             if len(self._tables) >= self.clock_cache_size:
                 del self._tables[next(iter(self._tables))]
             table = clock_arrays(gait, self.params.dt, self.params.substeps_per_sample)
-            self._tables[gait] = table
+        self._tables[gait] = table
         return table
 
     @property
     def clock_cache_size(self) -> int:
         """Gaits whose clocks are kept: N + 64, so that a stride's clocks (at most N gaits,
-        40-70 KB each at 0.5 ms substeps) stay cached from its plan to its observation, and
+        35-90 KB each at 0.5 ms substeps) stay cached from its plan to its observation, and
         a gait library's besides."""
         return self.n + 64
 
