@@ -117,7 +117,8 @@ def test_matches_dummy_vec_env_of_single_envs(case):
     ref.close()
 
 
-def test_ppo_vec_normalize_and_vec_monitor(tmp_path):
+def test_ppo_vec_normalize_and_vec_monitor(tmp_path, monkeypatch):
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3"))  # not an empty /tmp/SB3-* folder
     for action_mode in ("discrete", "continuous"):
         kw = {**SHORT, "action_mode": action_mode}
         env = VecNormalize(VecMonitor(SB3VecEnv(native(4, **kw))))
