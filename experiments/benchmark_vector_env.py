@@ -339,11 +339,13 @@ def main(argv: list[str] | None = None) -> dict:
                                   "always does)")
     with_traces.add_argument("--label", action="store_true",
                              help="both envs in their terrain label wrappers (defaults; "
-                                  "traces on)")
+                                  "they turn traces on, so not with --traces)")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     a = p.parse_args(argv)
-    if min(a.sizes) < 1 or a.blocks < 1:
-        p.error(f"--sizes must be >= 1 ({a.sizes}), --blocks >= 1 ({a.blocks})")
+    if min(a.sizes) < 1:
+        p.error(f"--sizes must all be >= 1, got {a.sizes}")
+    if a.blocks < 1:
+        p.error(f"--blocks must be >= 1, got {a.blocks}")
     if a.json:
         check_writable(a.json)
     out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces, a.label)

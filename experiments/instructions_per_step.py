@@ -1,4 +1,5 @@
-"""Instructions per step of the vector env at N = 1 and of the single env (callgrind).
+"""Instructions per step of the vector env at N = 1 and of the single env (valgrind's
+callgrind: needs valgrind on the PATH; takes several minutes).
 
 valgrind's callgrind counts them: a count, unlike a timing, does not move with the machine's
 load.
@@ -69,7 +70,7 @@ def count(kind: str, mode: str, steps: int, traces: bool = False) -> int:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()),
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--steps", type=int, default=100, help="steps counted (the difference of "
                    "runs of 2 x steps and steps)")

@@ -438,7 +438,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--arm", choices=ARMS, required=True,
                    help="the observation arm (from rhex_gym/bridge/arms.py)")
     p.add_argument("--timesteps", type=int, default=163840,
-                   help="env steps (strides); the default is the RL study's budget")
+                   help="env steps (strides), rounded up by SB3 to whole steps of all "
+                        "--n-envs sub-envs; the default is the RL study's budget")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the learner (PPO or SAC) and of the sub-envs (sub-env i: "
                         "seed + i), >= 0")
@@ -491,15 +492,20 @@ def main(argv: list[str] | None = None) -> dict:
             f"{a.arm}-{a.algo}-{a.action_mode}-s{a.seed}"
     if not 0.0 < a.gamma <= 1.0:
         p.error(f"--gamma must be in (0, 1], got {a.gamma}")
-    if a.timesteps < 1 or a.n_envs < 1 or a.n_steps < 1 or a.procs < 1 or a.batch_size < 2 or (
-            a.checkpoint_every is not None and a.checkpoint_every < 1):
-        p.error("--timesteps, --n-envs, --n-steps, --procs and --checkpoint-every must be >= 1, "
-                "--batch-size >= 2")
-    if a.train_freq < 1 or a.gradient_steps < 1 or a.buffer_size < 1 or a.learning_starts < 0:
-        p.error("--train-freq, --gradient-steps and --buffer-size must be >= 1, "
-                "--learning-starts >= 0")
-    if a.seed < 0:
-        p.error(f"--seed must be >= 0, got {a.seed}")
+    for flag, value, least in (("--timesteps", a.timesteps, 1), ("--n-envs", a.n_envs, 1),
+                               ("--n-steps", a.n_steps, 1), ("--procs", a.procs, 1),
+                               ("--batch-size", a.batch_size, 2),
+                               ("--checkpoint-every", a.checkpoint_every, 1),
+                               ("--train-freq", a.train_freq, 1),
+                               ("--gradient-steps", a.gradient_steps, 1),
+                               ("--buffer-size", a.buffer_size, 1),
+                               ("--learning-starts", a.learning_starts, 0),
+                               ("--seed", a.seed, 0)):
+        if value is not None and value < least:
+            p.error(f"{flag} must be >= {least}, got {value}")
+    if not a.resume and (a.out / "config.json").exists():
+        p.error(f"--out {a.out} already holds a run (config.json): pass --resume to continue "
+                "it, or choose another --out")
     if a.algo == "sac" and a.timesteps <= a.learning_starts:
         print(f"warning: --timesteps {a.timesteps} <= --learning-starts {a.learning_starts}: "
               "SAC collects strides but makes no update", file=sys.stderr)

@@ -198,3 +198,18 @@ def test_an_algorithm_that_does_not_fit_the_action_space_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         main(["--arm", "proprio", "--algo", "sac", "--timesteps", "8", "--seed", "0",
               "--out", str(tmp_path / "y")])
+
+
+def test_the_cli_keeps_a_finished_run_and_names_a_bad_flag(tmp_path, capsys):
+    """train_sb3.py refuses an --out that holds a run unless --resume, before any training,
+    and names the one flag out of range with its value."""
+    from experiments.train_sb3 import main
+
+    (tmp_path / "config.json").write_text("{}")
+    with pytest.raises(SystemExit):
+        main(["--arm", "proprio", "--out", str(tmp_path), "--timesteps", "8"])
+    assert "already holds a run" in capsys.readouterr().err
+    assert (tmp_path / "config.json").read_text() == "{}"
+    with pytest.raises(SystemExit):
+        main(["--arm", "proprio", "--out", str(tmp_path / "new"), "--n-envs", "0"])
+    assert "--n-envs must be >= 1, got 0" in capsys.readouterr().err
