@@ -435,7 +435,7 @@ def train(arm: str, timesteps: int, seed: int, out: Path, n_envs: int = 64,
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--arm", choices=ARMS, required=True,
+    p.add_argument("--arm", choices=ARMS, required=True, default=argparse.SUPPRESS,
                    help="the observation arm (from rhex_gym/bridge/arms.py)")
     p.add_argument("--timesteps", type=int, default=163840,
                    help="env steps (strides), rounded up by SB3 to whole steps of all "
