@@ -39,12 +39,12 @@ def stride_outcome(w: RewardWeights, x_start: float, x_end: float, n_done: int, 
     """
     dx = x_end - x_start
     duration = n_done * w.dt
+    energy_total = energy + w.idle_power * duration
     if diverged or not math.isfinite(dx):
         dx, reward_forward, reward_energy = 0.0, 0.0, 0.0
     else:
         reward_forward = w.forward * dx
-        reward_energy = -w.energy * (energy + w.idle_power * duration) / weight
-    energy_total = energy + w.idle_power * duration
+        reward_energy = -w.energy * energy_total / weight
     return (reward_forward + reward_energy, reward_forward, reward_energy,
             dx / duration if duration > 0 else 0.0, duration, energy, energy_total,
             energy_total / (weight * dx) if dx > 1e-9 else math.inf,

@@ -550,29 +550,35 @@ class BipedRHexVectorEnv(VectorEnv):
                           strides: np.ndarray | None) -> None:
         """``_full_strides`` without a sensor model, in the kernel
         (``kernel.stride_observations``); the same values bit for bit."""
-        sl = self.obs_slices
         m = table.sample_ref.shape[0] - 1
         rms, p, angle, hip_speed, ref_speed = kernel.stride_observations(
             module, rec.samples, m, rows, rec.start_errors, table.sample_ref,
             self.sim_params.trace_period, traces=strides is not None)
-        whole = len(rows) == len(obs64)  # every sub-env, in order: write in place
-        o = obs64 if whole else np.zeros((len(rows), obs64.shape[1]))
-        o[:, 0:6] = rms
-        o[:, sl["motor_energy"]] = rec.energy[rows, None]
-        o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
-        o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
-        o[:, sl["gait"]] = (gait.period, gait.duty, gait.sweep, gait.offset)
-        p_finite = p if np.isfinite(p).all() else np.nan_to_num(p)
-        if whole:
-            poincare[:] = p_finite
-        else:
-            obs64[rows] = o
-            poincare[rows] = p_finite
+        cols = _columns(rows)
+        self._put_observations(obs64, poincare, rows, cols, rms, rec.energy[cols], p,
+                               (gait.period, gait.duty, gait.sweep, gait.offset))
         if strides is not None:
-            cols = slice(int(rows[0]), int(rows[-1]) + 1) \
-                if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
             self._traces(rows, self._clock(gait, ref_speed), angle, hip_speed,
                          rec.samples[:m, :, cols], strides)
+
+    def _put_observations(self, obs64: np.ndarray, poincare: np.ndarray, rows: np.ndarray,
+                          cols, rms: np.ndarray, energy: np.ndarray, p: np.ndarray,
+                          gait_row) -> None:
+        """The observations of the sub-envs ``rows`` (``cols``: the same, as ``_columns``)
+        into ``obs64``: RMS channels (G, 6), motor energy (G,) [J], Poincare samples (G, 4)
+        and the gait's fields; and the Poincare samples, non-finite values zeroed, into
+        ``poincare``. In place when ``rows`` are every sub-env."""
+        sl = self.obs_slices
+        whole = len(rows) == len(obs64)  # every sub-env, in order
+        o = obs64 if whole else np.zeros((len(rows), obs64.shape[1]))
+        o[:, 0:6] = rms
+        o[:, sl["motor_energy"]] = energy[:, None]
+        o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
+        o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
+        o[:, sl["gait"]] = gait_row
+        if not whole:
+            obs64[cols] = o
+        poincare[cols] = nan_to_num(p)
 
     def _traces(self, rows: np.ndarray, clock: _Clock, angle: np.ndarray, hip_speed: np.ndarray,
                 samples: np.ndarray, strides: np.ndarray) -> None:
@@ -593,11 +599,9 @@ class BipedRHexVectorEnv(VectorEnv):
         sub-env's encoders measured (``sensors.measure``, with its generator, as the single
         env)."""
         period = self.sim_params.trace_period
-        sl = self.obs_slices
         m, ref, ref_speed = clock.m, clock.ref, clock.ref_speed
         common = clock.common if strides is not None else None
-        cols = slice(int(rows[0]), int(rows[-1]) + 1) \
-            if rows[-1] - rows[0] + 1 == len(rows) else rows  # a slice reads faster
+        cols = _columns(rows)
         samples = rec.samples[:m, :, cols]  # (m, 4, G)
         true_angle = angle = np.empty((m + 1, 2, len(rows)))  # ref + the errors since the reset
         np.add(ref[0], rec.start_errors[:, cols], out=angle[0])
@@ -610,21 +614,16 @@ class BipedRHexVectorEnv(VectorEnv):
             for g, i in enumerate(rows.tolist()):
                 angle[:, :, g], hip_speed[:, :, g] = measure(
                     self.sensor, true_angle[:, :, g], period, self._offsets[i], self._rngs[i])
-        o = np.zeros((len(rows), obs64.shape[1]))
         chan = np.empty((m, 6, len(rows)))  # the RMS channels, as proprio_observation's
         np.subtract(angle[:-1], ref[:-1], out=chan[:, 0:2])
         np.subtract(hip_speed, ref_speed, out=chan[:, 2:4])
         chan[:, 4:6] = samples[:, 2:4]
-        o[:, 0:6] = np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m)
-        o[:, sl["motor_energy"]] = rec.energy[cols, None]
         p = np.empty((len(rows), 4))
         p[:, 0:2] = (angle[-1] - clock.end_ref).T
         p[:, 2:4] = (hip_speed[-1] - clock.end_speed).T
-        o[:, sl["hip_angle_error_reset"]] = p[:, 0:2]
-        o[:, sl["hip_speed_error_reset"]] = p[:, 2:4]
-        o[:, sl["gait"]] = clock.gait_row
-        obs64[cols] = o
-        poincare[cols] = p if np.isfinite(p).all() else np.nan_to_num(p)
+        self._put_observations(obs64, poincare, rows, cols,
+                               np.sqrt(np.einsum("ijk,ijk->kj", chan, chan) / m),
+                               rec.energy[cols], p, clock.gait_row)
         if strides is not None:
             self._traces(rows, clock, angle, hip_speed, samples, strides)
         if true_strides is not None:
@@ -744,8 +743,16 @@ def _sample_times(m: int, period: float) -> np.ndarray:
 
 
 def nan_to_num(a: np.ndarray) -> np.ndarray:
-    """``np.nan_to_num(a)`` (its defaults), at a fraction of its cost when ``a`` is finite."""
-    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
+    """``np.nan_to_num(a)`` (its defaults), at a fraction of its cost when ``a`` is finite
+    (``a`` itself then: for a caller that copies it)."""
+    return a if np.isfinite(a).all() else np.nan_to_num(a)
+
+
+def _columns(rows: np.ndarray):
+    """The sub-envs ``rows`` (ascending) as an index: a slice when they are contiguous (it
+    reads faster), else ``rows``."""
+    return slice(int(rows[0]), int(rows[-1]) + 1) if rows[-1] - rows[0] + 1 == len(rows) \
+        else rows
 
 
 def finite_or_zero(a: np.ndarray) -> np.ndarray:
