@@ -442,7 +442,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 stalled[i] = self._stalled(i, x_i)
         truncated = ((x >= self._length) | stalled) & ~terminated
         if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating stride
-            truncated |= self._steps + 1 >= self.max_episode_steps
+            truncated |= self._steps >= self.max_episode_steps - 1
         if not every:
             truncated &= stepping
         under = self.vsim.tracks.segment_under(x)

@@ -331,3 +331,9 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
         with pytest.raises(ValueError, match="observation shapes"):
             kernel.stride_observations(module, samples, args["m"], args["rows"], start,
                                        sample_ref, args["period"])
+    with pytest.raises(TypeError, match="samples must be float64"):
+        kernel.stride_observations(module, samples.astype(np.float32), m, rows, start,
+                                   table.sample_ref, params.trace_period)
+    with pytest.raises(ValueError, match="not C-contiguous"):  # the C reads it flat
+        kernel.stride_observations(module, np.asfortranarray(samples), m, rows, start,
+                                   table.sample_ref, params.trace_period)

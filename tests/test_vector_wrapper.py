@@ -104,3 +104,50 @@ def test_vector_history_equals_frame_stack_of_single_envs(autoreset):
             np.testing.assert_allclose(vobs[i], o, rtol=1e-6, atol=1e-6)
         pending = (term | trunc) if autoreset == "next_step" else np.zeros(n, bool)
     assert ends >= 2
+
+
+@pytest.mark.parametrize(("n", "action_mode"), [(1, "discrete"), (3, "discrete"),
+                                                (1, "continuous"), (2, "continuous")])
+def test_every_label_key_equals_the_single_wrappers(n, action_mode):
+    """Every key of info["terrain_label"], its dtype, and the blanks of a sub-env that reset
+    (NEXT_STEP: it did not stride), at N = 1 (one stride a step) and above."""
+    from wrappers.gym.observation import LABEL_INFO
+
+    kw = {"track": "mixed", "max_episode_steps": 5}
+    if action_mode == "continuous":
+        kw["action_mode"] = "continuous"
+    venv = VectorTerrainLabelObservation(gym.make_vec(
+        ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw))
+    singles = [TerrainLabelObservation(gym.make(ENV_ID, **kw)) for _ in range(n)]
+    venv.reset(seed=5)
+    for i, e in enumerate(singles):
+        e.reset(seed=5 + i)
+    rng = np.random.default_rng(1)
+    pending, blanks = np.zeros(n, bool), 0
+    for _ in range(12):
+        act = rng.uniform(-1, 1, (n, 4)).astype(np.float32) if action_mode == "continuous" \
+            else rng.integers(0, 3, n)
+        vobs, _, term, trunc, vinfo = venv.step(act)
+        lab = vinfo["terrain_label"]
+        keys = [*LABEL_INFO, "name"] + (["source"] if venv.clock_labels is not None else [])
+        assert sorted(lab) == sorted(keys)
+        assert lab["d"].dtype == lab["margin"].dtype == lab["estimate"].dtype == np.float64
+        assert lab["held_label"].dtype == lab["stride_label"].dtype == np.int64
+        assert lab["steady"].dtype == lab["unknown"].dtype == lab["extrapolated"].dtype == bool
+        assert lab["name"].dtype.kind == "U"
+        for i, e in enumerate(singles):
+            if pending[i]:
+                o, _ = e.reset()
+                blanks += 1
+                assert not vinfo["_terrain_label"][i]
+                assert (lab["held_label"][i], lab["stride_label"][i], lab["name"][i],
+                        lab["d"][i], bool(lab["steady"][i])) == (-1, -1, "", 0.0, False)
+            else:
+                o, *_, info = e.step(act[i] if action_mode == "continuous" else int(act[i]))
+                assert vinfo["_terrain_label"][i]
+                for k in keys:
+                    want, got = info["terrain_label"][k], lab[k][i]
+                    assert got == want or (np.isnan(got) and np.isnan(want)), (k, got, want)
+            np.testing.assert_allclose(vobs[i], o, rtol=1e-5, atol=1e-5)
+        pending = term | trunc
+    assert blanks >= n  # every sub-env reset at least once

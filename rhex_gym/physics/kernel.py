@@ -110,29 +110,29 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
         raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
                          f"rows {rows.shape} of {rows.dtype} (int64), period {period!r}")
-    # one array: rms, poincare, then with traces the angles and speeds
+    for name, arr in (("samples", samples), ("start_errors", start_errors),
+                      ("sample_ref", sample_ref)):
+        if arr.dtype != np.float64:
+            raise TypeError(f"stride kernel: {name} must be float64, got {arr.dtype}")
+    # one array: rms, poincare, then with traces the angles and speeds; one pointer into it
     a, b = 6 * g_n, 10 * g_n
-    if traces:
-        c = b + (m + 1) * 2 * g_n
-        out = np.empty(c + m * 2 * g_n)
-        parts = (out[:a], out[a:b], out[b:c], out[c:], np.empty(2 * m))
-    else:
-        out = np.empty(b)
-        parts = (out[:a], out[a:b])
-    from_buffer = module.ffi.from_buffer  # ``out`` is ours: C-contiguous float64
-    pointers = [from_buffer("double[]", v) for v in parts]
-    if not traces:
-        pointers += [module.ffi.NULL] * 3
+    c = b + (m + 1) * 2 * g_n
+    out = np.empty(c + m * 2 * g_n if traces else b)
+    from_buffer = module.ffi.from_buffer  # C-contiguous buffers only (it refuses others)
+    base = from_buffer("double[]", out)
+    null = module.ffi.NULL
+    ref_speed = np.empty((m, 2)) if traces else None
     if module.lib.rhex_stride_obs(
-            pointer(module, "samples", samples), n, m, pointer(module, "rows", rows), g_n,
-            pointer(module, "start_errors", start_errors),
-            pointer(module, "sample_ref", sample_ref), period, *pointers):
+            from_buffer("double[]", samples), n, m, from_buffer("int64_t[]", rows), g_n,
+            from_buffer("double[]", start_errors), from_buffer("double[]", sample_ref), period,
+            base, base + a, base + b if traces else null, base + c if traces else null,
+            from_buffer("double[]", ref_speed) if traces else null):
         raise ValueError(f"stride kernel: rows must lie in [0, {n}), got {rows.tolist()}")
-    rms, poincare = parts[0].reshape(g_n, 6), parts[1].reshape(g_n, 4)
+    rms, poincare = out[:a].reshape(g_n, 6), out[a:b].reshape(g_n, 4)
     if not traces:
         return rms, poincare, None, None, None
-    return (rms, poincare, parts[2].reshape(m + 1, 2, g_n), parts[3].reshape(m, 2, g_n),
-            parts[4].reshape(m, 2))
+    return (rms, poincare, out[b:c].reshape(m + 1, 2, g_n), out[c:].reshape(m, 2, g_n),
+            ref_speed)
 
 
 @functools.cache

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -97,11 +98,12 @@ def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
                clocks: list[LabelClock] | None = None) -> np.ndarray:
     """``label_vector`` of each of ``labs`` (with ``clocks[i]``): (len(labs), L) float32."""
     n = len(terrain_ids)
-    v = np.zeros((len(labs), space.shape[0]), np.float64)
-    slot: dict[int, int] = {}
-    for i, t in enumerate(terrain_ids):
-        slot.setdefault(t, i)  # the first slot of an id, as list.index
-    for row, lab in zip(v, labs, strict=True):
+    width = space.shape[0]
+    ages = clocks is not None and width > n + len(EXTRA_FIELDS)
+    slot = _first_slots(tuple(terrain_ids))
+    rows = []
+    for k, lab in enumerate(labs):
+        row = [0.0] * width
         i = slot.get(lab.held_label)
         if i is not None:
             row[i] = 1.0
@@ -111,10 +113,21 @@ def label_rows(labs: list, terrain_ids: list[int], space: spaces.Box,
                         (LOG_D_RANGE[0] if d == 0 else LOG_D_RANGE[1]),
                         margin if math.isfinite(margin) else 0.0,
                         math.log10(est) if math.isfinite(est) and est > 0 else 0.0)
-    if clocks is not None and space.shape[0] > n + len(EXTRA_FIELDS):
-        v[:, n + 4] = [c.age for c in clocks]
-        v[:, n + 5] = [c.since_steady for c in clocks]
-    return np.clip(v, space.low, space.high).astype(np.float32)
+        if ages:
+            row[n + 4], row[n + 5] = clocks[k].age, clocks[k].since_steady
+        rows.append(row)
+    v = np.array(rows, np.float64).reshape(len(labs), width)
+    np.maximum(v, space.low, out=v)  # np.clip: v holds no NaN
+    return np.minimum(v, space.high, out=v).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def _first_slots(terrain_ids: tuple[int, ...]) -> dict[int, int]:
+    """The first one-hot slot of each terrain id (as ``list.index``)."""
+    slot: dict[int, int] = {}
+    for i, t in enumerate(terrain_ids):
+        slot.setdefault(t, i)
+    return slot
 
 
 def check_stride_trace(base) -> None:

@@ -6,6 +6,7 @@ cleared when that sub-env resets, fed each stride's ``StrideTrace``.
 
 from __future__ import annotations
 
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,6 @@ from ..core.features import StrideFeatures, batch_features
 from ..core.table import MarkerTable, gait_key
 from .observation import (
     DEFAULT_MAX_TERRAINS,
-    LABEL_INFO,
     LabelClock,
     check_episode_robot,
     check_label_args,
@@ -136,11 +136,13 @@ class VectorTerrainLabelObservation(VectorWrapper):
             self.clocks[i].reset()
             self._terrain[i] = self._empty
 
-    def _features(self, rows: np.ndarray, traces) -> dict[int, StrideFeatures]:
+    def _features(self, rows: list[int], traces) -> dict[int, StrideFeatures]:
         """The classifiers' per-stride numbers for the sub-envs ``rows``, computed together
         for the sub-envs of each gait (the same numbers, in far fewer numpy calls)."""
+        if len(rows) < 2:  # one stride: nothing to batch
+            return {}
         groups: dict[tuple, list[int]] = {}
-        for i in rows.tolist():
+        for i in rows:
             tr = traces[i]
             groups.setdefault((len(tr["hip_angle"]), gait_key(tr["gait"])), []).append(i)
         out: dict[int, StrideFeatures] = {}
@@ -171,39 +173,33 @@ class VectorTerrainLabelObservation(VectorWrapper):
     def step(self, actions):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         n = self.num_envs
-        same_step = self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP
-        ended = np.asarray(info.get("_final_obs", np.zeros(n, bool)), bool) if same_step \
-            else np.zeros(n, bool)
-        strode = np.asarray(info.get("_stride", np.zeros(n, bool)), bool) | ended
-        if not same_step:
+        stride_mask = info.get("_stride")
+        strode = np.zeros(n, bool) if stride_mask is None else np.asarray(stride_mask, bool)
+        ended = None  # SAME_STEP: the sub-envs that ended, and were reset, in this step
+        if self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP:
+            ended = np.asarray(info.get("_final_obs", np.zeros(n, bool)), bool)
+            strode = strode | ended
+        every = bool(strode.all())
+        if ended is None and not every:
             self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
-        out = {k: np.zeros(n, float) for k in ("d", "margin", "estimate")}
-        out.update({k: np.full(n, -1, np.int64) for k in ("held_label", "stride_label")})
-        out.update({k: np.zeros(n, bool) for k in ("steady", "unknown", "extrapolated")})
-        names = [""] * n
-        if self.clock_labels is not None:
-            out["source"] = np.full(n, "", dtype=object)
         traces = info.get("stride")
-        rows = np.flatnonzero(strode)
+        rows = list(range(n)) if every else np.flatnonzero(strode).tolist()
         features = self._features(rows, traces)
-        labs = []
-        for i in rows.tolist():
+        labs, sources = [], []
+        for i in rows:
             lab = self.classifiers[i].update(traces[i], features.get(i))
             if self.clock_labels is not None:
-                lab, out["source"][i], _ = self.clock_labels[i].update(lab, traces[i])
+                lab, source, _ = self.clock_labels[i].update(lab, traces[i])
+                sources.append(source)
             self.clocks[i].update(lab)
             labs.append(lab)
         if labs:
             self._terrain[rows] = label_rows(labs, self.terrain_ids, self.terrain_space,
-                                             [self.clocks[i] for i in rows.tolist()])
-            for key in LABEL_INFO:  # StrideLabel's fields
-                out[key][rows] = [getattr(lab, key) for lab in labs]
-            for i, lab in zip(rows.tolist(), labs, strict=True):
-                names[i] = self._slot_names.get(lab.held_label, "")
-        out["name"] = np.asarray(names, dtype=str)  # a str array: comparable, NaN-free
+                                             [self.clocks[i] for i in rows])
         info = dict(info)
-        info["terrain_label"], info["_terrain_label"] = out, strode.copy()
-        if ended.any():  # SAME_STEP: label the final observations, then start afresh
+        info["terrain_label"] = out = self._label_info(rows, labs, sources, every)
+        info["_terrain_label"] = strode.copy()
+        if ended is not None and ended.any():  # label the final observations, start afresh
             final = info["final_obs"].copy()
             for i in np.flatnonzero(ended):
                 final[i] = np.concatenate([np.asarray(final[i], np.float32), self._terrain[i]])
@@ -214,6 +210,48 @@ class VectorTerrainLabelObservation(VectorWrapper):
             info["_terrain_label"] = strode & ~ended
             self._clear(ended)
         return self._with_label(obs), rewards, terminated, truncated, info
+
+    def _label_info(self, rows: list[int], labs: list, sources: list[str],
+                    every: bool) -> dict[str, np.ndarray]:
+        """``info["terrain_label"]``: each of ``LABEL_INFO`` (and ``name``, with a clock model
+        ``source``) as an array over sub-envs, the answers ``labs`` in the rows ``rows``
+        (``every``: all of them, in order) and the defaults elsewhere (0, -1, False, "")."""
+        n = self.num_envs
+        names = [self._slot_names.get(lab.held_label, "") for lab in labs]
+        out: dict[str, np.ndarray] = {}
+        for keys, get, dtype, blank in _LABEL_ARRAYS:  # one array per dtype, a row per key
+            values = list(zip(*map(get, labs), strict=True))  # a tuple per key
+            if every:
+                block = np.array(values, dtype)
+            else:
+                block = np.full((len(keys), n), blank, dtype)
+                if rows:
+                    block[:, rows] = values
+            out.update(zip(keys, block, strict=True))
+        if self.clock_labels is not None:
+            out["source"] = source = np.empty(n, object)
+            if every:
+                source[:] = sources
+            else:
+                source[:] = ""
+                source[rows] = sources
+        if not every:
+            names, given = [""] * n, names
+            for i, name in zip(rows, given, strict=True):
+                names[i] = name
+        out["name"] = np.asarray(names, dtype=str)  # a str array: comparable, NaN-free
+        return out
+
+
+def _fields(*keys: str):
+    return keys, attrgetter(*keys)
+
+
+# info["terrain_label"]'s arrays: (fields, their getter, dtype, value where a sub-env did not
+# stride)
+_LABEL_ARRAYS = ((*_fields("d", "margin", "estimate"), np.float64, 0.0),
+                 (*_fields("held_label", "stride_label"), np.int64, -1),
+                 (*_fields("steady", "unknown", "extrapolated"), bool, False))
 
 
 def _copy_table(table: MarkerTable) -> MarkerTable:
