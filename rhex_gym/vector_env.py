@@ -160,6 +160,7 @@ class BipedRHexVectorEnv(VectorEnv):
         self.observation_space = batch_space(t.observation_space, n)
         self.action_space = batch_space(t.action_space, n)
         self.robot, self.sim_params = t.robot, t.sim_params
+        self._reward_weights = t.reward_weights()  # the template's arguments: fixed
         self.gait_names = t.gait_names
         self.obs_slices = t.obs_slices
         self.vsim = StrideSim(n, t.robot, t.sim_params, t.engine)
@@ -422,7 +423,7 @@ class BipedRHexVectorEnv(VectorEnv):
         stepped (``stepping`` all True)."""
         n = self.num_envs
         t = self.template
-        w = t.reward_weights()
+        w = self._reward_weights
         per_field = np.array([stride_outcome(w, *row) for row in zip(
             rec.x_start.tolist(), rec.x_end.tolist(), rec.n_done.tolist(), rec.energy.tolist(),
             rec.min_foot_height.tolist(), rec.slip_substeps.tolist(),
@@ -452,7 +453,7 @@ class BipedRHexVectorEnv(VectorEnv):
             "x": x, **out, "touchdowns": rec.touchdowns.T.copy(),
             "fell": rec.fell.copy() if every else rec.fell & stepping, "stalled": stalled,
             "max_footprint_depth": -self.vsim.leg["h"].min(axis=0),
-            "body_height": self.vsim.state()[0, :, 1],
+            "body_height": self.vsim.saved[0, :, 1].copy(),  # each body at its stride's end
             "diverged": rec.diverged.copy() if every else rec.diverged & stepping,
             "poincare": poincare,
         }
@@ -497,8 +498,8 @@ class BipedRHexVectorEnv(VectorEnv):
         # a sub-env that does not step resets in this step: its row is replaced
         obs64 = np.zeros((n, self._obs.shape[1]))
         poincare = np.zeros((n, 4))
-        strides = np.full(n, None, object) if self.traces else None
-        true_strides = np.full(n, None, object) if self.traces and self.sensor else None
+        strides = np.empty(n, object) if self.traces else None  # None-filled
+        true_strides = np.empty(n, object) if self.traces and self.sensor else None
         x = rec.x_end
         n_samples = (rec.n_done // every).tolist()
         diverged = rec.diverged.tolist()

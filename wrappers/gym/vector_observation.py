@@ -179,7 +179,7 @@ class VectorTerrainLabelObservation(VectorWrapper):
         if self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP:
             ended = np.asarray(info.get("_final_obs", np.zeros(n, bool)), bool)
             strode = strode | ended
-        every = bool(strode.all())
+        every = np.count_nonzero(strode) == n
         if ended is None and not every:
             self._clear(~strode)  # NEXT_STEP: these sub-envs were reset by this step
         traces = info.get("stride")
@@ -194,8 +194,12 @@ class VectorTerrainLabelObservation(VectorWrapper):
             self.clocks[i].update(lab)
             labs.append(lab)
         if labs:
-            self._terrain[rows] = label_rows(labs, self.terrain_ids, self.terrain_space,
-                                             [self.clocks[i] for i in rows])
+            terrain = label_rows(labs, self.terrain_ids, self.terrain_space,
+                                 [self.clocks[i] for i in rows])
+            if every:
+                self._terrain = terrain
+            else:
+                self._terrain[rows] = terrain
         info = dict(info)
         info["terrain_label"] = out = self._label_info(rows, labs, sources, every)
         info["_terrain_label"] = strode.copy()
