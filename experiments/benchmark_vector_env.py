@@ -2,13 +2,17 @@
 the vector env at small N against single envs in the same run:
 
     python experiments/benchmark_vector_env.py [--sizes 1 2 4 8] [--blocks 15]
-        [--action-mode discrete|continuous] [--traces | --label] [--json FILE]
+        [--action-mode discrete|continuous] [--traces | --label | --sb3 ARM] [--json FILE]
+
+``--sb3 ARM``: the same comparison one level up, as SB3 steps them: ``train_sb3.py``'s VecEnv of
+the arm on the native vector env against SB3's ``make_vec_env`` of single envs.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -16,6 +20,8 @@ import gymnasium as gym
 import numpy as np
 
 import rhex_gym  # noqa: F401
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments.train_sb3 (--sb3)
 
 ENV_ID = "rhex_gym:BipedRHex-v2"
 DEFAULT_ACTION = 1  # "default" gait of the library: every sub-env strides 0.6 s, none idles
@@ -318,6 +324,51 @@ def small_n_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
     return out
 
 
+def sb3_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
+               action_mode: str = "discrete", arm: str = "label") -> dict:
+    """``train_sb3.make_train_env``'s two VecEnvs of ``arm`` with N sub-envs, as SB3 steps
+    them: the native vector env (``SB3VecEnv``) against SB3's ``make_vec_env`` of single envs
+    (``DummyVecEnv``), the same sub-envs and seeds (so the same strides), the same actions, in
+    alternating blocks of about 40 robot-strides in this one process: per N, the median over
+    blocks of the ratio of steps per CPU-second (native / make_vec_env), which is the ratio of
+    robot-seconds per second. ``action_mode="continuous"``: a new random clock every stride
+    and robot."""
+    from experiments.train_sb3 import make_train_env
+
+    out: dict = {"sizes": list(sizes), "blocks": blocks, "action_mode": action_mode,
+                 "sb3_arm": arm, "N": {}}
+    discrete = action_mode == "discrete"
+    kw = {} if discrete else {"action_mode": action_mode}
+    for n in sizes:
+        envs = {v: make_train_env(arm, n, seed, v, env_kwargs=kw) for v in ("native", "sb3")}
+        for e in envs.values():
+            e.reset()
+        rng = np.random.default_rng(seed)
+        steps = max(5, 40 // n)
+
+        def plan(k: int, n: int = n, rng=rng) -> list[np.ndarray]:
+            if discrete:
+                return [np.full(n, DEFAULT_ACTION)] * k
+            return list(rng.uniform(-1, 1, (k, n, 4)).astype(np.float32))
+
+        for e in envs.values():  # warm-up
+            e.step(plan(1)[0])
+        ratios = []
+        for _ in range(blocks):
+            p, cpu = plan(steps), {}
+            for v, e in envs.items():
+                c = time.process_time()
+                for act in p:
+                    e.step(act)
+                cpu[v] = time.process_time() - c
+            ratios.append(cpu["sb3"] / cpu["native"])
+        for e in envs.values():
+            e.close()
+        out["N"][str(n)] = {"cpu_ratio_median": statistics.median(ratios),
+                            "cpu_ratio_range": [min(ratios), max(ratios)]}
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     import argparse
 
@@ -340,6 +391,10 @@ def main(argv: list[str] | None = None) -> dict:
     with_traces.add_argument("--label", action="store_true",
                              help="both envs in their terrain label wrappers (defaults; "
                                   "they turn traces on, so not with --traces)")
+    with_traces.add_argument("--sb3", choices=["proprio", "label"], default=None,
+                             metavar="ARM",
+                             help="train_sb3.py's VecEnvs of this arm (proprio or label), "
+                                  "native against SB3's make_vec_env, as SB3 steps them")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     a = p.parse_args(argv)
     if min(a.sizes) < 1:
@@ -348,12 +403,16 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--blocks must be >= 1, got {a.blocks}")
     if a.json:
         check_writable(a.json)
-    out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces, a.label)
+    if a.sb3:
+        out = sb3_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.sb3)
+    else:
+        out = small_n_ratios(a.sizes, a.blocks, a.seed, a.action_mode, a.traces, a.label)
     out["machine"] = machine()
     for n, r in out["N"].items():
-        print(f"N = {n}: vector / single robot-s per s = {r['cpu_ratio_median']:.3f} (CPU "
-              f"time), {r['wall_ratio_median']:.3f} (wall); CPU range "
-              f"{r['cpu_ratio_range'][0]:.2f}-{r['cpu_ratio_range'][1]:.2f}")
+        what = "native / make_vec_env" if a.sb3 else "vector / single"
+        wall = "" if a.sb3 else f", {r['wall_ratio_median']:.3f} (wall)"
+        print(f"N = {n}: {what} robot-s per s = {r['cpu_ratio_median']:.3f} (CPU time){wall}; "
+              f"CPU range {r['cpu_ratio_range'][0]:.2f}-{r['cpu_ratio_range'][1]:.2f}")
     if a.json:
         write_json_atomic(a.json, out)
     return out

@@ -278,7 +278,10 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
     > 1, that many worker processes of n_envs / procs sub-envs each, stepped at once) or "sb3"
     (SB3's ``make_vec_env`` of single envs, DummyVecEnv). The sub-envs, their seeds and so the
     trajectories are the same for any ``procs``. ``env_kwargs``: more env arguments
-    (``robot_variation``, ``sensor``)."""
+    (``robot_variation``, ``sensor``). The native path's ``infos`` hold only what SB3 reads
+    (``TimeLimit.truncated``, ``terminal_observation``, VecMonitor's ``episode``): unbatching
+    the env's info arrays into dicts every step costs more than the stride's label at one
+    sub-env (``benchmark_vector_env.py --sb3``)."""
     kw = env_kwargs or {}
     if vec_env == "native":
         from wrappers.gym.sb3_vec_env import SB3VecEnv
@@ -296,7 +299,7 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
             inner = make_vec_arm(arm, n_envs, **kw)
         from stable_baselines3.common.vec_env import VecMonitor
 
-        venv = VecMonitor(SB3VecEnv(inner))  # episode returns and lengths for the logs
+        venv = VecMonitor(SB3VecEnv(inner, info_keys=()))  # episode returns, lengths
         venv.seed(seed)  # sub-env i: seed + i, as make_vec_env seeds env i
         return venv
     if vec_env == "sb3":
