@@ -505,7 +505,7 @@ class BipedRHexVectorEnv(VectorEnv):
         diverged = rec.diverged.tolist()
         short = []
         compiled = self.vsim.module if self.sensor is None else None
-        for gait, rows in group_by_gait(gaits).items():  # a sub-env that did not step: None
+        for gait, rows in self._gait_groups(gaits).items():  # not stepped: None
             if gait is None:
                 continue
             table = self.vsim.clock_table(gait)
@@ -546,6 +546,14 @@ class BipedRHexVectorEnv(VectorEnv):
                 strides[i] = st
         return obs, poincare, strides, true_strides
 
+    def _gait_groups(self, gaits) -> dict[Gait | None, np.ndarray]:
+        """``group_by_gait(gaits)``: the rows of each gait; every row (``_all_rows``) when all
+        sub-envs play one gait."""
+        first = gaits[0]
+        if first is not None and all(g is first or g == first for g in gaits):
+            return {first: self._all_rows}
+        return group_by_gait(gaits)
+
     def _compiled_strides(self, module, rec: BatchStride, rows: np.ndarray, table, gait: Gait,
                           obs64: np.ndarray, poincare: np.ndarray,
                           strides: np.ndarray | None) -> None:
@@ -555,7 +563,7 @@ class BipedRHexVectorEnv(VectorEnv):
         rms, p, angle, hip_speed, ref_speed = kernel.stride_observations(
             module, rec.samples, m, rows, rec.start_errors, table.sample_ref,
             self.sim_params.trace_period, traces=strides is not None)
-        cols = _columns(rows)
+        cols = slice(None) if rows is self._all_rows else _columns(rows)
         self._put_observations(obs64, poincare, rows, cols, rms, rec.energy[cols], p,
                                (gait.period, gait.duty, gait.sweep, gait.offset))
         if strides is not None:
@@ -697,13 +705,17 @@ class _Clock:
 
     def __init__(self, table, gait: Gait, period: float, ref_speed: np.ndarray | None = None):
         self.m = table.sample_ref.shape[0] - 1
-        self.ref = table.sample_ref[:, :, None]
         self._table, self._gait, self._period = table, gait, period
-        if ref_speed is not None:  # fills the cached property
-            self.__dict__["ref_speed"] = ref_speed[:, :, None]
+        self._speed = ref_speed  # (m, 2), or None: made from the clock when read
+
+    @functools.cached_property
+    def ref(self) -> np.ndarray:
+        return self._table.sample_ref[:, :, None]
 
     @functools.cached_property
     def ref_speed(self) -> np.ndarray:
+        if self._speed is not None:
+            return self._speed[:, :, None]
         return np.subtract(self.ref[1:], self.ref[:-1]) / self._period  # np.diff
 
     @functools.cached_property
@@ -722,8 +734,9 @@ class _Clock:
     @functools.cached_property
     def common(self) -> dict:
         """The trace fields (read-only arrays), made on the first trace of the gait."""
+        speed = self._speed if self._speed is not None else self.ref_speed[:, :, 0]
         common = {"t": _sample_times(self.m, self._period), "phase": self._table.phase,
-                  "ref_angle": self.ref[:-1, :, 0], "ref_speed": self.ref_speed[:, :, 0],
+                  "ref_angle": self._table.sample_ref[:-1], "ref_speed": speed,
                   "n_valid": self.m, "gait": self._gait.as_array().astype(np.float64)}
         for k in ("phase", "ref_angle", "ref_speed", "gait"):  # shared by the gait's traces
             common[k].setflags(write=False)
