@@ -149,3 +149,28 @@ def test_an_env_with_a_wider_clock_box_plays_its_clocks_and_the_label_refuses_th
         warnings.simplefilter("always")
         assert TerrainLabelObservation(env).clock_label is None  # the default: warned, none
     assert any("action_box" in str(w.message) for w in caught)
+
+
+@pytest.mark.parametrize("every", [1, 2, 3])
+def test_the_table_is_the_clock_at_each_substep_and_sample_bit_for_bit(every):
+    """clock_arrays evaluates the reference once per tripod over k = 0 .. n and reads the
+    samples out of it: the same numbers as the reference evaluated at the sample times alone."""
+    from rhex_gym.world.gait import GAIT_BOUNDS, TWO_PI, _reference
+
+    rng = np.random.default_rng(every)
+    gaits = list(GAIT_LIBRARY.values()) + [
+        Gait(*[float(rng.uniform(lo, hi)) for lo, hi in GAIT_BOUNDS.values()]) for _ in range(40)]
+    for gait in gaits:
+        dt = 0.0005 if gait.period < 2.0 else 0.002
+        table = clock_arrays(gait, dt, every)
+        n = table.n_substeps
+        n_stance = min(n - 1, max(1, round(gait.stance_time / dt)))
+        ks = np.arange(0, n + 1, every)
+        for j, shift in enumerate((0, n // 2)):
+            ang, spd = _reference(np.arange(1, n + 1), n, n_stance, dt, gait, shift)
+            assert np.array_equal(table.angle[:, j], (ang + math.pi) % TWO_PI - math.pi)
+            assert np.array_equal(table.speed[:, j], spd)
+            assert np.array_equal(table.sample_ref[:, j],
+                                  _reference(ks, n, n_stance, dt, gait, shift)[0])
+        assert np.array_equal(table.phase, ks[:-1] / n)
+        assert table.sample_ref.flags.c_contiguous and table.angle.flags.c_contiguous

@@ -142,13 +142,12 @@ def clock_arrays(gait: Gait, dt: float, substeps_per_sample: int = 1) -> ClockAr
     every = substeps_per_sample
     n = max(2 * every, 2 * every * round(gait.period / dt / (2 * every)))
     n_stance = min(n - 1, max(1, round(gait.stance_time / dt)))
-    k = np.arange(1, n + 1)
-    ks = np.arange(0, n + 1, every)
+    k = np.arange(0, n + 1)  # substep ends 1 .. n, and the reset k = 0 for the samples
     angles, speeds, samples = [], [], []
     for shift in (0, n // 2):
-        ang, spd = _reference(k, n, n_stance, dt, gait, shift)
-        angles.append((ang + math.pi) % TWO_PI - math.pi)
-        speeds.append(spd)
-        samples.append(_reference(ks, n, n_stance, dt, gait, shift)[0])
+        ang, spd = _reference(k, n, n_stance, dt, gait, shift)  # element by element
+        angles.append((ang[1:] + math.pi) % TWO_PI - math.pi)
+        speeds.append(spd[1:])
+        samples.append(ang[::every])  # the sample times k = 0, every, ..., n
     return ClockArrays(n, np.stack(angles, axis=1), np.stack(speeds, axis=1),
-                       np.stack(samples, axis=1), ks[:-1] / n)
+                       np.stack(samples, axis=1), k[:-1:every] / n)
