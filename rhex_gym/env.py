@@ -400,11 +400,12 @@ class BipedRHexEnv(gym.Env):
                                  f"got {action!r}")
             return self.gait_library[int(action)][1]
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)) or \
-                np.any(np.abs(a) > 1.0 + 1e-6):
+        values = a.tolist() if a.shape == self.action_space.shape else None
+        if values is None or not all(math.isfinite(v) and abs(v) <= 1.0 + 1e-6 for v in values):
             raise ValueError(f"action must be a finite array of shape {self.action_space.shape} "
                              f"in [-1, 1], got {action!r}")
-        return gait_from_continuous(np.clip(a, -1.0, 1.0), self.clock_ranges)
+        # np.clip(a, -1, 1), in Python floats
+        return gait_from_continuous([min(max(v, -1.0), 1.0) for v in values], self.clock_ranges)
 
     def reward_weights(self) -> RewardWeights:
         """The reward's weights in force (``stride_outcome``)."""

@@ -424,3 +424,23 @@ def test_v1_offers_the_nine_gaits_of_the_stored_policies_and_v2_all_twelve():
     e2.reset(seed=3)
     o1, o2 = e1.step(7)[0], e2.step(7)[0]
     assert np.array_equal(o1, o2)
+
+
+def test_a_continuous_action_plays_the_clipped_clock():
+    """gait_for checks and clips in Python floats: the clock of np.clip(action, -1, 1), for
+    actions at and just past the box's edges too."""
+    from rhex_gym.world.gaits import gait_from_continuous
+
+    env = gym.make("rhex_gym:BipedRHex-v2", action_mode="continuous").unwrapped
+    rng = np.random.default_rng(0)
+    edges = [-1.0000009, -1.0, -0.0, 0.0, 1.0, 1.0000009]
+    for _ in range(500):
+        a = rng.uniform(-1, 1, 4)
+        a[rng.integers(4)] = rng.choice(edges)
+        for action in (a, a.astype(np.float32), a.tolist()):
+            want = gait_from_continuous(np.clip(np.asarray(action, np.float64), -1, 1),
+                                        env.clock_ranges)
+            assert env.gait_for(action) == want
+    for bad in ([np.nan, 0, 0, 0], [1.1, 0, 0, 0], [0, 0, 0], [[0, 0, 0, 0]]):
+        with pytest.raises(ValueError, match="finite array of shape"):
+            env.gait_for(np.array(bad))
