@@ -280,8 +280,8 @@ def make_train_env(arm: str, n_envs: int, seed: int, vec_env: str, procs: int = 
     trajectories are the same for any ``procs``. ``env_kwargs``: more env arguments
     (``robot_variation``, ``sensor``). The native path's ``infos`` hold only what SB3 reads
     (``TimeLimit.truncated``, ``terminal_observation``, VecMonitor's ``episode``): unbatching
-    the env's info arrays into dicts every step costs more than the stride's label at one
-    sub-env (``benchmark_vector_env.py --sb3``)."""
+    the env's info arrays into a dict per sub-env every step cost about a tenth of a step at
+    one sub-env (``benchmark_vector_env.py --sb3``)."""
     kw = env_kwargs or {}
     if vec_env == "native":
         from wrappers.gym.sb3_vec_env import SB3VecEnv
