@@ -351,8 +351,9 @@ def sb3_ratios(sizes=(1, 2, 4, 8), blocks: int = 15, seed: int = 0,
                 return [np.full(n, DEFAULT_ACTION)] * k
             return list(rng.uniform(-1, 1, (k, n, 4)).astype(np.float32))
 
-        for e in envs.values():  # warm-up
-            e.step(plan(1)[0])
+        warm = plan(1)[0]  # warm-up, the same action for both
+        for e in envs.values():
+            e.step(warm)
         ratios = []
         for _ in range(blocks):
             p, cpu = plan(steps), {}

@@ -160,7 +160,6 @@ class BipedRHexVectorEnv(VectorEnv):
         self.observation_space = batch_space(t.observation_space, n)
         self.action_space = batch_space(t.action_space, n)
         self.robot, self.sim_params = t.robot, t.sim_params
-        self._reward_weights = t.reward_weights()  # the template's arguments: fixed
         self.gait_names = t.gait_names
         self.obs_slices = t.obs_slices
         self.vsim = StrideSim(n, t.robot, t.sim_params, t.engine)
@@ -423,7 +422,7 @@ class BipedRHexVectorEnv(VectorEnv):
         stepped (``stepping`` all True)."""
         n = self.num_envs
         t = self.template
-        w = self._reward_weights
+        w = t.reward_weights()  # read each stride, as the single env does
         per_field = np.array([stride_outcome(w, *row) for row in zip(
             rec.x_start.tolist(), rec.x_end.tolist(), rec.n_done.tolist(), rec.energy.tolist(),
             rec.min_foot_height.tolist(), rec.slip_substeps.tolist(),
@@ -517,12 +516,13 @@ class BipedRHexVectorEnv(VectorEnv):
                 if not len(rows):
                     continue
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
+                chunk = rows if len(rows) <= OBS_CHUNK else rows[lo:lo + OBS_CHUNK]
                 if compiled is not None:
-                    self._compiled_strides(compiled, rec, rows[lo:lo + OBS_CHUNK], table, gait,
-                                           obs64, poincare, strides)
+                    self._compiled_strides(compiled, rec, chunk, table, gait, obs64, poincare,
+                                           strides)
                 else:
-                    self._full_strides(rec, rows[lo:lo + OBS_CHUNK], self._clock(gait), obs64,
-                                       poincare, strides, true_strides)
+                    self._full_strides(rec, chunk, self._clock(gait), obs64, poincare, strides,
+                                       true_strides)
         self._privileged(obs64, x, under=under)
         obs64 = finite_or_zero(obs64)
         np.maximum(obs64, self._low, out=obs64)  # np.clip: obs64 holds no NaN

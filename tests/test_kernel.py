@@ -331,9 +331,14 @@ def test_the_kernels_stride_observation_is_the_numpy_one_in_float64(gait_name):
         with pytest.raises(ValueError, match="observation shapes"):
             kernel.stride_observations(module, samples, args["m"], args["rows"], start,
                                        sample_ref, args["period"])
-    with pytest.raises(TypeError, match="samples must be float64"):
-        kernel.stride_observations(module, samples.astype(np.float32), m, rows, start,
+    for bad, name in ((samples.astype(np.float32), "samples"),
+                      (np.asfortranarray(samples), "samples")):  # the C reads it flat
+        with pytest.raises(TypeError, match=f"{name} must be a C-contiguous array of float64"):
+            kernel.stride_observations(module, bad, m, rows, start, table.sample_ref,
+                                       params.trace_period)
+    with pytest.raises(TypeError, match="start_errors must be a C-contiguous"):
+        kernel.stride_observations(module, samples, m, rows, np.asfortranarray(start),
                                    table.sample_ref, params.trace_period)
-    with pytest.raises(ValueError, match="not C-contiguous"):  # the C reads it flat
-        kernel.stride_observations(module, np.asfortranarray(samples), m, rows, start,
+    with pytest.raises(TypeError, match="rows must be a C-contiguous array of int64"):
+        kernel.stride_observations(module, samples, m, np.arange(n)[::2], start,
                                    table.sample_ref, params.trace_period)

@@ -110,15 +110,18 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
         raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
                          f"rows {rows.shape} of {rows.dtype} (int64), period {period!r}")
-    for name, arr in (("samples", samples), ("start_errors", start_errors),
+    for name, arr in (("samples", samples), ("rows", rows), ("start_errors", start_errors),
                       ("sample_ref", sample_ref)):
-        if arr.dtype != np.float64:
-            raise TypeError(f"stride kernel: {name} must be float64, got {arr.dtype}")
+        if arr.dtype != (np.int64 if name == "rows" else np.float64) or \
+                not arr.flags.c_contiguous:
+            raise TypeError(f"stride kernel: {name} must be a C-contiguous array of "
+                            f"{'int64' if name == 'rows' else 'float64'}, got {arr.dtype} "
+                            f"with strides {arr.strides}")
     # one array: rms, poincare, then with traces the angles and speeds; one pointer into it
     a, b = 6 * g_n, 10 * g_n
     c = b + (m + 1) * 2 * g_n
     out = np.empty(c + m * 2 * g_n if traces else b)
-    from_buffer = module.ffi.from_buffer  # C-contiguous buffers only (it refuses others)
+    from_buffer = module.ffi.from_buffer
     base = from_buffer("double[]", out)
     null = module.ffi.NULL
     ref_speed = np.empty((m, 2)) if traces else None
