@@ -454,10 +454,12 @@ def main(argv: list[str] | None = None) -> dict:
                         "learner takes a gradient step per --train-freq strides of each)")
     p.add_argument("--n-steps", type=int, default=PPO_DEFAULTS["n_steps"],
                    help="PPO rollout length per sub-env [strides]")
-    p.add_argument("--batch-size", type=int, default=PPO_DEFAULTS["batch_size"],
-                   help="PPO minibatch size")
-    p.add_argument("--gamma", type=float, default=PPO_DEFAULTS["gamma"],
-                   help="PPO discount per stride")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help=f"minibatch size (None: {PPO_DEFAULTS['batch_size']} for PPO, "
+                        f"{SAC_DEFAULTS['batch_size']} for SAC)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help=f"discount per stride (None: {PPO_DEFAULTS['gamma']} for PPO, "
+                        f"{SAC_DEFAULTS['gamma']} for SAC)")
     p.add_argument("--checkpoint-every", type=int, default=None,
                    help="timesteps between checkpoints (None: every 4 rollouts)")
     p.add_argument("--procs", type=int, default=1,
@@ -493,7 +495,7 @@ def main(argv: list[str] | None = None) -> dict:
     if a.out is None:
         a.out = Path(__file__).resolve().parents[1] / "runs" / \
             f"{a.arm}-{a.algo}-{a.action_mode}-s{a.seed}"
-    if not 0.0 < a.gamma <= 1.0:
+    if a.gamma is not None and not 0.0 < a.gamma <= 1.0:
         p.error(f"--gamma must be in (0, 1], got {a.gamma}")
     for flag, value, least in (("--timesteps", a.timesteps, 1), ("--n-envs", a.n_envs, 1),
                                ("--n-steps", a.n_steps, 1), ("--procs", a.procs, 1),
@@ -520,17 +522,17 @@ def main(argv: list[str] | None = None) -> dict:
         algo_class(a.algo, a.action_mode)
     except ValueError as e:
         p.error(f"--algo {a.algo}: {e}")
+    given = {k: v for k, v in (("batch_size", a.batch_size), ("gamma", a.gamma))
+             if v is not None}  # else the algorithm's default (PPO_DEFAULTS, SAC_DEFAULTS)
     s = train(a.arm, a.timesteps, a.seed, a.out, a.n_envs, a.checkpoint_every, a.resume,
-              not a.no_progress, ppo_kwargs={"n_steps": a.n_steps, "batch_size": a.batch_size,
-                                         "gamma": a.gamma},
+              not a.no_progress, ppo_kwargs={"n_steps": a.n_steps, **given},
               vec_env="sb3" if a.sb3_make_vec_env else "native", procs=a.procs,
               env_kwargs={k: v for k, v in (("robot_variation", a.robot_variation),
                                             ("sensor", a.sensor), ("gaits", gait_set(a.gaits)),
                                             ("action_mode", None if a.action_mode == "discrete"
                                              else a.action_mode))
                           if v is not None},
-              algo=a.algo, sac_kwargs={"batch_size": a.batch_size, "gamma": a.gamma,
-                                       "train_freq": a.train_freq,
+              algo=a.algo, sac_kwargs={**given, "train_freq": a.train_freq,
                                        "gradient_steps": a.gradient_steps,
                                        "learning_starts": a.learning_starts,
                                        "buffer_size": a.buffer_size})

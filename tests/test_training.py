@@ -213,3 +213,20 @@ def test_the_cli_keeps_a_finished_run_and_names_a_bad_flag(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--arm", "proprio", "--out", str(tmp_path / "new"), "--n-envs", "0"])
     assert "--n-envs must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_the_cli_gives_each_algorithm_its_own_batch_and_discount(tmp_path):
+    """--batch-size and --gamma left out: SAC gets SAC_DEFAULTS' (not PPO's minibatch of 64);
+    given: the value given, for either algorithm."""
+    from experiments.train_sb3 import PPO_DEFAULTS, SAC_DEFAULTS, main
+
+    base = ["--arm", "proprio", "--action-mode", "continuous", "--algo", "sac", "--n-envs", "1",
+            "--timesteps", "110", "--learning-starts", "100", "--buffer-size", "500",
+            "--seed", "0", "--no-progress"]
+    main([*base, "--out", str(tmp_path / "a")])
+    sac = json.loads((tmp_path / "a" / "config.json").read_text())["sac"]
+    assert (sac["batch_size"], sac["gamma"]) == (SAC_DEFAULTS["batch_size"], SAC_DEFAULTS["gamma"])
+    assert SAC_DEFAULTS["batch_size"] != PPO_DEFAULTS["batch_size"]
+    main([*base, "--batch-size", "32", "--gamma", "0.95", "--out", str(tmp_path / "b")])
+    sac = json.loads((tmp_path / "b" / "config.json").read_text())["sac"]
+    assert (sac["batch_size"], sac["gamma"]) == (32, 0.95)

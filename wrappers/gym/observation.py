@@ -250,8 +250,8 @@ class TerrainLabelObservation(gym.ObservationWrapper, RecordConstructorArgs):
       first); the one-hot shows it;
     - ``stride_label``: this stride's own label, the terrain id of its best entry (-1: none,
       e.g. a stride on no clock's cycle);
-    - ``name``: the held label's ground name ("" before the first steady stride; "unknown"
-      with ``unknown=True``);
+    - ``name``: the held label's ground name ("" before the first label: the first steady
+      stride, or with a clock model the first stride; "unknown" with ``unknown=True``);
     - ``steady`` (Eq. 3 inside the ball), ``d`` (Eq. 3), ``margin`` (in [0, 1]),
       ``estimate`` (stiffness [N/m], nan if unknown);
     - ``unknown``: the stride was steady and its marker lay outside the table

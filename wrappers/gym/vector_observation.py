@@ -44,12 +44,13 @@ class VectorTerrainLabelObservation(VectorWrapper):
     It turns on the vector env's ``traces`` (the classifier reads each stride's trace,
     nothing else).
     ``info["terrain_label"]``: a dict of arrays ``held_label``, ``name`` (the held label's
-    ground name, "" before the first steady stride), ``steady``, ``d``, ``margin``,
-    ``estimate``, ``stride_label``, ``unknown``, ``extrapolated``, each as the single
-    wrapper's key of that name (``TerrainLabelObservation``), and with a clock model
-    ``source`` (str per sub-env: "table", "clock_model", "held", or "" where it did not
-    stride), with the mask
-    ``_terrain_label``: the sub-envs that strode). ``terrain_names`` names the one-hot slots.
+    ground name, "" before the first label: the first steady stride, or with a clock model
+    the first stride), ``steady``, ``d``, ``margin``, ``estimate``, ``stride_label``,
+    ``unknown``, ``extrapolated``, each as the single wrapper's key of that name
+    (``TerrainLabelObservation``), and with a clock model ``source`` (str per sub-env:
+    "table", "clock_model", "held"), with the mask ``_terrain_label``: the sub-envs that
+    strode. A sub-env that did not stride (it reset) holds -1, "", False and 0.0 there (not
+    a label: read the mask). ``terrain_names`` names the one-hot slots.
     In static mode the sub-envs share one table and its fitted matchers.
 
     Example:
