@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 from .env import BipedRHexEnv, check_options, draw_track, proprio_observation
 from .physics import kernel
 from .physics.sim import BipedSim, SimState, StrideBlock, StrideTrace, check_stiffness, stride_trace
-from .physics.stride_sim import BatchStride, StrideSim, group_by_gait
+from .physics.stride_sim import BatchStride, StrideSim, group_by_gait, lru_lookup
 from .physics.track_arrays import TERRAIN_FIELDS
 from .stride_outcome import OUTCOME_FIELDS, stride_outcome
 from .world.gait import Gait
@@ -516,7 +516,7 @@ class BipedRHexVectorEnv(VectorEnv):
                 if not len(rows):
                     continue
             for lo in range(0, len(rows), OBS_CHUNK):  # chunks whose arrays stay in the cache
-                chunk = rows if len(rows) <= OBS_CHUNK else rows[lo:lo + OBS_CHUNK]
+                chunk = rows[lo:lo + OBS_CHUNK]
                 if compiled is not None:
                     self._compiled_strides(compiled, rec, chunk, table, gait, obs64, poincare,
                                            strides)
@@ -563,7 +563,7 @@ class BipedRHexVectorEnv(VectorEnv):
         rms, p, angle, hip_speed, ref_speed = kernel.stride_observations(
             module, rec.samples, m, rows, rec.start_errors, table.sample_ref,
             self.sim_params.trace_period, traces=strides is not None)
-        cols = slice(None) if rows is self._all_rows else _columns(rows)
+        cols = _columns(rows)
         self._put_observations(obs64, poincare, rows, cols, rms, rec.energy[cols], p,
                                (gait.period, gait.duty, gait.sweep, gait.offset))
         if strides is not None:
@@ -647,14 +647,8 @@ class BipedRHexVectorEnv(VectorEnv):
         """What a stride's observation reads of ``gait``'s clock, cached as the clock tables
         (``StrideSim.clock_cache_size`` gaits, the least recently used dropped first);
         ``ref_speed``: its speed at the samples (m, 2) [rad/s] if known (the kernel's)."""
-        clock = self._clocks.pop(gait, None)  # re-inserted: the newest
-        if clock is None:
-            if len(self._clocks) >= self.vsim.clock_cache_size:
-                del self._clocks[next(iter(self._clocks))]
-            clock = _Clock(self.vsim.clock_table(gait), gait, self.sim_params.trace_period,
-                           ref_speed)
-        self._clocks[gait] = clock
-        return clock
+        return lru_lookup(self._clocks, gait, self.vsim.clock_cache_size, lambda: _Clock(
+            self.vsim.clock_table(gait), gait, self.sim_params.trace_period, ref_speed))
 
     def _stalled(self, i: int, x: float) -> bool:
         """As ``BipedRHexEnv._stalled`` for sub-env i."""

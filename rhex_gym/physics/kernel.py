@@ -110,13 +110,13 @@ def stride_observations(module, samples: np.ndarray, m: int, rows: np.ndarray,
         raise ValueError(f"stride kernel: observation shapes samples {samples.shape}, m {m}, "
                          f"start_errors {start_errors.shape}, sample_ref {sample_ref.shape}, "
                          f"rows {rows.shape} of {rows.dtype} (int64), period {period!r}")
-    for name, arr in (("samples", samples), ("rows", rows), ("start_errors", start_errors),
-                      ("sample_ref", sample_ref)):
-        if arr.dtype != (np.int64 if name == "rows" else np.float64) or \
-                not arr.flags.c_contiguous:
+    for name, arr, dtype in (("samples", samples, np.float64), ("rows", rows, np.int64),
+                             ("start_errors", start_errors, np.float64),
+                             ("sample_ref", sample_ref, np.float64)):
+        if arr.dtype != dtype or not arr.flags.c_contiguous:
             raise TypeError(f"stride kernel: {name} must be a C-contiguous array of "
-                            f"{'int64' if name == 'rows' else 'float64'}, got {arr.dtype} "
-                            f"with strides {arr.strides}")
+                            f"{np.dtype(dtype).name}, got {arr.dtype} with strides "
+                            f"{arr.strides}")
     # one array: rms, poincare, then with traces the angles and speeds; one pointer into it
     a, b = 6 * g_n, 10 * g_n
     c = b + (m + 1) * 2 * g_n

@@ -53,6 +53,18 @@ def robot_constants(r: RobotParams, dt: float) -> tuple[float, ...]:
     return tuple(values[k] for k in ROBOT_FIELDS)
 
 
+def lru_lookup(cache: dict, key, size: int, make):
+    """``cache[key]``, made by ``make()`` if missing; ``cache`` keeps the ``size`` most recently
+    used keys (a dict in use order: the oldest first, dropped first)."""
+    value = cache.pop(key, None)  # re-inserted: the newest
+    if value is None:
+        if len(cache) >= size:
+            del cache[next(iter(cache))]
+        value = make()
+    cache[key] = value
+    return value
+
+
 def group_by_gait(gaits: Sequence[Gait | None]) -> dict[Gait | None, np.ndarray]:
     """Robot indices per distinct gait, in order of first appearance."""
     groups: dict[Gait | None, list[int]] = {}
@@ -269,13 +281,8 @@ class StrideSim:
         gaits, the least recently used dropped first. Continuous actions bring a new gait per
         robot and stride, which no later stride reuses: a cache that only grows would take
         fresh memory, and its page faults, on every stride."""
-        table = self._tables.pop(gait, None)  # re-inserted: the newest
-        if table is None:
-            if len(self._tables) >= self.clock_cache_size:
-                del self._tables[next(iter(self._tables))]
-            table = clock_arrays(gait, self.params.dt, self.params.substeps_per_sample)
-        self._tables[gait] = table
-        return table
+        return lru_lookup(self._tables, gait, self.clock_cache_size, lambda: clock_arrays(
+            gait, self.params.dt, self.params.substeps_per_sample))
 
     @property
     def clock_cache_size(self) -> int:
